@@ -1,1 +1,39 @@
-fn main() {}
+//! `s2a`: the sketch2anim-rs front door. One subcommand per workflow; names and flags are a
+//! stable interface.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use data_prep::cli::{PrepareArgs, SynthArgs};
+
+#[derive(Parser)]
+#[command(name = "s2a", version, about = "Sketch2Anim in Rust: data, training, evaluation, animation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Write a procedural mini-HumanML3D (joints, texts, splits, index.csv).
+    Synth(SynthArgs),
+    /// HumanML3D joints → 263-dim features, new_joints, Mean/Std, in place.
+    Prepare(PrepareArgs),
+    /// Run benchmarks; prints one JSON object per line.
+    Bench {
+        /// One of: process_file, recover_from_ric, prepare (default: all).
+        name: Option<String>,
+    },
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Synth(args) => args.run(),
+        Command::Prepare(args) => args.run(),
+        Command::Bench { name } => {
+            for m in experiments::bench::run(name.as_deref())? {
+                println!("{}", serde_json::to_string(&m)?);
+            }
+            Ok(())
+        }
+    }
+}

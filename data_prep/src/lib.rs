@@ -1,1 +1,15 @@
-//! placeholder
+//! Dataset preparation for sketch2anim-rs.
+//!
+//! - [`prepare`]: HumanML3D joints → features, `new_joints`, Mean/Std, mirrors (the `prepare` binary);
+//! - [`synth`] and [`gait`]: a procedural dataset in the HumanML3D layout (the `synth` binary);
+//! - [`layout`]: folder and file names; [`texts`]: caption mirroring.
+
+pub mod cli;
+pub mod gait;
+pub mod layout;
+pub mod prepare;
+pub mod synth;
+pub mod texts;
+
+pub use prepare::{ClipReport, ClipStatus, PrepareOptions, PrepareSummary, prepare};
+pub use synth::{SynthOptions, synth};

@@ -1,1 +1,3 @@
-//! placeholder
+//! Experiment drivers of sketch2anim-rs. For now: the benchmarks behind `s2a bench`.
+
+pub mod bench;

@@ -1,0 +1,100 @@
+//! Command-line arguments of the data-preparation commands, shared by the standalone binaries
+//! (`prepare`, `synth`) and the `s2a` front door.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+
+use crate::prepare::{PrepareOptions, prepare};
+use crate::synth::{SynthOptions, synth};
+
+/// `prepare ROOT`: HumanML3D joints → features, in place.
+#[derive(Debug, Clone, Args)]
+pub struct PrepareArgs {
+    /// Dataset root holding `joints/*.npy` (T, 22, 3), `texts/` and split files.
+    pub root: PathBuf,
+    /// Also write left/right mirrored clips (`M<id>`), captions and split entries.
+    #[arg(long)]
+    pub mirror: bool,
+    /// Foot-contact threshold on the squared per-frame displacement (m²).
+    #[arg(long, default_value_t = motion::FEET_THRESHOLD)]
+    pub feet_threshold: f32,
+    /// Skip clips with fewer raw frames.
+    #[arg(long, default_value_t = 2)]
+    pub min_frames: usize,
+    /// Reprocess clips whose outputs already exist.
+    #[arg(long)]
+    pub force: bool,
+    /// Target skeleton offsets as a (22, 3) .npy (default: HumanML3D's target skeleton).
+    #[arg(long)]
+    pub target_offsets: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl PrepareArgs {
+    /// Runs `prepare` and prints its summary; errors when no clip could be processed.
+    pub fn run(&self) -> Result<()> {
+        let opts = PrepareOptions {
+            root: self.root.clone(),
+            mirror: self.mirror,
+            feet_threshold: self.feet_threshold,
+            min_frames: self.min_frames,
+            force: self.force,
+            target_offsets: self.target_offsets.clone(),
+            threads: self.threads,
+            progress: true,
+        };
+        let started = std::time::Instant::now();
+        let summary = prepare(&opts)?;
+        let skipped = summary.skipped();
+        println!(
+            "prepare {}: {} processed, {} already done, {} skipped; Mean/Std over {} frames ({:.1} s)",
+            self.root.display(),
+            summary.processed(),
+            summary.already_done(),
+            skipped.len(),
+            summary.stats_rows,
+            started.elapsed().as_secs_f64()
+        );
+        for (id, reason) in &skipped {
+            println!("  skipped {id}: {reason}");
+        }
+        for (split, id) in &summary.missing_in_splits {
+            println!("  {split} lists {id}, which has no joints file");
+        }
+        Ok(())
+    }
+}
+
+/// `synth --out DIR --clips N --seed S`: a procedural dataset in the HumanML3D layout.
+#[derive(Debug, Clone, Args)]
+pub struct SynthArgs {
+    /// Output dataset root.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of clips.
+    #[arg(long, default_value_t = 200)]
+    pub clips: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+impl SynthArgs {
+    /// Writes the dataset and prints where.
+    pub fn run(&self) -> Result<()> {
+        let started = std::time::Instant::now();
+        let ids = synth(&SynthOptions { out: self.out.clone(), clips: self.clips, seed: self.seed, progress: true })?;
+        println!(
+            "synth: {} clips in {} (seed {}, {:.1} s)",
+            ids.len(),
+            self.out.display(),
+            self.seed,
+            started.elapsed().as_secs_f64()
+        );
+        Ok(())
+    }
+}

@@ -1,0 +1,103 @@
+//! Benchmarks printed as one JSON object per line: `{"name": ..., "value": ..., "unit": ...}`.
+//! Speed targets live here, never in timed unit tests.
+
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use data_prep::gait::{GaitParams, walk};
+use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
+use motion::{FEET_THRESHOLD, Skeleton, process_file, recover_from_ric};
+use serde::Serialize;
+
+/// One measurement.
+#[derive(Debug, Clone, Serialize)]
+pub struct Measurement {
+    /// Benchmark name.
+    pub name: String,
+    /// The measured value.
+    pub value: f64,
+    /// Unit of `value`.
+    pub unit: &'static str,
+}
+
+/// The names `s2a bench NAME` accepts.
+pub const BENCHMARKS: [&str; 3] = ["process_file", "recover_from_ric", "prepare"];
+
+/// Median of `samples` (sorted in place).
+fn median(samples: &mut [f64]) -> f64 {
+    samples.sort_by(f64::total_cmp);
+    samples[samples.len() / 2]
+}
+
+/// Runs `f` repeatedly (at least 20 times and about `budget_s` seconds) and returns the median
+/// wall time of one call in seconds.
+fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut samples = Vec::new();
+    let start = Instant::now();
+    while samples.len() < 20 || start.elapsed().as_secs_f64() < budget_s {
+        let t = Instant::now();
+        f();
+        samples.push(t.elapsed().as_secs_f64());
+    }
+    median(&mut samples)
+}
+
+/// `process_file` on one 170-frame clip, on one thread.
+fn bench_process_file() -> Vec<Measurement> {
+    let clip = walk(&GaitParams { frames: 170, ..GaitParams::default() });
+    let target = Skeleton::default();
+    let s = time_per_call(2.0, || {
+        std::hint::black_box(process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"));
+    });
+    // The official numpy/torch implementation: about 15.8 ms per 170-frame clip on one thread.
+    vec![
+        Measurement { name: "process_file_170_frames_1_thread".into(), value: s * 1e3, unit: "ms" },
+        Measurement { name: "process_file_speedup_vs_official_15.8ms".into(), value: 15.8e-3 / s, unit: "x" },
+    ]
+}
+
+/// Plain `recover_from_ric` on one 169-row clip.
+fn bench_recover() -> Vec<Measurement> {
+    let clip = walk(&GaitParams { frames: 170, ..GaitParams::default() });
+    let rows = process_file(&clip, &Skeleton::default(), FEET_THRESHOLD).expect("valid clip");
+    let s = time_per_call(1.0, || {
+        std::hint::black_box(recover_from_ric(std::hint::black_box(&rows)));
+    });
+    vec![Measurement { name: "recover_from_ric_169_rows".into(), value: s * 1e6, unit: "us" }]
+}
+
+/// `prepare` of 400 procedural clips (2–8 s) on all cores, with and without mirroring.
+fn bench_prepare() -> Result<Vec<Measurement>> {
+    let dir = tempfile::tempdir()?;
+    let clips = 400;
+    synth(&SynthOptions { out: dir.path().to_path_buf(), clips, seed: 7, progress: false })?;
+    let mut out = Vec::new();
+    for (mirror, name) in [(false, "prepare_clips_per_s_all_cores"), (true, "prepare_mirror_clips_per_s_all_cores")] {
+        let opts = PrepareOptions { mirror, force: true, progress: false, ..PrepareOptions::new(dir.path()) };
+        let t = Instant::now();
+        let summary = prepare(&opts)?;
+        let s = t.elapsed().as_secs_f64();
+        out.push(Measurement { name: name.into(), value: summary.processed() as f64 / s, unit: "clips/s" });
+    }
+    out.push(Measurement { name: "prepare_threads".into(), value: rayon::current_num_threads() as f64, unit: "threads" });
+    Ok(out)
+}
+
+/// Runs the benchmark called `name`, or all of them for `None`.
+pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
+    let names: Vec<&str> = match name {
+        None => BENCHMARKS.to_vec(),
+        Some(n) if BENCHMARKS.contains(&n) => vec![n],
+        Some(n) => bail!("unknown benchmark {n:?}; available: {}", BENCHMARKS.join(", ")),
+    };
+    let mut out = Vec::new();
+    for n in names {
+        out.extend(match n {
+            "process_file" => bench_process_file(),
+            "recover_from_ric" => bench_recover(),
+            _ => bench_prepare()?,
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# The main job on the embedded default data: build the CLI, generate the procedural
+# mini-HumanML3D and prepare it (features, new_joints, Mean/Std, mirrored clips).
+#   scripts/main.sh [OUT_DIR] [CLIPS] [SEED]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT="${1:-data/mini-humanml3d}"
+CLIPS="${2:-400}"
+SEED="${3:-0}"
+cargo build --release --locked -p s2a
+./target/release/s2a synth --out "$OUT" --clips "$CLIPS" --seed "$SEED"
+./target/release/s2a prepare "$OUT" --mirror

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Installs what this project needs beyond the Rust toolchain. Idempotent.
+#   scripts/setup.sh          system packages for the tests (Mesa's Vulkan CPU driver for the wgpu test)
+set -euo pipefail
+
+need_apt=()
+if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
+  need_apt+=(mesa-vulkan-drivers)
+fi
+if [ ${#need_apt[@]} -gt 0 ]; then
+  if command -v apt-get >/dev/null 2>&1; then
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    echo "setup: installing ${need_apt[*]}" >&2
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
+  else
+    echo "setup: please install Mesa's Vulkan drivers (lavapipe) for the wgpu test: ${need_apt[*]}" >&2
+    exit 1
+  fi
+fi
