@@ -128,8 +128,8 @@ fn pose_at(p: &GaitParams, phi: f32, heading: f32) -> Pose {
 }
 
 /// Generates the clip `[frames][22][3]` (y up, metres, 20 fps). The lowest joint of every
-/// frame touches y = 0 and the lower foot's horizontal position is held between frames, so
-/// the body advances by pushing off its stance foot.
+/// frame touches y = 0 and the stance foot's horizontal position is held between frames, so
+/// the body advances by pushing off it.
 pub fn walk(p: &GaitParams) -> Vec<Pose> {
     let omega = std::f32::consts::TAU * p.cycle_hz / FPS;
     let mut root = [0.0f32, 0.0, 0.0];
@@ -141,7 +141,9 @@ pub fn walk(p: &GaitParams) -> Vec<Pose> {
         let heading = p.heading + p.turn_rate * t as f32 / FPS;
         let local = pose_at(p, phi, heading);
         let lowest = local.iter().map(|j| j[1]).fold(f32::INFINITY, f32::min);
-        let stance = if local[10][1] <= local[11][1] { 10 } else { 11 };
+        // The left foot is in stance while its thigh moves against the direction of travel
+        // (cos φ < 0, whichever way the cycle runs), the right foot otherwise.
+        let stance = if phi.cos() < 0.0 { 10 } else { 11 };
         if let Some((prev_local, prev_stance)) = prev {
             // keep the stance foot fixed: root moves by minus the foot's motion relative to it
             let foot = if prev_stance == stance { stance } else { prev_stance };

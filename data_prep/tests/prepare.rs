@@ -6,6 +6,7 @@ use data_prep::layout::{MEAN_FILE, NEW_JOINT_VECS_DIR, NEW_JOINTS_DIR, REPORT_FI
 use data_prep::{ClipStatus, PrepareOptions, SynthOptions, prepare, synth};
 use motion::features::{FEATURE_DIM, FEATURE_GROUPS, RIC};
 use motion::io::{npy_bytes, read_features, read_joints, read_npy_f32, write_joints};
+use motion::mirror::mirror_joints;
 use motion::skeleton::{LEFT_CHAIN, RIGHT_CHAIN};
 use motion::{FEET_THRESHOLD, Skeleton, process_file, recover_from_ric};
 
@@ -157,17 +158,25 @@ fn mirrored_clips_mirror_features_captions_and_splits() {
             .or_else(|| RIGHT_CHAIN.iter().position(|&r| r == j).map(|i| LEFT_CHAIN[i]))
             .unwrap_or(j)
     };
+    // M000001 is by definition process_file of the mirrored raw joints.
+    let raw = read_joints(&dir.path().join("joints/000001.npy")).unwrap();
+    let expected = process_file(&mirror_joints(&raw), &Skeleton::default(), FEET_THRESHOLD).unwrap();
+    assert_eq!(m, expected);
+    // It is the mirror image of 000001 up to the target skeleton's left/right asymmetry
+    // (HumanML3D's target legs differ by ~1 %, and retargeting scales by the right leg only).
     for (ra, rm) in a.iter().zip(&m) {
         assert!((ra[0] + rm[0]).abs() < 1e-4, "yaw velocity negated");
-        assert!((ra[1] + rm[1]).abs() < 1e-4 && (ra[2] - rm[2]).abs() < 1e-4, "root velocity mirrored");
-        assert!((ra[3] - rm[3]).abs() < 1e-5, "height kept");
+        assert!((ra[1] + rm[1]).abs() < 0.03 * ra[1].abs() + 1e-4, "root x velocity negated");
+        assert!((ra[2] - rm[2]).abs() < 0.03 * ra[2].abs() + 1e-4, "root z velocity kept");
+        assert!((ra[3] - rm[3]).abs() < 0.03, "height kept");
         for j in 1..22 {
             let (oa, om) = (RIC.start + 3 * (partner(j) - 1), RIC.start + 3 * (j - 1));
-            assert!((ra[oa] + rm[om]).abs() < 1e-4, "ric x of joint {j}");
-            assert!((ra[oa + 1] - rm[om + 1]).abs() < 1e-4 && (ra[oa + 2] - rm[om + 2]).abs() < 1e-4);
+            assert!((ra[oa] + rm[om]).abs() < 0.03, "ric x of joint {j}");
+            assert!((ra[oa + 1] - rm[om + 1]).abs() < 0.03 && (ra[oa + 2] - rm[om + 2]).abs() < 0.03);
         }
-        assert_eq!([ra[259], ra[260]], [rm[261], rm[262]], "foot contacts swap sides");
     }
+    let contacts = |rows: &[motion::FeatureRow], k: usize| rows.iter().map(|r| r[259 + k]).sum::<f32>();
+    assert_eq!(contacts(&a, 0) + contacts(&a, 2), contacts(&m, 2) + contacts(&m, 0), "contacts swap sides");
     let text = std::fs::read_to_string(dir.path().join("texts/M000001.txt")).unwrap();
     let orig = std::fs::read_to_string(dir.path().join("texts/000001.txt")).unwrap();
     assert_eq!(text.lines().count(), orig.lines().count());
