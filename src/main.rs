@@ -20,7 +20,7 @@ enum Command {
     Prepare(PrepareArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
-        /// One of: process_file, recover_from_ric, prepare (default: all).
+        /// One of: process_file, recover_from_ric, prepare, synth (default: all).
         name: Option<String>,
     },
 }

@@ -81,6 +81,9 @@ pub struct SynthArgs {
     /// Random seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Also draw a PNG filmstrip of the first clip of each action.
+    #[arg(long)]
+    pub preview: Option<PathBuf>,
 }
 
 impl SynthArgs {
@@ -95,6 +98,10 @@ impl SynthArgs {
             self.seed,
             started.elapsed().as_secs_f64()
         );
+        if let Some(path) = &self.preview {
+            crate::synth::preview(self.seed, self.clips, path)?;
+            println!("synth: preview filmstrip in {}", path.display());
+        }
         Ok(())
     }
 }

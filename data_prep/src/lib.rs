@@ -1,11 +1,10 @@
 //! Dataset preparation for sketch2anim-rs.
 //!
 //! - [`prepare`]: HumanML3D joints → features, `new_joints`, Mean/Std, mirrors (the `prepare` binary);
-//! - [`synth`] and [`gait`]: a procedural dataset in the HumanML3D layout (the `synth` binary);
-//! - [`layout`]: folder and file names; [`texts`]: caption mirroring.
+//! - [`synth`]: a procedural mini-HumanML3D in the HumanML3D layout (the `synth` binary);
+//! - [`layout`]: folder and file names; [`texts`]: caption mirroring; [`cli`]: shared arguments.
 
 pub mod cli;
-pub mod gait;
 pub mod layout;
 pub mod prepare;
 pub mod synth;

@@ -4,7 +4,6 @@
 use std::time::Instant;
 
 use anyhow::{Result, bail};
-use data_prep::gait::{GaitParams, walk};
 use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
 use motion::{FEET_THRESHOLD, Skeleton, process_file, recover_from_ric};
 use serde::Serialize;
@@ -21,7 +20,7 @@ pub struct Measurement {
 }
 
 /// The names `s2a bench NAME` accepts.
-pub const BENCHMARKS: [&str; 3] = ["process_file", "recover_from_ric", "prepare"];
+pub const BENCHMARKS: [&str; 4] = ["process_file", "recover_from_ric", "prepare", "synth"];
 
 /// Median of `samples` (sorted in place).
 fn median(samples: &mut [f64]) -> f64 {
@@ -43,9 +42,16 @@ fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> f64 {
     median(&mut samples)
 }
 
+/// A 170-frame procedural clip: the first walking clip of seed 0 played forward then backward.
+fn walk_170() -> Vec<motion::Pose> {
+    let clip = data_prep::synth::generate(0, 0).joints;
+    let period = 2 * clip.len() - 2;
+    (0..170).map(|t| t % period).map(|p| clip[if p < clip.len() { p } else { period - p }]).collect()
+}
+
 /// `process_file` on one 170-frame clip, on one thread.
 fn bench_process_file() -> Vec<Measurement> {
-    let clip = walk(&GaitParams { frames: 170, ..GaitParams::default() });
+    let clip = walk_170();
     let target = Skeleton::default();
     let s = time_per_call(2.0, || {
         std::hint::black_box(process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"));
@@ -59,7 +65,7 @@ fn bench_process_file() -> Vec<Measurement> {
 
 /// Plain `recover_from_ric` on one 169-row clip.
 fn bench_recover() -> Vec<Measurement> {
-    let clip = walk(&GaitParams { frames: 170, ..GaitParams::default() });
+    let clip = walk_170();
     let rows = process_file(&clip, &Skeleton::default(), FEET_THRESHOLD).expect("valid clip");
     let s = time_per_call(1.0, || {
         std::hint::black_box(recover_from_ric(std::hint::black_box(&rows)));
@@ -84,6 +90,18 @@ fn bench_prepare() -> Result<Vec<Measurement>> {
     Ok(out)
 }
 
+/// `synth` of 2,000 clips (joints, texts, splits, manifest) on all cores.
+fn bench_synth() -> Result<Vec<Measurement>> {
+    let dir = tempfile::tempdir()?;
+    let t = Instant::now();
+    synth(&SynthOptions { out: dir.path().to_path_buf(), clips: 2000, seed: 1, progress: false })?;
+    let s = t.elapsed().as_secs_f64();
+    Ok(vec![
+        Measurement { name: "synth_2000_clips".into(), value: s, unit: "s" },
+        Measurement { name: "synth_clips_per_s_all_cores".into(), value: 2000.0 / s, unit: "clips/s" },
+    ])
+}
+
 /// Runs the benchmark called `name`, or all of them for `None`.
 pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
     let names: Vec<&str> = match name {
@@ -96,7 +114,8 @@ pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
         out.extend(match n {
             "process_file" => bench_process_file(),
             "recover_from_ric" => bench_recover(),
-            _ => bench_prepare()?,
+            "prepare" => bench_prepare()?,
+            _ => bench_synth()?,
         });
     }
     Ok(out)

@@ -207,7 +207,8 @@ mod tests {
         assert_eq!(&bytes[..6], b"\x93NUMPY");
         let header = String::from_utf8_lossy(&bytes[10..]);
         assert!(header.contains("'descr': '<f4'") && header.contains("'fortran_order': False"));
-        assert!(header.contains("'shape': (2,3)") || header.contains("'shape': (2, 3)"), "{header}");
+        let compact: String = header.chars().filter(|c| !c.is_whitespace()).collect();
+        assert!(compact.contains("'shape':(2,3)") || compact.contains("'shape':(2,3,)"), "{header}");
         assert_eq!((bytes.len() - 6 * 4) % 64, 0, "header padded to 64 bytes");
     }
 
