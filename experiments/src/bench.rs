@@ -28,9 +28,14 @@ fn median(samples: &mut [f64]) -> f64 {
     samples[samples.len() / 2]
 }
 
-/// Runs `f` repeatedly (at least 20 times and about `budget_s` seconds) and returns the median
-/// wall time of one call in seconds.
-fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> f64 {
+/// Wall time of one call, seconds: the median and the fastest of many.
+struct Timing {
+    median: f64,
+    min: f64,
+}
+
+/// Runs `f` repeatedly (at least 20 times and about `budget_s` seconds).
+fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> Timing {
     f();
     let mut samples = Vec::new();
     let start = Instant::now();
@@ -39,7 +44,8 @@ fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> f64 {
         f();
         samples.push(t.elapsed().as_secs_f64());
     }
-    median(&mut samples)
+    let median = median(&mut samples);
+    Timing { median, min: samples[0] }
 }
 
 /// A 170-frame procedural clip: the first walking clip of seed 0 played forward then backward.
@@ -53,13 +59,14 @@ fn walk_170() -> Vec<motion::Pose> {
 fn bench_process_file() -> Vec<Measurement> {
     let clip = walk_170();
     let target = Skeleton::default();
-    let s = time_per_call(2.0, || {
+    let s = time_per_call(3.0, || {
         std::hint::black_box(process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"));
     });
     // The official numpy/torch implementation: about 15.8 ms per 170-frame clip on one thread.
     vec![
-        Measurement { name: "process_file_170_frames_1_thread".into(), value: s * 1e3, unit: "ms" },
-        Measurement { name: "process_file_speedup_vs_official_15.8ms".into(), value: 15.8e-3 / s, unit: "x" },
+        Measurement { name: "process_file_170_frames_1_thread".into(), value: s.median * 1e3, unit: "ms" },
+        Measurement { name: "process_file_170_frames_1_thread_fastest".into(), value: s.min * 1e3, unit: "ms" },
+        Measurement { name: "process_file_speedup_vs_official_15.8ms".into(), value: 15.8e-3 / s.median, unit: "x" },
     ]
 }
 
@@ -70,7 +77,7 @@ fn bench_recover() -> Vec<Measurement> {
     let s = time_per_call(1.0, || {
         std::hint::black_box(recover_from_ric(std::hint::black_box(&rows)));
     });
-    vec![Measurement { name: "recover_from_ric_169_rows".into(), value: s * 1e6, unit: "us" }]
+    vec![Measurement { name: "recover_from_ric_169_rows".into(), value: s.median * 1e6, unit: "us" }]
 }
 
 /// `prepare` of 400 procedural clips (2–8 s) on all cores, with and without mirroring.

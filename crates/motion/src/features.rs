@@ -16,8 +16,10 @@
 use std::ops::Range;
 
 use crate::error::{MotionError, Result};
-use crate::quat::{Vec3, normalize, qbetween, qinv, qmul, qrot, quat_to_cont6d, scale, sub};
-use crate::skeleton::{FEET_LEFT, FEET_RIGHT, JOINTS, LEG_SCALE_BONES, Pose, Skeleton, offsets_from_pose};
+use crate::quat::{add, normalize, qbetween, qinv, qmul, qrot, qrot_yaw, quat_to_cont6d, scale, sub};
+use crate::skeleton::{
+    FEET_LEFT, FEET_RIGHT, JOINTS, KINEMATIC_CHAIN, LEG_SCALE_BONES, Pose, RAW_OFFSETS, Skeleton, offsets_from_pose,
+};
 
 /// Width of a feature row.
 pub const FEATURE_DIM: usize = 263;
@@ -46,18 +48,36 @@ pub const FEET_THRESHOLD: f32 = 0.002;
 
 /// Retargets a clip to `target`'s bone lengths (`uniform_skeleton`): the root trajectory is
 /// scaled by the ratio of right-thigh + right-shin lengths (target over frame 0 of the source);
-/// bone directions come from IK (unsmoothed) and FK re-applies them with the target offsets.
+/// each bone keeps its direction and takes the target offset.
 ///
-/// `positions`: `[T][22][3]`, `T ≥ 1`. Returns `[T][22][3]`.
+/// The official code runs IK (unsmoothed) and then FK with the target offsets. Along every
+/// chain FK's accumulated rotation `R ⊗ (R⁻¹ ⊗ rot_b)` is, in exact arithmetic, the bone's
+/// shortest-arc rotation `rot_b = qbetween(raw_offset_b, dir_b)`, so we apply `rot_b` to the
+/// target offset directly: the same result to float rounding (see the conformance test), in a
+/// fraction of the time.
+///
+/// `positions`: `[T][22][3]`. Returns `[T][22][3]`.
 pub fn uniform_skeleton(positions: &[Pose], target: &Skeleton) -> Vec<Pose> {
     let Some(first) = positions.first() else { return Vec::new() };
     let leg = |o: &Pose| -> f32 {
         LEG_SCALE_BONES.iter().map(|&j| o[j].iter().fold(0.0f32, |m, v| m.max(v.abs()))).sum()
     };
     let ratio = leg(&target.offsets) / leg(&offsets_from_pose(first));
-    let root: Vec<Vec3> = positions.iter().map(|p| scale(p[0], ratio)).collect();
-    let quats = Skeleton::inverse_kinematics(positions, false);
-    target.forward_kinematics(&quats, &root)
+    positions
+        .iter()
+        .map(|p| {
+            let mut out = [[0.0f32; 3]; JOINTS];
+            out[0] = scale(p[0], ratio);
+            for chain in KINEMATIC_CHAIN {
+                for pair in chain.windows(2) {
+                    let (a, b) = (pair[0], pair[1]);
+                    let rot = qbetween(RAW_OFFSETS[b], normalize(sub(p[b], p[a])));
+                    out[b] = add(out[a], qrot(rot, target.offsets[b]));
+                }
+            }
+            out
+        })
+        .collect()
 }
 
 /// Index of the first frame of `joints` holding a non-finite value.
@@ -94,7 +114,7 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
 
     // Initial facing with the correct joint order: r_hip 2, l_hip 1, r_shoulder 17, l_shoulder 16.
     let p0 = pos[0];
-    let across = normalize(crate::quat::add(sub(p0[2], p0[1]), sub(p0[17], p0[16])));
+    let across = normalize(add(sub(p0[2], p0[1]), sub(p0[17], p0[16])));
     let forward_init = normalize([across[2], 0.0, -across[0]]);
     let face_init = qbetween(forward_init, [0.0, 0.0, 1.0]);
     for p in pos.iter_mut() {
@@ -110,6 +130,8 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
         if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < feet_threshold { 1.0 } else { 0.0 }
     };
 
+    // The root facing is a pure yaw (qbetween of two horizontal vectors), so rotations by it
+    // take the yaw shortcut.
     let quats = Skeleton::inverse_kinematics(&pos, true);
     let r_rot: Vec<_> = quats.iter().map(|q| q[0]).collect();
 
@@ -118,19 +140,19 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
         let mut row = [0.0f32; FEATURE_DIM];
         let r_vel = qmul(r_rot[t + 1], qinv(r_rot[t]));
         row[0] = r_vel[2].asin();
-        let velocity = qrot(r_rot[t + 1], sub(pos[t + 1][0], pos[t][0]));
+        let velocity = qrot_yaw(r_rot[t + 1], sub(pos[t + 1][0], pos[t][0]));
         row[1] = velocity[0];
         row[2] = velocity[2];
         row[3] = pos[t][0][1];
         let root = pos[t][0];
         for j in 1..JOINTS {
             let p = pos[t][j];
-            let ric = qrot(r_rot[t], [p[0] - root[0], p[1], p[2] - root[2]]);
+            let ric = qrot_yaw(r_rot[t], [p[0] - root[0], p[1], p[2] - root[2]]);
             row[RIC.start + 3 * (j - 1)..][..3].copy_from_slice(&ric);
             row[ROT.start + 6 * (j - 1)..][..6].copy_from_slice(&quat_to_cont6d(quats[t][j]));
         }
         for j in 0..JOINTS {
-            let v = qrot(r_rot[t], sub(global[t + 1][j], global[t][j]));
+            let v = qrot_yaw(r_rot[t], sub(global[t + 1][j], global[t][j]));
             row[LOCAL_VEL.start + 3 * j..][..3].copy_from_slice(&v);
         }
         row[FOOT_CONTACT.start] = contact(t, FEET_LEFT[0]);

@@ -17,19 +17,32 @@ pub fn gaussian_filter1d<const C: usize>(signal: &[[f64; C]], sigma: f64, trunca
         .collect();
     let total: f64 = weights.iter().sum();
     weights.iter_mut().for_each(|w| *w /= total);
-    let last = n as isize - 1;
-    (0..n as isize)
-        .map(|t| {
-            let mut acc = [0.0f64; C];
-            for (k, w) in (-radius..=radius).zip(&weights) {
-                let row = &signal[(t + k).clamp(0, last) as usize];
-                for c in 0..C {
-                    acc[c] += w * row[c];
-                }
-            }
-            acc
+    // Pad each column with its edge samples once ('nearest'); every output is then a dot
+    // product of a contiguous slice with the weights.
+    let r = radius as usize;
+    let columns: Vec<Vec<f64>> = (0..C)
+        .map(|c| {
+            let mut col = Vec::with_capacity(n + 2 * r);
+            col.extend(std::iter::repeat_n(signal[0][c], r));
+            col.extend(signal.iter().map(|row| row[c]));
+            col.extend(std::iter::repeat_n(signal[n - 1][c], r));
+            col
         })
-        .collect()
+        .collect();
+    (0..n).map(|t| std::array::from_fn(|c| dot(&columns[c][t..t + 2 * r + 1], &weights))).collect()
+}
+
+/// `Σ a_i b_i` with four interleaved partial sums (breaks the add-latency chain).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in a4.zip(b4) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 #[cfg(test)]

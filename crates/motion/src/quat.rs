@@ -91,17 +91,18 @@ pub fn qinv(q: Quat) -> Quat {
 /// `q / |q|`.
 #[inline]
 pub fn qnormalize(q: Quat) -> Quat {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
+    let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv]
 }
 
-/// Shortest-arc rotation taking direction `a` to direction `b`:
-/// `normalize([|a||b| + a·b, a × b])`. Its `w` is never negative; NaN for anti-parallel input.
+/// Shortest-arc rotation taking the **unit** vector `a` to the unit vector `b`:
+/// `normalize([1 + a·b, a × b])`, i.e. HumanML3D's `normalize([|a||b| + a·b, a × b])` with
+/// `|a| = |b| = 1` (every caller passes unit vectors; this saves a square root per bone).
+/// Its `w` is never negative; NaN for anti-parallel input.
 #[inline]
 pub fn qbetween(a: Vec3, b: Vec3) -> Quat {
     let v = cross(a, b);
-    let w = (dot(a, a) * dot(b, b)).sqrt() + dot(a, b);
-    qnormalize([w, v[0], v[1], v[2]])
+    qnormalize([1.0 + dot(a, b), v[0], v[1], v[2]])
 }
 
 /// Rotation about +Y by `angle` radians: `(cos θ/2, 0, sin θ/2, 0)`.
@@ -128,10 +129,27 @@ pub fn matrix_to_cont6d(m: &Mat3) -> Cont6d {
     [m[0][0], m[1][0], m[2][0], m[0][1], m[1][1], m[2][1]]
 }
 
-/// The 6D representation of a quaternion.
+/// The 6D representation of a quaternion: the first two columns of [`quat_to_matrix`].
 #[inline]
 pub fn quat_to_cont6d(q: Quat) -> Cont6d {
-    matrix_to_cont6d(&quat_to_matrix(q))
+    let [r, i, j, k] = q;
+    let two_s = 2.0 / (r * r + i * i + j * j + k * k);
+    [
+        1.0 - two_s * (j * j + k * k),
+        two_s * (i * j + k * r),
+        two_s * (i * k - j * r),
+        two_s * (i * j - k * r),
+        1.0 - two_s * (i * i + k * k),
+        two_s * (j * k + i * r),
+    ]
+}
+
+/// [`qrot`] for a pure yaw quaternion `(w, 0, y, 0)` (as the root facing always is): the same
+/// arithmetic without the terms that multiply exact zeros.
+#[inline]
+pub fn qrot_yaw(q: Quat, v: Vec3) -> Vec3 {
+    let (w, s) = (q[0], q[2]);
+    [v[0] + 2.0 * (w * (s * v[2]) + -(s * (s * v[0]))), v[1], v[2] + 2.0 * (w * -(s * v[0]) + -(s * (s * v[2])))]
 }
 
 /// Rotation matrix of a 6D rotation (Gram–Schmidt): `x = a/|a|`, `z = normalize(x × b)`,
@@ -183,6 +201,17 @@ mod tests {
         let q = qbetween(a, b);
         assert!(q[0] >= 0.0);
         assert!(close(&qrot(q, a), &b, 1e-6));
+    }
+
+    #[test]
+    fn yaw_rotation_shortcut_equals_the_general_one() {
+        for a in [-2.5f32, -0.3, 0.0, 0.7, 3.0] {
+            let q = yaw(a);
+            let v = [0.3, -1.2, 2.0];
+            assert!(close(&qrot_yaw(q, v), &qrot(q, v), 1e-6));
+        }
+        let q = qnormalize([0.6, 0.1, 0.5, 0.3]);
+        assert!(close(&quat_to_cont6d(q), &matrix_to_cont6d(&quat_to_matrix(q)), 1e-7));
     }
 
     #[test]

@@ -147,20 +147,20 @@ impl Skeleton {
     /// then `qbetween(forward, +Z)`; frame 0 is forced to the identity (quirk).
     pub fn root_facing(joints: &[Pose], smooth_forward: bool) -> Vec<Quat> {
         let [l_hip, r_hip, sdr_r, sdr_l] = FACE_JOINT_INDX;
-        let forward: Vec<[f64; 3]> = joints
+        // forward = ŷ × across = (across_z, 0, −across_x); only x and z are smoothed (y is 0).
+        let forward: Vec<[f64; 2]> = joints
             .iter()
             .map(|p| {
                 let across = normalize(add(sub(p[r_hip], p[l_hip]), sub(p[sdr_r], p[sdr_l])));
-                [across[2] as f64, 0.0, -across[0] as f64]
+                [across[2] as f64, -across[0] as f64]
             })
             .collect();
         let forward = if smooth_forward { gaussian_filter1d(&forward, 20.0, 4.0) } else { forward };
         let mut quats: Vec<Quat> = forward
             .iter()
             .map(|f| {
-                let n = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
-                let f = [(f[0] / n) as f32, (f[1] / n) as f32, (f[2] / n) as f32];
-                qbetween(f, [0.0, 0.0, 1.0])
+                let n = (f[0] * f[0] + f[1] * f[1]).sqrt();
+                qbetween([(f[0] / n) as f32, 0.0, (f[1] / n) as f32], [0.0, 0.0, 1.0])
             })
             .collect();
         if let Some(first) = quats.first_mut() {
@@ -173,7 +173,8 @@ impl Skeleton {
     ///
     /// Joint 0 holds the root facing ([`Skeleton::root_facing`]). Along each chain, starting
     /// from `R = root` (also for the arm chains that start at joint 9 — a quirk FK mirrors),
-    /// `rot = qbetween(raw_offset[b], normalize(p_b − p_a))`, `local[b] = R⁻¹ ⊗ rot`, `R = R ⊗ local[b]`.
+    /// `rot = qbetween(raw_offset[b], normalize(p_b − p_a))`, `local[b] = R⁻¹ ⊗ rot`, `R = R ⊗ local[b]`
+    /// (which is `rot` up to rounding, so we take `rot`).
     /// Only bone directions are used, so the result does not depend on `self.offsets`.
     pub fn inverse_kinematics(joints: &[Pose], smooth_forward: bool) -> Vec<[Quat; JOINTS]> {
         let roots = Self::root_facing(joints, smooth_forward);
@@ -188,9 +189,9 @@ impl Skeleton {
                     for pair in chain.windows(2) {
                         let (a, b) = (pair[0], pair[1]);
                         let rot = qbetween(RAW_OFFSETS[b], normalize(sub(p[b], p[a])));
-                        let local = qmul(qinv(r), rot);
-                        quat[b] = local;
-                        r = qmul(r, local);
+                        quat[b] = qmul(qinv(r), rot);
+                        // The official `R = R ⊗ local` is `rot` in exact arithmetic.
+                        r = rot;
                     }
                 }
                 quat

@@ -92,6 +92,17 @@ fn standing(body: &Body, start: Start) -> FrameSpec {
     }
 }
 
+/// One spec per frame for `total` seconds: `base`, changed by `f(t, spec)` at each time `t`.
+fn over_time(base: FrameSpec, total: f32, f: impl Fn(f32, &mut FrameSpec)) -> Vec<FrameSpec> {
+    (0..frames_for(total))
+        .map(|i| {
+            let mut spec = base;
+            f(i as f32 / FPS, &mut spec);
+            spec
+        })
+        .collect()
+}
+
 /// Arms swinging against the legs: each arm moves opposite to its own foot's forward offset.
 fn swing_arms(spec: &mut FrameSpec, amount: f32) {
     let fwd = forward(spec.heading);
@@ -359,22 +370,17 @@ fn jump(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         ],
         lift: height,
     });
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            // crouch before take-off and after landing
-            let down = crouch * (envelope(t, t_off - 0.55, t_off + 0.05, 0.3) + envelope(t, t_land - 0.05, t_land + 0.6, 0.25));
-            let s = ((t - t_off) / flight).clamp(0.0, 1.0);
-            let xz = offset(start.xz, fwd, distance * s);
-            spec.pelvis = [xz[0], body.standing_height() - down + 4.0 * height * s * (1.0 - s), xz[1]];
-            spec.feet = [tracks[0].at(t), tracks[1].at(t)];
-            spec.torso = [1.2 * down, 0.0, 0.0];
-            let swing = -2.0 * envelope(t, t_off - 0.2, t_land + 0.1, 0.3) + 1.5 * down;
-            spec.arms = [0, 1].map(|side| ArmPose::new(side, swing, 0.15, 0.3));
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        // crouch before take-off and after landing
+        let down = crouch * (envelope(t, t_off - 0.55, t_off + 0.05, 0.3) + envelope(t, t_land - 0.05, t_land + 0.6, 0.25));
+        let s = ((t - t_off) / flight).clamp(0.0, 1.0);
+        let xz = offset(start.xz, fwd, distance * s);
+        spec.pelvis = [xz[0], body.standing_height() - down + 4.0 * height * s * (1.0 - s), xz[1]];
+        spec.feet = [tracks[0].at(t), tracks[1].at(t)];
+        spec.torso = [1.2 * down, 0.0, 0.0];
+        let swing = -2.0 * envelope(t, t_off - 0.2, t_land + 0.1, 0.3) + 1.5 * down;
+        spec.arms = [0, 1].map(|side| ArmPose::new(side, swing, 0.15, 0.3));
+    });
     Segment { frames, end, params: vec![("distance", distance), ("flight", flight), ("crouch", crouch)] }
 }
 
@@ -386,26 +392,21 @@ fn kick(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment
     let base = standing(body, start);
     let fwd = forward(start.heading);
     let toward_stance = left_of(start.heading).map(|c| c * if side == 0 { -0.06 } else { 0.06 });
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let s = ((t - t0) / dur).clamp(0.0, 1.0);
-            let shift = envelope(t, t0 - 0.4, t0 + dur + 0.3, 0.35);
-            spec.pelvis[0] += toward_stance[0] * shift;
-            spec.pelvis[2] += toward_stance[1] * shift;
-            let bump = (PI * s).sin().powi(2);
-            let foot = &mut spec.feet[side];
-            if s > 0.0 && s < 1.0 {
-                foot.ankle = add(foot.ankle, [fwd[0] * reach * bump, height * bump + 0.05 * (PI * s).sin(), fwd[1] * reach * bump]);
-                foot.pitch = -0.6 * bump;
-                foot.planted = false;
-            }
-            spec.torso = [-0.25 * bump, 0.0, 0.0];
-            spec.arms = [0, 1].map(|a| ArmPose::new(a, -0.3 * bump, 0.35 * shift, 0.4));
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let s = ((t - t0) / dur).clamp(0.0, 1.0);
+        let shift = envelope(t, t0 - 0.4, t0 + dur + 0.3, 0.35);
+        spec.pelvis[0] += toward_stance[0] * shift;
+        spec.pelvis[2] += toward_stance[1] * shift;
+        let bump = (PI * s).sin().powi(2);
+        let foot = &mut spec.feet[side];
+        if s > 0.0 && s < 1.0 {
+            foot.ankle = add(foot.ankle, [fwd[0] * reach * bump, height * bump + 0.05 * (PI * s).sin(), fwd[1] * reach * bump]);
+            foot.pitch = -0.6 * bump;
+            foot.planted = false;
+        }
+        spec.torso = [-0.25 * bump, 0.0, 0.0];
+        spec.arms = [0, 1].map(|a| ArmPose::new(a, -0.3 * bump, 0.35 * shift, 0.4));
+    });
     Segment { frames, end: start, params: vec![("reach", reach), ("height", height), ("duration", dur)] }
 }
 
@@ -421,32 +422,27 @@ fn punch(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
     let total = t0 + count as f32 * interval + rng.random_range(0.9..1.4);
     let base = standing(body, start);
     let twist_sign = if side == 0 { -1.0 } else { 1.0 };
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let up = envelope(t, 0.1, total - 0.1, 0.45);
-            // extension of the k-th punch: fast out (0.15 s), slower back (0.25 s)
-            let ext = (0..count)
-                .map(|k| {
-                    let u = t - (t0 + k as f32 * interval);
-                    if (0.0..0.15).contains(&u) { smoothstep(u / 0.15) } else if (0.15..0.4).contains(&u) { 1.0 - smoothstep((u - 0.15) / 0.25) } else { 0.0 }
-                })
-                .fold(0.0f32, f32::max);
-            for a in 0..2 {
-                let g = guard(a);
-                spec.arms[a] = if a == side {
-                    ArmPose::new(a, -0.55 - 0.95 * ext, 0.25 - 0.15 * ext, 2.0 - 1.9 * ext)
-                } else {
-                    g
-                };
-                let rest = ArmPose::REST;
-                spec.arms[a] = blend_arm(rest, spec.arms[a], up);
-            }
-            spec.torso = [0.05 * up, twist_sign * 0.35 * ext, 0.0];
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let up = envelope(t, 0.1, total - 0.1, 0.45);
+        // extension of the k-th punch: fast out (0.15 s), slower back (0.25 s)
+        let ext = (0..count)
+            .map(|k| {
+                let u = t - (t0 + k as f32 * interval);
+                if (0.0..0.15).contains(&u) { smoothstep(u / 0.15) } else if (0.15..0.4).contains(&u) { 1.0 - smoothstep((u - 0.15) / 0.25) } else { 0.0 }
+            })
+            .fold(0.0f32, f32::max);
+        for a in 0..2 {
+            let g = guard(a);
+            spec.arms[a] = if a == side {
+                ArmPose::new(a, -0.55 - 0.95 * ext, 0.25 - 0.15 * ext, 2.0 - 1.9 * ext)
+            } else {
+                g
+            };
+            let rest = ArmPose::REST;
+            spec.arms[a] = blend_arm(rest, spec.arms[a], up);
+        }
+        spec.torso = [0.05 * up, twist_sign * 0.35 * ext, 0.0];
+    });
     Segment { frames, end: start, params: vec![("punches", count as f32), ("interval", interval)] }
 }
 
@@ -466,20 +462,15 @@ fn wave(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment
     let total = hold + 1.4;
     let base = standing(body, start);
     let out = if side == 0 { 1.0 } else { -1.0 };
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let up = envelope(t, 0.2, total - 0.2, 0.5);
-            let raised = ArmPose {
-                shoulder: ArmPose::new(side, -0.35, 1.65, 0.0).shoulder,
-                elbow: roll(out * (1.45 + amplitude * (std::f32::consts::TAU * hz * t).sin())),
-            };
-            spec.arms[side] = blend_arm(ArmPose::REST, raised, up);
-            spec.torso = [0.0, 0.0, -out * 0.05 * up];
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let up = envelope(t, 0.2, total - 0.2, 0.5);
+        let raised = ArmPose {
+            shoulder: ArmPose::new(side, -0.35, 1.65, 0.0).shoulder,
+            elbow: roll(out * (1.45 + amplitude * (std::f32::consts::TAU * hz * t).sin())),
+        };
+        spec.arms[side] = blend_arm(ArmPose::REST, raised, up);
+        spec.torso = [0.0, 0.0, -out * 0.05 * up];
+    });
     Segment { frames, end: start, params: vec![("hz", hz), ("amplitude", amplitude), ("hold", hold)] }
 }
 
@@ -490,21 +481,16 @@ fn bow(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let total = t0 + 2.0 * down + hold + 0.6;
     let base = standing(body, start);
     let back = forward(start.heading).map(|c| -c);
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let b = smoothstep((t - t0) / down) * smoothstep((t0 + down + hold + down - t) / down);
-            let pitch = depth * b;
-            spec.torso = [pitch, 0.0, 0.0];
-            spec.nod = 0.3 * b;
-            spec.pelvis[0] += back[0] * 0.14 * b;
-            spec.pelvis[2] += back[1] * 0.14 * b;
-            spec.pelvis[1] -= 0.03 * b;
-            spec.arms = [0, 1].map(|a| ArmPose::new(a, 0.9 * pitch, 0.05, 0.1));
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let b = smoothstep((t - t0) / down) * smoothstep((t0 + down + hold + down - t) / down);
+        let pitch = depth * b;
+        spec.torso = [pitch, 0.0, 0.0];
+        spec.nod = 0.3 * b;
+        spec.pelvis[0] += back[0] * 0.14 * b;
+        spec.pelvis[2] += back[1] * 0.14 * b;
+        spec.pelvis[1] -= 0.03 * b;
+        spec.arms = [0, 1].map(|a| ArmPose::new(a, 0.9 * pitch, 0.05, 0.1));
+    });
     Segment { frames, end: start, params: vec![("depth", depth), ("hold", hold), ("down", down)] }
 }
 
@@ -516,21 +502,16 @@ fn squat(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let total = (t0 + reps as f32 * period + 0.6).min(8.0);
     let base = standing(body, start);
     let back = forward(start.heading).map(|c| -c);
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let u = t - t0;
-            let d = if u > 0.0 && u < reps as f32 * period { 0.5 - 0.5 * (std::f32::consts::TAU * u / period).cos() } else { 0.0 };
-            let drop = (body.standing_height() - bottom) * d;
-            spec.pelvis[1] -= drop;
-            spec.pelvis[0] += back[0] * 0.18 * d;
-            spec.pelvis[2] += back[1] * 0.18 * d;
-            spec.torso = [0.6 * d, 0.0, 0.0];
-            spec.arms = [0, 1].map(|a| ArmPose::new(a, -1.45 * d, 0.1, 0.1));
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let u = t - t0;
+        let d = if u > 0.0 && u < reps as f32 * period { 0.5 - 0.5 * (std::f32::consts::TAU * u / period).cos() } else { 0.0 };
+        let drop = (body.standing_height() - bottom) * d;
+        spec.pelvis[1] -= drop;
+        spec.pelvis[0] += back[0] * 0.18 * d;
+        spec.pelvis[2] += back[1] * 0.18 * d;
+        spec.torso = [0.6 * d, 0.0, 0.0];
+        spec.arms = [0, 1].map(|a| ArmPose::new(a, -1.45 * d, 0.1, 0.1));
+    });
     Segment { frames, end: start, params: vec![("reps", reps as f32), ("bottom", bottom), ("period", period)] }
 }
 
@@ -540,16 +521,11 @@ fn raise_arms(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let hold = rng.random_range(0.8..2.5);
     let total = hold + 2.2;
     let base = standing(body, start);
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let up = envelope(t, 0.3, total - 0.3, 0.8) * angle;
-            spec.arms = [0, 1].map(|a| if sideways { ArmPose::new(a, 0.0, up, 0.1) } else { ArmPose::new(a, -up, 0.1, 0.1) });
-            spec.nod = -0.15 * up / angle;
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let up = envelope(t, 0.3, total - 0.3, 0.8) * angle;
+        spec.arms = [0, 1].map(|a| if sideways { ArmPose::new(a, 0.0, up, 0.1) } else { ArmPose::new(a, -up, 0.1, 0.1) });
+        spec.nod = -0.15 * up / angle;
+    });
     Segment { frames, end: start, params: vec![("sideways", sideways as u8 as f32), ("angle", angle), ("hold", hold)] }
 }
 
@@ -564,26 +540,21 @@ fn throw(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
     let other = 1 - side;
     base.feet[other].ankle = add(base.feet[other].ankle, [fwd[0] * 0.2, 0.0, fwd[1] * 0.2]);
     let twist = if side == 1 { 1.0 } else { -1.0 };
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let w = smoothstep((t - t0) / windup);
-            let r = smoothstep((t - t0 - windup) / release);
-            let back = smoothstep((t - t0 - windup - release - 0.3) / 0.8);
-            let (raise, abduct, flex) = (
-                0.9 * w - 2.6 * r + 1.7 * back * r,
-                1.2 * w - 0.6 * r - 0.6 * back,
-                1.7 * w - 1.5 * r - 0.2 * back,
-            );
-            spec.arms[side] = ArmPose::new(side, raise, abduct.max(0.0), flex.max(0.0));
-            spec.arms[other] = ArmPose::new(other, -0.9 * w * (1.0 - back), 0.2, 0.5);
-            spec.torso = [0.3 * r * (1.0 - back), twist * (-0.45 * w + 0.9 * r) * (1.0 - back), 0.0];
-            spec.pelvis[0] += fwd[0] * 0.1 * (r - back * r);
-            spec.pelvis[2] += fwd[1] * 0.1 * (r - back * r);
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let w = smoothstep((t - t0) / windup);
+        let r = smoothstep((t - t0 - windup) / release);
+        let back = smoothstep((t - t0 - windup - release - 0.3) / 0.8);
+        let (raise, abduct, flex) = (
+            0.9 * w - 2.6 * r + 1.7 * back * r,
+            1.2 * w - 0.6 * r - 0.6 * back,
+            1.7 * w - 1.5 * r - 0.2 * back,
+        );
+        spec.arms[side] = ArmPose::new(side, raise, abduct.max(0.0), flex.max(0.0));
+        spec.arms[other] = ArmPose::new(other, -0.9 * w * (1.0 - back), 0.2, 0.5);
+        spec.torso = [0.3 * r * (1.0 - back), twist * (-0.45 * w + 0.9 * r) * (1.0 - back), 0.0];
+        spec.pelvis[0] += fwd[0] * 0.1 * (r - back * r);
+        spec.pelvis[2] += fwd[1] * 0.1 * (r - back * r);
+    });
     Segment { frames, end: start, params: vec![("windup", windup), ("release", release)] }
 }
 
@@ -606,19 +577,14 @@ fn kneel(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         ],
         lift: 0.08,
     };
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            spec.feet[side] = track.at(t);
-            let k = smoothstep((t - t_step - 0.4) / (t_down - t_step)) * (1.0 - smoothstep((t - t_up) / 0.8));
-            spec.pelvis[1] -= 0.5 * k;
-            spec.pelvis[0] -= fwd[0] * 0.12 * k;
-            spec.pelvis[2] -= fwd[1] * 0.12 * k;
-            spec.torso = [0.15 * k, 0.0, 0.0];
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        spec.feet[side] = track.at(t);
+        let k = smoothstep((t - t_step - 0.4) / (t_down - t_step)) * (1.0 - smoothstep((t - t_up) / 0.8));
+        spec.pelvis[1] -= 0.5 * k;
+        spec.pelvis[0] -= fwd[0] * 0.12 * k;
+        spec.pelvis[2] -= fwd[1] * 0.12 * k;
+        spec.torso = [0.15 * k, 0.0, 0.0];
+    });
     Segment { frames, end: start, params: vec![("hold", hold), ("step", step)] }
 }
 
@@ -650,20 +616,15 @@ fn sit(body: &Body, rng: &mut ChaCha8Rng, start: Start, down: bool) -> Segment {
     let total = before + transition + after;
     let base = standing(body, start);
     let back = forward(start.heading).map(|c| -c);
-    let frames = (0..frames_for(total))
-        .map(|i| {
-            let t = i as f32 / FPS;
-            let mut spec = base;
-            let s = smoothstep((t - before) / transition);
-            let k = if down { s } else { 1.0 - s };
-            let mid = (PI * s).sin();
-            spec.pelvis[1] = body.standing_height() + (seat - body.standing_height()) * k;
-            spec.pelvis[0] += back[0] * 0.3 * k;
-            spec.pelvis[2] += back[1] * 0.3 * k;
-            spec.torso = [0.15 * k + 0.45 * mid, 0.0, 0.0];
-            spec.arms = [0, 1].map(|a| ArmPose::new(a, -0.6 * mid - 0.2 * k, 0.1, 0.8 * k + 0.3 * mid));
-            spec
-        })
-        .collect();
+    let frames = over_time(base, total, |t, spec| {
+        let s = smoothstep((t - before) / transition);
+        let k = if down { s } else { 1.0 - s };
+        let mid = (PI * s).sin();
+        spec.pelvis[1] = body.standing_height() + (seat - body.standing_height()) * k;
+        spec.pelvis[0] += back[0] * 0.3 * k;
+        spec.pelvis[2] += back[1] * 0.3 * k;
+        spec.torso = [0.15 * k + 0.45 * mid, 0.0, 0.0];
+        spec.arms = [0, 1].map(|a| ArmPose::new(a, -0.6 * mid - 0.2 * k, 0.1, 0.8 * k + 0.3 * mid));
+    });
     Segment { frames, end: start, params: vec![("seat", seat), ("transition", transition)] }
 }
