@@ -16,7 +16,7 @@
 use std::ops::Range;
 
 use crate::error::{MotionError, Result};
-use crate::quat::{add, normalize, qbetween, qinv, qmul, qrot, qrot_yaw, quat_to_cont6d, scale, sub};
+use crate::quat::{add, normalize, qbetween, qbetween_dir, qinv, qmul, qrot, qrot_yaw, quat_to_cont6d, scale, sub};
 use crate::skeleton::{
     FEET_LEFT, FEET_RIGHT, JOINTS, KINEMATIC_CHAIN, LEG_SCALE_BONES, Pose, RAW_OFFSETS, Skeleton, offsets_from_pose,
 };
@@ -71,7 +71,7 @@ pub fn uniform_skeleton(positions: &[Pose], target: &Skeleton) -> Vec<Pose> {
             for chain in KINEMATIC_CHAIN {
                 for pair in chain.windows(2) {
                     let (a, b) = (pair[0], pair[1]);
-                    let rot = qbetween(RAW_OFFSETS[b], normalize(sub(p[b], p[a])));
+                    let rot = qbetween_dir(RAW_OFFSETS[b], sub(p[b], p[a]));
                     out[b] = add(out[a], qrot(rot, target.offsets[b]));
                 }
             }
@@ -135,9 +135,8 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
     let quats = Skeleton::inverse_kinematics(&pos, true);
     let r_rot: Vec<_> = quats.iter().map(|q| q[0]).collect();
 
-    let mut rows = Vec::with_capacity(frames - 1);
-    for t in 0..frames - 1 {
-        let mut row = [0.0f32; FEATURE_DIM];
+    let mut rows: Vec<FeatureRow> = vec![[0.0f32; FEATURE_DIM]; frames - 1];
+    for (t, row) in rows.iter_mut().enumerate() {
         let r_vel = qmul(r_rot[t + 1], qinv(r_rot[t]));
         row[0] = r_vel[2].asin();
         let velocity = qrot_yaw(r_rot[t + 1], sub(pos[t + 1][0], pos[t][0]));
@@ -159,10 +158,9 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
         row[FOOT_CONTACT.start + 1] = contact(t, FEET_LEFT[1]);
         row[FOOT_CONTACT.start + 2] = contact(t, FEET_RIGHT[0]);
         row[FOOT_CONTACT.start + 3] = contact(t, FEET_RIGHT[1]);
-        if row.iter().any(|v| !v.is_finite()) {
+        if !row.iter().fold(true, |ok, v| ok & v.is_finite()) {
             return Err(MotionError::NonFinite { what: "features (degenerate skeleton?)", frame: t });
         }
-        rows.push(row);
     }
     Ok(rows)
 }

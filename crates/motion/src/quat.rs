@@ -105,6 +105,18 @@ pub fn qbetween(a: Vec3, b: Vec3) -> Quat {
     qnormalize([1.0 + dot(a, b), v[0], v[1], v[2]])
 }
 
+/// [`qbetween`] from the unit vector `u` to the direction of any non-zero `v`, without first
+/// normalising `v`: `[|v| + u·v, u × v]` has squared norm `2|v|(|v| + u·v)`, so one square
+/// root normalises it (the same quaternion as `qbetween(u, v/|v|)` in exact arithmetic).
+#[inline]
+pub fn qbetween_dir(u: Vec3, v: Vec3) -> Quat {
+    let len = norm(v);
+    let w = len + dot(u, v);
+    let c = cross(u, v);
+    let inv = 1.0 / (2.0 * len * w).sqrt();
+    [w * inv, c[0] * inv, c[1] * inv, c[2] * inv]
+}
+
 /// Rotation about +Y by `angle` radians: `(cos θ/2, 0, sin θ/2, 0)`.
 #[inline]
 pub fn yaw(angle: f32) -> Quat {
@@ -201,6 +213,14 @@ mod tests {
         let q = qbetween(a, b);
         assert!(q[0] >= 0.0);
         assert!(close(&qrot(q, a), &b, 1e-6));
+    }
+
+    #[test]
+    fn qbetween_dir_equals_qbetween_of_the_normalised_vector() {
+        let u = normalize([0.2, -1.0, 0.3]);
+        for v in [[0.5f32, 0.1, -2.0], [0.0, -0.4, 0.01], [3.0, 2.0, 1.0]] {
+            assert!(close(&qbetween_dir(u, v), &qbetween(u, normalize(v)), 1e-6));
+        }
     }
 
     #[test]

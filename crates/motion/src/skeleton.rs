@@ -5,7 +5,7 @@
 
 use crate::filter::gaussian_filter1d;
 use crate::quat::{
-    Cont6d, IDENTITY, Mat3, Quat, Vec3, add, cont6d_to_matrix, mat_vec, matmul, norm, normalize, qbetween, qinv,
+    Cont6d, IDENTITY, Mat3, Quat, Vec3, add, cont6d_to_matrix, mat_vec, matmul, norm, normalize, qbetween, qbetween_dir, qinv,
     qmul, qrot, scale, sub,
 };
 
@@ -188,7 +188,7 @@ impl Skeleton {
                     let mut r = root;
                     for pair in chain.windows(2) {
                         let (a, b) = (pair[0], pair[1]);
-                        let rot = qbetween(RAW_OFFSETS[b], normalize(sub(p[b], p[a])));
+                        let rot = qbetween_dir(RAW_OFFSETS[b], sub(p[b], p[a]));
                         quat[b] = qmul(qinv(r), rot);
                         // The official `R = R ⊗ local` is `rot` in exact arithmetic.
                         r = rot;
