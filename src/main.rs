@@ -6,7 +6,11 @@ use clap::{Parser, Subcommand};
 use data_prep::cli::{PrepareArgs, SynthArgs};
 
 #[derive(Parser)]
-#[command(name = "s2a", version, about = "Sketch2Anim in Rust: data, training, evaluation, animation")]
+#[command(
+    name = "s2a",
+    version,
+    about = "Sketch2Anim in Rust: data, training, evaluation, animation"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn s2a(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_s2a")).args(args).output().expect("run s2a")
+    Command::new(env!("CARGO_BIN_EXE_s2a"))
+        .args(args)
+        .output()
+        .expect("run s2a")
 }
 
 #[test]
@@ -12,21 +15,56 @@ fn synth_then_prepare_produces_a_training_ready_dataset() {
     let root = dir.path().join("mini");
     let root_s = root.to_str().unwrap();
     let out = s2a(&["synth", "--out", root_s, "--clips", "9", "--seed", "5"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = s2a(&["prepare", root_s, "--mirror"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("18 processed, 0 already done, 0 skipped"), "{stdout}");
-    for f in ["Mean.npy", "Std.npy", "new_joint_vecs/M000004.npy", "new_joints/000004.npy", "index.csv"] {
+    assert!(
+        stdout.contains("18 processed, 0 already done, 0 skipped"),
+        "{stdout}"
+    );
+    for f in [
+        "Mean.npy",
+        "Std.npy",
+        "new_joint_vecs/M000004.npy",
+        "new_joints/000004.npy",
+        "index.csv",
+    ] {
         assert!(root.join(f).is_file(), "{f} missing");
     }
     let feats = motion::io::read_features(&root.join("new_joint_vecs/000004.npy")).unwrap();
     assert!(feats.len() >= 39);
     // same seed, same data
     let again = dir.path().join("again");
-    assert!(s2a(&["synth", "--out", again.to_str().unwrap(), "--clips", "9", "--seed", "5"]).status.success());
-    assert_eq!(std::fs::read(root.join("joints/000007.npy")).unwrap(), std::fs::read(again.join("joints/000007.npy")).unwrap());
-    assert_eq!(std::fs::read(root.join("index.csv")).unwrap(), std::fs::read(again.join("index.csv")).unwrap());
+    assert!(
+        s2a(&[
+            "synth",
+            "--out",
+            again.to_str().unwrap(),
+            "--clips",
+            "9",
+            "--seed",
+            "5"
+        ])
+        .status
+        .success()
+    );
+    assert_eq!(
+        std::fs::read(root.join("joints/000007.npy")).unwrap(),
+        std::fs::read(again.join("joints/000007.npy")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(root.join("index.csv")).unwrap(),
+        std::fs::read(again.join("index.csv")).unwrap()
+    );
 }
 
 #[test]
@@ -34,17 +72,27 @@ fn prepare_on_a_missing_root_fails_with_the_path() {
     let out = s2a(&["prepare", "/nonexistent/dataset"]);
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("/nonexistent/dataset/joints") && stderr.contains("missing folder"), "{stderr}");
+    assert!(
+        stderr.contains("/nonexistent/dataset/joints") && stderr.contains("missing folder"),
+        "{stderr}"
+    );
 }
 
 #[test]
 fn bench_prints_one_json_object_per_line() {
     let out = s2a(&["bench", "recover_from_ric"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(lines.len(), 1);
-    assert!(lines[0].starts_with("{\"name\":\"recover_from_ric_169_rows\",\"value\":") && lines[0].ends_with("\"unit\":\"us\"}"));
+    assert!(
+        lines[0].starts_with("{\"name\":\"recover_from_ric_169_rows\",\"value\":")
+            && lines[0].ends_with("\"unit\":\"us\"}")
+    );
     let bad = s2a(&["bench", "nope"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("available: process_file"));

@@ -90,7 +90,12 @@ impl SynthArgs {
     /// Writes the dataset and prints where.
     pub fn run(&self) -> Result<()> {
         let started = std::time::Instant::now();
-        let ids = synth(&SynthOptions { out: self.out.clone(), clips: self.clips, seed: self.seed, progress: true })?;
+        let ids = synth(&SynthOptions {
+            out: self.out.clone(),
+            clips: self.clips,
+            seed: self.seed,
+            progress: true,
+        })?;
         println!(
             "synth: {} clips in {} (seed {}, {:.1} s)",
             ids.len(),

@@ -11,7 +11,13 @@ pub const NEW_JOINT_VECS_DIR: &str = "new_joint_vecs";
 /// Captions, `texts/<id>.txt`, one `caption#tokens#start#end` per line.
 pub const TEXTS_DIR: &str = "texts";
 /// Split files holding one clip id per line.
-pub const SPLIT_FILES: [&str; 5] = ["train.txt", "val.txt", "test.txt", "train_val.txt", "all.txt"];
+pub const SPLIT_FILES: [&str; 5] = [
+    "train.txt",
+    "val.txt",
+    "test.txt",
+    "train_val.txt",
+    "all.txt",
+];
 /// Feature mean, `(263,)` float32.
 pub const MEAN_FILE: &str = "Mean.npy";
 /// Group-averaged feature standard deviation, `(263,)` float32.

@@ -8,15 +8,17 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use motion::io::{read_features, read_joints, write_atomic, write_features, write_joints, write_npy};
+use motion::io::{
+    read_features, read_joints, write_atomic, write_features, write_joints, write_npy,
+};
 use motion::mirror::mirror_joints;
 use motion::stats::{FeatureStats, StatsAccumulator};
 use motion::{FEET_THRESHOLD, MotionError, Skeleton, process_file, recover_from_ric};
 use rayon::prelude::*;
 
 use crate::layout::{
-    JOINTS_DIR, Layout, MEAN_FILE, MIRROR_PREFIX, NEW_JOINT_VECS_DIR, NEW_JOINTS_DIR, REPORT_FILE, SPLIT_FILES, STD_FILE,
-    TEXTS_DIR, npy_ids,
+    JOINTS_DIR, Layout, MEAN_FILE, MIRROR_PREFIX, NEW_JOINT_VECS_DIR, NEW_JOINTS_DIR, REPORT_FILE,
+    SPLIT_FILES, STD_FILE, TEXTS_DIR, npy_ids,
 };
 use crate::texts::mirror_caption_line;
 
@@ -93,12 +95,18 @@ pub struct PrepareSummary {
 impl PrepareSummary {
     /// Number of clips processed in this run.
     pub fn processed(&self) -> usize {
-        self.clips.iter().filter(|c| matches!(c.status, ClipStatus::Processed { .. })).count()
+        self.clips
+            .iter()
+            .filter(|c| matches!(c.status, ClipStatus::Processed { .. }))
+            .count()
     }
 
     /// Number of clips found already done.
     pub fn already_done(&self) -> usize {
-        self.clips.iter().filter(|c| c.status == ClipStatus::AlreadyDone).count()
+        self.clips
+            .iter()
+            .filter(|c| c.status == ClipStatus::AlreadyDone)
+            .count()
     }
 
     /// The skipped clips with their reasons.
@@ -133,7 +141,8 @@ pub fn prepare(opts: &PrepareOptions) -> Result<PrepareSummary> {
             joints_dir.display()
         );
     }
-    let sources = npy_ids(&joints_dir).with_context(|| format!("{}: cannot list", joints_dir.display()))?;
+    let sources =
+        npy_ids(&joints_dir).with_context(|| format!("{}: cannot list", joints_dir.display()))?;
     if sources.is_empty() {
         bail!("{}: no .npy clips found", joints_dir.display());
     }
@@ -147,14 +156,19 @@ pub fn prepare(opts: &PrepareOptions) -> Result<PrepareSummary> {
     }
 
     let jobs = plan_jobs(&sources, opts.mirror);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.threads.unwrap_or(0)).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.unwrap_or(0))
+        .build()?;
     let bar = progress_bar(jobs.len() as u64, opts.progress);
     let clips: Vec<ClipReport> = pool.install(|| {
         jobs.par_iter()
             .map(|job| {
                 let status = run_job(&layout, job, &target, opts);
                 bar.inc(1);
-                ClipReport { id: job.id.clone(), status }
+                ClipReport {
+                    id: job.id.clone(),
+                    status,
+                }
             })
             .collect()
     });
@@ -165,8 +179,11 @@ pub fn prepare(opts: &PrepareOptions) -> Result<PrepareSummary> {
     }
     let missing_in_splits = update_splits(&layout, &jobs, &clips, &sources, opts.mirror)?;
 
-    let usable: Vec<&str> =
-        clips.iter().filter(|c| !matches!(c.status, ClipStatus::Skipped(_))).map(|c| c.id.as_str()).collect();
+    let usable: Vec<&str> = clips
+        .iter()
+        .filter(|c| !matches!(c.status, ClipStatus::Skipped(_)))
+        .map(|c| c.id.as_str())
+        .collect();
     let accumulator = pool.install(|| {
         usable
             .par_iter()
@@ -180,33 +197,61 @@ pub fn prepare(opts: &PrepareOptions) -> Result<PrepareSummary> {
     });
     let Some(stats) = accumulator.finish() else {
         write_report(&layout, &clips)?;
-        bail!("{}: no clip could be processed, so Mean/Std cannot be computed", opts.root.display());
+        bail!(
+            "{}: no clip could be processed, so Mean/Std cannot be computed",
+            opts.root.display()
+        );
     };
     write_npy(&layout.path(MEAN_FILE), &[stats.mean.len()], &stats.mean)?;
     write_npy(&layout.path(STD_FILE), &[stats.std.len()], &stats.std)?;
     write_report(&layout, &clips)?;
-    Ok(PrepareSummary { clips, missing_in_splits, stats_rows: accumulator.rows(), stats })
+    Ok(PrepareSummary {
+        clips,
+        missing_in_splits,
+        stats_rows: accumulator.rows(),
+        stats,
+    })
 }
 
 /// Reads target offsets `(22, 3)`.
 fn load_offsets(path: &std::path::Path) -> Result<Skeleton> {
     let array = motion::io::read_npy_f32(path)?;
     if array.shape != [motion::JOINTS, 3] {
-        bail!("{}: shape {:?}, expected target offsets of shape (22, 3)", path.display(), array.shape);
+        bail!(
+            "{}: shape {:?}, expected target offsets of shape (22, 3)",
+            path.display(),
+            array.shape
+        );
     }
-    Ok(Skeleton::new(std::array::from_fn(|j| [array.data[3 * j], array.data[3 * j + 1], array.data[3 * j + 2]])))
+    Ok(Skeleton::new(std::array::from_fn(|j| {
+        [
+            array.data[3 * j],
+            array.data[3 * j + 1],
+            array.data[3 * j + 2],
+        ]
+    })))
 }
 
 /// Originals, plus a mirrored `M<id>` for each original that has no `M` file of its own.
 fn plan_jobs(sources: &[String], mirror: bool) -> Vec<Job> {
     let present: BTreeSet<&str> = sources.iter().map(String::as_str).collect();
-    let mut jobs: Vec<Job> =
-        sources.iter().map(|s| Job { source: s.clone(), id: s.clone(), mirrored: false }).collect();
+    let mut jobs: Vec<Job> = sources
+        .iter()
+        .map(|s| Job {
+            source: s.clone(),
+            id: s.clone(),
+            mirrored: false,
+        })
+        .collect();
     if mirror {
         for s in sources.iter().filter(|s| !s.starts_with(MIRROR_PREFIX)) {
             let id = format!("{MIRROR_PREFIX}{s}");
             if !present.contains(id.as_str()) {
-                jobs.push(Job { source: s.clone(), id, mirrored: true });
+                jobs.push(Job {
+                    source: s.clone(),
+                    id,
+                    mirrored: true,
+                });
             }
         }
     }
@@ -240,19 +285,34 @@ fn run_job(layout: &Layout, job: &Job, target: &Skeleton, opts: &PrepareOptions)
             return Err(format!("{}: empty clip (0 frames)", source.display()));
         }
         if raw.len() < opts.min_frames {
-            return Err(format!("{}: too short: {} frames, need at least {}", source.display(), raw.len(), opts.min_frames));
+            return Err(format!(
+                "{}: too short: {} frames, need at least {}",
+                source.display(),
+                raw.len(),
+                opts.min_frames
+            ));
         }
-        let raw = if job.mirrored { mirror_joints(&raw) } else { raw };
+        let raw = if job.mirrored {
+            mirror_joints(&raw)
+        } else {
+            raw
+        };
         let rows = process_file(&raw, target, opts.feet_threshold).map_err(|e| match e {
             MotionError::NonFinite { what, frame } if what.starts_with("input") => {
-                format!("{}: NaN or infinite value at frame {frame}", source.display())
+                format!(
+                    "{}: NaN or infinite value at frame {frame}",
+                    source.display()
+                )
             }
             other => format!("{}: {other}", source.display()),
         })?;
         let joints = recover_from_ric(&rows);
         write_features(&vec_path, &rows).map_err(|e| e.to_string())?;
         write_joints(&joints_path, &joints).map_err(|e| e.to_string())?;
-        Ok(ClipStatus::Processed { frames: raw.len(), rows: rows.len() })
+        Ok(ClipStatus::Processed {
+            frames: raw.len(),
+            rows: rows.len(),
+        })
     })();
     result.unwrap_or_else(ClipStatus::Skipped)
 }
@@ -269,8 +329,12 @@ fn mirror_texts(layout: &Layout, jobs: &[Job], clips: &[ClipReport]) -> Result<(
         if !src.is_file() || dst.is_file() {
             continue;
         }
-        let text = std::fs::read_to_string(&src).with_context(|| format!("{}: cannot read", src.display()))?;
-        let mirrored: String = text.lines().map(|l| mirror_caption_line(l) + "\n").collect();
+        let text = std::fs::read_to_string(&src)
+            .with_context(|| format!("{}: cannot read", src.display()))?;
+        let mirrored: String = text
+            .lines()
+            .map(|l| mirror_caption_line(l) + "\n")
+            .collect();
         write_atomic(&dst, mirrored.as_bytes())?;
     }
     Ok(())
@@ -298,10 +362,19 @@ fn update_splits(
         if !path.is_file() {
             continue;
         }
-        let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-        let ids: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        let ids: Vec<&str> = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
         let listed: BTreeSet<&str> = ids.iter().copied().collect();
-        missing.extend(ids.iter().filter(|id| !have.contains(*id)).map(|id| (name.to_string(), id.to_string())));
+        missing.extend(
+            ids.iter()
+                .filter(|id| !have.contains(*id))
+                .map(|id| (name.to_string(), id.to_string())),
+        );
         if !mirror {
             continue;
         }
@@ -333,8 +406,15 @@ fn write_report(layout: &Layout, clips: &[ClipReport]) -> Result<()> {
     w.write_record(["id", "status", "frames", "rows", "reason"])?;
     for clip in clips {
         let (status, frames, rows, reason) = match &clip.status {
-            ClipStatus::Processed { frames, rows } => ("processed", frames.to_string(), rows.to_string(), String::new()),
-            ClipStatus::AlreadyDone => ("already_done", String::new(), String::new(), String::new()),
+            ClipStatus::Processed { frames, rows } => (
+                "processed",
+                frames.to_string(),
+                rows.to_string(),
+                String::new(),
+            ),
+            ClipStatus::AlreadyDone => {
+                ("already_done", String::new(), String::new(), String::new())
+            }
             ClipStatus::Skipped(r) => ("skipped", String::new(), String::new(), r.clone()),
         };
         w.write_record([clip.id.as_str(), status, &frames, &rows, &reason])?;

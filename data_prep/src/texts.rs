@@ -29,18 +29,25 @@ fn swap_word(word: &str) -> String {
         "left" => "right",
         "right" => "left",
         "clockwise" => "counterclockwise",
-        "counterclockwise" | "counter-clockwise" | "anticlockwise" | "anti-clockwise" => "clockwise",
+        "counterclockwise" | "counter-clockwise" | "anticlockwise" | "anti-clockwise" => {
+            "clockwise"
+        }
         _ => return word.to_string(),
     };
     match_case(word, swapped)
 }
 
 fn match_case(original: &str, replacement: &str) -> String {
-    if original.chars().all(|c| !c.is_alphabetic() || c.is_uppercase()) {
+    if original
+        .chars()
+        .all(|c| !c.is_alphabetic() || c.is_uppercase())
+    {
         replacement.to_uppercase()
     } else if original.chars().next().is_some_and(char::is_uppercase) {
         let mut c = replacement.chars();
-        c.next().map(|f| f.to_uppercase().chain(c).collect()).unwrap_or_default()
+        c.next()
+            .map(|f| f.to_uppercase().chain(c).collect())
+            .unwrap_or_default()
     } else {
         replacement.to_string()
     }
@@ -58,6 +65,9 @@ mod tests {
             m,
             "a person kicks with the Right leg, then turns counterclockwise#a/DET person/NOUN kick/VERB with/ADP the/DET right/ADJ leg/NOUN#0.0#0.0"
         );
-        assert_eq!(mirror_caption_line("RIGHT, anticlockwise; upright"), "LEFT, clockwise; upright");
+        assert_eq!(
+            mirror_caption_line("RIGHT, anticlockwise; upright"),
+            "LEFT, clockwise; upright"
+        );
     }
 }

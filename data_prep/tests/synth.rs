@@ -18,7 +18,9 @@ fn clips() -> Vec<Clip> {
 }
 
 fn angle_deg(a: [f32; 3], b: [f32; 3]) -> f32 {
-    (dot(normalize(a), normalize(b)).clamp(-1.0, 1.0)).acos().to_degrees()
+    (dot(normalize(a), normalize(b)).clamp(-1.0, 1.0))
+        .acos()
+        .to_degrees()
 }
 
 #[test]
@@ -27,31 +29,53 @@ fn every_clip_is_physically_plausible() {
     for (i, clip) in clips().iter().enumerate() {
         let name = format!("clip {i} ({})", clip.action.name());
         let j = &clip.joints;
-        assert!((FRAME_RANGE.0..=FRAME_RANGE.1).contains(&j.len()), "{name}: {} frames", j.len());
+        assert!(
+            (FRAME_RANGE.0..=FRAME_RANGE.1).contains(&j.len()),
+            "{name}: {} frames",
+            j.len()
+        );
         let rest = bone_lengths(&j[0]);
         let mut slide = 0.0f32;
         let mut speed = 0.0f32;
         for (t, pose) in j.iter().enumerate() {
             let lengths = bone_lengths(pose);
             for b in 1..JOINTS {
-                assert!((lengths[b] - rest[b]).abs() <= 1e-5, "{name} frame {t}: bone {b} length changes");
+                assert!(
+                    (lengths[b] - rest[b]).abs() <= 1e-5,
+                    "{name} frame {t}: bone {b} length changes"
+                );
             }
             let lowest = pose.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
-            assert!(lowest >= -0.01, "{name} frame {t}: joint below the floor at {lowest}");
+            assert!(
+                lowest >= -0.01,
+                "{name} frame {t}: joint below the floor at {lowest}"
+            );
             if clip.planted[t].iter().any(|&p| p) {
-                assert!(lowest <= 0.01, "{name} frame {t}: planted but lowest joint at {lowest}");
+                assert!(
+                    lowest <= 0.01,
+                    "{name} frame {t}: planted but lowest joint at {lowest}"
+                );
             }
             // knees bend forward only and not past the limit; elbows within the limit
             let across = sub(pose[1], pose[2]);
             for (hip, knee, ankle) in [(1, 4, 7), (2, 5, 8)] {
                 let (thigh, shin) = (sub(pose[knee], pose[hip]), sub(pose[ankle], pose[knee]));
-                assert!(angle_deg(thigh, shin) <= MAX_FLEXION_DEG, "{name} frame {t}: knee {knee} over-flexed");
+                assert!(
+                    angle_deg(thigh, shin) <= MAX_FLEXION_DEG,
+                    "{name} frame {t}: knee {knee} over-flexed"
+                );
                 let bend = dot(cross(thigh, shin), normalize(across)) / (norm(thigh) * norm(shin));
-                assert!(bend >= -0.09, "{name} frame {t}: knee {knee} hyperextended ({bend})");
+                assert!(
+                    bend >= -0.09,
+                    "{name} frame {t}: knee {knee} hyperextended ({bend})"
+                );
             }
             for (sh, el, wr) in [(16, 18, 20), (17, 19, 21)] {
                 let a = angle_deg(sub(pose[el], pose[sh]), sub(pose[wr], pose[el]));
-                assert!(a <= MAX_FLEXION_DEG, "{name} frame {t}: elbow {el} flexed {a}°");
+                assert!(
+                    a <= MAX_FLEXION_DEG,
+                    "{name} frame {t}: elbow {el} flexed {a}°"
+                );
             }
             if t + 1 < j.len() {
                 let next = &j[t + 1];
@@ -67,23 +91,39 @@ fn every_clip_is_physically_plausible() {
                 }
             }
         }
-        assert!(slide < 0.01, "{name}: planted foot moves {slide} m in a frame");
-        assert!(speed <= MAX_JOINT_SPEED, "{name}: a joint moves at {speed} m/s");
+        assert!(
+            slide < 0.01,
+            "{name}: planted foot moves {slide} m in a frame"
+        );
+        assert!(
+            speed <= MAX_JOINT_SPEED,
+            "{name}: a joint moves at {speed} m/s"
+        );
         let entry = worst.entry(clip.action.name()).or_insert((0.0f32, 0.0f32));
         entry.0 = entry.0.max(slide);
         entry.1 = entry.1.max(speed);
     }
     for (action, (slide, speed)) in worst {
-        eprintln!("{action:>15}: max planted-foot motion {:.2} mm/frame, max joint speed {speed:.2} m/s", slide * 1e3);
+        eprintln!(
+            "{action:>15}: max planted-foot motion {:.2} mm/frame, max joint speed {speed:.2} m/s",
+            slide * 1e3
+        );
     }
 }
 
 #[test]
 fn foot_skating_ratio_is_below_real_data() {
     let clips = clips();
-    let ratios: Vec<f32> = clips.iter().map(|c| eval::foot_skating_ratio(&c.joints)).collect();
+    let ratios: Vec<f32> = clips
+        .iter()
+        .map(|c| eval::foot_skating_ratio(&c.joints))
+        .collect();
     let mean = ratios.iter().sum::<f32>() / ratios.len() as f32;
-    eprintln!("foot skating ratio over {} clips: mean {mean:.4}, max {:.4}", ratios.len(), ratios.iter().fold(0.0f32, |a, &b| a.max(b)));
+    eprintln!(
+        "foot skating ratio over {} clips: mean {mean:.4}, max {:.4}",
+        ratios.len(),
+        ratios.iter().fold(0.0f32, |a, &b| a.max(b))
+    );
     assert!(mean < 0.05, "mean skating ratio {mean}");
 }
 
@@ -105,7 +145,9 @@ fn actions_cover_the_library_and_every_split() {
     assert!(words.len() >= 14, "{words:?}");
     let mut seen: BTreeMap<Action, BTreeSet<&str>> = BTreeMap::new();
     for i in 0..228 {
-        seen.entry(ACTIONS[i % ACTIONS.len()]).or_default().insert(split_of(i));
+        seen.entry(ACTIONS[i % ACTIONS.len()])
+            .or_default()
+            .insert(split_of(i));
     }
     for action in ACTIONS {
         assert_eq!(seen[&action].len(), 3, "{action:?} in {:?}", seen[&action]);
@@ -115,7 +157,13 @@ fn actions_cover_the_library_and_every_split() {
 #[test]
 fn synth_writes_the_humanml3d_layout() {
     let dir = tempfile::tempdir().unwrap();
-    let ids = synth(&SynthOptions { out: dir.path().to_path_buf(), clips: 38, seed: 2, progress: false }).unwrap();
+    let ids = synth(&SynthOptions {
+        out: dir.path().to_path_buf(),
+        clips: 38,
+        seed: 2,
+        progress: false,
+    })
+    .unwrap();
     assert_eq!(ids.len(), 38);
     let joints = motion::io::read_joints(&dir.path().join("joints/000005.npy")).unwrap();
     assert_eq!(joints, generate(2, 5).joints);
@@ -128,10 +176,23 @@ fn synth_writes_the_humanml3d_layout() {
         assert!(fields[1].split(' ').all(|t| t.contains('/')), "{line}");
     }
     let index = std::fs::read_to_string(dir.path().join("index.csv")).unwrap();
-    assert!(index.starts_with("id,action,word,caption,frames,seconds,split,side,body_size,start_x,start_z,params"));
+    assert!(index.starts_with(
+        "id,action,word,caption,frames,seconds,split,side,body_size,start_x,start_z,params"
+    ));
     assert_eq!(index.lines().count(), 39);
-    let split = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap().lines().count();
-    assert_eq!(split("train.txt") + split("val.txt") + split("test.txt"), 38);
+    let split = |n: &str| {
+        std::fs::read_to_string(dir.path().join(n))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert_eq!(
+        split("train.txt") + split("val.txt") + split("test.txt"),
+        38
+    );
     assert_eq!(split("all.txt"), 38);
-    assert_eq!(split("train_val.txt"), split("train.txt") + split("val.txt"));
+    assert_eq!(
+        split("train_val.txt"),
+        split("train.txt") + split("val.txt")
+    );
 }

@@ -45,14 +45,20 @@ fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> Timing {
         samples.push(t.elapsed().as_secs_f64());
     }
     let median = median(&mut samples);
-    Timing { median, min: samples[0] }
+    Timing {
+        median,
+        min: samples[0],
+    }
 }
 
 /// A 170-frame procedural clip: the first walking clip of seed 0 played forward then backward.
 fn walk_170() -> Vec<motion::Pose> {
     let clip = data_prep::synth::generate(0, 0).joints;
     let period = 2 * clip.len() - 2;
-    (0..170).map(|t| t % period).map(|p| clip[if p < clip.len() { p } else { period - p }]).collect()
+    (0..170)
+        .map(|t| t % period)
+        .map(|p| clip[if p < clip.len() { p } else { period - p }])
+        .collect()
 }
 
 /// `process_file` on one 170-frame clip, on one thread.
@@ -60,13 +66,27 @@ fn bench_process_file() -> Vec<Measurement> {
     let clip = walk_170();
     let target = Skeleton::default();
     let s = time_per_call(3.0, || {
-        std::hint::black_box(process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"));
+        std::hint::black_box(
+            process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"),
+        );
     });
     // The official numpy/torch implementation: about 15.8 ms per 170-frame clip on one thread.
     vec![
-        Measurement { name: "process_file_170_frames_1_thread".into(), value: s.median * 1e3, unit: "ms" },
-        Measurement { name: "process_file_170_frames_1_thread_fastest".into(), value: s.min * 1e3, unit: "ms" },
-        Measurement { name: "process_file_speedup_vs_official_15.8ms".into(), value: 15.8e-3 / s.median, unit: "x" },
+        Measurement {
+            name: "process_file_170_frames_1_thread".into(),
+            value: s.median * 1e3,
+            unit: "ms",
+        },
+        Measurement {
+            name: "process_file_170_frames_1_thread_fastest".into(),
+            value: s.min * 1e3,
+            unit: "ms",
+        },
+        Measurement {
+            name: "process_file_speedup_vs_official_15.8ms".into(),
+            value: 15.8e-3 / s.median,
+            unit: "x",
+        },
     ]
 }
 
@@ -77,23 +97,48 @@ fn bench_recover() -> Vec<Measurement> {
     let s = time_per_call(1.0, || {
         std::hint::black_box(recover_from_ric(std::hint::black_box(&rows)));
     });
-    vec![Measurement { name: "recover_from_ric_169_rows".into(), value: s.median * 1e6, unit: "us" }]
+    vec![Measurement {
+        name: "recover_from_ric_169_rows".into(),
+        value: s.median * 1e6,
+        unit: "us",
+    }]
 }
 
 /// `prepare` of 400 procedural clips (2–8 s) on all cores, with and without mirroring.
 fn bench_prepare() -> Result<Vec<Measurement>> {
     let dir = tempfile::tempdir()?;
     let clips = 400;
-    synth(&SynthOptions { out: dir.path().to_path_buf(), clips, seed: 7, progress: false })?;
+    synth(&SynthOptions {
+        out: dir.path().to_path_buf(),
+        clips,
+        seed: 7,
+        progress: false,
+    })?;
     let mut out = Vec::new();
-    for (mirror, name) in [(false, "prepare_clips_per_s_all_cores"), (true, "prepare_mirror_clips_per_s_all_cores")] {
-        let opts = PrepareOptions { mirror, force: true, progress: false, ..PrepareOptions::new(dir.path()) };
+    for (mirror, name) in [
+        (false, "prepare_clips_per_s_all_cores"),
+        (true, "prepare_mirror_clips_per_s_all_cores"),
+    ] {
+        let opts = PrepareOptions {
+            mirror,
+            force: true,
+            progress: false,
+            ..PrepareOptions::new(dir.path())
+        };
         let t = Instant::now();
         let summary = prepare(&opts)?;
         let s = t.elapsed().as_secs_f64();
-        out.push(Measurement { name: name.into(), value: summary.processed() as f64 / s, unit: "clips/s" });
+        out.push(Measurement {
+            name: name.into(),
+            value: summary.processed() as f64 / s,
+            unit: "clips/s",
+        });
     }
-    out.push(Measurement { name: "prepare_threads".into(), value: rayon::current_num_threads() as f64, unit: "threads" });
+    out.push(Measurement {
+        name: "prepare_threads".into(),
+        value: rayon::current_num_threads() as f64,
+        unit: "threads",
+    });
     Ok(out)
 }
 
@@ -101,11 +146,24 @@ fn bench_prepare() -> Result<Vec<Measurement>> {
 fn bench_synth() -> Result<Vec<Measurement>> {
     let dir = tempfile::tempdir()?;
     let t = Instant::now();
-    synth(&SynthOptions { out: dir.path().to_path_buf(), clips: 2000, seed: 1, progress: false })?;
+    synth(&SynthOptions {
+        out: dir.path().to_path_buf(),
+        clips: 2000,
+        seed: 1,
+        progress: false,
+    })?;
     let s = t.elapsed().as_secs_f64();
     Ok(vec![
-        Measurement { name: "synth_2000_clips".into(), value: s, unit: "s" },
-        Measurement { name: "synth_clips_per_s_all_cores".into(), value: 2000.0 / s, unit: "clips/s" },
+        Measurement {
+            name: "synth_2000_clips".into(),
+            value: s,
+            unit: "s",
+        },
+        Measurement {
+            name: "synth_clips_per_s_all_cores".into(),
+            value: 2000.0 / s,
+            unit: "clips/s",
+        },
     ])
 }
 
@@ -114,7 +172,10 @@ pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
     let names: Vec<&str> = match name {
         None => BENCHMARKS.to_vec(),
         Some(n) if BENCHMARKS.contains(&n) => vec![n],
-        Some(n) => bail!("unknown benchmark {n:?}; available: {}", BENCHMARKS.join(", ")),
+        Some(n) => bail!(
+            "unknown benchmark {n:?}; available: {}",
+            BENCHMARKS.join(", ")
+        ),
     };
     let mut out = Vec::new();
     for n in names {

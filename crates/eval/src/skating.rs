@@ -16,7 +16,13 @@ pub const FPS: f32 = 20.0;
 fn box5(v: &[f32]) -> Vec<f32> {
     let n = v.len() as isize;
     (0..n)
-        .map(|t| (t - 2..=t + 2).filter(|&k| k >= 0 && k < n).map(|k| v[k as usize]).sum::<f32>() / 5.0)
+        .map(|t| {
+            (t - 2..=t + 2)
+                .filter(|&k| k >= 0 && k < n)
+                .map(|k| v[k as usize])
+                .sum::<f32>()
+                / 5.0
+        })
         .collect()
 }
 
@@ -38,7 +44,8 @@ pub fn foot_skating_ratio(joints: &[Pose]) -> f32 {
             .collect();
         let smooth = box5(&speed);
         for t in 0..steps {
-            let grounded = joints[t][foot][1] < CONTACT_HEIGHT && joints[t + 1][foot][1] < CONTACT_HEIGHT;
+            let grounded =
+                joints[t][foot][1] < CONTACT_HEIGHT && joints[t + 1][foot][1] < CONTACT_HEIGHT;
             skating[t] |= grounded && speed[t] > SKATE_SPEED && smooth[t] > SKATE_SPEED;
         }
     }

@@ -48,17 +48,28 @@ impl Backend {
     /// The backend called `name` (`flex`, `wgpu`, `wgpu-cpu`, `ndarray`).
     pub fn from_name(name: &str) -> Result<Self, UnknownBackend> {
         let available = Self::available();
-        available.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).ok_or_else(|| UnknownBackend {
-            name: name.to_string(),
-            available: available.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-        })
+        available
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, b)| *b)
+            .ok_or_else(|| UnknownBackend {
+                name: name.to_string(),
+                available: available
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// The default backend: `$S2A_BACKEND` when set, else the first compiled of flex, wgpu, ndarray.
     pub fn from_env() -> Result<Self, UnknownBackend> {
         match std::env::var("S2A_BACKEND") {
             Ok(name) if !name.is_empty() => Self::from_name(&name),
-            _ => Ok(Self::available().first().expect("model crate built without any backend feature").1),
+            _ => Ok(Self::available()
+                .first()
+                .expect("model crate built without any backend feature")
+                .1),
         }
     }
 

@@ -39,7 +39,10 @@ fn synthetic_clip(frames: usize, phase: f32) -> Vec<FeatureRow> {
 
 fn to_tensor(clips: &[Vec<FeatureRow>], device: &Device) -> Tensor<3> {
     let t = clips[0].len();
-    let flat: Vec<f32> = clips.iter().flat_map(|c| c.as_flattened().to_vec()).collect();
+    let flat: Vec<f32> = clips
+        .iter()
+        .flat_map(|c| c.as_flattened().to_vec())
+        .collect();
     Tensor::from_data(TensorData::new(flat, [clips.len(), t, FEATURE_DIM]), device)
 }
 
@@ -49,9 +52,18 @@ fn max_diff_to_plain(clips: &[Vec<FeatureRow>], device: &Device) -> f32 {
     let values = out.into_data().try_to_vec::<f32>().unwrap();
     let plain: Vec<f32> = clips
         .iter()
-        .flat_map(|c| motion::recover_from_ric(c).as_flattened().as_flattened().to_vec())
+        .flat_map(|c| {
+            motion::recover_from_ric(c)
+                .as_flattened()
+                .as_flattened()
+                .to_vec()
+        })
         .collect();
-    values.iter().zip(&plain).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max)
+    values
+        .iter()
+        .zip(&plain)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max)
 }
 
 #[test]
@@ -80,28 +92,55 @@ fn gradients_match_finite_differences() {
     let frames = 12;
     let clip = synthetic_clip(frames, 0.7);
     let device = Backend::from_env().unwrap().device().autodiff();
-    let weights: Vec<f32> = (0..frames * 66).map(|i| ((i * 7919) % 13) as f32 / 13.0 - 0.5).collect();
-    let w = Tensor::<4>::from_data(TensorData::new(weights.clone(), [1, frames, 22, 3]), &device);
+    let weights: Vec<f32> = (0..frames * 66)
+        .map(|i| ((i * 7919) % 13) as f32 / 13.0 - 0.5)
+        .collect();
+    let w = Tensor::<4>::from_data(
+        TensorData::new(weights.clone(), [1, frames, 22, 3]),
+        &device,
+    );
     let x = to_tensor(std::slice::from_ref(&clip), &device).require_grad();
     let loss = (recover_from_ric(x.clone()) * w).sum();
     let grads = loss.backward();
-    let grad = x.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
+    let grad = x
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
 
     // Central differences of the same loss through the plain f32 implementation, summed in f64.
     let plain_loss = |c: &[FeatureRow]| -> f64 {
         let p = motion::recover_from_ric(c);
-        p.as_flattened().as_flattened().iter().zip(&weights).map(|(a, b)| *a as f64 * *b as f64).sum()
+        p.as_flattened()
+            .as_flattened()
+            .iter()
+            .zip(&weights)
+            .map(|(a, b)| *a as f64 * *b as f64)
+            .sum()
     };
     let eps = 1e-3f32;
     // yaw velocity, root xz velocity, root height, ric entries, a rotation entry (no influence)
-    for (t, d) in [(2, 0), (0, 0), (3, 1), (4, 2), (5, 3), (6, 10), (1, 66), (8, 100)] {
+    for (t, d) in [
+        (2, 0),
+        (0, 0),
+        (3, 1),
+        (4, 2),
+        (5, 3),
+        (6, 10),
+        (1, 66),
+        (8, 100),
+    ] {
         let (mut plus, mut minus) = (clip.clone(), clip.clone());
         plus[t][d] += eps;
         minus[t][d] -= eps;
         let fd = (plain_loss(&plus) - plain_loss(&minus)) / (2.0 * eps as f64);
         let g = grad[t * FEATURE_DIM + d] as f64;
         eprintln!("d loss / d x[{t}][{d}]: autodiff {g:+.5}, finite difference {fd:+.5}");
-        assert!((g - fd).abs() <= 2e-3 + 1e-2 * fd.abs(), "entry ({t},{d}): autodiff {g} vs fd {fd}");
+        assert!(
+            (g - fd).abs() <= 2e-3 + 1e-2 * fd.abs(),
+            "entry ({t},{d}): autodiff {g} vs fd {fd}"
+        );
     }
     // Rotations do not enter recover_from_ric.
     assert_eq!(grad[8 * FEATURE_DIM + 100], 0.0);

@@ -16,9 +16,12 @@
 use std::ops::Range;
 
 use crate::error::{MotionError, Result};
-use crate::quat::{add, normalize, qbetween, qbetween_dir, qinv, qmul, qrot, qrot_yaw, quat_to_cont6d, scale, sub};
+use crate::quat::{
+    add, normalize, qbetween, qbetween_dir, qinv, qmul, qrot, qrot_yaw, quat_to_cont6d, scale, sub,
+};
 use crate::skeleton::{
-    FEET_LEFT, FEET_RIGHT, JOINTS, KINEMATIC_CHAIN, LEG_SCALE_BONES, Pose, RAW_OFFSETS, Skeleton, offsets_from_pose,
+    FEET_LEFT, FEET_RIGHT, JOINTS, KINEMATIC_CHAIN, LEG_SCALE_BONES, Pose, RAW_OFFSETS, Skeleton,
+    offsets_from_pose,
 };
 
 /// Width of a feature row.
@@ -41,7 +44,15 @@ pub const LOCAL_VEL: Range<usize> = 193..259;
 /// Foot contacts (left ankle, left foot, right ankle, right foot).
 pub const FOOT_CONTACT: Range<usize> = 259..263;
 /// The groups whose standard deviations `cal_mean_variance` averages.
-pub const FEATURE_GROUPS: [Range<usize>; 7] = [ROOT_ROT_VEL, ROOT_LIN_VEL, ROOT_Y, RIC, ROT, LOCAL_VEL, FOOT_CONTACT];
+pub const FEATURE_GROUPS: [Range<usize>; 7] = [
+    ROOT_ROT_VEL,
+    ROOT_LIN_VEL,
+    ROOT_Y,
+    RIC,
+    ROT,
+    LOCAL_VEL,
+    FOOT_CONTACT,
+];
 
 /// HumanML3D's foot-contact threshold on the squared per-frame displacement (m²).
 pub const FEET_THRESHOLD: f32 = 0.002;
@@ -58,9 +69,14 @@ pub const FEET_THRESHOLD: f32 = 0.002;
 ///
 /// `positions`: `[T][22][3]`. Returns `[T][22][3]`.
 pub fn uniform_skeleton(positions: &[Pose], target: &Skeleton) -> Vec<Pose> {
-    let Some(first) = positions.first() else { return Vec::new() };
+    let Some(first) = positions.first() else {
+        return Vec::new();
+    };
     let leg = |o: &Pose| -> f32 {
-        LEG_SCALE_BONES.iter().map(|&j| o[j].iter().fold(0.0f32, |m, v| m.max(v.abs()))).sum()
+        LEG_SCALE_BONES
+            .iter()
+            .map(|&j| o[j].iter().fold(0.0f32, |m, v| m.max(v.abs())))
+            .sum()
     };
     let ratio = leg(&target.offsets) / leg(&offsets_from_pose(first));
     positions
@@ -82,7 +98,9 @@ pub fn uniform_skeleton(positions: &[Pose], target: &Skeleton) -> Vec<Pose> {
 
 /// Index of the first frame of `joints` holding a non-finite value.
 fn first_non_finite(joints: &[Pose]) -> Option<usize> {
-    joints.iter().position(|p| p.as_flattened().iter().any(|v| !v.is_finite()))
+    joints
+        .iter()
+        .position(|p| p.as_flattened().iter().any(|v| !v.is_finite()))
 }
 
 /// HumanML3D `process_file`: raw joint positions `[T][22][3]` (y up, m) → features `[T−1][263]`.
@@ -94,16 +112,29 @@ fn first_non_finite(joints: &[Pose]) -> Option<usize> {
 ///
 /// Errors: fewer than 2 frames, non-finite input, or non-finite output (a degenerate skeleton,
 /// e.g. two coincident joints).
-pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) -> Result<Vec<FeatureRow>> {
+pub fn process_file(
+    positions: &[Pose],
+    target: &Skeleton,
+    feet_threshold: f32,
+) -> Result<Vec<FeatureRow>> {
     if positions.len() < 2 {
-        return Err(MotionError::TooShort { frames: positions.len(), min: 2 });
+        return Err(MotionError::TooShort {
+            frames: positions.len(),
+            min: 2,
+        });
     }
     if let Some(frame) = first_non_finite(positions) {
-        return Err(MotionError::NonFinite { what: "input joint positions", frame });
+        return Err(MotionError::NonFinite {
+            what: "input joint positions",
+            frame,
+        });
     }
     let mut pos = uniform_skeleton(positions, target);
 
-    let floor = pos.iter().flat_map(|p| p.iter().map(|j| j[1])).fold(f32::INFINITY, f32::min);
+    let floor = pos
+        .iter()
+        .flat_map(|p| p.iter().map(|j| j[1]))
+        .fold(f32::INFINITY, f32::min);
     let origin = pos[0][0];
     let (dx, dz) = (origin[0], origin[2]);
     for p in pos.iter_mut() {
@@ -127,7 +158,11 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
 
     let contact = |t: usize, j: usize| -> f32 {
         let d = sub(global[t + 1][j], global[t][j]);
-        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < feet_threshold { 1.0 } else { 0.0 }
+        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < feet_threshold {
+            1.0
+        } else {
+            0.0
+        }
     };
 
     // The root facing is a pure yaw (qbetween of two horizontal vectors), so rotations by it
@@ -159,7 +194,10 @@ pub fn process_file(positions: &[Pose], target: &Skeleton, feet_threshold: f32) 
         row[FOOT_CONTACT.start + 2] = contact(t, FEET_RIGHT[0]);
         row[FOOT_CONTACT.start + 3] = contact(t, FEET_RIGHT[1]);
         if !row.iter().fold(true, |ok, v| ok & v.is_finite()) {
-            return Err(MotionError::NonFinite { what: "features (degenerate skeleton?)", frame: t });
+            return Err(MotionError::NonFinite {
+                what: "features (degenerate skeleton?)",
+                frame: t,
+            });
         }
     }
     Ok(rows)

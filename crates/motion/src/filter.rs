@@ -6,7 +6,11 @@
 ///
 /// Matches `scipy.ndimage.gaussian_filter1d(x, sigma, axis=0, mode='nearest', truncate=truncate)`;
 /// accumulation is in `f64` as SciPy does.
-pub fn gaussian_filter1d<const C: usize>(signal: &[[f64; C]], sigma: f64, truncate: f64) -> Vec<[f64; C]> {
+pub fn gaussian_filter1d<const C: usize>(
+    signal: &[[f64; C]],
+    sigma: f64,
+    truncate: f64,
+) -> Vec<[f64; C]> {
     let n = signal.len();
     if n == 0 {
         return Vec::new();
@@ -29,14 +33,21 @@ pub fn gaussian_filter1d<const C: usize>(signal: &[[f64; C]], sigma: f64, trunca
             col
         })
         .collect();
-    (0..n).map(|t| std::array::from_fn(|c| dot(&columns[c][t..t + 2 * r + 1], &weights))).collect()
+    (0..n)
+        .map(|t| std::array::from_fn(|c| dot(&columns[c][t..t + 2 * r + 1], &weights)))
+        .collect()
 }
 
 /// `Σ a_i b_i` with four interleaved partial sums (breaks the add-latency chain).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
     let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    let tail: f64 = a4
+        .remainder()
+        .iter()
+        .zip(b4.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
     for (x, y) in a4.zip(b4) {
         for k in 0..4 {
             acc[k] += x[k] * y[k];
@@ -63,7 +74,9 @@ mod tests {
         let mut x = vec![[0.0f64]; 7];
         x[3][0] = 1.0;
         let y = gaussian_filter1d(&x, 1.0, 4.0);
-        let expected = [0.00443186, 0.05399113, 0.24197145, 0.39894347, 0.24197145, 0.05399113, 0.00443186];
+        let expected = [
+            0.00443186, 0.05399113, 0.24197145, 0.39894347, 0.24197145, 0.05399113, 0.00443186,
+        ];
         for (a, b) in y.iter().zip(expected) {
             assert!((a[0] - b).abs() < 1e-7, "{} vs {}", a[0], b);
         }
@@ -74,7 +87,9 @@ mod tests {
         let mut x = vec![[0.0f64]; 7];
         x[0][0] = 1.0;
         let y = gaussian_filter1d(&x, 1.0, 4.0);
-        let expected = [0.69947173, 0.30052827, 0.05855682, 0.00456569, 0.00013383, 0.0, 0.0];
+        let expected = [
+            0.69947173, 0.30052827, 0.05855682, 0.00456569, 0.00013383, 0.0, 0.0,
+        ];
         for (a, b) in y.iter().zip(expected) {
             assert!((a[0] - b).abs() < 1e-7, "{} vs {}", a[0], b);
         }

@@ -43,7 +43,11 @@ pub fn dot(a: Vec3, b: Vec3) -> f32 {
 /// Cross product `a × b`.
 #[inline]
 pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// Euclidean norm.
@@ -129,9 +133,21 @@ pub fn quat_to_matrix(q: Quat) -> Mat3 {
     let [r, i, j, k] = q;
     let two_s = 2.0 / (r * r + i * i + j * j + k * k);
     [
-        [1.0 - two_s * (j * j + k * k), two_s * (i * j - k * r), two_s * (i * k + j * r)],
-        [two_s * (i * j + k * r), 1.0 - two_s * (i * i + k * k), two_s * (j * k - i * r)],
-        [two_s * (i * k - j * r), two_s * (j * k + i * r), 1.0 - two_s * (i * i + j * j)],
+        [
+            1.0 - two_s * (j * j + k * k),
+            two_s * (i * j - k * r),
+            two_s * (i * k + j * r),
+        ],
+        [
+            two_s * (i * j + k * r),
+            1.0 - two_s * (i * i + k * k),
+            two_s * (j * k - i * r),
+        ],
+        [
+            two_s * (i * k - j * r),
+            two_s * (j * k + i * r),
+            1.0 - two_s * (i * i + j * j),
+        ],
     ]
 }
 
@@ -161,7 +177,11 @@ pub fn quat_to_cont6d(q: Quat) -> Cont6d {
 #[inline]
 pub fn qrot_yaw(q: Quat, v: Vec3) -> Vec3 {
     let (w, s) = (q[0], q[2]);
-    [v[0] + 2.0 * (w * (s * v[2]) + -(s * (s * v[0]))), v[1], v[2] + 2.0 * (w * -(s * v[0]) + -(s * (s * v[2])))]
+    [
+        v[0] + 2.0 * (w * (s * v[2]) + -(s * (s * v[0]))),
+        v[1],
+        v[2] + 2.0 * (w * -(s * v[0]) + -(s * (s * v[2]))),
+    ]
 }
 
 /// Rotation matrix of a 6D rotation (Gram–Schmidt): `x = a/|a|`, `z = normalize(x × b)`,
@@ -231,7 +251,11 @@ mod tests {
             assert!(close(&qrot_yaw(q, v), &qrot(q, v), 1e-6));
         }
         let q = qnormalize([0.6, 0.1, 0.5, 0.3]);
-        assert!(close(&quat_to_cont6d(q), &matrix_to_cont6d(&quat_to_matrix(q)), 1e-7));
+        assert!(close(
+            &quat_to_cont6d(q),
+            &matrix_to_cont6d(&quat_to_matrix(q)),
+            1e-7
+        ));
     }
 
     #[test]
@@ -250,6 +274,10 @@ mod tests {
         assert!(close(&mat_vec(&m, v), &qrot(q, v), 1e-6));
         let r = qnormalize([0.1, 0.9, -0.3, 0.2]);
         let prod = matmul(&m, &quat_to_matrix(r));
-        assert!(close(prod.as_flattened(), quat_to_matrix(qmul(q, r)).as_flattened(), 1e-6));
+        assert!(close(
+            prod.as_flattened(),
+            quat_to_matrix(qmul(q, r)).as_flattened(),
+            1e-6
+        ));
     }
 }

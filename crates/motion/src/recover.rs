@@ -67,7 +67,9 @@ pub fn recover_from_rot(data: &[FeatureRow], skeleton: &Skeleton) -> Vec<Pose> {
         .map(|(row, &q)| {
             std::array::from_fn(|j| match j {
                 0 => quat_to_cont6d(q),
-                _ => row[ROT.start + 6 * (j - 1)..][..6].try_into().expect("6 values"),
+                _ => row[ROT.start + 6 * (j - 1)..][..6]
+                    .try_into()
+                    .expect("6 values"),
             })
         })
         .collect();

@@ -5,8 +5,8 @@
 
 use crate::filter::gaussian_filter1d;
 use crate::quat::{
-    Cont6d, IDENTITY, Mat3, Quat, Vec3, add, cont6d_to_matrix, mat_vec, matmul, norm, normalize, qbetween, qbetween_dir, qinv,
-    qmul, qrot, scale, sub,
+    Cont6d, IDENTITY, Mat3, Quat, Vec3, add, cont6d_to_matrix, mat_vec, matmul, norm, normalize,
+    qbetween, qbetween_dir, qinv, qmul, qrot, scale, sub,
 };
 
 /// Number of body joints.
@@ -42,12 +42,19 @@ pub const JOINT_NAMES: [&str; JOINTS] = [
 ];
 
 /// Parent of each joint (`-1` for the root), derived from the kinematic chains.
-pub const PARENTS: [isize; JOINTS] = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
+pub const PARENTS: [isize; JOINTS] = [
+    -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19,
+];
 
 /// `t2m_kinematic_chain`: right leg, left leg, spine to head, right arm, left arm. The order
 /// matters: IK and FK walk the chains in this order.
-pub const KINEMATIC_CHAIN: [&[usize]; 5] =
-    [&[0, 2, 5, 8, 11], &[0, 1, 4, 7, 10], &[0, 3, 6, 9, 12, 15], &[9, 14, 17, 19, 21], &[9, 13, 16, 18, 20]];
+pub const KINEMATIC_CHAIN: [&[usize]; 5] = [
+    &[0, 2, 5, 8, 11],
+    &[0, 1, 4, 7, 10],
+    &[0, 3, 6, 9, 12, 15],
+    &[9, 14, 17, 19, 21],
+    &[9, 13, 16, 18, 20],
+];
 
 /// `t2m_raw_offsets`: unit rest direction of each joint relative to its parent.
 pub const RAW_OFFSETS: Pose = [
@@ -79,9 +86,9 @@ pub const RAW_OFFSETS: Pose = [
 /// entry 0 (the root) is 0. Read off `new_joints/012314.npy`, frame 0 (every processed clip is
 /// retargeted to these lengths).
 pub const TARGET_BONE_LENGTHS: [f32; JOINTS] = [
-    0.0, 0.1030740, 0.1098834, 0.1315683, 0.3936232, 0.3901881, 0.1431902, 0.4324330, 0.4256434, 0.0573647,
-    0.1433817, 0.1494187, 0.2193600, 0.1374868, 0.1433828, 0.1030393, 0.1316140, 0.1229843, 0.2568398, 0.2630919,
-    0.2660119, 0.2698763,
+    0.0, 0.1030740, 0.1098834, 0.1315683, 0.3936232, 0.3901881, 0.1431902, 0.4324330, 0.4256434,
+    0.0573647, 0.1433817, 0.1494187, 0.2193600, 0.1374868, 0.1433828, 0.1030393, 0.1316140,
+    0.1229843, 0.2568398, 0.2630919, 0.2660119, 0.2698763,
 ];
 
 /// `face_joint_indx = [r_hip, l_hip, r_shoulder, l_shoulder] = [2, 1, 17, 16]`.
@@ -131,7 +138,9 @@ pub struct Skeleton {
 impl Default for Skeleton {
     /// The target skeleton every processed clip is retargeted to.
     fn default() -> Self {
-        Self { offsets: target_offsets() }
+        Self {
+            offsets: target_offsets(),
+        }
     }
 }
 
@@ -155,7 +164,11 @@ impl Skeleton {
                 [across[2] as f64, -across[0] as f64]
             })
             .collect();
-        let forward = if smooth_forward { gaussian_filter1d(&forward, 20.0, 4.0) } else { forward };
+        let forward = if smooth_forward {
+            gaussian_filter1d(&forward, 20.0, 4.0)
+        } else {
+            forward
+        };
         let mut quats: Vec<Quat> = forward
             .iter()
             .map(|f| {

@@ -22,7 +22,11 @@ pub struct StatsAccumulator {
 
 impl Default for StatsAccumulator {
     fn default() -> Self {
-        Self { count: 0, sum: vec![0.0; FEATURE_DIM], sum_sq: vec![0.0; FEATURE_DIM] }
+        Self {
+            count: 0,
+            sum: vec![0.0; FEATURE_DIM],
+            sum_sq: vec![0.0; FEATURE_DIM],
+        }
     }
 }
 
@@ -42,8 +46,14 @@ impl StatsAccumulator {
     /// Merges another accumulator (for parallel reduction).
     pub fn merge(mut self, other: Self) -> Self {
         self.count += other.count;
-        self.sum.iter_mut().zip(&other.sum).for_each(|(a, b)| *a += b);
-        self.sum_sq.iter_mut().zip(&other.sum_sq).for_each(|(a, b)| *a += b);
+        self.sum
+            .iter_mut()
+            .zip(&other.sum)
+            .for_each(|(a, b)| *a += b);
+        self.sum_sq
+            .iter_mut()
+            .zip(&other.sum_sq)
+            .for_each(|(a, b)| *a += b);
         self
     }
 
@@ -59,8 +69,12 @@ impl StatsAccumulator {
         }
         let n = self.count as f64;
         let mean: Vec<f64> = self.sum.iter().map(|s| s / n).collect();
-        let std: Vec<f64> =
-            self.sum_sq.iter().zip(&mean).map(|(sq, m)| (sq / n - m * m).max(0.0).sqrt()).collect();
+        let std: Vec<f64> = self
+            .sum_sq
+            .iter()
+            .zip(&mean)
+            .map(|(sq, m)| (sq / n - m * m).max(0.0).sqrt())
+            .collect();
         let mut grouped = std.clone();
         for group in FEATURE_GROUPS {
             let avg = std[group.clone()].iter().sum::<f64>() / group.len() as f64;

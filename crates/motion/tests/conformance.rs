@@ -17,7 +17,10 @@ fn reference_dir() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!("SKIPPED: reference data not found at {} (set S2A_SHARED)", dir.display());
+        eprintln!(
+            "SKIPPED: reference data not found at {} (set S2A_SHARED)",
+            dir.display()
+        );
         None
     }
 }
@@ -25,14 +28,25 @@ fn reference_dir() -> Option<PathBuf> {
 fn target_skeleton(dir: &std::path::Path) -> Skeleton {
     let offsets = read_npy_f32(&dir.join("tgt_offsets_from_new_joints.npy")).unwrap();
     assert_eq!(offsets.shape, vec![JOINTS, 3]);
-    Skeleton::new(std::array::from_fn(|j| [offsets.data[3 * j], offsets.data[3 * j + 1], offsets.data[3 * j + 2]]))
+    Skeleton::new(std::array::from_fn(|j| {
+        [
+            offsets.data[3 * j],
+            offsets.data[3 * j + 1],
+            offsets.data[3 * j + 2],
+        ]
+    }))
 }
 
 fn max_abs_diff_joints(a: &[Pose], b: &[Pose]) -> f32 {
     assert_eq!(a.len(), b.len());
     a.iter()
         .zip(b)
-        .flat_map(|(p, q)| p.as_flattened().iter().zip(q.as_flattened()).map(|(x, y)| (x - y).abs()))
+        .flat_map(|(p, q)| {
+            p.as_flattened()
+                .iter()
+                .zip(q.as_flattened())
+                .map(|(x, y)| (x - y).abs())
+        })
         .fold(0.0, f32::max)
 }
 
@@ -54,8 +68,17 @@ fn process_file_matches_the_official_output_on_every_column() {
             }
         }
     }
-    eprintln!("process_file vs official: max |Δ| = {:.3e} at row {} dim {}", worst.0, worst.1, worst.2);
-    assert!(worst.0 <= 1e-4, "max |Δ| {:.3e} at row {} dim {}", worst.0, worst.1, worst.2);
+    eprintln!(
+        "process_file vs official: max |Δ| = {:.3e} at row {} dim {}",
+        worst.0, worst.1, worst.2
+    );
+    assert!(
+        worst.0 <= 1e-4,
+        "max |Δ| {:.3e} at row {} dim {}",
+        worst.0,
+        worst.1,
+        worst.2
+    );
 }
 
 #[test]
@@ -85,7 +108,10 @@ fn target_bone_lengths_match_the_reference_offsets() {
     let default = Skeleton::default();
     for j in 0..JOINTS {
         for c in 0..3 {
-            assert!((skel.offsets[j][c] - default.offsets[j][c]).abs() < 1e-6, "joint {j}");
+            assert!(
+                (skel.offsets[j][c] - default.offsets[j][c]).abs() < 1e-6,
+                "joint {j}"
+            );
         }
     }
     // every frame of a processed clip carries the target lengths

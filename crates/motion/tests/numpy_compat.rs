@@ -8,7 +8,9 @@ use std::process::Command;
 use motion::io::{read_joints, read_npy_f32, write_npy};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
 }
 
 fn expected(n: usize) -> Vec<f32> {
@@ -28,13 +30,19 @@ fn reads_numpy_files_in_every_supported_layout() {
         assert_eq!(a.data, expected(shape.iter().product()), "{name}");
     }
     let joints = read_joints(&fixture("c_f32_4x22x3.npy")).unwrap();
-    assert_eq!(joints[1][2], [0.25 * 72.0 - 3.0, 0.25 * 73.0 - 3.0, 0.25 * 74.0 - 3.0]);
+    assert_eq!(
+        joints[1][2],
+        [0.25 * 72.0 - 3.0, 0.25 * 73.0 - 3.0, 0.25 * 74.0 - 3.0]
+    );
 }
 
 #[test]
 fn numpy_reads_what_we_write() {
     let python = std::env::var("PYTHON").unwrap_or_else(|_| "python3".into());
-    let has_numpy = Command::new(&python).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success());
+    let has_numpy = Command::new(&python)
+        .args(["-c", "import numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
     if !has_numpy {
         eprintln!("SKIPPED: {python} with NumPy not found (set PYTHON to one that has it)");
         return;
@@ -55,6 +63,13 @@ fn numpy_reads_what_we_write() {
         p32.to_str().unwrap(),
         p64.to_str().unwrap()
     );
-    let out = Command::new(&python).args(["-c", &script]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(&python)
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

@@ -243,9 +243,11 @@ impl Action {
     /// The action word: the lemma captions tag as the (first) `VERB`.
     pub fn word(self) -> &'static str {
         match self {
-            Action::Walk | Action::WalkBackward | Action::WalkCircle | Action::WalkThenJump | Action::WalkThenTurn => {
-                "walk"
-            }
+            Action::Walk
+            | Action::WalkBackward
+            | Action::WalkCircle
+            | Action::WalkThenJump
+            | Action::WalkThenTurn => "walk",
             Action::Run => "run",
             Action::Jump => "jump",
             Action::Kick => "kick",
@@ -265,7 +267,15 @@ impl Action {
 
     /// Whether the action is done with one side of the body (then a side is drawn).
     pub fn sided(self) -> bool {
-        matches!(self, Action::Kick | Action::Punch | Action::Wave | Action::Sidestep | Action::Kneel | Action::Throw)
+        matches!(
+            self,
+            Action::Kick
+                | Action::Punch
+                | Action::Wave
+                | Action::Sidestep
+                | Action::Kneel
+                | Action::Throw
+        )
     }
 
     /// Generates the action from `start`; `side` is 0 (left) or 1 (right).
@@ -300,20 +310,64 @@ fn chain(first: Segment, next: impl FnOnce(Start) -> Segment) -> Segment {
     frames.extend(second.frames);
     let mut params = first.params;
     params.extend(second.params);
-    Segment { frames, end: second.end, params }
+    Segment {
+        frames,
+        end: second.end,
+        params,
+    }
 }
 
 fn walk(body: &Body, rng: &mut ChaCha8Rng, start: Start, direction: f32) -> Segment {
-    let speed = if direction > 0.0 { rng.random_range(0.9..1.5) } else { rng.random_range(0.5..0.9) };
+    let speed = if direction > 0.0 {
+        rng.random_range(0.9..1.5)
+    } else {
+        rng.random_range(0.5..0.9)
+    };
     let cycle = rng.random_range(1.0..1.2);
     let move_time = rng.random_range(1.8..3.8);
     let fwd = forward(start.heading);
-    let path = move |t: f32| (offset(start.xz, fwd, direction * ramped_distance(t, move_time, speed, 0.6)), start.heading);
-    let gait = Gait { cycle, duty: 0.62, lift: 0.1, width: 0.09 };
+    let path = move |t: f32| {
+        (
+            offset(
+                start.xz,
+                fwd,
+                direction * ramped_distance(t, move_time, speed, 0.6),
+            ),
+            start.heading,
+        )
+    };
+    let gait = Gait {
+        cycle,
+        duty: 0.62,
+        lift: 0.1,
+        width: 0.09,
+    };
     let lead = rng.random_range(0..2);
-    let frames = locomotion(body, &path, move_time, move_time + 0.8, gait, lead, 0.02, 0.5, 0.05 * direction);
-    let end = Start { xz: path(move_time).0, heading: start.heading };
-    Segment { frames, end, params: vec![("speed", speed), ("cycle", cycle), ("move_time", move_time), ("direction", direction)] }
+    let frames = locomotion(
+        body,
+        &path,
+        move_time,
+        move_time + 0.8,
+        gait,
+        lead,
+        0.02,
+        0.5,
+        0.05 * direction,
+    );
+    let end = Start {
+        xz: path(move_time).0,
+        heading: start.heading,
+    };
+    Segment {
+        frames,
+        end,
+        params: vec![
+            ("speed", speed),
+            ("cycle", cycle),
+            ("move_time", move_time),
+            ("direction", direction),
+        ],
+    }
 }
 
 fn walk_circle(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
@@ -329,10 +383,37 @@ fn walk_circle(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         let l = left_of(h);
         (offset(center, l, -sign * radius), h)
     };
-    let gait = Gait { cycle: 1.1, duty: 0.62, lift: 0.1, width: 0.09 };
-    let frames = locomotion(body, &path, move_time, move_time + 0.8, gait, rng.random_range(0..2), 0.02, 0.45, 0.05);
-    let end = { let (xz, heading) = path(move_time); Start { xz, heading } };
-    Segment { frames, end, params: vec![("radius", radius), ("speed", speed), ("turn_sign", sign), ("move_time", move_time)] }
+    let gait = Gait {
+        cycle: 1.1,
+        duty: 0.62,
+        lift: 0.1,
+        width: 0.09,
+    };
+    let frames = locomotion(
+        body,
+        &path,
+        move_time,
+        move_time + 0.8,
+        gait,
+        rng.random_range(0..2),
+        0.02,
+        0.45,
+        0.05,
+    );
+    let end = {
+        let (xz, heading) = path(move_time);
+        Start { xz, heading }
+    };
+    Segment {
+        frames,
+        end,
+        params: vec![
+            ("radius", radius),
+            ("speed", speed),
+            ("turn_sign", sign),
+            ("move_time", move_time),
+        ],
+    }
 }
 
 fn run(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
@@ -340,27 +421,66 @@ fn run(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let cycle = rng.random_range(0.66..0.76);
     let move_time = rng.random_range(2.0..4.5);
     let fwd = forward(start.heading);
-    let path = move |t: f32| (offset(start.xz, fwd, ramped_distance(t, move_time, speed, 0.8)), start.heading);
-    let gait = Gait { cycle, duty: 0.4, lift: 0.2, width: 0.06 };
-    let frames = locomotion(body, &path, move_time, move_time + 1.0, gait, rng.random_range(0..2), 0.06, 0.9, 0.2);
-    let end = Start { xz: path(move_time).0, heading: start.heading };
-    Segment { frames, end, params: vec![("speed", speed), ("cycle", cycle), ("move_time", move_time)] }
+    let path = move |t: f32| {
+        (
+            offset(start.xz, fwd, ramped_distance(t, move_time, speed, 0.8)),
+            start.heading,
+        )
+    };
+    let gait = Gait {
+        cycle,
+        duty: 0.4,
+        lift: 0.2,
+        width: 0.06,
+    };
+    let frames = locomotion(
+        body,
+        &path,
+        move_time,
+        move_time + 1.0,
+        gait,
+        rng.random_range(0..2),
+        0.06,
+        0.9,
+        0.2,
+    );
+    let end = Start {
+        xz: path(move_time).0,
+        heading: start.heading,
+    };
+    Segment {
+        frames,
+        end,
+        params: vec![("speed", speed), ("cycle", cycle), ("move_time", move_time)],
+    }
 }
 
 fn jump(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
-    let distance = if rng.random_bool(0.5) { rng.random_range(0.3..0.9) } else { 0.0 };
+    let distance = if rng.random_bool(0.5) {
+        rng.random_range(0.3..0.9)
+    } else {
+        0.0
+    };
     let flight = rng.random_range(0.38..0.5);
     let crouch = rng.random_range(0.18..0.28);
     let (t_off, pause) = (rng.random_range(0.7..1.0), rng.random_range(1.0..1.4));
     let t_land = t_off + flight;
     let total = t_land + pause;
     let fwd = forward(start.heading);
-    let end = Start { xz: offset(start.xz, fwd, distance), heading: start.heading };
+    let end = Start {
+        xz: offset(start.xz, fwd, distance),
+        heading: start.heading,
+    };
     let base = standing(body, start);
     let height = 9.81 * flight * flight / 8.0;
     let tracks: [FootTrack; 2] = std::array::from_fn(|side| FootTrack {
         plants: vec![
-            Plant { start: f32::NEG_INFINITY, end: t_off, ankle: base.feet[side].ankle, yaw: start.heading },
+            Plant {
+                start: f32::NEG_INFINITY,
+                end: t_off,
+                ankle: base.feet[side].ankle,
+                yaw: start.heading,
+            },
             Plant {
                 start: t_land,
                 end: f32::INFINITY,
@@ -372,16 +492,30 @@ fn jump(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     });
     let frames = over_time(base, total, |t, spec| {
         // crouch before take-off and after landing
-        let down = crouch * (envelope(t, t_off - 0.55, t_off + 0.05, 0.3) + envelope(t, t_land - 0.05, t_land + 0.6, 0.25));
+        let down = crouch
+            * (envelope(t, t_off - 0.55, t_off + 0.05, 0.3)
+                + envelope(t, t_land - 0.05, t_land + 0.6, 0.25));
         let s = ((t - t_off) / flight).clamp(0.0, 1.0);
         let xz = offset(start.xz, fwd, distance * s);
-        spec.pelvis = [xz[0], body.standing_height() - down + 4.0 * height * s * (1.0 - s), xz[1]];
+        spec.pelvis = [
+            xz[0],
+            body.standing_height() - down + 4.0 * height * s * (1.0 - s),
+            xz[1],
+        ];
         spec.feet = [tracks[0].at(t), tracks[1].at(t)];
         spec.torso = [1.2 * down, 0.0, 0.0];
         let swing = -2.0 * envelope(t, t_off - 0.2, t_land + 0.1, 0.3) + 1.5 * down;
         spec.arms = [0, 1].map(|side| ArmPose::new(side, swing, 0.15, 0.3));
     });
-    Segment { frames, end, params: vec![("distance", distance), ("flight", flight), ("crouch", crouch)] }
+    Segment {
+        frames,
+        end,
+        params: vec![
+            ("distance", distance),
+            ("flight", flight),
+            ("crouch", crouch),
+        ],
+    }
 }
 
 fn kick(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment {
@@ -400,14 +534,25 @@ fn kick(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment
         let bump = (PI * s).sin().powi(2);
         let foot = &mut spec.feet[side];
         if s > 0.0 && s < 1.0 {
-            foot.ankle = add(foot.ankle, [fwd[0] * reach * bump, height * bump + 0.05 * (PI * s).sin(), fwd[1] * reach * bump]);
+            foot.ankle = add(
+                foot.ankle,
+                [
+                    fwd[0] * reach * bump,
+                    height * bump + 0.05 * (PI * s).sin(),
+                    fwd[1] * reach * bump,
+                ],
+            );
             foot.pitch = -0.6 * bump;
             foot.planted = false;
         }
         spec.torso = [-0.25 * bump, 0.0, 0.0];
         spec.arms = [0, 1].map(|a| ArmPose::new(a, -0.3 * bump, 0.35 * shift, 0.4));
     });
-    Segment { frames, end: start, params: vec![("reach", reach), ("height", height), ("duration", dur)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("reach", reach), ("height", height), ("duration", dur)],
+    }
 }
 
 /// Fists up in front of the face.
@@ -428,7 +573,13 @@ fn punch(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         let ext = (0..count)
             .map(|k| {
                 let u = t - (t0 + k as f32 * interval);
-                if (0.0..0.15).contains(&u) { smoothstep(u / 0.15) } else if (0.15..0.4).contains(&u) { 1.0 - smoothstep((u - 0.15) / 0.25) } else { 0.0 }
+                if (0.0..0.15).contains(&u) {
+                    smoothstep(u / 0.15)
+                } else if (0.15..0.4).contains(&u) {
+                    1.0 - smoothstep((u - 0.15) / 0.25)
+                } else {
+                    0.0
+                }
             })
             .fold(0.0f32, f32::max);
         for a in 0..2 {
@@ -443,16 +594,27 @@ fn punch(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         }
         spec.torso = [0.05 * up, twist_sign * 0.35 * ext, 0.0];
     });
-    Segment { frames, end: start, params: vec![("punches", count as f32), ("interval", interval)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("punches", count as f32), ("interval", interval)],
+    }
 }
 
 /// Interpolates two arm poses by `s` (0 → `a`, 1 → `b`).
 fn blend_arm(a: ArmPose, b: ArmPose, s: f32) -> ArmPose {
     let mix = |p: [f32; 4], q: [f32; 4]| {
-        let sign = if p.iter().zip(&q).map(|(x, y)| x * y).sum::<f32>() < 0.0 { -1.0 } else { 1.0 };
+        let sign = if p.iter().zip(&q).map(|(x, y)| x * y).sum::<f32>() < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
         motion::quat::qnormalize(std::array::from_fn(|k| p[k] * (1.0 - s) + sign * q[k] * s))
     };
-    ArmPose { shoulder: mix(a.shoulder, b.shoulder), elbow: mix(a.elbow, b.elbow) }
+    ArmPose {
+        shoulder: mix(a.shoulder, b.shoulder),
+        elbow: mix(a.elbow, b.elbow),
+    }
 }
 
 fn wave(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment {
@@ -471,7 +633,11 @@ fn wave(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment
         spec.arms[side] = blend_arm(ArmPose::REST, raised, up);
         spec.torso = [0.0, 0.0, -out * 0.05 * up];
     });
-    Segment { frames, end: start, params: vec![("hz", hz), ("amplitude", amplitude), ("hold", hold)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("hz", hz), ("amplitude", amplitude), ("hold", hold)],
+    }
 }
 
 fn bow(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
@@ -491,7 +657,11 @@ fn bow(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         spec.pelvis[1] -= 0.03 * b;
         spec.arms = [0, 1].map(|a| ArmPose::new(a, 0.9 * pitch, 0.05, 0.1));
     });
-    Segment { frames, end: start, params: vec![("depth", depth), ("hold", hold), ("down", down)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("depth", depth), ("hold", hold), ("down", down)],
+    }
 }
 
 fn squat(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
@@ -504,7 +674,11 @@ fn squat(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let back = forward(start.heading).map(|c| -c);
     let frames = over_time(base, total, |t, spec| {
         let u = t - t0;
-        let d = if u > 0.0 && u < reps as f32 * period { 0.5 - 0.5 * (std::f32::consts::TAU * u / period).cos() } else { 0.0 };
+        let d = if u > 0.0 && u < reps as f32 * period {
+            0.5 - 0.5 * (std::f32::consts::TAU * u / period).cos()
+        } else {
+            0.0
+        };
         let drop = (body.standing_height() - bottom) * d;
         spec.pelvis[1] -= drop;
         spec.pelvis[0] += back[0] * 0.18 * d;
@@ -512,7 +686,15 @@ fn squat(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         spec.torso = [0.6 * d, 0.0, 0.0];
         spec.arms = [0, 1].map(|a| ArmPose::new(a, -1.45 * d, 0.1, 0.1));
     });
-    Segment { frames, end: start, params: vec![("reps", reps as f32), ("bottom", bottom), ("period", period)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![
+            ("reps", reps as f32),
+            ("bottom", bottom),
+            ("period", period),
+        ],
+    }
 }
 
 fn raise_arms(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
@@ -523,10 +705,24 @@ fn raise_arms(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let base = standing(body, start);
     let frames = over_time(base, total, |t, spec| {
         let up = envelope(t, 0.3, total - 0.3, 0.8) * angle;
-        spec.arms = [0, 1].map(|a| if sideways { ArmPose::new(a, 0.0, up, 0.1) } else { ArmPose::new(a, -up, 0.1, 0.1) });
+        spec.arms = [0, 1].map(|a| {
+            if sideways {
+                ArmPose::new(a, 0.0, up, 0.1)
+            } else {
+                ArmPose::new(a, -up, 0.1, 0.1)
+            }
+        });
         spec.nod = -0.15 * up / angle;
     });
-    Segment { frames, end: start, params: vec![("sideways", sideways as u8 as f32), ("angle", angle), ("hold", hold)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![
+            ("sideways", sideways as u8 as f32),
+            ("angle", angle),
+            ("hold", hold),
+        ],
+    }
 }
 
 fn throw(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment {
@@ -551,11 +747,19 @@ fn throw(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         );
         spec.arms[side] = ArmPose::new(side, raise, abduct.max(0.0), flex.max(0.0));
         spec.arms[other] = ArmPose::new(other, -0.9 * w * (1.0 - back), 0.2, 0.5);
-        spec.torso = [0.3 * r * (1.0 - back), twist * (-0.45 * w + 0.9 * r) * (1.0 - back), 0.0];
+        spec.torso = [
+            0.3 * r * (1.0 - back),
+            twist * (-0.45 * w + 0.9 * r) * (1.0 - back),
+            0.0,
+        ];
         spec.pelvis[0] += fwd[0] * 0.1 * (r - back * r);
         spec.pelvis[2] += fwd[1] * 0.1 * (r - back * r);
     });
-    Segment { frames, end: start, params: vec![("windup", windup), ("release", release)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("windup", windup), ("release", release)],
+    }
 }
 
 fn kneel(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment {
@@ -571,31 +775,73 @@ fn kneel(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
     let behind = add(home, [-fwd[0] * step, 0.0, -fwd[1] * step]);
     let track = FootTrack {
         plants: vec![
-            Plant { start: f32::NEG_INFINITY, end: t_step, ankle: home, yaw: start.heading },
-            Plant { start: t_step + 0.5, end: t_back, ankle: behind, yaw: start.heading },
-            Plant { start: t_back + 0.5, end: f32::INFINITY, ankle: home, yaw: start.heading },
+            Plant {
+                start: f32::NEG_INFINITY,
+                end: t_step,
+                ankle: home,
+                yaw: start.heading,
+            },
+            Plant {
+                start: t_step + 0.5,
+                end: t_back,
+                ankle: behind,
+                yaw: start.heading,
+            },
+            Plant {
+                start: t_back + 0.5,
+                end: f32::INFINITY,
+                ankle: home,
+                yaw: start.heading,
+            },
         ],
         lift: 0.08,
     };
     let frames = over_time(base, total, |t, spec| {
         spec.feet[side] = track.at(t);
-        let k = smoothstep((t - t_step - 0.4) / (t_down - t_step)) * (1.0 - smoothstep((t - t_up) / 0.8));
+        let k = smoothstep((t - t_step - 0.4) / (t_down - t_step))
+            * (1.0 - smoothstep((t - t_up) / 0.8));
         spec.pelvis[1] -= 0.5 * k;
         spec.pelvis[0] -= fwd[0] * 0.12 * k;
         spec.pelvis[2] -= fwd[1] * 0.12 * k;
         spec.torso = [0.15 * k, 0.0, 0.0];
     });
-    Segment { frames, end: start, params: vec![("hold", hold), ("step", step)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("hold", hold), ("step", step)],
+    }
 }
 
 fn turn(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
     let angle = rng.random_range(FRAC_PI_2..PI) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
     let move_time = rng.random_range(1.5..2.8);
     let path = move |t: f32| (start.xz, start.heading + angle * smoothstep(t / move_time));
-    let gait = Gait { cycle: 0.9, duty: 0.62, lift: 0.06, width: STANCE_WIDTH };
+    let gait = Gait {
+        cycle: 0.9,
+        duty: 0.62,
+        lift: 0.06,
+        width: STANCE_WIDTH,
+    };
     let lead = if angle > 0.0 { 0 } else { 1 };
-    let frames = locomotion(body, &path, move_time, move_time + 0.9, gait, lead, 0.03, 0.0, 0.0);
-    Segment { frames, end: Start { xz: start.xz, heading: start.heading + angle }, params: vec![("angle", angle), ("move_time", move_time)] }
+    let frames = locomotion(
+        body,
+        &path,
+        move_time,
+        move_time + 0.9,
+        gait,
+        lead,
+        0.03,
+        0.0,
+        0.0,
+    );
+    Segment {
+        frames,
+        end: Start {
+            xz: start.xz,
+            heading: start.heading + angle,
+        },
+        params: vec![("angle", angle), ("move_time", move_time)],
+    }
 }
 
 fn sidestep(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment {
@@ -603,10 +849,41 @@ fn sidestep(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Seg
     let speed = rng.random_range(0.45..0.7);
     let move_time = distance / speed + 0.6;
     let dir = left_of(start.heading).map(|c| c * if side == 0 { 1.0 } else { -1.0 });
-    let path = move |t: f32| (offset(start.xz, dir, ramped_distance(t, move_time, distance / (move_time - 0.6), 0.6)), start.heading);
-    let gait = Gait { cycle: 1.1, duty: 0.62, lift: 0.07, width: 0.12 };
-    let frames = locomotion(body, &path, move_time, move_time + 0.8, gait, side, 0.04, 0.0, 0.0);
-    Segment { frames, end: Start { xz: path(move_time).0, heading: start.heading }, params: vec![("distance", distance), ("speed", speed)] }
+    let path = move |t: f32| {
+        (
+            offset(
+                start.xz,
+                dir,
+                ramped_distance(t, move_time, distance / (move_time - 0.6), 0.6),
+            ),
+            start.heading,
+        )
+    };
+    let gait = Gait {
+        cycle: 1.1,
+        duty: 0.62,
+        lift: 0.07,
+        width: 0.12,
+    };
+    let frames = locomotion(
+        body,
+        &path,
+        move_time,
+        move_time + 0.8,
+        gait,
+        side,
+        0.04,
+        0.0,
+        0.0,
+    );
+    Segment {
+        frames,
+        end: Start {
+            xz: path(move_time).0,
+            heading: start.heading,
+        },
+        params: vec![("distance", distance), ("speed", speed)],
+    }
 }
 
 fn sit(body: &Body, rng: &mut ChaCha8Rng, start: Start, down: bool) -> Segment {
@@ -626,5 +903,9 @@ fn sit(body: &Body, rng: &mut ChaCha8Rng, start: Start, down: bool) -> Segment {
         spec.torso = [0.15 * k + 0.45 * mid, 0.0, 0.0];
         spec.arms = [0, 1].map(|a| ArmPose::new(a, -0.6 * mid - 0.2 * k, 0.1, 0.8 * k + 0.3 * mid));
     });
-    Segment { frames, end: start, params: vec![("seat", seat), ("transition", transition)] }
+    Segment {
+        frames,
+        end: start,
+        params: vec![("seat", seat), ("transition", transition)],
+    }
 }

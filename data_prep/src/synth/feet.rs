@@ -45,12 +45,22 @@ impl FootTrack {
     pub fn at(&self, t: f32) -> FootSpec {
         let first = self.plants[0];
         if t <= first.end {
-            return FootSpec { ankle: first.ankle, yaw: first.yaw, pitch: 0.0, planted: true };
+            return FootSpec {
+                ankle: first.ankle,
+                yaw: first.yaw,
+                pitch: 0.0,
+                planted: true,
+            };
         }
         for pair in self.plants.windows(2) {
             let (a, b) = (pair[0], pair[1]);
             if t >= b.start && t <= b.end {
-                return FootSpec { ankle: b.ankle, yaw: b.yaw, pitch: 0.0, planted: true };
+                return FootSpec {
+                    ankle: b.ankle,
+                    yaw: b.yaw,
+                    pitch: 0.0,
+                    planted: true,
+                };
             }
             if t > a.end && t < b.start {
                 let s = (t - a.end) / (b.start - a.end);
@@ -62,11 +72,21 @@ impl FootTrack {
                     a.ankle[1] + (b.ankle[1] - a.ankle[1]) * s + self.lift * arc,
                     a.ankle[2] + (b.ankle[2] - a.ankle[2]) * h,
                 ];
-                return FootSpec { ankle, yaw: lerp_angle(a.yaw, b.yaw, h), pitch: 0.25 * arc, planted: false };
+                return FootSpec {
+                    ankle,
+                    yaw: lerp_angle(a.yaw, b.yaw, h),
+                    pitch: 0.25 * arc,
+                    planted: false,
+                };
             }
         }
         let last = self.plants[self.plants.len() - 1];
-        FootSpec { ankle: last.ankle, yaw: last.yaw, pitch: 0.0, planted: true }
+        FootSpec {
+            ankle: last.ankle,
+            yaw: last.yaw,
+            pitch: 0.0,
+            planted: true,
+        }
     }
 }
 
@@ -89,7 +109,11 @@ pub const STANCE_WIDTH: f32 = 0.1;
 /// Where a foot stands beside a body at `xz` facing `heading`.
 pub fn stance_position(body: &Body, xz: [f32; 2], heading: f32, side: usize, width: f32) -> Vec3 {
     let lateral = if side == 0 { width } else { -width };
-    [xz[0] + lateral * heading.cos(), body.ankle_height(side), xz[1] - lateral * heading.sin()]
+    [
+        xz[0] + lateral * heading.cos(),
+        body.ankle_height(side),
+        xz[1] - lateral * heading.sin(),
+    ]
 }
 
 /// Plans footsteps for a body moving along `path(t) → (xz, heading)` during `[0, move_time]`
@@ -107,21 +131,39 @@ pub fn plan_steps(
         let (xz0, h0) = path(0.0);
         let mut lift_off = 0.05 + if side == lead { 0.0 } else { 0.5 * gait.cycle };
         let first = stance_position(body, xz0, h0, side, STANCE_WIDTH);
-        let mut plants = vec![Plant { start: f32::NEG_INFINITY, end: lift_off, ankle: first, yaw: h0 }];
+        let mut plants = vec![Plant {
+            start: f32::NEG_INFINITY,
+            end: lift_off,
+            ankle: first,
+            yaw: h0,
+        }];
         loop {
             let land = lift_off + (1.0 - gait.duty) * gait.cycle;
             let mid = land + 0.5 * gait.duty * gait.cycle;
             if mid >= move_time {
                 let (xz, h) = path(move_time);
                 let ankle = stance_position(body, xz, h, side, STANCE_WIDTH);
-                plants.push(Plant { start: land, end: f32::INFINITY, ankle, yaw: h });
+                plants.push(Plant {
+                    start: land,
+                    end: f32::INFINITY,
+                    ankle,
+                    yaw: h,
+                });
                 break;
             }
             let (xz, h) = path(mid);
             let end = land + gait.duty * gait.cycle;
-            plants.push(Plant { start: land, end, ankle: stance_position(body, xz, h, side, gait.width), yaw: h });
+            plants.push(Plant {
+                start: land,
+                end,
+                ankle: stance_position(body, xz, h, side, gait.width),
+                yaw: h,
+            });
             lift_off = end;
         }
-        FootTrack { plants, lift: gait.lift }
+        FootTrack {
+            plants,
+            lift: gait.lift,
+        }
     })
 }

@@ -76,10 +76,27 @@ pub fn generate(seed: u64, index: usize) -> Clip {
     let mut segment = action.generate(&body, &mut rng, start, side.unwrap_or(1));
     segment.frames.truncate(FRAME_RANGE.1);
     let last = *segment.frames.last().expect("every action makes frames");
-    segment.frames.resize(segment.frames.len().max(FRAME_RANGE.0), last);
-    let joints = segment.frames.iter().map(|spec| build_pose(&body, spec)).collect();
-    let planted = segment.frames.iter().map(|s| [s.feet[0].planted, s.feet[1].planted]).collect();
-    Clip { action, side, body_size, joints, planted, params: segment.params }
+    segment
+        .frames
+        .resize(segment.frames.len().max(FRAME_RANGE.0), last);
+    let joints = segment
+        .frames
+        .iter()
+        .map(|spec| build_pose(&body, spec))
+        .collect();
+    let planted = segment
+        .frames
+        .iter()
+        .map(|s| [s.feet[0].planted, s.feet[1].planted])
+        .collect();
+    Clip {
+        action,
+        side,
+        body_size,
+        joints,
+        planted,
+        params: segment.params,
+    }
 }
 
 /// Split of clip `index`: within each action, ranks cycle through 20 slots, 16 train (80 %),
@@ -117,8 +134,14 @@ pub fn synth(opts: &SynthOptions) -> Result<Vec<String>> {
         let d = layout.dir(dir);
         std::fs::create_dir_all(&d).with_context(|| format!("{}: cannot create", d.display()))?;
     }
-    let bar = if opts.progress { ProgressBar::new(opts.clips as u64) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("synth {bar:40} {pos}/{len} clips  {per_sec}  ETA {eta}")?);
+    let bar = if opts.progress {
+        ProgressBar::new(opts.clips as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(ProgressStyle::with_template(
+        "synth {bar:40} {pos}/{len} clips  {per_sec}  ETA {eta}",
+    )?);
     let rows: Vec<IndexRow> = (0..opts.clips)
         .into_par_iter()
         .map(|i| -> Result<IndexRow> {
@@ -145,7 +168,12 @@ pub fn synth(opts: &SynthOptions) -> Result<Vec<String>> {
                 body_size: clip.body_size,
                 start_x: clip.joints[0][0][0],
                 start_z: clip.joints[0][0][2],
-                params: clip.params.iter().map(|(k, v)| format!("{k}={v:.4}")).collect::<Vec<_>>().join(";"),
+                params: clip
+                    .params
+                    .iter()
+                    .map(|(k, v)| format!("{k}={v:.4}"))
+                    .collect::<Vec<_>>()
+                    .join(";"),
             })
         })
         .collect::<Result<_>>()?;
@@ -153,7 +181,11 @@ pub fn synth(opts: &SynthOptions) -> Result<Vec<String>> {
     write_splits(&layout, &rows)?;
     let mut w = csv::Writer::from_writer(Vec::new());
     rows.iter().try_for_each(|r| w.serialize(r))?;
-    write_atomic(&layout.path("index.csv"), &w.into_inner().map_err(|e| anyhow::anyhow!("index.csv: {e}"))?)?;
+    write_atomic(
+        &layout.path("index.csv"),
+        &w.into_inner()
+            .map_err(|e| anyhow::anyhow!("index.csv: {e}"))?,
+    )?;
     Ok(rows.into_iter().map(|r| r.id).collect())
 }
 
@@ -167,7 +199,10 @@ pub fn preview(seed: u64, clips: usize, path: &std::path::Path) -> Result<()> {
                 Some(_) => " (right)",
                 None => "",
             };
-            render::FilmstripRow { label: format!("{}{side}", clip.action.name().replace('_', " ")), joints: clip.joints }
+            render::FilmstripRow {
+                label: format!("{}{side}", clip.action.name().replace('_', " ")),
+                joints: clip.joints,
+            }
         })
         .collect();
     render::filmstrip(&rows, 8, path)
@@ -175,7 +210,10 @@ pub fn preview(seed: u64, clips: usize, path: &std::path::Path) -> Result<()> {
 
 fn write_splits(layout: &Layout, rows: &[IndexRow]) -> Result<()> {
     let list = |keep: &dyn Fn(&str) -> bool| -> String {
-        rows.iter().filter(|r| keep(r.split)).map(|r| format!("{}\n", r.id)).collect()
+        rows.iter()
+            .filter(|r| keep(r.split))
+            .map(|r| format!("{}\n", r.id))
+            .collect()
     };
     let files: [(&str, String); 5] = [
         ("train.txt", list(&|s| s == "train")),

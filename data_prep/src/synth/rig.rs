@@ -3,7 +3,9 @@
 //! by analytic two-bone IK towards their ankle targets, so planted feet stay exactly where the
 //! action put them; everything else is forward kinematics from bone rotations.
 
-use motion::quat::{IDENTITY, Quat, Vec3, add, cross, dot, norm, normalize, qmul, qrot, scale, sub, yaw};
+use motion::quat::{
+    IDENTITY, Quat, Vec3, add, cross, dot, norm, normalize, qmul, qrot, scale, sub, yaw,
+};
 use motion::skeleton::{JOINTS, Pose, TARGET_BONE_LENGTHS};
 
 /// Rest direction of each bone (parent → joint) in the body frame (x left, y up, z forward):
@@ -55,7 +57,9 @@ pub struct Body {
 impl Body {
     /// The target skeleton scaled by `size`.
     pub fn new(size: f32) -> Self {
-        Self { lengths: TARGET_BONE_LENGTHS.map(|l| l * size) }
+        Self {
+            lengths: TARGET_BONE_LENGTHS.map(|l| l * size),
+        }
     }
 
     /// Bone vector of joint `j` at rest.
@@ -96,13 +100,19 @@ pub struct ArmPose {
 
 impl ArmPose {
     /// Arm hanging at rest.
-    pub const REST: ArmPose = ArmPose { shoulder: IDENTITY, elbow: IDENTITY };
+    pub const REST: ArmPose = ArmPose {
+        shoulder: IDENTITY,
+        elbow: IDENTITY,
+    };
 
     /// Upper arm pitched by `raise` (negative = forwards/up), abducted by `abduct` towards the
     /// body's outside (positive for either side), elbow flexed by `flex` (≥ 0, forearm forwards).
     pub fn new(side: usize, raise: f32, abduct: f32, flex: f32) -> Self {
         let out = if side == 0 { 1.0 } else { -1.0 };
-        ArmPose { shoulder: qmul(roll(out * abduct), pitch(raise)), elbow: pitch(-flex) }
+        ArmPose {
+            shoulder: qmul(roll(out * abduct), pitch(raise)),
+            elbow: pitch(-flex),
+        }
     }
 }
 
@@ -151,10 +161,17 @@ fn solve_knee(hip: Vec3, target: Vec3, l1: f32, l2: f32, pole: Vec3) -> (Vec3, V
     let d = d_full.clamp((l1 - l2).abs() + 1e-4, (l1 + l2) * 0.9999);
     let ankle = add(hip, scale(u, d));
     let w = sub(pole, scale(u, dot(pole, u)));
-    let w = if norm(w) < 1e-6 { normalize(cross(u, [1.0, 0.0, 0.0])) } else { normalize(w) };
+    let w = if norm(w) < 1e-6 {
+        normalize(cross(u, [1.0, 0.0, 0.0]))
+    } else {
+        normalize(w)
+    };
     let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0);
     let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
-    (add(hip, scale(add(scale(u, cos_a), scale(w, sin_a)), l1)), ankle)
+    (
+        add(hip, scale(add(scale(u, cos_a), scale(w, sin_a)), l1)),
+        ankle,
+    )
 }
 
 /// Builds the pose for `spec` with the pelvis at height `pelvis_y`.
@@ -184,7 +201,13 @@ fn pose_at(body: &Body, spec: &FrameSpec, pelvis_y: f32) -> Pose {
         p[hip] = add(p[0], bone(face, hip));
         let foot = spec.feet[side];
         let pole = [foot.yaw.sin(), 0.0, foot.yaw.cos()];
-        let (k, a) = solve_knee(p[hip], foot.ankle, body.lengths[knee], body.lengths[ankle], pole);
+        let (k, a) = solve_knee(
+            p[hip],
+            foot.ankle,
+            body.lengths[knee],
+            body.lengths[ankle],
+            pole,
+        );
         p[knee] = k;
         p[ankle] = a;
         p[toe] = add(a, bone(qmul(yaw(foot.yaw), pitch(-foot.pitch)), toe));
@@ -222,7 +245,10 @@ pub fn build_pose(body: &Body, spec: &FrameSpec) -> Pose {
             8 | 11 => spec.feet[1].planted,
             _ => false,
         };
-        let lowest = (0..JOINTS).filter(|&j| !planted(j)).map(|j| pose[j][1]).fold(f32::INFINITY, f32::min);
+        let lowest = (0..JOINTS)
+            .filter(|&j| !planted(j))
+            .map(|j| pose[j][1])
+            .fold(f32::INFINITY, f32::min);
         if lowest >= 0.0 {
             break;
         }
@@ -256,7 +282,10 @@ mod tests {
             nod: 0.0,
             arms: [ArmPose::REST; 2],
             feet: [0, 1].map(|s| FootSpec {
-                ankle: add(qrot(yaw(0.4), [if s == 0 { 0.1 } else { -0.1 }, 0.0, 0.0]), [0.0, h[s], 0.0]),
+                ankle: add(
+                    qrot(yaw(0.4), [if s == 0 { 0.1 } else { -0.1 }, 0.0, 0.0]),
+                    [0.0, h[s], 0.0],
+                ),
                 yaw: 0.4,
                 pitch: 0.0,
                 planted: true,
