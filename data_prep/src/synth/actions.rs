@@ -583,14 +583,12 @@ fn punch(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
             })
             .fold(0.0f32, f32::max);
         for a in 0..2 {
-            let g = guard(a);
-            spec.arms[a] = if a == side {
+            let pose = if a == side {
                 ArmPose::new(a, -0.55 - 0.95 * ext, 0.25 - 0.15 * ext, 2.0 - 1.9 * ext)
             } else {
-                g
+                guard(a)
             };
-            let rest = ArmPose::REST;
-            spec.arms[a] = blend_arm(rest, spec.arms[a], up);
+            spec.arms[a] = blend_arm(ArmPose::REST, pose, up);
         }
         spec.torso = [0.05 * up, twist_sign * 0.35 * ext, 0.0];
     });
