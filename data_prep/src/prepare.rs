@@ -16,11 +16,12 @@ use motion::stats::{FeatureStats, StatsAccumulator};
 use motion::{FEET_THRESHOLD, MotionError, Skeleton, process_file, recover_from_ric};
 use rayon::prelude::*;
 
-use crate::layout::{
+use data::captions::mirror_caption_line;
+use data::keypose::{KEYPOSE_FILE, KeyposeRow, KeyposeTable};
+use data::layout::{
     JOINTS_DIR, Layout, MEAN_FILE, MIRROR_PREFIX, NEW_JOINT_VECS_DIR, NEW_JOINTS_DIR, REPORT_FILE,
     SPLIT_FILES, STD_FILE, TEXTS_DIR, npy_ids,
 };
-use crate::texts::mirror_caption_line;
 
 /// Settings of one `prepare` run.
 #[derive(Debug, Clone)]
@@ -176,6 +177,7 @@ pub fn prepare(opts: &PrepareOptions) -> Result<PrepareSummary> {
 
     if opts.mirror {
         mirror_texts(&layout, &jobs, &clips)?;
+        mirror_keyposes(&layout, &jobs, &clips)?;
     }
     let missing_in_splits = update_splits(&layout, &jobs, &clips, &sources, opts.mirror)?;
 
@@ -336,6 +338,39 @@ fn mirror_texts(layout: &Layout, jobs: &[Job], clips: &[ClipReport]) -> Result<(
             .map(|l| mirror_caption_line(l) + "\n")
             .collect();
         write_atomic(&dst, mirrored.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// Adds the keypose-table rows of every mirrored clip (same frames: mirroring keeps timing)
+/// when the root has a `keyposes.csv` and the mirror has no rows yet.
+fn mirror_keyposes(layout: &Layout, jobs: &[Job], clips: &[ClipReport]) -> Result<()> {
+    let path = layout.path(KEYPOSE_FILE);
+    if !path.is_file() {
+        return Ok(());
+    }
+    let mut rows = KeyposeTable::read_rows(&path)?;
+    let present: std::collections::HashSet<String> = rows.iter().map(|r| r.id.clone()).collect();
+    let mut added = Vec::new();
+    for (job, clip) in jobs.iter().zip(clips) {
+        if !job.mirrored
+            || matches!(clip.status, ClipStatus::Skipped(_))
+            || present.contains(&job.id)
+        {
+            continue;
+        }
+        added.extend(
+            rows.iter()
+                .filter(|r| r.id == job.source)
+                .map(|r| KeyposeRow {
+                    id: job.id.clone(),
+                    ..r.clone()
+                }),
+        );
+    }
+    if !added.is_empty() {
+        rows.extend(added);
+        KeyposeTable::write(&path, &rows)?;
     }
     Ok(())
 }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use data_prep::layout::{MEAN_FILE, NEW_JOINT_VECS_DIR, NEW_JOINTS_DIR, REPORT_FILE, STD_FILE};
+use data::layout::{MEAN_FILE, NEW_JOINT_VECS_DIR, NEW_JOINTS_DIR, REPORT_FILE, STD_FILE};
 use data_prep::{ClipStatus, PrepareOptions, SynthOptions, prepare, synth};
 use motion::features::{FEATURE_DIM, FEATURE_GROUPS, RIC};
 use motion::io::{npy_bytes, read_features, read_joints, read_npy_f32, write_joints};

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use motion::quat::{qrot, yaw};
 use motion::skeleton::{LEFT_CHAIN, PARENTS, Pose, RIGHT_CHAIN};
 use plotters::prelude::*;
@@ -33,7 +33,8 @@ fn initial_heading(pose: &Pose) -> f32 {
     across[2].atan2(-across[0])
 }
 
-fn colour(joint: usize) -> RGBColor {
+/// Left limbs blue, right red, the rest dark grey.
+pub(crate) fn colour(joint: usize) -> RGBColor {
     if LEFT_CHAIN.contains(&joint) {
         RGBColor(40, 90, 200)
     } else if RIGHT_CHAIN.contains(&joint) {
@@ -45,20 +46,12 @@ fn colour(joint: usize) -> RGBColor {
 
 /// Draws `rows` with `frames` figures each into a PNG at `path` (written atomically).
 pub fn filmstrip(rows: &[FilmstripRow], frames: usize, path: &Path) -> Result<()> {
-    crate::font::ensure_registered()?;
     let frames = frames.max(2);
-    let (w, h) = (
+    let size = (
         LABEL_W + CELL_W * frames as u32,
         CELL_H * rows.len().max(1) as u32,
     );
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
-    {
-        let root = BitMapBackend::new(&tmp, (w, h)).into_drawing_area();
-        root.fill(&WHITE)?;
+    crate::png::draw_png(path, size, |root| {
         for (r, row) in rows.iter().enumerate() {
             let Some(first) = row.joints.first() else {
                 continue;
@@ -96,11 +89,8 @@ pub fn filmstrip(rows: &[FilmstripRow], frames: usize, path: &Path) -> Result<()
                 root.draw(&Circle::new(px(pose[15]), 6, colour(15).filled()))?;
             }
         }
-        root.present()
-            .with_context(|| format!("{}: cannot write PNG", path.display()))?;
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(())
+        Ok(())
+    })
 }
 
 #[cfg(test)]

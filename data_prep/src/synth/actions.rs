@@ -32,6 +32,34 @@ pub struct Segment {
     pub end: Start,
     /// The parameters drawn, for the manifest.
     pub params: Vec<(&'static str, f32)>,
+    /// The moment that best shows the action word: the ground-truth keypose.
+    pub key: KeyMoment,
+}
+
+/// The ground-truth keypose of a segment, in seconds from its start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeyMoment {
+    /// When the keypose happens.
+    pub time: f32,
+    /// The stretch of the action around it, `[start, end]`.
+    pub window: (f32, f32),
+}
+
+impl KeyMoment {
+    fn new(time: f32, start: f32, end: f32) -> Self {
+        Self {
+            time,
+            window: (start.max(0.0), end),
+        }
+    }
+
+    /// The key frame and the window `[start, end)` in frames, clamped to `frames` frames.
+    pub fn frames(&self, frames: usize) -> (usize, (usize, usize)) {
+        let last = frames.saturating_sub(1);
+        let f = |t: f32| ((t * FPS).round().max(0.0) as usize).min(last);
+        let (a, b) = (f(self.window.0), f(self.window.1) + 1);
+        (f(self.time).clamp(a, b - 1), (a, b))
+    }
 }
 
 fn forward(h: f32) -> [f32; 2] {
@@ -310,10 +338,12 @@ fn chain(first: Segment, next: impl FnOnce(Start) -> Segment) -> Segment {
     frames.extend(second.frames);
     let mut params = first.params;
     params.extend(second.params);
+    // captions name the first action first, so its keypose is the action word's
     Segment {
         frames,
         end: second.end,
         params,
+        key: first.key,
     }
 }
 
@@ -367,6 +397,7 @@ fn walk(body: &Body, rng: &mut ChaCha8Rng, start: Start, direction: f32) -> Segm
             ("move_time", move_time),
             ("direction", direction),
         ],
+        key: KeyMoment::new(0.5 * move_time, 0.0, move_time),
     }
 }
 
@@ -413,6 +444,7 @@ fn walk_circle(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
             ("turn_sign", sign),
             ("move_time", move_time),
         ],
+        key: KeyMoment::new(0.5 * move_time, 0.0, move_time),
     }
 }
 
@@ -452,6 +484,7 @@ fn run(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         frames,
         end,
         params: vec![("speed", speed), ("cycle", cycle), ("move_time", move_time)],
+        key: KeyMoment::new(0.5 * move_time, 0.0, move_time),
     }
 }
 
@@ -515,6 +548,7 @@ fn jump(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
             ("flight", flight),
             ("crouch", crouch),
         ],
+        key: KeyMoment::new(t_off + 0.5 * flight, t_off - 0.55, t_land + 0.6),
     }
 }
 
@@ -552,6 +586,7 @@ fn kick(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment
         frames,
         end: start,
         params: vec![("reach", reach), ("height", height), ("duration", dur)],
+        key: KeyMoment::new(t0 + 0.5 * dur, t0, t0 + dur),
     }
 }
 
@@ -596,6 +631,7 @@ fn punch(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         frames,
         end: start,
         params: vec![("punches", count as f32), ("interval", interval)],
+        key: KeyMoment::new(t0 + 0.15, t0, t0 + count as f32 * interval),
     }
 }
 
@@ -635,6 +671,7 @@ fn wave(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segment
         frames,
         end: start,
         params: vec![("hz", hz), ("amplitude", amplitude), ("hold", hold)],
+        key: KeyMoment::new(0.5 * total, 0.7, total - 0.7),
     }
 }
 
@@ -659,6 +696,7 @@ fn bow(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         frames,
         end: start,
         params: vec![("depth", depth), ("hold", hold), ("down", down)],
+        key: KeyMoment::new(t0 + down + 0.5 * hold, t0, t0 + 2.0 * down + hold),
     }
 }
 
@@ -692,6 +730,7 @@ fn squat(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
             ("bottom", bottom),
             ("period", period),
         ],
+        key: KeyMoment::new(t0 + 0.5 * period, t0, t0 + reps as f32 * period),
     }
 }
 
@@ -720,6 +759,7 @@ fn raise_arms(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
             ("angle", angle),
             ("hold", hold),
         ],
+        key: KeyMoment::new(0.5 * total, 0.3, total - 0.3),
     }
 }
 
@@ -757,6 +797,7 @@ fn throw(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         frames,
         end: start,
         params: vec![("windup", windup), ("release", release)],
+        key: KeyMoment::new(t0 + windup, t0, t0 + windup + release),
     }
 }
 
@@ -807,6 +848,7 @@ fn kneel(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Segmen
         frames,
         end: start,
         params: vec![("hold", hold), ("step", step)],
+        key: KeyMoment::new(0.5 * (t_down + t_up), t_step, t_back),
     }
 }
 
@@ -839,6 +881,7 @@ fn turn(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
             heading: start.heading + angle,
         },
         params: vec![("angle", angle), ("move_time", move_time)],
+        key: KeyMoment::new(0.5 * move_time, 0.0, move_time),
     }
 }
 
@@ -881,6 +924,7 @@ fn sidestep(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Seg
             heading: start.heading,
         },
         params: vec![("distance", distance), ("speed", speed)],
+        key: KeyMoment::new(0.5 * move_time, 0.0, move_time),
     }
 }
 
@@ -905,5 +949,14 @@ fn sit(body: &Body, rng: &mut ChaCha8Rng, start: Start, down: bool) -> Segment {
         frames,
         end: start,
         params: vec![("seat", seat), ("transition", transition)],
+        key: KeyMoment::new(
+            if down {
+                before + transition
+            } else {
+                before + 0.5 * transition
+            },
+            before,
+            before + transition,
+        ),
     }
 }

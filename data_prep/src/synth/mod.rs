@@ -1,6 +1,6 @@
 //! `synth`: a procedural mini-HumanML3D. Writes `joints/*.npy` (raw positions, `(T, 22, 3)`,
-//! 20 fps, y up, metres), `texts/*.txt` (HumanML3D caption lines), `train/val/test/train_val/all.txt`
-//! and an `index.csv` manifest, deterministically from a seed, so that `prepare` and every
+//! 20 fps, y up, metres), `texts/*.txt` (HumanML3D caption lines), `train/val/test/train_val/all.txt`,
+//! an `index.csv` manifest and `keyposes.csv` (the ground-truth key frame of every caption), deterministically from a seed, so that `prepare` and every
 //! later stage treat it as they would the real dataset.
 //!
 //! Motions are built from joint-angle curves and foot targets on the HumanML3D target skeleton
@@ -23,8 +23,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::layout::{JOINTS_DIR, Layout, TEXTS_DIR};
 use actions::{ACTIONS, Action, FPS, Start};
+use data::captions::parse_caption_line;
+use data::keypose::{KEYPOSE_FILE, KeyposeRow, KeyposeTable};
+use data::layout::{JOINTS_DIR, Layout, TEXTS_DIR};
 use rig::{Body, build_pose};
 
 /// Shortest and longest clip, in frames (2 s and 8 s).
@@ -58,6 +60,9 @@ pub struct Clip {
     pub planted: Vec<[bool; 2]>,
     /// The parameters drawn, in draw order.
     pub params: Vec<(&'static str, f32)>,
+    /// Ground-truth key frame and the action's window `[start, end)`, in frames; both lie within
+    /// the first `T − 1` frames, the ones `prepare` turns into features.
+    pub key: (usize, (usize, usize)),
 }
 
 /// Generates clip `index` of the set seeded by `seed`: action `ACTIONS[index % 19]`, all random
@@ -89,6 +94,7 @@ pub fn generate(seed: u64, index: usize) -> Clip {
         .iter()
         .map(|s| [s.feet[0].planted, s.feet[1].planted])
         .collect();
+    let key = segment.key.frames(segment.frames.len() - 1);
     Clip {
         action,
         side,
@@ -96,6 +102,7 @@ pub fn generate(seed: u64, index: usize) -> Clip {
         joints,
         planted,
         params: segment.params,
+        key,
     }
 }
 
@@ -124,6 +131,7 @@ struct IndexRow {
     body_size: f32,
     start_x: f32,
     start_z: f32,
+    key_frame: usize,
     params: String,
 }
 
@@ -142,17 +150,34 @@ pub fn synth(opts: &SynthOptions) -> Result<Vec<String>> {
     bar.set_style(ProgressStyle::with_template(
         "synth {bar:40} {pos}/{len} clips  {per_sec}  ETA {eta}",
     )?);
-    let rows: Vec<IndexRow> = (0..opts.clips)
+    let rows: Vec<(IndexRow, Vec<KeyposeRow>)> = (0..opts.clips)
         .into_par_iter()
-        .map(|i| -> Result<IndexRow> {
+        .map(|i| -> Result<(IndexRow, Vec<KeyposeRow>)> {
             let id = format!("{i:06}");
             let clip = generate(opts.seed, i);
             write_joints(&layout.file(JOINTS_DIR, &id, "npy"), &clip.joints)?;
             let lines = captions::caption_lines(clip.action, clip.side.unwrap_or(1));
             let text: String = lines.iter().map(|l| format!("{l}\n")).collect();
-            write_atomic(&layout.file(TEXTS_DIR, &id, "txt"), text.as_bytes())?;
+            let text_path = layout.file(TEXTS_DIR, &id, "txt");
+            write_atomic(&text_path, text.as_bytes())?;
+            let (key_frame, window) = clip.key;
+            let keyposes = lines
+                .iter()
+                .enumerate()
+                .map(|(k, l)| -> Result<KeyposeRow> {
+                    let line = parse_caption_line(l, &text_path, k + 1)?;
+                    Ok(KeyposeRow {
+                        id: id.clone(),
+                        caption_index: k,
+                        action_word: line.action_word().unwrap_or_default(),
+                        frames: key_frame.to_string(),
+                        window_start: window.0,
+                        window_end: window.1,
+                    })
+                })
+                .collect::<Result<_>>()?;
             bar.inc(1);
-            Ok(IndexRow {
+            let row = IndexRow {
                 id,
                 action: clip.action.name(),
                 word: clip.action.word(),
@@ -168,16 +193,20 @@ pub fn synth(opts: &SynthOptions) -> Result<Vec<String>> {
                 body_size: clip.body_size,
                 start_x: clip.joints[0][0][0],
                 start_z: clip.joints[0][0][2],
+                key_frame,
                 params: clip
                     .params
                     .iter()
                     .map(|(k, v)| format!("{k}={v:.4}"))
                     .collect::<Vec<_>>()
                     .join(";"),
-            })
+            };
+            Ok((row, keyposes))
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();
+    let (rows, keyposes): (Vec<IndexRow>, Vec<Vec<KeyposeRow>>) = rows.into_iter().unzip();
+    KeyposeTable::write(&layout.path(KEYPOSE_FILE), &keyposes.concat())?;
     write_splits(&layout, &rows)?;
     let mut w = csv::Writer::from_writer(Vec::new());
     rows.iter().try_for_each(|r| w.serialize(r))?;
