@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job on the embedded default data: build the CLI, generate the procedural
-# mini-HumanML3D and prepare it (features, new_joints, Mean/Std, mirrored clips).
+# mini-HumanML3D, prepare it (features, new_joints, Mean/Std, mirrored clips), and load its
+# test split as training does (manifest, skips, a picture of the 2D conditions).
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,3 +11,4 @@ SEED="${3:-0}"
 cargo build --release --locked -p s2a
 ./target/release/s2a synth --out "$OUT" --clips "$CLIPS" --seed "$SEED"
 ./target/release/s2a prepare "$OUT" --mirror
+./target/release/s2a dataset "$OUT" --split test --samples 6

@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use data_prep::cli::{PrepareArgs, SynthArgs};
+use data_prep::cli::{DatasetArgs, PrepareArgs, SynthArgs};
 
 #[derive(Parser)]
 #[command(
@@ -22,9 +22,11 @@ enum Command {
     Synth(SynthArgs),
     /// HumanML3D joints → 263-dim features, new_joints, Mean/Std, in place.
     Prepare(PrepareArgs),
+    /// Load a split as training does: manifest, skips, and a picture of its 2D conditions.
+    Dataset(DatasetArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
-        /// One of: process_file, recover_from_ric, prepare, synth (default: all).
+        /// One of: process_file, recover_from_ric, prepare, synth, conditions (default: all).
         name: Option<String>,
     },
 }
@@ -33,6 +35,7 @@ fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Synth(args) => args.run(),
         Command::Prepare(args) => args.run(),
+        Command::Dataset(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name.as_deref())? {
                 println!("{}", serde_json::to_string(&m)?);

@@ -65,6 +65,48 @@ fn synth_then_prepare_produces_a_training_ready_dataset() {
         std::fs::read(root.join("index.csv")).unwrap(),
         std::fs::read(again.join("index.csv")).unwrap()
     );
+    // the mirrored clips got keypose rows, and `dataset` loads the split as training does
+    let table = std::fs::read_to_string(root.join("keyposes.csv")).unwrap();
+    assert!(
+        table.lines().any(|l| l.starts_with("M000004,0,")),
+        "{table}"
+    );
+    let report = dir.path().join("report");
+    let out = s2a(&[
+        "dataset",
+        root_s,
+        "--split",
+        "all",
+        "--out",
+        report.to_str().unwrap(),
+        "--samples",
+        "3",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("[all]: 18 segments from 18 motions"),
+        "{stdout}"
+    );
+    for f in ["manifest_all.csv", "skips_all.csv", "conditions_all.png"] {
+        assert!(report.join(f).is_file(), "{f} missing");
+    }
+    let manifest = std::fs::read_to_string(report.join("manifest_all.csv")).unwrap();
+    assert_eq!(manifest.lines().count(), 19);
+    // a bad config names the file and the field
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[conditions]\nwindow = 1\n").unwrap();
+    let out = s2a(&["dataset", root_s, "--config", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("conditions.window"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
+use crate::inspect::{InspectOptions, config_or_default, inspect};
 use crate::prepare::{PrepareOptions, prepare};
 use crate::synth::{SynthOptions, synth};
 
@@ -106,6 +107,59 @@ impl SynthArgs {
         if let Some(path) = &self.preview {
             crate::synth::preview(self.seed, self.clips, path)?;
             println!("synth: preview filmstrip in {}", path.display());
+        }
+        Ok(())
+    }
+}
+
+/// `dataset ROOT`: load a split as training does; write its manifest, skips and a picture of
+/// the 2D conditions before and after augmentation.
+#[derive(Debug, Clone, Args)]
+pub struct DatasetArgs {
+    /// Prepared dataset root (`new_joint_vecs/`, `texts/`, `Mean.npy`, `Std.npy`, split files).
+    pub root: PathBuf,
+    /// Split to load (`<root>/<split>.txt`).
+    #[arg(long, default_value = "train")]
+    pub split: String,
+    /// Output folder (default: the root).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Samples drawn in the picture.
+    #[arg(long, default_value_t = 6)]
+    pub samples: usize,
+    /// Seed of the drawn conditions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// TOML with `[reader]` and `[conditions]` sections (default: the paper's settings).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+impl DatasetArgs {
+    /// Runs `dataset` and prints its summary.
+    pub fn run(&self) -> Result<()> {
+        let summary = inspect(&InspectOptions {
+            root: self.root.clone(),
+            split: self.split.clone(),
+            out: self.out.clone().unwrap_or_else(|| self.root.clone()),
+            samples: self.samples,
+            seed: self.seed,
+            config: config_or_default(self.config.as_deref())?,
+        })?;
+        println!(
+            "dataset {} [{}]: {} segments from {} motions, {} keypose-table rows, {} skipped",
+            self.root.display(),
+            self.split,
+            summary.segments,
+            summary.motions,
+            summary.keyposes,
+            summary.skips.values().sum::<usize>()
+        );
+        for (reason, n) in &summary.skips {
+            println!("  {n:>6} × {reason}");
+        }
+        for path in &summary.written {
+            println!("  wrote {}", path.display());
         }
         Ok(())
     }

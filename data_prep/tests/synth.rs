@@ -177,9 +177,24 @@ fn synth_writes_the_humanml3d_layout() {
     }
     let index = std::fs::read_to_string(dir.path().join("index.csv")).unwrap();
     assert!(index.starts_with(
-        "id,action,word,caption,frames,seconds,split,side,body_size,start_x,start_z,params"
+        "id,action,word,caption,frames,seconds,split,side,body_size,start_x,start_z,key_frame,params"
     ));
     assert_eq!(index.lines().count(), 39);
+    // one keypose row per caption line, the clip's key frame inside its feature frames
+    let table = data::KeyposeTable::read(&dir.path().join(data::KEYPOSE_FILE)).unwrap();
+    let captions: usize = (0..38)
+        .map(|i| {
+            std::fs::read_to_string(dir.path().join(format!("texts/{i:06}.txt")))
+                .unwrap()
+                .lines()
+                .count()
+        })
+        .sum();
+    assert_eq!(table.len(), captions);
+    let clip = generate(2, 5);
+    let entry = table.get("000005", 1).unwrap();
+    assert_eq!(entry.frames, vec![clip.key.0]);
+    assert!(clip.key.0 + 1 < clip.joints.len() && entry.window.1 < clip.joints.len());
     let split = |n: &str| {
         std::fs::read_to_string(dir.path().join(n))
             .unwrap()

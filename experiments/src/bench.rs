@@ -20,7 +20,13 @@ pub struct Measurement {
 }
 
 /// The names `s2a bench NAME` accepts.
-pub const BENCHMARKS: [&str; 4] = ["process_file", "recover_from_ric", "prepare", "synth"];
+pub const BENCHMARKS: [&str; 5] = [
+    "process_file",
+    "recover_from_ric",
+    "prepare",
+    "synth",
+    "conditions",
+];
 
 /// Median of `samples` (sorted in place).
 fn median(samples: &mut [f64]) -> f64 {
@@ -167,6 +173,67 @@ fn bench_synth() -> Result<Vec<Measurement>> {
     ])
 }
 
+/// The data pipeline on 400 procedural clips: loading the train split, building one epoch of
+/// paper-mode training items (window, conditions, augmented 2D view) on one thread, and
+/// batching them (64 per batch) into Flex tensors.
+fn bench_conditions() -> Result<Vec<Measurement>> {
+    use burn::data::dataloader::batcher::Batcher;
+    use data::conditions::condition_stats;
+    use data::{ConditionBatcher, ConditionConfig, ConditionDataset, KeyposeTable};
+    use std::sync::Arc;
+
+    let dir = tempfile::tempdir()?;
+    synth(&SynthOptions {
+        out: dir.path().to_path_buf(),
+        clips: 400,
+        seed: 3,
+        progress: false,
+    })?;
+    prepare(&PrepareOptions {
+        progress: false,
+        ..PrepareOptions::new(dir.path())
+    })?;
+    let t = Instant::now();
+    let data = data::MotionDataset::load(dir.path(), "train", &data::ReaderConfig::default())?;
+    let load_s = t.elapsed().as_secs_f64();
+    let motions = data.motions.len();
+    let keyposes = KeyposeTable::read(&dir.path().join(data::KEYPOSE_FILE))?;
+    let config = ConditionConfig::default();
+    let stats = condition_stats(&config, &data)?;
+    let ds = ConditionDataset::train(Arc::new(data), Arc::new(keyposes), config, 0)?;
+    let n = ds.cases().len();
+    let t = Instant::now();
+    let items = (0..n)
+        .map(|i| ds.item(i))
+        .collect::<data::Result<Vec<_>>>()?;
+    let item_s = t.elapsed().as_secs_f64();
+    let device = model::device::Backend::from_env()?.device();
+    let batcher = ConditionBatcher::new(stats);
+    let t = Instant::now();
+    let batches: Vec<_> = items
+        .chunks(64)
+        .map(|c| batcher.batch(c.to_vec(), &device))
+        .collect();
+    let batch_s = t.elapsed().as_secs_f64();
+    Ok(vec![
+        Measurement {
+            name: "dataset_load_motions_per_s_all_cores".into(),
+            value: motions as f64 / load_s,
+            unit: "motions/s",
+        },
+        Measurement {
+            name: "condition_items_per_s_1_thread".into(),
+            value: n as f64 / item_s,
+            unit: "items/s",
+        },
+        Measurement {
+            name: "condition_batches_of_64_per_s".into(),
+            value: batches.len() as f64 / batch_s,
+            unit: "batches/s",
+        },
+    ])
+}
+
 /// Runs the benchmark called `name`, or all of them for `None`.
 pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
     let names: Vec<&str> = match name {
@@ -183,6 +250,7 @@ pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
             "process_file" => bench_process_file(),
             "recover_from_ric" => bench_recover(),
             "prepare" => bench_prepare()?,
+            "conditions" => bench_conditions()?,
             _ => bench_synth()?,
         });
     }

@@ -120,14 +120,14 @@ impl AugmentConfig {
             ("scale", self.scale),
             ("proportion_range", self.proportion_range),
         ] {
-            if !(r[0] <= r[1]) {
+            if r[0].is_nan() || r[1].is_nan() || r[0] > r[1] {
                 return bad(name, format!("{r:?}: expected [lo, hi] with lo ≤ hi"));
             }
         }
         if self.scale[0] <= 0.0 || self.proportion_range[0] <= 0.0 {
             return bad("scale/proportion_range", "expected positive factors".into());
         }
-        if !(self.joint_noise >= 0.0) {
+        if self.joint_noise.is_nan() || self.joint_noise < 0.0 {
             return bad("joint_noise", format!("{}: expected ≥ 0", self.joint_noise));
         }
         if !(0.0..=1.0).contains(&self.proportion_probability) {
@@ -202,10 +202,10 @@ mod tests {
         factors[12] = 0.7; // the neck alone
         let out = rescale_bones(&pose, &factors);
         assert_eq!(out[0], pose[0], "the root stays");
-        for j in 1..JOINTS {
+        for (j, f) in factors.iter().enumerate().skip(1) {
             let (b0, b1) = (bone(&pose, j), bone(&out, j));
             for c in 0..3 {
-                assert!((b1[c] - factors[j] * b0[c]).abs() < 1e-6, "bone {j}");
+                assert!((b1[c] - f * b0[c]).abs() < 1e-6, "bone {j}");
             }
         }
         // children follow: the wrist moves although only the arm bones and the neck changed

@@ -2,6 +2,7 @@
 //!
 //! - [`layout`]: HumanML3D folder and file names; [`captions`]: caption lines, action words,
 //!   the simplified text "a person [action word]", mirroring;
+//! - [`config`]: the `[reader]`/`[conditions]` TOML sections;
 //! - [`reader`]: a prepared root → motion segments with captions, in memory;
 //! - [`stats`]: feature Mean/Std and the position statistics conditions are normalised with;
 //! - [`keypose`]: the keypose table (`keyposes.csv`);
@@ -14,6 +15,7 @@ pub mod augment;
 pub mod batcher;
 pub mod captions;
 pub mod conditions;
+pub mod config;
 pub mod error;
 pub mod keypose;
 pub mod layout;
@@ -23,6 +25,7 @@ pub mod stats;
 
 pub use batcher::{ConditionBatch, ConditionBatcher, ConditionDataset, EpochCounter, dataloader};
 pub use conditions::{ConditionConfig, ConditionItem, ConditionMode, TRAJECTORY_JOINTS};
+pub use config::DataConfig;
 pub use error::{DataError, Result};
 pub use keypose::{KEYPOSE_FILE, KeyposeTable};
 pub use protocol::Protocol;

@@ -167,7 +167,7 @@ pub fn npy_bytes<T: npyz::AutoSerialize + Copy>(
             ),
         ));
     }
-    let mut buf = Vec::with_capacity(data.len() * std::mem::size_of::<T>() + 128);
+    let mut buf = Vec::with_capacity(std::mem::size_of_val(data) + 128);
     let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
     let mut writer = npyz::WriteOptions::new()
         .default_dtype()
