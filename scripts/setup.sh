@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs what this project needs beyond the Rust toolchain. Idempotent.
 #   scripts/setup.sh          system packages for the tests (Mesa's Vulkan CPU driver for the wgpu test)
+#                             and the default text encoder's weights (scripts/fetch_models.sh)
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
 need_apt=()
 if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
@@ -18,3 +20,5 @@ if [ ${#need_apt[@]} -gt 0 ]; then
     exit 1
   fi
 fi
+
+scripts/fetch_models.sh

@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use data_prep::cli::{DatasetArgs, PrepareArgs, SynthArgs};
+use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
 
 #[derive(Parser)]
 #[command(
@@ -24,9 +24,11 @@ enum Command {
     Prepare(PrepareArgs),
     /// Load a split as training does: manifest, skips, and a picture of its 2D conditions.
     Dataset(DatasetArgs),
+    /// Text embeddings from the frozen encoder (to .npy), or a dataset's embedding cache.
+    Embed(EmbedArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
-        /// One of: process_file, recover_from_ric, prepare, synth, conditions (default: all).
+        /// One of: process_file, recover_from_ric, prepare, synth, conditions, text (default: all).
         name: Option<String>,
     },
 }
@@ -36,6 +38,7 @@ fn main() -> Result<()> {
         Command::Synth(args) => args.run(),
         Command::Prepare(args) => args.run(),
         Command::Dataset(args) => args.run(),
+        Command::Embed(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name.as_deref())? {
                 println!("{}", serde_json::to_string(&m)?);

@@ -139,3 +139,52 @@ fn bench_prints_one_json_object_per_line() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("available: process_file"));
 }
+
+#[test]
+fn embed_writes_rows_in_input_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let list = dir.path().join("texts.txt");
+    std::fs::write(&list, "a person jumps\na person sits down\n").unwrap();
+    let out_path = dir.path().join("e.npy");
+    let out = s2a(&[
+        "embed",
+        "--out",
+        out_path.to_str().unwrap(),
+        "a person kicks",
+        "--from",
+        list.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let e = motion::io::read_npy_f32(&out_path).unwrap();
+    assert_eq!(e.shape, vec![3, 384]);
+    // row 0 is "a person kicks" on its own
+    let single = dir.path().join("one.npy");
+    assert!(
+        s2a(&["embed", "--out", single.to_str().unwrap(), "a person kicks"])
+            .status
+            .success()
+    );
+    let one = motion::io::read_npy_f32(&single).unwrap();
+    let d = one
+        .data
+        .iter()
+        .zip(&e.data[..384])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(d < 1e-5, "{d}");
+    // a missing model folder says how to get one
+    let out = s2a(&[
+        "embed",
+        "--out",
+        single.to_str().unwrap(),
+        "--model",
+        "/nonexistent/model",
+        "x",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
+}

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 
 use crate::inspect::{InspectOptions, config_or_default, inspect};
@@ -161,6 +161,76 @@ impl DatasetArgs {
         for path in &summary.written {
             println!("  wrote {}", path.display());
         }
+        Ok(())
+    }
+}
+
+/// `embed --out FILE.npy TEXT...`: embeddings of the default (or `--model`) text encoder; or
+/// `embed --dataset ROOT`: fill a dataset's embedding cache.
+#[derive(Debug, Clone, Args)]
+pub struct EmbedArgs {
+    /// Output `.npy`, `(n, D)` float32, rows in input order.
+    #[arg(long, required_unless_present = "dataset")]
+    pub out: Option<PathBuf>,
+    /// Texts to embed.
+    pub texts: Vec<String>,
+    /// Also read texts from this file, one per line.
+    #[arg(long)]
+    pub from: Option<PathBuf>,
+    /// Model folder (BERT sentence-transformer, CLIP text or sentence-T5; default:
+    /// models/all-MiniLM-L6-v2 from scripts/fetch_models.sh).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Fill the embedding cache of this prepared dataset instead.
+    #[arg(long, conflicts_with_all = ["out", "texts", "from"])]
+    pub dataset: Option<PathBuf>,
+    /// Split whose texts the cache gets (with --dataset).
+    #[arg(long, default_value = "all")]
+    pub split: String,
+    /// Cache the full captions too, not only "a person [action word]" (with --dataset).
+    #[arg(long)]
+    pub captions: bool,
+}
+
+impl EmbedArgs {
+    /// Runs `embed` and prints what it wrote.
+    pub fn run(&self) -> Result<()> {
+        let started = std::time::Instant::now();
+        let encoder = crate::embed::encoder(self.model.as_deref())?;
+        if let Some(root) = &self.dataset {
+            let r =
+                crate::embed::embed_dataset(encoder.as_ref(), root, &self.split, self.captions)?;
+            println!(
+                "embed {} [{}]: {} distinct texts, {} encoded now, {}-dim, cache {} ({:.1} s)",
+                root.display(),
+                self.split,
+                r.texts,
+                r.encoded,
+                r.dim,
+                r.cache.display(),
+                started.elapsed().as_secs_f64()
+            );
+            return Ok(());
+        }
+        let mut texts = self.texts.clone();
+        if let Some(f) = &self.from {
+            let body = std::fs::read_to_string(f)
+                .with_context(|| format!("{}: cannot read", f.display()))?;
+            texts.extend(body.lines().map(str::to_string));
+        }
+        let out = self
+            .out
+            .as_ref()
+            .expect("clap requires --out without --dataset");
+        crate::embed::embed_texts(encoder.as_ref(), &texts, out)?;
+        println!(
+            "embed: {} texts → {} ({}-dim, {}, {:.2} s)",
+            texts.len(),
+            out.display(),
+            encoder.dim(),
+            encoder.name(),
+            started.elapsed().as_secs_f64()
+        );
         Ok(())
     }
 }

@@ -20,12 +20,13 @@ pub struct Measurement {
 }
 
 /// The names `s2a bench NAME` accepts.
-pub const BENCHMARKS: [&str; 5] = [
+pub const BENCHMARKS: [&str; 6] = [
     "process_file",
     "recover_from_ric",
     "prepare",
     "synth",
     "conditions",
+    "text",
 ];
 
 /// Median of `samples` (sorted in place).
@@ -234,6 +235,73 @@ fn bench_conditions() -> Result<Vec<Measurement>> {
     ])
 }
 
+/// The default text encoder (all-MiniLM-L6-v2, Candle on the CPU): texts per second for
+/// batches of 1 and 64 simplified texts, and the embedding cache's hit path.
+fn bench_text() -> Result<Vec<Measurement>> {
+    use text::{EmbeddingCache, SentenceBert, TextEncoder};
+    let encoder = SentenceBert::load(&text::default_model_dir())?;
+    let words = [
+        "walks",
+        "runs",
+        "jumps",
+        "kicks",
+        "punches",
+        "waves",
+        "bows",
+        "squats",
+        "raises",
+        "throws",
+        "kneels",
+        "turns",
+        "sidesteps",
+        "sits",
+        "stands",
+        "dances",
+    ];
+    let texts: Vec<String> = (0..64)
+        .map(|i| {
+            format!(
+                "a person {} {}",
+                words[i % 16],
+                ["", "slowly", "quickly", "twice"][i / 16]
+            )
+        })
+        .map(|t| t.trim_end().to_string())
+        .collect();
+    let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
+    let mut k = 0;
+    let single = time_per_call(3.0, || {
+        encoder.encode(&refs[k % 64..k % 64 + 1]).expect("encode");
+        k += 1;
+    });
+    let batch = time_per_call(6.0, || {
+        encoder.encode(&refs).expect("encode");
+    });
+    let dir = tempfile::tempdir()?;
+    let mut cache = EmbeddingCache::open(dir.path(), &encoder)?;
+    cache.lookup(&refs, &encoder)?;
+    let hits = time_per_call(1.0, || {
+        cache.lookup(&refs, &encoder).expect("cached");
+    });
+    Ok(vec![
+        Measurement {
+            name: "text_encode_batch_1_texts_per_s".into(),
+            value: 1.0 / single.median,
+            unit: "texts/s",
+        },
+        Measurement {
+            name: "text_encode_batch_64_texts_per_s".into(),
+            value: 64.0 / batch.median,
+            unit: "texts/s",
+        },
+        Measurement {
+            name: "text_cache_hit_lookups_per_s".into(),
+            value: 64.0 / hits.median,
+            unit: "texts/s",
+        },
+    ])
+}
+
 /// Runs the benchmark called `name`, or all of them for `None`.
 pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
     let names: Vec<&str> = match name {
@@ -251,6 +319,7 @@ pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
             "recover_from_ric" => bench_recover(),
             "prepare" => bench_prepare()?,
             "conditions" => bench_conditions()?,
+            "text" => bench_text()?,
             _ => bench_synth()?,
         });
     }
