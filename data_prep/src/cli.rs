@@ -218,10 +218,9 @@ impl EmbedArgs {
                 .with_context(|| format!("{}: cannot read", f.display()))?;
             texts.extend(body.lines().map(str::to_string));
         }
-        let out = self
-            .out
-            .as_ref()
-            .expect("clap requires --out without --dataset");
+        let Some(out) = self.out.as_ref() else {
+            anyhow::bail!("embed: give --out FILE.npy (or --dataset ROOT)");
+        };
         crate::embed::embed_texts(encoder.as_ref(), &texts, out)?;
         println!(
             "embed: {} texts → {} ({}-dim, {}, {:.2} s)",

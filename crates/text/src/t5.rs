@@ -107,9 +107,11 @@ impl TextEncoder for SentenceT5 {
         for text in texts {
             let mut ids = crate::files::token_ids(&self.tokenizer, &self.tokenizer_path, text)?;
             ids.truncate(self.max_len.max(1));
+            if ids.is_empty() {
+                ids.push(0);
+            }
+            let n = ids.len();
             let run = |encoder: &mut T5EncoderModel| -> candle_core::Result<Embeddings> {
-                let n = ids.len().max(1);
-                let ids = if ids.is_empty() { vec![0] } else { ids.clone() };
                 let input = Tensor::from_vec(ids, (1, n), &Device::Cpu)?;
                 let hidden = encoder.forward(&input)?;
                 let pooled = hidden.mean(1)?;
