@@ -2,6 +2,15 @@
 
 use std::process::Command;
 
+/// Fails the test with the command's stderr unless it succeeded.
+fn assert_ok(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn s2a(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_s2a"))
         .args(args)
@@ -15,17 +24,9 @@ fn synth_then_prepare_produces_a_training_ready_dataset() {
     let root = dir.path().join("mini");
     let root_s = root.to_str().unwrap();
     let out = s2a(&["synth", "--out", root_s, "--clips", "9", "--seed", "5"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let out = s2a(&["prepare", root_s, "--mirror"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("18 processed, 0 already done, 0 skipped"),
@@ -82,11 +83,7 @@ fn synth_then_prepare_produces_a_training_ready_dataset() {
         "--samples",
         "3",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("[all]: 18 segments from 18 motions"),
@@ -123,11 +120,7 @@ fn prepare_on_a_missing_root_fails_with_the_path() {
 #[test]
 fn bench_prints_one_json_object_per_line() {
     let out = s2a(&["bench", "recover_from_ric"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(lines.len(), 1);
@@ -154,11 +147,7 @@ fn embed_writes_rows_in_input_order() {
         "--from",
         list.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let e = motion::io::read_npy_f32(&out_path).unwrap();
     assert_eq!(e.shape, vec![3, 384]);
     // row 0 is "a person kicks" on its own

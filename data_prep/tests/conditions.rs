@@ -9,30 +9,12 @@ use data::{
     ConditionBatch, ConditionBatcher, ConditionConfig, ConditionDataset, KEYPOSE_FILE,
     KeyposeTable, MotionDataset, Protocol, ReaderConfig, dataloader,
 };
-use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
 use motion::io::read_joints;
 
+mod common;
+
 fn dataset() -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    synth(&SynthOptions {
-        out: dir.path().to_path_buf(),
-        clips: 76,
-        seed: 4,
-        progress: false,
-    })
-    .unwrap();
-    prepare(&PrepareOptions {
-        root: dir.path().to_path_buf(),
-        mirror: false,
-        feet_threshold: motion::FEET_THRESHOLD,
-        min_frames: 2,
-        force: false,
-        target_offsets: None,
-        threads: Some(2),
-        progress: false,
-    })
-    .unwrap();
-    dir
+    common::prepared(76, 4)
 }
 
 fn values<const D: usize>(t: &Tensor<D>) -> Vec<f32> {

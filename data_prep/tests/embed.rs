@@ -2,24 +2,13 @@
 //! encoded once.
 
 use data_prep::embed::{embed_dataset, encoder};
-use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
 use text::EmbeddingCache;
+
+mod common;
 
 #[test]
 fn the_dataset_cache_holds_each_text_once() {
-    let dir = tempfile::tempdir().unwrap();
-    synth(&SynthOptions {
-        out: dir.path().to_path_buf(),
-        clips: 38,
-        seed: 1,
-        progress: false,
-    })
-    .unwrap();
-    prepare(&PrepareOptions {
-        progress: false,
-        ..PrepareOptions::new(dir.path())
-    })
-    .unwrap();
+    let dir = common::prepared(38, 1);
     let enc = encoder(None).unwrap();
     let first = embed_dataset(enc.as_ref(), dir.path(), "all", false).unwrap();
     // 15 action words → 15 simplified texts, plus ""
