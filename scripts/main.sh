@@ -1,17 +1,22 @@
 #!/usr/bin/env bash
 # The main job on the embedded default data: build the CLI, generate the procedural
 # mini-HumanML3D, prepare it (features, new_joints, Mean/Std, mirrored clips), and load its
-# test split as training does (manifest, skips, a picture of the 2D conditions), then fill its
-# text-embedding cache with the default encoder (all-MiniLM-L6-v2, fetched once).
-#   scripts/main.sh [OUT_DIR] [CLIPS] [SEED]
+# test split as training does (manifest, skips, a picture of the 2D conditions), fill its
+# text-embedding cache with the default encoder (all-MiniLM-L6-v2, fetched once), then train
+# the motion VAE and the MLD denoiser with configs/tiny.toml and sample a few action words.
+#   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-data/mini-humanml3d}"
 CLIPS="${2:-400}"
 SEED="${3:-0}"
+RUNS="${4:-runs}"
 scripts/fetch_models.sh
 cargo build --release --locked -p s2a
 ./target/release/s2a synth --out "$OUT" --clips "$CLIPS" --seed "$SEED"
 ./target/release/s2a prepare "$OUT" --mirror
 ./target/release/s2a dataset "$OUT" --split test --samples 6
 ./target/release/s2a embed --dataset "$OUT"
+./target/release/s2a train-vae --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-vae" --resume
+./target/release/s2a train-mld --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-mld" --vae "$RUNS/tiny-vae" --resume
+./target/release/s2a sample --run "$RUNS/tiny-mld" --frames 40 --count 2 --out "$RUNS/tiny-samples" kick jump walk sit

@@ -4,6 +4,9 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
+use experiments::sample::SampleArgs;
+use experiments::stage::StageArgs;
+use experiments::train_mld::TrainMldArgs;
 
 #[derive(Parser)]
 #[command(
@@ -26,9 +29,16 @@ enum Command {
     Dataset(DatasetArgs),
     /// Text embeddings from the frozen encoder (to .npy), or a dataset's embedding cache.
     Embed(EmbedArgs),
+    /// Train the motion VAE (writes the run directory given by --run).
+    TrainVae(StageArgs),
+    /// Train the MLD denoiser on latents of a trained VAE (--vae RUN).
+    TrainMld(TrainMldArgs),
+    /// Generate motions for action words with a train-mld run: .npy features and joints and
+    /// a filmstrip PNG.
+    Sample(SampleArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
-        /// One of: process_file, recover_from_ric, prepare, synth, conditions, text (default: all).
+        /// One of: process_file, recover_from_ric, prepare, synth, conditions, text, mld (default: all).
         name: Option<String>,
     },
 }
@@ -39,6 +49,9 @@ fn main() -> Result<()> {
         Command::Prepare(args) => args.run(),
         Command::Dataset(args) => args.run(),
         Command::Embed(args) => args.run(),
+        Command::TrainVae(args) => experiments::train_vae::run(&args),
+        Command::TrainMld(args) => experiments::train_mld::run(&args),
+        Command::Sample(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name.as_deref())? {
                 println!("{}", serde_json::to_string(&m)?);

@@ -177,3 +177,169 @@ fn embed_writes_rows_in_input_order() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
 }
+
+/// A micro run configuration for the end-to-end test (seconds on a CPU).
+fn micro_config(root: &std::path::Path) -> String {
+    format!(
+        r#"seed = 3
+[data]
+root = "{root}"
+val_split = "test"
+text_model = "{model}"
+crop_min_frames = 20
+crop_max_frames = 24
+[vae]
+max_positions = 32
+[vae.transformer]
+d_model = 16
+d_ff = 32
+heads = 2
+layers = 3
+dropout = 0.1
+[denoiser]
+time_features = 16
+max_positions = 4
+[denoiser.transformer]
+d_model = 16
+d_ff = 32
+heads = 2
+layers = 3
+dropout = 0.1
+[diffusion]
+sample_steps = 10
+[train_vae]
+steps = 6
+batch_size = 4
+warmup_steps = 2
+val_every = 3
+checkpoint_every = 3
+val_batches = 1
+[train_mld]
+steps = 6
+batch_size = 4
+warmup_steps = 2
+val_every = 3
+checkpoint_every = 3
+val_batches = 1
+"#,
+        root = root.display(),
+        model = text::default_model_dir().display()
+    )
+}
+
+#[test]
+fn synth_prepare_train_vae_train_mld_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("mini");
+    let root_s = root.to_str().unwrap();
+    assert_ok(&s2a(&[
+        "synth", "--out", root_s, "--clips", "40", "--seed", "2",
+    ]));
+    assert_ok(&s2a(&["prepare", root_s]));
+    let config = dir.path().join("micro.toml");
+    std::fs::write(&config, micro_config(&root)).unwrap();
+    let cfg = config.to_str().unwrap();
+    let vae = dir.path().join("runs/vae");
+    let vae_s = vae.to_str().unwrap();
+    // interrupted after 3 steps, then resumed to the end
+    assert_ok(&s2a(&[
+        "train-vae",
+        "--config",
+        cfg,
+        "--run",
+        vae_s,
+        "--stop-after",
+        "3",
+    ]));
+    assert!(!vae.join("test_metrics.json").exists());
+    let out = s2a(&["train-vae", "--config", cfg, "--run", vae_s, "--resume"]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("test MPJPE") && stdout.contains("mean-pose baseline"),
+        "{stdout}"
+    );
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "validation.csv",
+        "loss.png",
+        "train.log",
+        "test_metrics.json",
+        "reconstruction.png",
+        "checkpoint/model.bpk",
+        "checkpoint/optim.bpk",
+        "Mean.npy",
+    ] {
+        assert!(vae.join(f).is_file(), "{f} missing");
+    }
+    assert_eq!(
+        std::fs::read_to_string(vae.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        7
+    );
+    assert!(
+        std::fs::read_to_string(vae.join("train.log"))
+            .unwrap()
+            .contains("resumed at step 3")
+    );
+
+    let mld = dir.path().join("runs/mld");
+    let mld_s = mld.to_str().unwrap();
+    let out = s2a(&[
+        "train-mld",
+        "--config",
+        cfg,
+        "--run",
+        mld_s,
+        "--vae",
+        vae_s,
+        "--samples-per-word",
+        "2",
+    ]);
+    assert_ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("nearest-neighbour recognition"), "{stdout}");
+    assert!(mld.join("test_metrics.json").is_file());
+
+    let samples = dir.path().join("samples");
+    let out = s2a(&[
+        "sample",
+        "--run",
+        mld_s,
+        "--frames",
+        "24",
+        "--count",
+        "2",
+        "--out",
+        samples.to_str().unwrap(),
+        "kick",
+        "jump",
+    ]);
+    assert_ok(&out);
+    let joints = motion::io::read_npy_f32(&samples.join("kick_01.joints.npy")).unwrap();
+    assert_eq!(joints.shape, vec![24, 22, 3]);
+    assert!(joints.data.iter().all(|v| v.is_finite()));
+    let feats = motion::io::read_npy_f32(&samples.join("jump_00.features.npy")).unwrap();
+    assert_eq!(feats.shape, vec![24, 263]);
+    assert!(samples.join("filmstrip.png").is_file());
+
+    // bad input: a misspelt config field is named
+    std::fs::write(
+        &config,
+        micro_config(&root).replace("crop_unit", "x").replace(
+            "val_every = 3\ncheckpoint_every",
+            "val_evry = 3\ncheckpoint_every",
+        ),
+    )
+    .unwrap();
+    let out = s2a(&["train-vae", "--config", cfg, "--run", vae_s]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("val_evry") && err.contains("micro.toml"),
+        "{err}"
+    );
+}

@@ -20,13 +20,14 @@ pub struct Measurement {
 }
 
 /// The names `s2a bench NAME` accepts.
-pub const BENCHMARKS: [&str; 6] = [
+pub const BENCHMARKS: [&str; 7] = [
     "process_file",
     "recover_from_ric",
     "prepare",
     "synth",
     "conditions",
     "text",
+    "mld",
 ];
 
 /// Median of `samples` (sorted in place).
@@ -320,6 +321,7 @@ pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
             "prepare" => bench_prepare()?,
             "conditions" => bench_conditions()?,
             "text" => bench_text()?,
+            "mld" => crate::bench_mld::bench_mld()?,
             _ => bench_synth()?,
         });
     }

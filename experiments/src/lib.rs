@@ -1,3 +1,23 @@
-//! Experiment drivers of sketch2anim-rs. For now: the benchmarks behind `s2a bench`.
+//! Experiment drivers of sketch2anim-rs: training stages, sampling, benchmarks.
+//!
+//! - [`config`]: the run configuration (`configs/*.toml`);
+//! - [`motions`]: deterministic batches of motion crops;
+//! - [`texts`]: action-word embeddings through the text cache;
+//! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
+//! - [`stage`]: run setup shared by the stages;
+//! - [`train_vae`], [`train_mld`]: the `train-vae` and `train-mld` stages;
+//! - [`sample`]: text-to-motion generation and `s2a sample`;
+//! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
+//! - [`bench`], [`bench_mld`]: the benchmarks behind `s2a bench`.
 
 pub mod bench;
+pub mod bench_mld;
+pub mod config;
+pub mod motions;
+pub mod recognition;
+pub mod sample;
+pub mod stage;
+pub mod texts;
+pub mod train;
+pub mod train_mld;
+pub mod train_vae;

@@ -1,10 +1,25 @@
-//! Burn side of sketch2anim-rs: device choice and differentiable motion operators.
+//! Burn side of sketch2anim-rs: devices, differentiable motion operators and the networks.
 //!
 //! - [`device`]: the compute backend (Flex by default; `wgpu` and `ndarray` features);
-//! - [`recover`]: `recover_from_ric` on `[B, T, 263]` tensors, differentiable.
+//! - [`recover`]: `recover_from_ric` on `[B, T, 263]` tensors, differentiable;
+//! - [`skip`]: the skip-transformer stack shared by every network;
+//! - [`vae`]: the motion VAE (`[B, T, 263]` ↔ latent `[B, k, d]`);
+//! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
+//! - [`diffusion`]: noise schedule, DDPM targets and posterior, DDIM, classifier-free guidance;
+//! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective.
 
+pub mod denoiser;
 pub mod device;
+pub mod diffusion;
+pub mod losses;
 pub mod recover;
+pub mod skip;
+pub mod vae;
 
+pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
+pub use diffusion::{Ddim, DiffusionConfig, NoiseSchedule};
+pub use losses::{FeatureNorm, VaeLoss, VaeLossConfig, root_aligned_mpjpe};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
+pub use skip::{SkipTransformer, SkipTransformerConfig, TransformerShape};
+pub use vae::{LatentDistribution, MotionVae, MotionVaeConfig};

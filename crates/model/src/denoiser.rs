@@ -1,0 +1,204 @@
+//! The MLD denoiser: a skip-transformer encoder over the tokens `[z_t; time; text]` that
+//! predicts the noise ε of a latent. Conditioning is in-context (no cross-attention); ControlNet
+//! residuals enter after each block.
+
+use burn::module::Param;
+use burn::nn::activation::{Relu, SiLU};
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::skip::{SkipOutput, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
+
+/// How the action-word embedding enters the token sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TextToken {
+    /// Its own token: `[z_t; time; text]` (the official code).
+    #[default]
+    Separate,
+    /// Added to the time token: `[z_t; time + text]` (the paper's supplementary wording).
+    AddToTime,
+}
+
+/// Architecture of [`Denoiser`] (the `[denoiser]` config section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DenoiserConfig {
+    /// Latent tokens `k` (must equal the VAE's).
+    pub latent_tokens: usize,
+    /// Width of the text embedding (the encoder's `dim()`; 384 for MiniLM). Set by the
+    /// training binary from the embedding cache; a config value is checked against it.
+    pub text_dim: usize,
+    /// Width of the sinusoidal timestep features before the time MLP.
+    pub time_features: usize,
+    /// Where the text goes.
+    pub text_token: TextToken,
+    /// The skip stack; `d_model` is the latent width `d`.
+    pub transformer: TransformerShape,
+    /// Learned positions available (≥ the token count).
+    pub max_positions: usize,
+}
+
+impl Default for DenoiserConfig {
+    fn default() -> Self {
+        Self {
+            latent_tokens: 1,
+            text_dim: 384,
+            time_features: 256,
+            text_token: TextToken::Separate,
+            transformer: TransformerShape::paper(),
+            max_positions: 500,
+        }
+    }
+}
+
+impl DenoiserConfig {
+    /// Tokens in the sequence.
+    pub fn tokens(&self) -> usize {
+        match self.text_token {
+            TextToken::Separate => self.latent_tokens + 2,
+            TextToken::AddToTime => self.latent_tokens + 1,
+        }
+    }
+
+    /// Checks sizes; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        self.transformer.validate("denoiser.transformer", true)?;
+        if self.latent_tokens == 0 || self.text_dim == 0 {
+            return Err("denoiser: latent_tokens and text_dim must be positive".into());
+        }
+        if self.time_features < 2 || self.time_features % 2 != 0 {
+            return Err(format!(
+                "denoiser.time_features {} must be even and ≥ 2",
+                self.time_features
+            ));
+        }
+        if self.max_positions < self.tokens() {
+            return Err(format!(
+                "denoiser.max_positions {} < {} tokens",
+                self.max_positions,
+                self.tokens()
+            ));
+        }
+        Ok(())
+    }
+
+    /// A freshly initialised denoiser.
+    pub fn init(&self, device: &Device) -> Denoiser {
+        let d = self.transformer.d_model;
+        let linear = |i, o| {
+            LinearConfig::new(i, o)
+                .with_initializer(xavier())
+                .init(device)
+        };
+        Denoiser {
+            time_in: linear(self.time_features, d),
+            time_out: linear(d, d),
+            text_proj: linear(self.text_dim, d),
+            positions: Initializer::Uniform { min: 0.0, max: 1.0 }
+                .init([self.max_positions, d], device),
+            encoder: SkipTransformerConfig::encoder(self.transformer).init(device),
+            silu: SiLU::new(),
+            relu: Relu::new(),
+            latent_tokens: self.latent_tokens,
+            time_features: self.time_features,
+            add_text_to_time: self.text_token == TextToken::AddToTime,
+        }
+    }
+}
+
+/// Sinusoidal features of timesteps, cos first: `[cos(t·f_j), sin(t·f_j)]` with
+/// `f_j = exp(−ln(10⁴)·j/half)`. `t`: `[B]` → `[B, dim]`.
+pub fn timestep_features(t: Tensor<1>, dim: usize) -> Tensor<2> {
+    let half = dim / 2;
+    let freqs: Vec<f32> = (0..half)
+        .map(|j| (-(10_000f64.ln()) * j as f64 / half as f64).exp() as f32)
+        .collect();
+    let freqs = Tensor::<1>::from_data(TensorData::new(freqs, [half]), &t.device());
+    let args = t.unsqueeze_dim::<2>(1) * freqs.unsqueeze::<2>(); // [B, half]
+    Tensor::cat(vec![args.clone().cos(), args.sin()], 1)
+}
+
+/// The denoiser ε_θ(z_t, t, a) (see the module docs).
+#[derive(Module, Debug)]
+pub struct Denoiser {
+    /// `Linear(time_features → d)`.
+    pub time_in: Linear,
+    /// `Linear(d → d)` after SiLU.
+    pub time_out: Linear,
+    /// `Linear(text_dim → d)` after ReLU.
+    pub text_proj: Linear,
+    /// Learned token positions, `[max_positions, d]`.
+    pub positions: Param<Tensor<2>>,
+    /// The skip stack (final norm).
+    pub encoder: SkipTransformer,
+    silu: SiLU,
+    relu: Relu,
+    /// `k`.
+    pub latent_tokens: usize,
+    /// Sinusoid width.
+    pub time_features: usize,
+    /// [`TextToken::AddToTime`].
+    pub add_text_to_time: bool,
+}
+
+impl Denoiser {
+    /// The time token, `[B] → [B, 1, d]`.
+    pub fn time_token(&self, t: Tensor<1>) -> Tensor<3> {
+        let x = timestep_features(t, self.time_features);
+        let x = self
+            .time_out
+            .forward(self.silu.forward(self.time_in.forward(x)));
+        x.unsqueeze_dim(1)
+    }
+
+    /// The text token, `[B, text_dim] → [B, 1, d]`.
+    pub fn text_token(&self, text: Tensor<2>) -> Tensor<3> {
+        self.text_proj
+            .forward(self.relu.forward(text))
+            .unsqueeze_dim(1)
+    }
+
+    /// The token sequence with positions: `z_t` `[B, k, d]`, `t` `[B]`, `text` `[B, D]` →
+    /// `[B, S, d]` with `S` = k + 2 (separate text token) or k + 1.
+    pub fn tokens(&self, z_t: Tensor<3>, t: Tensor<1>, text: Tensor<2>) -> Tensor<3> {
+        let time = self.time_token(t);
+        let text = self.text_token(text);
+        let x = if self.add_text_to_time {
+            Tensor::cat(vec![z_t, time + text], 1)
+        } else {
+            Tensor::cat(vec![z_t, time, text], 1)
+        };
+        let s = x.dims()[1];
+        x + self.positions.val().slice(s![0..s, ..]).unsqueeze::<3>()
+    }
+
+    /// Runs the stack on [`Self::tokens`] with optional per-block `residuals` (`L` tensors
+    /// `[B, S, d]`); returns every block's output too.
+    pub fn forward_blocks(
+        &self,
+        z_t: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        residuals: Option<&[Tensor<3>]>,
+    ) -> SkipOutput {
+        let x = self.tokens(z_t, t, text);
+        self.encoder.forward(x, None, None, residuals)
+    }
+
+    /// Predicted noise `[B, k, d]` for `z_t` `[B, k, d]` at timesteps `t` `[B]` given text
+    /// embeddings `[B, D]`.
+    pub fn forward(
+        &self,
+        z_t: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        residuals: Option<&[Tensor<3>]>,
+    ) -> Tensor<3> {
+        let k = self.latent_tokens;
+        self.forward_blocks(z_t, t, text, residuals)
+            .hidden
+            .slice(s![.., 0..k, ..])
+    }
+}

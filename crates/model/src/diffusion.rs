@@ -1,0 +1,299 @@
+//! Latent diffusion maths: the DDPM noise schedule and training targets, the DDPM posterior,
+//! DDIM sampling, and classifier-free guidance around a [`Denoiser`].
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::denoiser::Denoiser;
+
+/// Schedule and sampler settings (the `[diffusion]` config section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DiffusionConfig {
+    /// Training timesteps `T`.
+    pub train_steps: usize,
+    /// First β of the scaled-linear schedule.
+    pub beta_start: f64,
+    /// Last β.
+    pub beta_end: f64,
+    /// DDIM sampling steps.
+    pub sample_steps: usize,
+    /// DDIM η (0: deterministic).
+    pub eta: f64,
+    /// Classifier-free guidance scale `w` (1: no guidance).
+    pub guidance: f64,
+    /// Probability of replacing the text by the empty prompt in training.
+    pub text_dropout: f64,
+    /// Offset added to the DDIM timesteps (diffusers' `steps_offset`).
+    pub steps_offset: usize,
+}
+
+impl Default for DiffusionConfig {
+    fn default() -> Self {
+        Self {
+            train_steps: 1000,
+            beta_start: 0.00085,
+            beta_end: 0.012,
+            sample_steps: 50,
+            eta: 0.0,
+            guidance: 7.5,
+            text_dropout: 0.1,
+            steps_offset: 1,
+        }
+    }
+}
+
+impl DiffusionConfig {
+    /// Checks ranges; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.train_steps < 2 {
+            return Err("diffusion.train_steps must be ≥ 2".into());
+        }
+        if !(0.0 < self.beta_start && self.beta_start < self.beta_end && self.beta_end < 1.0) {
+            return Err("diffusion: expected 0 < beta_start < beta_end < 1".into());
+        }
+        if self.sample_steps == 0 || self.sample_steps > self.train_steps {
+            return Err(format!(
+                "diffusion.sample_steps {} must be in 1..={}",
+                self.sample_steps, self.train_steps
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.text_dropout) {
+            return Err("diffusion.text_dropout must be in [0, 1]".into());
+        }
+        if self.eta < 0.0 {
+            return Err("diffusion.eta must be ≥ 0".into());
+        }
+        Ok(())
+    }
+
+    /// The noise schedule.
+    pub fn schedule(&self) -> NoiseSchedule {
+        NoiseSchedule::scaled_linear(self.train_steps, self.beta_start, self.beta_end)
+    }
+
+    /// The DDIM sampler of this config.
+    pub fn ddim(&self) -> Ddim {
+        Ddim::new(
+            self.schedule(),
+            self.sample_steps,
+            self.steps_offset,
+            self.eta,
+        )
+    }
+}
+
+/// β_t and ᾱ_t = ∏_{s ≤ t} (1 − β_s) for t = 0..T.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseSchedule {
+    /// β per step.
+    pub betas: Vec<f64>,
+    /// ᾱ per step.
+    pub alphas_cumprod: Vec<f64>,
+}
+
+/// A per-sample coefficient as `[B, 1, 1]`.
+fn per_sample(values: Vec<f32>, device: &Device) -> Tensor<3> {
+    let b = values.len();
+    Tensor::from_data(TensorData::new(values, [b, 1, 1]), device)
+}
+
+impl NoiseSchedule {
+    /// `β_i = (linspace(√β₀, √β₁, T)_i)²`.
+    pub fn scaled_linear(steps: usize, beta_start: f64, beta_end: f64) -> Self {
+        let (a, b) = (beta_start.sqrt(), beta_end.sqrt());
+        let betas: Vec<f64> = (0..steps)
+            .map(|i| {
+                let s = a + (b - a) * i as f64 / (steps - 1) as f64;
+                s * s
+            })
+            .collect();
+        let mut prod = 1.0;
+        let alphas_cumprod = betas
+            .iter()
+            .map(|beta| {
+                prod *= 1.0 - beta;
+                prod
+            })
+            .collect();
+        Self {
+            betas,
+            alphas_cumprod,
+        }
+    }
+
+    /// Number of training timesteps.
+    pub fn len(&self) -> usize {
+        self.betas.len()
+    }
+
+    /// Whether the schedule is empty.
+    pub fn is_empty(&self) -> bool {
+        self.betas.is_empty()
+    }
+
+    fn coefficient(&self, t: &[usize], f: impl Fn(f64) -> f64, device: &Device) -> Tensor<3> {
+        per_sample(
+            t.iter()
+                .map(|&t| f(self.alphas_cumprod[t]) as f32)
+                .collect(),
+            device,
+        )
+    }
+
+    /// `z_t = √ᾱ_t z₀ + √(1 − ᾱ_t) ε`; `z0`, `noise`: `[B, k, d]`, `t`: B timesteps.
+    pub fn add_noise(&self, z0: Tensor<3>, noise: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        let device = z0.device();
+        z0 * self.coefficient(t, f64::sqrt, &device)
+            + noise * self.coefficient(t, |a| (1.0 - a).sqrt(), &device)
+    }
+
+    /// The clean latent implied by a noise prediction:
+    /// `x̂₀ = (z_t − √(1 − ᾱ_t) ε̂) / √ᾱ_t`.
+    pub fn predicted_origin(&self, z_t: Tensor<3>, eps: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        let device = z_t.device();
+        (z_t - eps * self.coefficient(t, |a| (1.0 - a).sqrt(), &device))
+            / self.coefficient(t, f64::sqrt, &device)
+    }
+
+    /// Mean of the DDPM posterior q(z_{t−1} | z_t, x₀):
+    /// `√ᾱ_{t−1} β_t/(1 − ᾱ_t) · x₀ + √α_t (1 − ᾱ_{t−1})/(1 − ᾱ_t) · z_t` (ᾱ_{−1} = 1).
+    pub fn posterior_mean(&self, x0: Tensor<3>, z_t: Tensor<3>, t: usize) -> Tensor<3> {
+        let a_t = self.alphas_cumprod[t];
+        let a_prev = if t == 0 {
+            1.0
+        } else {
+            self.alphas_cumprod[t - 1]
+        };
+        let beta = self.betas[t];
+        let c0 = a_prev.sqrt() * beta / (1.0 - a_t);
+        let ct = (1.0 - beta).sqrt() * (1.0 - a_prev) / (1.0 - a_t);
+        x0.mul_scalar(c0) + z_t.mul_scalar(ct)
+    }
+}
+
+/// The outcome of one DDIM step.
+#[derive(Debug, Clone)]
+pub struct DdimStep {
+    /// `z_{t_prev}`, `[B, k, d]`.
+    pub prev: Tensor<3>,
+    /// `x̂₀` at this step, `[B, k, d]`.
+    pub pred_original: Tensor<3>,
+}
+
+/// DDIM (Song et al.) over a sub-sequence of the training timesteps, with
+/// `set_alpha_to_one = false` (the last step uses ᾱ₀).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ddim {
+    /// The training schedule.
+    pub schedule: NoiseSchedule,
+    /// Timesteps visited, descending (`981, 961, …, 1` for 50 of 1000 with offset 1).
+    pub timesteps: Vec<usize>,
+    /// η.
+    pub eta: f64,
+}
+
+impl Ddim {
+    /// `steps` evenly spaced timesteps: `i · (T / steps) + offset`, descending.
+    pub fn new(schedule: NoiseSchedule, steps: usize, offset: usize, eta: f64) -> Self {
+        let ratio = schedule.len() / steps;
+        let last = schedule.len() - 1;
+        let timesteps = (0..steps)
+            .rev()
+            .map(|i| (i * ratio + offset).min(last))
+            .collect();
+        Self {
+            schedule,
+            timesteps,
+            eta,
+        }
+    }
+
+    /// The timestep after `timesteps[i]` (`None` after the last).
+    fn prev_timestep(&self, i: usize) -> Option<usize> {
+        self.timesteps.get(i + 1).copied()
+    }
+
+    /// Step `i` from `z_t` with noise prediction `eps` (`[B, k, d]`); `noise` (`[B, k, d]`
+    /// standard normal) is used only when η > 0.
+    pub fn step(
+        &self,
+        z_t: Tensor<3>,
+        eps: Tensor<3>,
+        i: usize,
+        noise: Option<Tensor<3>>,
+    ) -> DdimStep {
+        let t = self.timesteps[i];
+        let a_t = self.schedule.alphas_cumprod[t];
+        let a_prev = match self.prev_timestep(i) {
+            Some(p) => self.schedule.alphas_cumprod[p],
+            None => self.schedule.alphas_cumprod[0],
+        };
+        let b = z_t.dims()[0];
+        let x0 = self
+            .schedule
+            .predicted_origin(z_t, eps.clone(), &vec![t; b]);
+        let sigma = self.eta * ((1.0 - a_prev) / (1.0 - a_t) * (1.0 - a_t / a_prev)).sqrt();
+        let dir = (1.0 - a_prev - sigma * sigma).max(0.0).sqrt();
+        let mut prev = x0.clone().mul_scalar(a_prev.sqrt()) + eps.mul_scalar(dir);
+        if sigma > 0.0
+            && let Some(n) = noise
+        {
+            prev = prev + n.mul_scalar(sigma);
+        }
+        DdimStep {
+            prev,
+            pred_original: x0,
+        }
+    }
+}
+
+/// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`.
+pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
+    eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)
+}
+
+/// Noise prediction with classifier-free guidance at timestep `t` for every sample: one
+/// denoiser pass over `[uncond; cond]` (batch 2B) when `w ≠ 1`, else a conditional pass.
+/// `text`: `[B, D]`; `uncond`: `[1, D]` (the empty prompt).
+pub fn guided_eps(
+    denoiser: &Denoiser,
+    z_t: Tensor<3>,
+    t: usize,
+    text: Tensor<2>,
+    uncond: Tensor<2>,
+    w: f64,
+) -> Tensor<3> {
+    let b = z_t.dims()[0];
+    let device = z_t.device();
+    if (w - 1.0).abs() < f64::EPSILON {
+        let ts = Tensor::<1>::full([b], t as f32, &device);
+        return denoiser.forward(z_t, ts, text, None);
+    }
+    let d = uncond.dims()[1];
+    let texts = Tensor::cat(vec![uncond.expand([b, d]), text], 0);
+    let ts = Tensor::<1>::full([2 * b], t as f32, &device);
+    let eps = denoiser.forward(Tensor::cat(vec![z_t.clone(), z_t], 0), ts, texts, None);
+    let eps_u = eps.clone().slice(s![0..b, .., ..]);
+    let eps_c = eps.slice(s![b..2 * b, .., ..]);
+    guide(eps_u, eps_c, w)
+}
+
+/// DDIM sampling from `z_T` `[B, k, d]` with guidance `w`; returns `z₀`. `noise(i)` supplies
+/// the step noise when η > 0.
+pub fn sample_latents(
+    denoiser: &Denoiser,
+    ddim: &Ddim,
+    z_t: Tensor<3>,
+    text: Tensor<2>,
+    uncond: Tensor<2>,
+    w: f64,
+    mut noise: impl FnMut(usize) -> Option<Tensor<3>>,
+) -> Tensor<3> {
+    let mut z = z_t;
+    for (i, &t) in ddim.timesteps.iter().enumerate() {
+        let eps = guided_eps(denoiser, z.clone(), t, text.clone(), uncond.clone(), w);
+        z = ddim.step(z, eps, i, noise(i)).prev;
+    }
+    z
+}

@@ -1,0 +1,149 @@
+//! Training losses on motions: masked SmoothL1 on features and on joints recovered through the
+//! differentiable `recover_from_ric`, and the VAE objective.
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::recover::recover_from_ric;
+use crate::vae::LatentDistribution;
+
+/// Feature statistics on the device, for de-normalising network outputs.
+#[derive(Debug, Clone)]
+pub struct FeatureNorm {
+    /// Per-channel mean, `[1, 1, 263]`.
+    pub mean: Tensor<3>,
+    /// Per-channel std, `[1, 1, 263]`.
+    pub std: Tensor<3>,
+}
+
+impl FeatureNorm {
+    /// From host vectors of equal length `C`.
+    pub fn new(mean: &[f32], std: &[f32], device: &Device) -> Self {
+        let c = mean.len();
+        let t = |v: &[f32]| Tensor::from_data(TensorData::new(v.to_vec(), [1, 1, c]), device);
+        Self {
+            mean: t(mean),
+            std: t(std),
+        }
+    }
+
+    /// `x · std + mean`; `[B, T, C]`.
+    pub fn denormalize(&self, x: Tensor<3>) -> Tensor<3> {
+        x * self.std.clone() + self.mean.clone()
+    }
+
+    /// Global joints `[B, T, 22, 3]` of normalised features `[B, T, 263]`.
+    pub fn joints(&self, x: Tensor<3>) -> Tensor<4> {
+        recover_from_ric(self.denormalize(x))
+    }
+}
+
+/// Elementwise SmoothL1 with β = 1: `0.5 d²` where `|d| < 1`, else `|d| − 0.5`.
+pub fn smooth_l1<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> Tensor<D> {
+    let d = (a - b).abs();
+    let large = d.clone().greater_equal_elem(1.0);
+    d.clone()
+        .powi_scalar(2)
+        .mul_scalar(0.5)
+        .mask_where(large, d.sub_scalar(0.5))
+}
+
+/// Mean of `values` `[B, T, …]` over the frames where `frame_mask` `[B, T]` is 1 (and over
+/// every trailing element); `[1]`.
+pub fn masked_mean<const D: usize>(values: Tensor<D>, frame_mask: &Tensor<2>) -> Tensor<1> {
+    let dims = values.dims();
+    let per_frame: usize = dims[2..].iter().product();
+    let [b, t] = frame_mask.dims();
+    let flat: Tensor<3> = values.reshape([b, t, per_frame]);
+    let m = frame_mask.clone().unsqueeze_dim::<3>(2);
+    let count = frame_mask
+        .clone()
+        .sum()
+        .mul_scalar(per_frame as f64)
+        .clamp_min(1.0);
+    (flat * m).sum().div(count)
+}
+
+/// Weights of the VAE objective (the `[vae_loss]` config section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VaeLossConfig {
+    /// Weight of SmoothL1 on normalised features.
+    pub features: f64,
+    /// Weight of SmoothL1 on recovered joint positions (metres).
+    pub joints: f64,
+    /// Weight of the KL term.
+    pub kl: f64,
+    /// Average over real frames only (true), or over the whole padded batch as the official
+    /// code does (false).
+    pub mask_padding: bool,
+}
+
+impl Default for VaeLossConfig {
+    fn default() -> Self {
+        Self {
+            features: 1.0,
+            joints: 1.0,
+            kl: 1e-4,
+            mask_padding: true,
+        }
+    }
+}
+
+/// The VAE loss and its terms, each `[1]`.
+#[derive(Debug, Clone)]
+pub struct VaeLoss {
+    /// Weighted sum.
+    pub total: Tensor<1>,
+    /// Feature SmoothL1.
+    pub features: Tensor<1>,
+    /// Joint SmoothL1.
+    pub joints: Tensor<1>,
+    /// KL divergence.
+    pub kl: Tensor<1>,
+}
+
+impl VaeLossConfig {
+    /// The loss of `reconstruction` against `target` (both normalised `[B, T, 263]`).
+    pub fn loss(
+        &self,
+        reconstruction: Tensor<3>,
+        target: Tensor<3>,
+        frame_mask: &Tensor<2>,
+        dist: &LatentDistribution,
+        norm: &FeatureNorm,
+    ) -> VaeLoss {
+        let mask = if self.mask_padding {
+            frame_mask.clone()
+        } else {
+            frame_mask.ones_like()
+        };
+        let target_joints = norm.joints(target.clone()).detach();
+        let joints = masked_mean(
+            smooth_l1(norm.joints(reconstruction.clone()), target_joints),
+            &mask,
+        );
+        let features = masked_mean(smooth_l1(reconstruction, target), &mask);
+        let kl = dist.kl();
+        let total = features.clone().mul_scalar(self.features)
+            + joints.clone().mul_scalar(self.joints)
+            + kl.clone().mul_scalar(self.kl);
+        VaeLoss {
+            total,
+            features,
+            joints,
+            kl,
+        }
+    }
+}
+
+/// Mean per-joint position error after subtracting each frame's root joint, over the real
+/// frames of `frame_mask` `[B, T]`; `pred`, `target`: `[B, T, 22, 3]` metres → `[1]`.
+pub fn root_aligned_mpjpe(pred: Tensor<4>, target: Tensor<4>, frame_mask: &Tensor<2>) -> Tensor<1> {
+    let rel = |j: Tensor<4>| {
+        let root = j.clone().slice(s![.., .., 0..1, ..]);
+        j - root
+    };
+    let d = (rel(pred) - rel(target)).powi_scalar(2).sum_dim(3).sqrt(); // [B, T, 22, 1]
+    masked_mean(d, frame_mask)
+}

@@ -1,0 +1,284 @@
+//! The skip transformer: a stack of post-norm transformer blocks with U-Net style long skips,
+//! shared by the motion VAE, the denoiser, the ControlNet, the keypose adapter and the
+//! trajectory encoder.
+//!
+//! With `L = 2n + 1` layers there are `n` input blocks, one middle block and `n` output blocks.
+//! Each output block first merges the current hidden state with the output of its mirror input
+//! block (`Linear(2d → d)` of the concatenation). The forward pass exposes every block's
+//! output and accepts one additive residual per block (ControlNet injection).
+
+use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
+use burn::nn::transformer::{PositionWiseFeedForward, PositionWiseFeedForwardConfig};
+use burn::nn::{
+    Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
+};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Width, depth and regularisation of one transformer stack (a config section).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransformerShape {
+    /// Token width `d`.
+    pub d_model: usize,
+    /// Hidden width of the feed-forward layers.
+    pub d_ff: usize,
+    /// Attention heads (`d_model` must be a multiple).
+    pub heads: usize,
+    /// Blocks; odd for skip stacks.
+    pub layers: usize,
+    /// Dropout on attention weights and residual branches.
+    pub dropout: f64,
+}
+
+impl TransformerShape {
+    /// The paper's stack: d 256, ff 1024, 4 heads, 9 layers, dropout 0.1.
+    pub fn paper() -> Self {
+        Self {
+            d_model: 256,
+            d_ff: 1024,
+            heads: 4,
+            layers: 9,
+            dropout: 0.1,
+        }
+    }
+
+    /// Checks the shape; `what` names the config section in the message.
+    pub fn validate(&self, what: &str, skip: bool) -> Result<(), String> {
+        if self.d_model == 0 || self.d_ff == 0 || self.heads == 0 || self.layers == 0 {
+            return Err(format!("{what}: every size must be positive"));
+        }
+        if self.d_model % self.heads != 0 {
+            return Err(format!(
+                "{what}: d_model {} is not a multiple of heads {}",
+                self.d_model, self.heads
+            ));
+        }
+        if skip && self.layers % 2 == 0 {
+            return Err(format!(
+                "{what}: a skip stack needs an odd number of layers, found {}",
+                self.layers
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(format!("{what}: dropout {} is not in [0, 1)", self.dropout));
+        }
+        Ok(())
+    }
+}
+
+impl Default for TransformerShape {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// Weight initialisation of every matrix in the stacks (the official code re-initialises
+/// parameters with more than one dimension this way).
+pub(crate) fn xavier() -> Initializer {
+    Initializer::XavierUniform { gain: 1.0 }
+}
+
+/// Cross-attention sub-layer of a decoder block.
+#[derive(Module, Debug)]
+pub struct CrossAttention {
+    /// Attention from the tokens (queries) to the memory (keys, values).
+    pub attention: MultiHeadAttention,
+    /// Post-norm after the residual add.
+    pub norm: LayerNorm,
+}
+
+/// One post-norm block: self-attention, optional cross-attention to a memory, feed-forward;
+/// each sub-layer is `x = LN(x + Dropout(f(x)))`.
+#[derive(Module, Debug)]
+pub struct Block {
+    /// Self-attention over the tokens.
+    pub self_attention: MultiHeadAttention,
+    /// Norm after self-attention.
+    pub norm_self: LayerNorm,
+    /// Cross-attention (decoder blocks only).
+    pub cross: Option<CrossAttention>,
+    /// Feed-forward network (GELU).
+    pub feed_forward: PositionWiseFeedForward,
+    /// Norm after the feed-forward network.
+    pub norm_ff: LayerNorm,
+    /// Dropout on the residual branches.
+    pub dropout: Dropout,
+}
+
+fn attention(shape: &TransformerShape, device: &Device) -> MultiHeadAttention {
+    MultiHeadAttentionConfig::new(shape.d_model, shape.heads)
+        .with_dropout(shape.dropout)
+        .with_initializer(xavier())
+        .init(device)
+}
+
+fn norm(d: usize, device: &Device) -> LayerNorm {
+    LayerNormConfig::new(d).with_epsilon(1e-5).init(device)
+}
+
+impl Block {
+    fn new(shape: &TransformerShape, cross: bool, device: &Device) -> Self {
+        Self {
+            self_attention: attention(shape, device),
+            norm_self: norm(shape.d_model, device),
+            cross: cross.then(|| CrossAttention {
+                attention: attention(shape, device),
+                norm: norm(shape.d_model, device),
+            }),
+            feed_forward: PositionWiseFeedForwardConfig::new(shape.d_model, shape.d_ff)
+                .with_dropout(shape.dropout)
+                .with_initializer(xavier())
+                .init(device),
+            norm_ff: norm(shape.d_model, device),
+            dropout: DropoutConfig::new(shape.dropout).init(),
+        }
+    }
+
+    /// `x`: `[B, S, d]`; `mask_pad`: `[B, S]`, true on keys to ignore; `memory`: `[B, M, d]`
+    /// for decoder blocks. Returns `[B, S, d]`.
+    pub fn forward(
+        &self,
+        x: Tensor<3>,
+        mask_pad: Option<&Tensor<2, Bool>>,
+        memory: Option<&Tensor<3>>,
+    ) -> Tensor<3> {
+        let mut input = MhaInput::self_attn(x.clone());
+        if let Some(mask) = mask_pad {
+            input = input.mask_pad(mask.clone());
+        }
+        let a = self.self_attention.forward(input).context;
+        let mut x = self.norm_self.forward(x + self.dropout.forward(a));
+        if let (Some(cross), Some(memory)) = (&self.cross, memory) {
+            let input = MhaInput::new(x.clone(), memory.clone(), memory.clone());
+            let a = cross.attention.forward(input).context;
+            x = cross.norm.forward(x + self.dropout.forward(a));
+        }
+        let f = self.feed_forward.forward(x.clone());
+        self.norm_ff.forward(x + self.dropout.forward(f))
+    }
+}
+
+/// A skip stack: its shape, whether blocks cross-attend to a memory, and whether a final
+/// LayerNorm follows.
+#[derive(Debug, Clone, Copy)]
+pub struct SkipTransformerConfig {
+    /// Widths and depth.
+    pub shape: TransformerShape,
+    /// Decoder blocks (cross-attention to a memory).
+    pub cross_attention: bool,
+    /// A LayerNorm on the final hidden state.
+    pub final_norm: bool,
+}
+
+impl SkipTransformerConfig {
+    /// An encoder stack (self-attention only) with a final norm.
+    pub fn encoder(shape: TransformerShape) -> Self {
+        Self {
+            shape,
+            cross_attention: false,
+            final_norm: true,
+        }
+    }
+
+    /// A decoder stack (cross-attention to a memory) with a final norm.
+    pub fn decoder(shape: TransformerShape) -> Self {
+        Self {
+            shape,
+            cross_attention: true,
+            final_norm: true,
+        }
+    }
+
+    /// Builds the stack. `shape.layers` must be odd (see [`TransformerShape::validate`]).
+    pub fn init(&self, device: &Device) -> SkipTransformer {
+        let n = self.shape.layers / 2;
+        let d = self.shape.d_model;
+        let block = || Block::new(&self.shape, self.cross_attention, device);
+        SkipTransformer {
+            input_blocks: (0..n).map(|_| block()).collect(),
+            middle: block(),
+            output_blocks: (0..n).map(|_| block()).collect(),
+            merges: (0..n)
+                .map(|_| {
+                    LinearConfig::new(2 * d, d)
+                        .with_initializer(xavier())
+                        .init(device)
+                })
+                .collect(),
+            norm: self.final_norm.then(|| norm(d, device)),
+        }
+    }
+}
+
+/// What a skip stack returns.
+#[derive(Debug, Clone)]
+pub struct SkipOutput {
+    /// The last block's output, after the final norm if there is one, `[B, S, d]`.
+    pub hidden: Tensor<3>,
+    /// Every block's output in order (input blocks, middle, output blocks), each after its
+    /// residual was added and before the final norm; `L` tensors `[B, S, d]`.
+    pub blocks: Vec<Tensor<3>>,
+}
+
+/// The skip stack (see the module docs).
+#[derive(Module, Debug)]
+pub struct SkipTransformer {
+    /// The `n` blocks before the middle one.
+    pub input_blocks: Vec<Block>,
+    /// The middle block.
+    pub middle: Block,
+    /// The `n` blocks after it.
+    pub output_blocks: Vec<Block>,
+    /// `Linear(2d → d)` merging each output block's input with its mirror's output.
+    pub merges: Vec<Linear>,
+    /// Optional final LayerNorm.
+    pub norm: Option<LayerNorm>,
+}
+
+impl SkipTransformer {
+    /// Number of blocks `L`.
+    pub fn layers(&self) -> usize {
+        2 * self.input_blocks.len() + 1
+    }
+
+    /// Runs the stack.
+    ///
+    /// - `x`: `[B, S, d]` tokens;
+    /// - `mask_pad`: `[B, S]`, true on tokens that must not be attended to;
+    /// - `memory`: `[B, M, d]` for decoder stacks;
+    /// - `residuals`: `L` tensors `[B, S, d]`; residual `i` is added right after block `i`
+    ///   (the skip stack keeps the sum).
+    pub fn forward(
+        &self,
+        x: Tensor<3>,
+        mask_pad: Option<&Tensor<2, Bool>>,
+        memory: Option<&Tensor<3>>,
+        residuals: Option<&[Tensor<3>]>,
+    ) -> SkipOutput {
+        let mut blocks = Vec::with_capacity(self.layers());
+        let add = |i: usize, h: Tensor<3>| match residuals {
+            Some(r) => h + r[i].clone(),
+            None => h,
+        };
+        let mut h = x;
+        for block in &self.input_blocks {
+            h = add(blocks.len(), block.forward(h, mask_pad, memory));
+            blocks.push(h.clone());
+        }
+        h = add(blocks.len(), self.middle.forward(h, mask_pad, memory));
+        blocks.push(h.clone());
+        let n = self.input_blocks.len();
+        for (k, (block, merge)) in self.output_blocks.iter().zip(&self.merges).enumerate() {
+            let skip = blocks[n - 1 - k].clone();
+            h = merge.forward(Tensor::cat(vec![h, skip], 2));
+            h = add(blocks.len(), block.forward(h, mask_pad, memory));
+            blocks.push(h.clone());
+        }
+        let hidden = match &self.norm {
+            Some(norm) => norm.forward(h),
+            None => h,
+        };
+        SkipOutput { hidden, blocks }
+    }
+}

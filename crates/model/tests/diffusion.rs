@@ -1,0 +1,161 @@
+//! The noise schedule, DDIM and classifier-free guidance against closed forms.
+
+use burn::prelude::*;
+use burn::tensor::Tolerance;
+use model::DiffusionConfig;
+use model::diffusion::{Ddim, NoiseSchedule, guide};
+
+#[test]
+fn scaled_linear_schedule_matches_its_definition() {
+    let s = NoiseSchedule::scaled_linear(1000, 0.00085, 0.012);
+    assert!((s.betas[0] - 0.00085).abs() < 1e-12);
+    assert!((s.betas[999] - 0.012).abs() < 1e-12);
+    let mid = (0.00085f64.sqrt() + (0.012f64.sqrt() - 0.00085f64.sqrt()) * 500.0 / 999.0).powi(2);
+    assert!((s.betas[500] - mid).abs() < 1e-12);
+    let prod: f64 = s.betas.iter().map(|b| 1.0 - b).product();
+    assert!((s.alphas_cumprod[999] - prod).abs() < 1e-12);
+    // Stable Diffusion's schedule ends near ᾱ = 0.0047
+    assert!(
+        (s.alphas_cumprod[999] - 0.004682).abs() < 2e-4,
+        "{}",
+        s.alphas_cumprod[999]
+    );
+    assert!(s.alphas_cumprod.windows(2).all(|w| w[1] < w[0]));
+}
+
+#[test]
+fn ddim_timesteps_follow_diffusers_leading_spacing() {
+    let d = DiffusionConfig::default().ddim();
+    assert_eq!(d.timesteps.len(), 50);
+    assert_eq!(d.timesteps[0], 981);
+    assert_eq!(d.timesteps[1], 961);
+    assert_eq!(*d.timesteps.last().unwrap(), 1);
+}
+
+#[test]
+fn add_noise_and_predicted_origin_invert_each_other() {
+    let dev = Device::flex();
+    let s = NoiseSchedule::scaled_linear(1000, 0.00085, 0.012);
+    let z0 = Tensor::<3>::from_floats([[[0.3, -1.0]], [[2.0, 0.5]]], &dev);
+    let eps = Tensor::<3>::from_floats([[[1.0, 0.2]], [[-0.7, 0.1]]], &dev);
+    let t = [10, 900];
+    let zt = s.add_noise(z0.clone(), eps.clone(), &t);
+    let back = s.predicted_origin(zt.clone(), eps, &t);
+    back.into_data()
+        .assert_approx_eq::<f32>(&z0.into_data(), Tolerance::absolute(1e-4));
+    let a = s.alphas_cumprod[900];
+    let expect = 2.0 * a.sqrt() - 0.7 * (1.0 - a).sqrt();
+    let got = zt.slice(s![1..2, 0..1, 0..1]).into_scalar::<f32>() as f64;
+    assert!((got - expect).abs() < 1e-5);
+}
+
+/// Data distribution N(μ, s²) per coordinate: the exact noise predictor is
+/// ε*(x, t) = √(1−ᾱ)(x − √ᾱ μ) / (ᾱ s² + 1 − ᾱ).
+fn exact_eps(s: &NoiseSchedule, x: &Tensor<3>, t: usize, mu: f32, var: f32) -> Tensor<3> {
+    let a = s.alphas_cumprod[t] as f32;
+    (x.clone().sub_scalar(a.sqrt() * mu)).mul_scalar((1.0 - a).sqrt() / (a * var + 1.0 - a))
+}
+
+/// Runs `ddim` without noise from `start` with the exact predictor of N(μ, var), beside the
+/// noise-free DDPM ancestral path (each step the posterior mean at the predicted x̂₀); returns
+/// the largest gap over the steps t ≥ 1 and both end points.
+fn paths(eta: f64, mu: f32, var: f32) -> (f32, Tensor<3>, Tensor<3>) {
+    let dev = Device::flex();
+    let s = NoiseSchedule::scaled_linear(1000, 0.00085, 0.012);
+    let ddim = Ddim::new(s.clone(), 1000, 0, eta);
+    assert_eq!(ddim.timesteps[0], 999);
+    assert_eq!(*ddim.timesteps.last().unwrap(), 0);
+    let start = Tensor::<3>::from_floats([[[1.2, -0.8, 0.1, 2.0]]], &dev);
+    let (mut a, mut b) = (start.clone(), start);
+    let mut worst = 0.0f32;
+    for (i, &t) in ddim.timesteps.iter().enumerate() {
+        let ea = exact_eps(&s, &a, t, mu, var);
+        a = ddim.step(a, ea, i, None).prev;
+        let eb = exact_eps(&s, &b, t, mu, var);
+        let x0 = s.predicted_origin(b.clone(), eb, &[t]);
+        b = s.posterior_mean(x0, b, t);
+        if t >= 1 {
+            worst = worst.max((a.clone() - b.clone()).abs().max().into_scalar::<f32>());
+        }
+    }
+    (worst, a, b)
+}
+
+#[test]
+fn ddim_over_every_step_reproduces_the_ddpm_posterior_mean_path() {
+    let (mu, var) = (0.5f32, 0.04f32);
+    // η = 1 over all 1000 steps: the deterministic part of each DDIM step is exactly the DDPM
+    // posterior mean at x̂₀ (σ_t² = β̃_t), so the noise-free paths coincide
+    let (gap, _, _) = paths(1.0, mu, var);
+    assert!(gap < 1e-4, "η = 1 paths differ by {gap}");
+    // η = 0 is the probability-flow path instead. For Gaussian data it has a closed form,
+    // x_t = √ᾱ_t μ + √(ᾱ_t s² + 1 − ᾱ_t)·u with u fixed by x_T, which DDIM follows; the
+    // noise-free DDPM path leaves it (it contracts towards μ)
+    let (gap0, a, b) = paths(0.0, mu, var);
+    assert!(
+        gap0 > 1e-2,
+        "η = 0 should differ from the DDPM mean path ({gap0})"
+    );
+    let s = NoiseSchedule::scaled_linear(1000, 0.00085, 0.012);
+    let scale = |t: usize| {
+        let al = s.alphas_cumprod[t] as f32;
+        (al.sqrt(), (al * var + 1.0 - al).sqrt())
+    };
+    let (r_t, w_t) = scale(999);
+    let (r_0, w_0) = scale(0);
+    let dev = Device::flex();
+    let start = Tensor::<3>::from_floats([[[1.2, -0.8, 0.1, 2.0]]], &dev);
+    let expect = start
+        .sub_scalar(r_t * mu)
+        .div_scalar(w_t)
+        .mul_scalar(w_0)
+        .add_scalar(r_0 * mu);
+    let err = (a - expect.clone()).abs().max().into_scalar::<f32>();
+    assert!(
+        err < 1e-2,
+        "DDIM η = 0 misses the probability-flow solution by {err}"
+    );
+    let off = (b - expect).abs().max().into_scalar::<f32>();
+    assert!(off > 5e-2, "{off}");
+}
+
+#[test]
+fn ddim_lands_on_the_data_point_of_a_point_mass() {
+    let dev = Device::flex();
+    let s = NoiseSchedule::scaled_linear(1000, 0.00085, 0.012);
+    let ddim = Ddim::new(s.clone(), 50, 1, 0.0);
+    let target = Tensor::<3>::from_floats([[[0.7, -0.3]]], &dev);
+    let mut z = Tensor::<3>::from_floats([[[-1.5, 0.4]]], &dev);
+    for (i, &t) in ddim.timesteps.iter().enumerate() {
+        let a = s.alphas_cumprod[t] as f32;
+        let eps = (z.clone() - target.clone().mul_scalar(a.sqrt())).div_scalar((1.0 - a).sqrt());
+        let step = ddim.step(z, eps, i, None);
+        step.pred_original
+            .clone()
+            .into_data()
+            .assert_approx_eq::<f32>(&target.clone().into_data(), Tolerance::absolute(1e-3));
+        z = step.prev;
+    }
+    let a0 = s.alphas_cumprod[0] as f32;
+    // the last step goes to ᾱ₀ (set_alpha_to_one = false): √ᾱ₀·x₀ + √(1−ᾱ₀)·ε
+    let d = (z.div_scalar(a0.sqrt()) - target)
+        .abs()
+        .max()
+        .into_scalar::<f32>();
+    assert!(d < 0.1, "{d}");
+}
+
+#[test]
+fn guidance_blends_conditional_and_unconditional() {
+    let dev = Device::flex();
+    let u = Tensor::<3>::from_floats([[[1.0, 2.0]]], &dev);
+    let c = Tensor::<3>::from_floats([[[2.0, 0.0]]], &dev);
+    let g = guide(u.clone(), c.clone(), 7.5);
+    g.into_data().assert_approx_eq::<f32>(
+        &Tensor::<3>::from_floats([[[8.5, -13.0]]], &dev).into_data(),
+        Tolerance::absolute(1e-5),
+    );
+    guide(u, c.clone(), 1.0)
+        .into_data()
+        .assert_approx_eq::<f32>(&c.into_data(), Tolerance::absolute(1e-6));
+}

@@ -1,0 +1,298 @@
+//! The skip stack, the VAE and the denoiser on micro configurations (Flex CPU).
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::{Distribution, Tolerance};
+use model::losses::FeatureNorm;
+use model::{
+    DenoiserConfig, MotionVaeConfig, SkipTransformerConfig, TextToken, TransformerShape,
+    VaeLossConfig,
+};
+
+fn shape(d: usize, layers: usize) -> TransformerShape {
+    TransformerShape {
+        d_model: d,
+        d_ff: 2 * d,
+        heads: 2,
+        layers,
+        dropout: 0.1,
+    }
+}
+
+fn vae_config() -> MotionVaeConfig {
+    MotionVaeConfig {
+        max_positions: 40,
+        transformer: shape(16, 3),
+        ..MotionVaeConfig::default()
+    }
+}
+
+fn denoiser_config() -> DenoiserConfig {
+    DenoiserConfig {
+        text_dim: 12,
+        time_features: 16,
+        max_positions: 4,
+        transformer: shape(16, 5),
+        ..DenoiserConfig::default()
+    }
+}
+
+fn device() -> Device {
+    let d = Device::flex();
+    d.seed(7);
+    d
+}
+
+fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
+}
+
+fn norm(device: &Device) -> FeatureNorm {
+    let mean: Vec<f32> = (0..263).map(|c| (c as f32 * 0.37).sin() * 0.1).collect();
+    let std: Vec<f32> = (0..263).map(|c| 0.05 + (c % 7) as f32 * 0.01).collect();
+    FeatureNorm::new(&mean, &std, device)
+}
+
+#[test]
+fn skip_stack_exposes_blocks_and_adds_residuals_after_each() {
+    let dev = device();
+    let stack = SkipTransformerConfig::encoder(shape(16, 5))
+        .init(&dev)
+        .valid();
+    assert_eq!(stack.layers(), 5);
+    let x = randn([2, 3, 16], &dev);
+    let plain = stack.forward(x.clone(), None, None, None);
+    assert_eq!(plain.blocks.len(), 5);
+    assert_eq!(plain.hidden.dims(), [2, 3, 16]);
+    // zero residuals change nothing
+    let zeros: Vec<Tensor<3>> = (0..5).map(|_| Tensor::zeros([2, 3, 16], &dev)).collect();
+    let z = stack.forward(x.clone(), None, None, Some(&zeros));
+    z.hidden
+        .into_data()
+        .assert_approx_eq::<f32>(&plain.hidden.clone().into_data(), Tolerance::absolute(1e-6));
+    // a residual on the last block shifts exactly that block's output by itself
+    let mut last = zeros.clone();
+    last[4] = Tensor::ones([2, 3, 16], &dev);
+    let r = stack.forward(x.clone(), None, None, Some(&last));
+    (r.blocks[4].clone() - plain.blocks[4].clone())
+        .into_data()
+        .assert_approx_eq::<f32>(
+            &Tensor::<3>::ones([2, 3, 16], &dev).into_data(),
+            Tolerance::absolute(1e-5),
+        );
+    for i in 0..4 {
+        r.blocks[i].clone().into_data().assert_approx_eq::<f32>(
+            &plain.blocks[i].clone().into_data(),
+            Tolerance::absolute(1e-6),
+        );
+    }
+    // a residual on block 0 reaches the output through the stack and its long skip
+    let mut first = zeros;
+    first[0] = Tensor::ones([2, 3, 16], &dev);
+    let f = stack.forward(x, None, None, Some(&first));
+    let diff = (f.hidden - plain.hidden).abs().max().into_scalar::<f32>();
+    assert!(diff > 1e-3, "block-0 residual did not propagate ({diff})");
+}
+
+#[test]
+fn shapes_are_validated_with_the_field_named() {
+    let mut s = shape(16, 4);
+    assert!(
+        s.validate("vae.transformer", true)
+            .unwrap_err()
+            .contains("odd")
+    );
+    s.layers = 3;
+    s.heads = 3;
+    assert!(
+        s.validate("vae.transformer", true)
+            .unwrap_err()
+            .contains("vae.transformer")
+    );
+}
+
+#[test]
+fn vae_shapes_and_zero_padding() {
+    let dev = device();
+    let vae = vae_config().init(&dev).valid();
+    let x = randn([3, 20, 263], &dev);
+    let mask = Tensor::<2>::from_data(
+        TensorData::new(
+            (0..3 * 20)
+                .map(|i| {
+                    if i % 20 < [20, 12, 5][i / 20] {
+                        1.0f32
+                    } else {
+                        0.0
+                    }
+                })
+                .collect::<Vec<_>>(),
+            [3, 20],
+        ),
+        &dev,
+    );
+    let dist = vae.encode(x, mask.clone());
+    assert_eq!(dist.mean.dims(), [3, 1, 16]);
+    let rec = vae.decode(dist.mean, mask.clone());
+    assert_eq!(rec.dims(), [3, 20, 263]);
+    let padded = rec
+        .slice(s![1..2, 12..20, ..])
+        .abs()
+        .max()
+        .into_scalar::<f32>();
+    assert_eq!(padded, 0.0);
+}
+
+#[test]
+fn padding_frames_do_not_change_the_vae_loss() {
+    let dev = device();
+    let vae = vae_config().init(&dev).valid();
+    let lengths = [16usize, 9];
+    let t = 16;
+    let mask_data: Vec<f32> = (0..2 * t)
+        .map(|i| if i % t < lengths[i / t] { 1.0 } else { 0.0 })
+        .collect();
+    let mask = Tensor::<2>::from_data(TensorData::new(mask_data, [2, t]), &dev);
+    let x = randn([2, t, 263], &dev) * mask.clone().unsqueeze_dim::<3>(2);
+    // the same batch with garbage in the padding frames, and with a longer padded tail
+    let garbage = randn([2, t, 263], &dev).mul_scalar(50.0)
+        * (mask.clone().neg().add_scalar(1.0)).unsqueeze_dim::<3>(2);
+    let x_garbage = x.clone() + garbage;
+    let x_longer = Tensor::cat(vec![x.clone(), randn([2, 6, 263], &dev)], 1);
+    let mask_longer = Tensor::cat(vec![mask.clone(), Tensor::zeros([2, 6], &dev)], 1);
+    let noise = randn([2, 1, 16], &dev);
+    let cfg = VaeLossConfig::default();
+    let n = norm(&dev);
+    let loss = |x: Tensor<3>, m: Tensor<2>| {
+        let (rec, dist) = vae.reconstruct(x.clone(), m.clone(), noise.clone());
+        let l = cfg.loss(rec, x, &m, &dist, &n);
+        [l.total, l.features, l.joints, l.kl].map(|t| t.into_scalar::<f32>())
+    };
+    let base = loss(x.clone(), mask.clone());
+    let with_garbage = loss(x_garbage, mask.clone());
+    let longer = loss(x_longer, mask_longer);
+    for k in 0..4 {
+        assert!(
+            (base[k] - with_garbage[k]).abs() <= 1e-5 * base[k].abs().max(1.0),
+            "{k}: {base:?} vs {with_garbage:?}"
+        );
+        assert!(
+            (base[k] - longer[k]).abs() <= 1e-5 * base[k].abs().max(1.0),
+            "{k}: {base:?} vs {longer:?}"
+        );
+    }
+    assert!(base[2] > 0.0 && base[1] > 0.0);
+}
+
+#[test]
+fn a_few_adamw_steps_reduce_the_vae_loss_on_a_fixed_batch() {
+    let dev = device();
+    let ad = dev.clone().autodiff();
+    let mut vae = vae_config().init(&ad);
+    let x = randn([4, 12, 263], &dev).mul_scalar(0.5);
+    let mask = Tensor::<2>::ones([4, 12], &dev);
+    let n = norm(&dev);
+    let cfg = VaeLossConfig::default();
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let mut losses = Vec::new();
+    for _ in 0..30 {
+        let dist = vae.encode(x.clone().autodiff(), mask.clone().autodiff());
+        let rec = vae.decode(dist.mean.clone(), mask.clone().autodiff());
+        let l = cfg
+            .loss(
+                rec,
+                x.clone().autodiff(),
+                &mask.clone().autodiff(),
+                &dist,
+                &n,
+            )
+            .total;
+        losses.push(l.clone().into_scalar::<f32>());
+        let g = GradientsParams::from_grads(l.backward(), &vae);
+        vae = optim.step(1e-3, vae, g);
+    }
+    assert!(losses[29] < 0.7 * losses[0], "{losses:?}");
+}
+
+#[test]
+fn a_few_adamw_steps_reduce_the_denoiser_loss_on_a_fixed_batch() {
+    let dev = device();
+    let ad = dev.clone().autodiff();
+    let mut den = denoiser_config().init(&ad);
+    let z = randn([8, 1, 16], &ad);
+    let eps = randn([8, 1, 16], &ad);
+    let t = Tensor::<1>::from_floats([5., 100., 250., 400., 600., 750., 900., 999.], &ad);
+    let text = randn([8, 12], &ad);
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let mut losses = Vec::new();
+    for _ in 0..40 {
+        let pred = den.forward(z.clone(), t.clone(), text.clone(), None);
+        let l = (pred - eps.clone()).powi_scalar(2).mean();
+        losses.push(l.clone().into_scalar::<f32>());
+        let g = GradientsParams::from_grads(l.backward(), &den);
+        den = optim.step(2e-3, den, g);
+    }
+    assert!(losses[39] < 0.5 * losses[0], "{losses:?}");
+}
+
+#[test]
+fn save_then_load_gives_identical_outputs() {
+    let dev = device();
+    let dir = tempfile::tempdir().unwrap();
+    let vae = vae_config().init(&dev);
+    let den = denoiser_config().init(&dev);
+    vae.clone().save_file(dir.path().join("vae.bpk")).unwrap();
+    den.clone().save_file(dir.path().join("den.bpk")).unwrap();
+    dev.seed(99); // fresh weights differ from the saved ones
+    let vae2 = vae_config()
+        .init(&dev)
+        .try_load_file(dir.path().join("vae.bpk"))
+        .unwrap();
+    let den2 = denoiser_config()
+        .init(&dev)
+        .try_load_file(dir.path().join("den.bpk"))
+        .unwrap();
+    let x = randn([2, 10, 263], &dev);
+    let m = Tensor::<2>::ones([2, 10], &dev);
+    let a = vae.valid().encode(x.clone(), m.clone()).mean;
+    let b = vae2.valid().encode(x, m).mean;
+    assert_eq!(a.into_data(), b.into_data());
+    let (z, t, txt) = (
+        randn([2, 1, 16], &dev),
+        Tensor::<1>::from_floats([3.0, 700.0], &dev),
+        randn([2, 12], &dev),
+    );
+    let a = den.valid().forward(z.clone(), t.clone(), txt.clone(), None);
+    let b = den2.valid().forward(z, t, txt, None);
+    assert_eq!(a.into_data(), b.into_data());
+}
+
+#[test]
+fn the_text_token_variants_have_their_token_counts() {
+    let dev = device();
+    let mut cfg = denoiser_config();
+    assert_eq!(cfg.tokens(), 3);
+    cfg.text_token = TextToken::AddToTime;
+    assert_eq!(cfg.tokens(), 2);
+    let den = cfg.init(&dev).valid();
+    let out = den.forward_blocks(
+        randn([2, 1, 16], &dev),
+        Tensor::from_floats([1.0, 2.0], &dev),
+        randn([2, 12], &dev),
+        None,
+    );
+    assert_eq!(out.hidden.dims(), [2, 2, 16]);
+    // the text matters
+    let z = randn([2, 1, 16], &dev);
+    let t = Tensor::<1>::from_floats([500.0, 500.0], &dev);
+    let a = den.forward(z.clone(), t.clone(), randn([2, 12], &dev), None);
+    let b = den.forward(z, t, randn([2, 12], &dev), None);
+    assert!((a - b).abs().max().into_scalar::<f32>() > 1e-4);
+}

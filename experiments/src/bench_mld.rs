@@ -1,0 +1,124 @@
+//! `s2a bench mld`: train-step times of the paper-sized VAE and denoiser and the latency of one
+//! guided 50-step DDIM sample plus decoding 40 frames, on the default device.
+
+use std::time::Instant;
+
+use anyhow::Result;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use model::diffusion::sample_latents;
+use model::{
+    Backend, DenoiserConfig, DiffusionConfig, FeatureNorm, MotionVaeConfig, VaeLossConfig,
+};
+
+use crate::bench::Measurement;
+
+/// Seconds per call of `f`: the median of `runs` timed calls after one warm-up call.
+fn seconds(runs: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
+}
+
+/// The three measurements (paper configuration, batch 64).
+pub fn bench_mld() -> Result<Vec<Measurement>> {
+    let dev = Backend::from_env()?.device();
+    dev.seed(0);
+    let ad = dev.clone().autodiff();
+    let mean = vec![0.0f32; 263];
+    let std = vec![1.0f32; 263];
+    let norm = FeatureNorm::new(&mean, &std, &dev);
+
+    let vae_cfg = MotionVaeConfig::default();
+    let mut vae = vae_cfg.init(&ad);
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let x = randn([64, 196, 263], &dev).mul_scalar(0.1);
+    let mask = Tensor::<2>::ones([64, 196], &dev);
+    let loss_cfg = VaeLossConfig::default();
+    let vae_step = seconds(2, || {
+        let dist = vae.encode(x.clone().autodiff(), mask.clone().autodiff());
+        let rec = vae.decode(dist.rsample(), mask.clone().autodiff());
+        let l = loss_cfg
+            .loss(rec, x.clone().autodiff(), &mask, &dist, &norm)
+            .total;
+        let g = GradientsParams::from_grads(l.backward(), &vae);
+        vae = optim.step(1e-4, vae.clone(), g);
+        let _ = vae.embedding.weight.val().into_data();
+    });
+
+    let den_cfg = DenoiserConfig::default();
+    let mut den = den_cfg.init(&ad);
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let z = randn([64, 1, 256], &ad);
+    let eps = randn([64, 1, 256], &ad);
+    let t = Tensor::<1>::random([64], Distribution::Uniform(0.0, 999.0), &ad);
+    let text = randn([64, den_cfg.text_dim], &ad);
+    let den_step = seconds(10, || {
+        let l = (den.forward(z.clone(), t.clone(), text.clone(), None) - eps.clone())
+            .powi_scalar(2)
+            .mean();
+        let g = GradientsParams::from_grads(l.backward(), &den);
+        den = optim.step(1e-4, den.clone(), g);
+        let _ = den.time_in.weight.val().into_data();
+    });
+
+    let den = den.valid();
+    let vae = vae.valid();
+    let diffusion = DiffusionConfig::default();
+    let ddim = diffusion.ddim();
+    let text = randn([1, den_cfg.text_dim], &dev);
+    let empty = randn([1, den_cfg.text_dim], &dev);
+    let sample = seconds(5, || {
+        let z0 = sample_latents(
+            &den,
+            &ddim,
+            randn([1, 1, 256], &dev),
+            text.clone(),
+            empty.clone(),
+            diffusion.guidance,
+            |_| None,
+        );
+        let m = vae.decode(z0, Tensor::ones([1, 40], &dev));
+        let _ = m.into_data();
+    });
+    // Measured on this 2-core machine with PyTorch 2.15 on two threads (the figures).
+    let torch = [16.0, 0.12, 0.30];
+    let ours = [vae_step, den_step, sample];
+    let names = [
+        "vae_train_step_batch64_196frames_paper_s",
+        "denoiser_train_step_batch64_paper_s",
+        "ddim50_cfg_sample_decode40_paper_s",
+    ];
+    let mut out = Vec::new();
+    for ((name, v), p) in names.iter().zip(ours).zip(torch) {
+        out.push(Measurement {
+            name: name.to_string(),
+            value: v,
+            unit: "s",
+        });
+        out.push(Measurement {
+            name: format!("{}_speedup_vs_pytorch", name.trim_end_matches("_s")),
+            value: p / v,
+            unit: "x",
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,211 @@
+//! A run configuration: one TOML file whose sections every stage reads (`configs/tiny.toml`,
+//! `configs/paper.toml`). Unknown fields are errors naming the file and the field; a run
+//! records the resolved file as `config.toml`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use data::{ConditionConfig, ReaderConfig};
+use model::{DenoiserConfig, DiffusionConfig, MotionVaeConfig, VaeLossConfig};
+use serde::{Deserialize, Serialize};
+
+/// Where the data is and how training crops it (`[data]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DataSection {
+    /// Dataset root (HumanML3D layout).
+    pub root: PathBuf,
+    /// Training split name.
+    pub train_split: String,
+    /// Validation split name.
+    pub val_split: String,
+    /// Test split name.
+    pub test_split: String,
+    /// Text-encoder folder (sentence-transformer safetensors + tokenizer.json).
+    pub text_model: PathBuf,
+    /// Shortest training crop, frames.
+    pub crop_min_frames: usize,
+    /// Longest training crop, frames.
+    pub crop_max_frames: usize,
+    /// Crop lengths are rounded down to a multiple of this (HumanML3D's unit length 4).
+    pub crop_unit: usize,
+}
+
+impl Default for DataSection {
+    fn default() -> Self {
+        Self {
+            root: PathBuf::from("data/mini"),
+            train_split: "train".into(),
+            val_split: "val".into(),
+            test_split: "test".into(),
+            text_model: PathBuf::from("models/all-MiniLM-L6-v2"),
+            crop_min_frames: 40,
+            crop_max_frames: 196,
+            crop_unit: 4,
+        }
+    }
+}
+
+/// Optimiser, schedule and loop settings of one training stage (`[train_vae]`, `[train_mld]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Optimiser steps.
+    pub steps: usize,
+    /// Samples per step.
+    pub batch_size: usize,
+    /// Peak learning rate.
+    pub lr: f64,
+    /// Linear warm-up steps before the cosine decay to 0.
+    pub warmup_steps: usize,
+    /// AdamW β₁.
+    pub beta1: f64,
+    /// AdamW β₂.
+    pub beta2: f64,
+    /// AdamW ε (PyTorch: 1e-8; Burn's default differs).
+    pub eps: f64,
+    /// AdamW decoupled weight decay (set explicitly; Burn's default differs).
+    pub weight_decay: f64,
+    /// Global gradient-norm clipping threshold, as `torch.nn.utils.clip_grad_norm_` (0: off).
+    pub clip_norm: f64,
+    /// Validate every this many steps (and at the end).
+    pub val_every: usize,
+    /// Validation batches (fixed crops of the validation split).
+    pub val_batches: usize,
+    /// Write a checkpoint every this many steps (and at the end).
+    pub checkpoint_every: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            steps: 1000,
+            batch_size: 64,
+            lr: 1e-4,
+            warmup_steps: 1000,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+            clip_norm: 1.0,
+            val_every: 500,
+            val_batches: 4,
+            checkpoint_every: 500,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Checks ranges; `what` names the section.
+    pub fn validate(&self, what: &str) -> Result<()> {
+        if self.steps == 0 || self.batch_size == 0 {
+            bail!("{what}: steps and batch_size must be positive");
+        }
+        if !(self.lr > 0.0 && self.lr <= 1.0) {
+            bail!("{what}.lr {} must be in (0, 1]", self.lr);
+        }
+        if self.val_every == 0 || self.checkpoint_every == 0 {
+            bail!("{what}: val_every and checkpoint_every must be positive");
+        }
+        if self.clip_norm < 0.0 || self.weight_decay < 0.0 || self.eps <= 0.0 {
+            bail!("{what}: clip_norm and weight_decay must be ≥ 0, eps > 0");
+        }
+        Ok(())
+    }
+}
+
+/// The whole run configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExperimentConfig {
+    /// Seed of every random choice in the run.
+    pub seed: u64,
+    /// Data location and crops.
+    pub data: DataSection,
+    /// Segment reader.
+    pub reader: ReaderConfig,
+    /// Condition builder (control stages).
+    pub conditions: ConditionConfig,
+    /// Motion VAE architecture.
+    pub vae: MotionVaeConfig,
+    /// VAE loss weights.
+    pub vae_loss: VaeLossConfig,
+    /// Denoiser architecture.
+    pub denoiser: DenoiserConfig,
+    /// Noise schedule and sampler.
+    pub diffusion: DiffusionConfig,
+    /// VAE training.
+    pub train_vae: TrainConfig,
+    /// Denoiser training.
+    pub train_mld: TrainConfig,
+}
+
+impl Default for ExperimentConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            data: DataSection::default(),
+            reader: ReaderConfig::default(),
+            conditions: ConditionConfig::default(),
+            vae: MotionVaeConfig::default(),
+            vae_loss: VaeLossConfig::default(),
+            denoiser: DenoiserConfig::default(),
+            diffusion: DiffusionConfig::default(),
+            train_vae: TrainConfig::default(),
+            train_mld: TrainConfig::default(),
+        }
+    }
+}
+
+impl ExperimentConfig {
+    /// Parses and validates `path`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read config", path.display()))?;
+        let config: Self = toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("{}: invalid config: {e}", path.display()))?;
+        config
+            .validate()
+            .with_context(|| format!("{}: invalid config", path.display()))?;
+        Ok(config)
+    }
+
+    /// Checks every section.
+    pub fn validate(&self) -> Result<()> {
+        let s = |r: Result<(), String>| r.map_err(anyhow::Error::msg);
+        s(self.vae.validate())?;
+        s(self.denoiser.validate())?;
+        s(self.diffusion.validate())?;
+        self.conditions.validate()?;
+        self.train_vae.validate("train_vae")?;
+        self.train_mld.validate("train_mld")?;
+        let d = &self.data;
+        if d.crop_unit == 0 || d.crop_min_frames == 0 || d.crop_min_frames > d.crop_max_frames {
+            bail!("data: expected 0 < crop_min_frames ≤ crop_max_frames and crop_unit > 0");
+        }
+        if d.crop_max_frames > self.vae.max_frames() {
+            bail!(
+                "data.crop_max_frames {} exceeds the VAE's {} positions",
+                d.crop_max_frames,
+                self.vae.max_frames()
+            );
+        }
+        if self.denoiser.latent_tokens != self.vae.latent_tokens
+            || self.denoiser.transformer.d_model != self.vae.transformer.d_model
+        {
+            bail!(
+                "denoiser latent [{}, {}] differs from the VAE's [{}, {}]",
+                self.denoiser.latent_tokens,
+                self.denoiser.transformer.d_model,
+                self.vae.latent_tokens,
+                self.vae.transformer.d_model
+            );
+        }
+        Ok(())
+    }
+
+    /// The resolved configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("experiment config serialises")
+    }
+}

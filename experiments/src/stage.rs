@@ -1,0 +1,147 @@
+//! What every training stage does before and after its loop: read the config (with command-line
+//! overrides), pick the device, record the resolved config in the run, load splits, and turn
+//! tensors into pictures.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use burn::prelude::*;
+use data::MotionDataset;
+use model::Backend;
+use motion::skeleton::{JOINTS, Pose};
+
+use crate::config::ExperimentConfig;
+use crate::train::{RunDir, write_file};
+
+/// Command-line arguments shared by the training stages.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StageArgs {
+    /// Run configuration (TOML), e.g. configs/tiny.toml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Run directory (created; holds config, logs, metrics, plots, checkpoint).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Dataset root, overriding the config's `data.root`.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Continue from the run's checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop after this many steps (with a checkpoint), keeping the configured schedule.
+    #[arg(long)]
+    pub stop_after: Option<usize>,
+    /// Override the config's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// A prepared stage: config, run directory and devices.
+pub struct Stage {
+    /// The resolved configuration.
+    pub config: ExperimentConfig,
+    /// The run directory.
+    pub run: RunDir,
+    /// The plain device (data, frozen models).
+    pub device: Device,
+    /// The same device with autodiff (trained models).
+    pub autodiff: Device,
+}
+
+impl Stage {
+    /// Reads the config, applies overrides, creates the run and writes `config.toml`. A resumed
+    /// run must keep the recorded configuration.
+    pub fn open(args: &StageArgs) -> Result<Self> {
+        let mut config = ExperimentConfig::read(&args.config)?;
+        if let Some(root) = &args.data {
+            config.data.root = root.clone();
+        }
+        if let Some(seed) = args.seed {
+            config.seed = seed;
+        }
+        let run = RunDir::create(&args.run)?;
+        let recorded = run.path.join("config.toml");
+        if !args.resume && run.checkpoint().exists() {
+            anyhow::bail!(
+                "{}: the run already has a checkpoint; pass --resume to continue it, or choose \
+                 another --run",
+                run.path.display()
+            );
+        }
+        if args.resume && recorded.exists() {
+            let before = ExperimentConfig::read(&recorded)?;
+            if before != config {
+                anyhow::bail!(
+                    "{}: the run was started with another configuration; resume with the same \
+                     --config and overrides, or start a new --run",
+                    recorded.display()
+                );
+            }
+        }
+        write_file(&recorded, config.to_toml().as_bytes())?;
+        let device = Backend::from_env()?.device();
+        device.seed(config.seed);
+        let autodiff = device.clone().autodiff();
+        Ok(Self {
+            config,
+            run,
+            device,
+            autodiff,
+        })
+    }
+
+    /// Loads `split` of the configured dataset.
+    pub fn split(&self, split: &str) -> Result<Arc<MotionDataset>> {
+        let mut reader = self.config.reader.clone();
+        reader.progress = true;
+        let root = &self.config.data.root;
+        let data = MotionDataset::load(root, split, &reader)
+            .with_context(|| format!("loading split {split:?} of {}", root.display()))?;
+        if data.segments.is_empty() {
+            anyhow::bail!(
+                "{}: split {split:?} has no usable segment ({} skipped)",
+                root.display(),
+                data.skips.len()
+            );
+        }
+        Ok(Arc::new(data))
+    }
+}
+
+/// Poses of item `b` of joints `[B, T, 22, 3]`, its first `frames` frames.
+pub fn poses(joints: &Tensor<4>, b: usize, frames: usize) -> Result<Vec<Pose>> {
+    let one = joints.clone().slice(s![b..b + 1, 0..frames, .., ..]);
+    let data = one
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading joints: {e:?}"))?;
+    Ok(data
+        .chunks(JOINTS * 3)
+        .map(|f| std::array::from_fn(|j| [f[3 * j], f[3 * j + 1], f[3 * j + 2]]))
+        .collect())
+}
+
+/// Writes `value` as pretty JSON to `path` atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    write_file(path, &serde_json::to_vec_pretty(value)?)
+}
+
+/// Records the feature statistics a run normalises with (`Mean.npy`, `Std.npy`), so that
+/// sampling does not need the dataset.
+pub fn save_stats(run: &RunDir, stats: &data::FeatureStats) -> Result<()> {
+    for (name, v) in [("Mean.npy", &stats.mean), ("Std.npy", &stats.std)] {
+        let path = run.path.join(name);
+        motion::io::write_npy(&path, &[v.len()], v)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The statistics [`save_stats`] wrote into `run`.
+pub fn read_stats(run: &Path) -> Result<data::FeatureStats> {
+    Ok(data::FeatureStats::read(
+        &run.join("Mean.npy"),
+        &run.join("Std.npy"),
+    )?)
+}

@@ -1,0 +1,85 @@
+//! Action-word embeddings for the denoiser: "a person [word]" and the empty prompt "" (the
+//! classifier-free-guidance condition), looked up in the dataset's embedding cache and encoded
+//! with the frozen text encoder when missing.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use data::captions::simplified_text;
+use text::EmbeddingCache;
+
+/// Embeddings keyed by action word, plus the empty prompt.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextTable {
+    /// Embedding width `D`.
+    pub dim: usize,
+    /// Encoder name.
+    pub encoder: String,
+    /// `word → embedding of "a person [word]"`.
+    pub words: BTreeMap<String, Vec<f32>>,
+    /// Embedding of "".
+    pub empty: Vec<f32>,
+}
+
+impl TextTable {
+    /// Embeddings of `words` with the encoder in `model_dir`, through the cache
+    /// `<root>/embeddings/<encoder>` (what `s2a embed --dataset` fills; created or extended
+    /// as needed).
+    pub fn load(model_dir: &Path, root: &Path, words: &[String]) -> Result<Self> {
+        let encoder = text::load_encoder(model_dir)
+            .with_context(|| format!("loading the text encoder from {}", model_dir.display()))?;
+        let dir = data_prep::embed::cache_dir(root, encoder.as_ref());
+        let mut cache = EmbeddingCache::open(&dir, encoder.as_ref())?;
+        let texts: Vec<String> = words.iter().map(|w| simplified_text(w)).collect();
+        let mut all: Vec<&str> = texts.iter().map(String::as_str).collect();
+        all.push("");
+        let matrix = cache.matrix(&all, encoder.as_ref())?;
+        let dim = cache.dim();
+        let row = |i: usize| matrix[i * dim..(i + 1) * dim].to_vec();
+        let table = words
+            .iter()
+            .enumerate()
+            .map(|(i, w)| (w.clone(), row(i)))
+            .collect();
+        Ok(Self {
+            dim,
+            encoder: encoder.name().to_string(),
+            words: table,
+            empty: row(words.len()),
+        })
+    }
+
+    /// The embedding of `word`; an unknown word is an error listing the known ones.
+    pub fn get(&self, word: &str) -> Result<&[f32]> {
+        match self.words.get(word) {
+            Some(v) => Ok(v),
+            None => bail!(
+                "no embedding for action word {word:?}; known: {}",
+                self.words.keys().cloned().collect::<Vec<_>>().join(", ")
+            ),
+        }
+    }
+
+    /// `[B, D]` embeddings of `words`; item `i` is the empty prompt where `dropped[i]`.
+    pub fn batch(&self, words: &[String], dropped: &[bool], device: &Device) -> Result<Tensor<2>> {
+        let mut data = Vec::with_capacity(words.len() * self.dim);
+        for (i, w) in words.iter().enumerate() {
+            if dropped.get(i).copied().unwrap_or(false) {
+                data.extend_from_slice(&self.empty);
+            } else {
+                data.extend_from_slice(self.get(w)?);
+            }
+        }
+        Ok(Tensor::from_data(
+            TensorData::new(data, [words.len(), self.dim]),
+            device,
+        ))
+    }
+
+    /// The empty prompt, `[1, D]`.
+    pub fn empty(&self, device: &Device) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(self.empty.clone(), [1, self.dim]), device)
+    }
+}

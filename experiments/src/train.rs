@@ -1,0 +1,521 @@
+//! The training loop shared by every stage: AdamW with PyTorch's settings, linear warm-up then
+//! cosine decay, global-norm gradient clipping, a progress bar, metrics CSVs and a loss plot,
+//! periodic validation, atomic checkpoints (model, optimiser, step), exact resume and a
+//! NaN/inf guard.
+//!
+//! Exactness: before step `s` the device generator is re-seeded from `(seed, s)` and every
+//! host-side draw of an objective uses [`step_rng`]`(seed, s)`, so a run resumed from the
+//! checkpoint of step `n` repeats the losses of an uninterrupted run bit for bit.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::module::{ModuleVisitor, Param};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+
+/// A training loss and the terms worth logging, each `[1]`.
+#[derive(Debug, Clone)]
+pub struct StepLoss {
+    /// What is minimised.
+    pub total: Tensor<1>,
+    /// Logged terms (name, value).
+    pub terms: Vec<(&'static str, Tensor<1>)>,
+}
+
+/// What a stage trains and how it is scored.
+pub trait Objective {
+    /// The trained module.
+    type Model: Module + Clone;
+    /// Names of [`StepLoss::terms`], in order.
+    fn term_names(&self) -> Vec<&'static str>;
+    /// Names of the validation metrics, in order; the first is the validation loss.
+    fn validation_names(&self) -> Vec<&'static str>;
+    /// The loss of step `step` (its batch and noise depend only on the seed and the step).
+    fn loss(&self, model: &Self::Model, step: usize) -> Result<StepLoss>;
+    /// Validation metrics of `model` (already in evaluation mode).
+    fn validate(&self, model: &Self::Model) -> Result<Vec<f64>>;
+    /// Samples per step (for the rate).
+    fn samples_per_step(&self) -> usize;
+}
+
+/// The host generator of step `step`.
+pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(step as u64 + 1);
+    rng
+}
+
+/// Seed of the device generator before step `step`.
+fn device_seed(seed: u64, step: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (step as u64).wrapping_add(0x5DEE_CE66)
+}
+
+/// The learning rate of step `step` (0-based): linear warm-up to `lr` over `warmup_steps`,
+/// then half-cosine decay to 0 at `steps` (diffusers' `cosine` schedule).
+pub fn learning_rate(config: &TrainConfig, step: usize) -> f64 {
+    let (w, n) = (config.warmup_steps, config.steps);
+    if step < w {
+        return config.lr * (step + 1) as f64 / w as f64;
+    }
+    let progress = (step - w) as f64 / (n.saturating_sub(w)).max(1) as f64;
+    config.lr * 0.5 * (1.0 + (std::f64::consts::PI * progress.min(1.0)).cos())
+}
+
+struct SquaredNorm<'a> {
+    grads: &'a GradientsParams,
+    total: f64,
+}
+
+impl ModuleVisitor for SquaredNorm<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
+            self.total += g.powi_scalar(2).sum().into_scalar::<f32>() as f64;
+        }
+    }
+}
+
+struct Scale<'a> {
+    grads: &'a mut GradientsParams,
+    factor: f64,
+}
+
+impl ModuleVisitor for Scale<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.remove::<D>(param.id) {
+            self.grads.register(param.id, g.mul_scalar(self.factor));
+        }
+    }
+}
+
+/// Global L2 norm of `grads` over `module`'s parameters; when above `max_norm` (> 0) every
+/// gradient is scaled by `max_norm / (norm + 1e-6)`, as `torch.nn.utils.clip_grad_norm_`.
+/// Returns the norm before clipping.
+pub fn clip_global_norm<M: Module>(module: &M, grads: &mut GradientsParams, max_norm: f64) -> f64 {
+    let mut sq = SquaredNorm { grads, total: 0.0 };
+    module.visit(&mut sq);
+    let norm = sq.total.sqrt();
+    if max_norm > 0.0 && norm > max_norm {
+        let mut scale = Scale {
+            grads,
+            factor: max_norm / (norm + 1e-6),
+        };
+        module.visit(&mut scale);
+    }
+    norm
+}
+
+/// The resumable state beside the weights.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointState {
+    /// Steps completed.
+    step: usize,
+    /// The run seed.
+    seed: u64,
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    motion::io::write_atomic(path, bytes)
+        .with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// A run directory: `config.toml`, `train.log`, `metrics.csv`, `validation.csv`, `loss.png`
+/// and `checkpoint/` (`model.bpk`, `optim.bpk`, `state.json`).
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    /// The directory.
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    /// Creates `path` if needed.
+    pub fn create(path: &Path) -> Result<Self> {
+        std::fs::create_dir_all(path)
+            .with_context(|| format!("{}: cannot create the run directory", path.display()))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The checkpoint folder.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.path.join("checkpoint")
+    }
+
+    /// The checkpointed model weights.
+    pub fn model_file(&self) -> PathBuf {
+        self.checkpoint().join("model.bpk")
+    }
+
+    /// Appends a line to `train.log`.
+    pub fn log(&self, line: &str) -> Result<()> {
+        use std::io::Write;
+        let path = self.path.join("train.log");
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("{}: cannot open", path.display()))?;
+        writeln!(f, "{line}").with_context(|| format!("{}: cannot write", path.display()))
+    }
+
+    /// Recovers from a crash between the two renames of [`Self::save_checkpoint`].
+    fn settle(&self) -> Result<()> {
+        let (ckpt, old) = (self.checkpoint(), self.path.join("checkpoint.old"));
+        if !ckpt.exists() && old.exists() {
+            std::fs::rename(&old, &ckpt)
+                .with_context(|| format!("{}: cannot restore", old.display()))?;
+        }
+        Ok(())
+    }
+
+    fn save_checkpoint<M: Module + Clone>(
+        &self,
+        model: &M,
+        optim: &ModuleOptimizer,
+        state: &CheckpointState,
+    ) -> Result<()> {
+        let tmp = self.path.join("checkpoint.tmp");
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp)?;
+        }
+        std::fs::create_dir_all(&tmp)?;
+        model
+            .clone()
+            .save_file(tmp.join("model.bpk"))
+            .with_context(|| format!("{}: cannot save the model", tmp.display()))?;
+        optim
+            .save(tmp.join("optim.bpk"))
+            .with_context(|| format!("{}: cannot save the optimiser", tmp.display()))?;
+        std::fs::write(tmp.join("state.json"), serde_json::to_vec_pretty(state)?)?;
+        let (ckpt, old) = (self.checkpoint(), self.path.join("checkpoint.old"));
+        if ckpt.exists() {
+            if old.exists() {
+                std::fs::remove_dir_all(&old)?;
+            }
+            std::fs::rename(&ckpt, &old)?;
+        }
+        std::fs::rename(&tmp, &ckpt)
+            .with_context(|| format!("{}: cannot move the checkpoint in place", ckpt.display()))?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        Ok(())
+    }
+
+    fn load_checkpoint<M: Module>(
+        &self,
+        model: M,
+        optim: ModuleOptimizer,
+    ) -> Result<(M, ModuleOptimizer, CheckpointState)> {
+        let dir = self.checkpoint();
+        let state_path = dir.join("state.json");
+        let state: CheckpointState = serde_json::from_slice(
+            &std::fs::read(&state_path)
+                .with_context(|| format!("{}: cannot read", state_path.display()))?,
+        )
+        .with_context(|| format!("{}: not a checkpoint state", state_path.display()))?;
+        let model = model
+            .try_load_file(dir.join("model.bpk"))
+            .with_context(|| {
+                format!("{}: cannot load the model", dir.join("model.bpk").display())
+            })?;
+        let optim = optim.load(dir.join("optim.bpk")).with_context(|| {
+            format!(
+                "{}: cannot load the optimiser",
+                dir.join("optim.bpk").display()
+            )
+        })?;
+        Ok((model, optim, state))
+    }
+}
+
+/// A table of numeric rows with a `step` first column, written as CSV.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows (first entry: step).
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    fn new(header: Vec<String>) -> Self {
+        Self {
+            header,
+            rows: Vec::new(),
+        }
+    }
+
+    fn to_csv(&self) -> String {
+        let mut s = self.header.join(",");
+        s.push('\n');
+        for r in &self.rows {
+            let cells: Vec<String> = r.iter().map(|v| v.to_string()).collect();
+            let _ = writeln!(s, "{}", cells.join(","));
+        }
+        s
+    }
+
+    /// Reads `path` keeping rows with step ≤ `max_step`; a missing file gives no rows.
+    fn read_until(path: &Path, header: Vec<String>, max_step: usize) -> Result<Self> {
+        let mut table = Self::new(header);
+        if !path.exists() {
+            return Ok(table);
+        }
+        let mut reader = csv::Reader::from_path(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        for (i, rec) in reader.records().enumerate() {
+            let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
+            let row = rec
+                .iter()
+                .map(|c| c.parse::<f64>())
+                .collect::<std::result::Result<Vec<f64>, _>>()
+                .with_context(|| format!("{}: row {} is not numeric", path.display(), i + 2))?;
+            if row.first().is_some_and(|&s| s <= max_step as f64) {
+                table.rows.push(row);
+            }
+        }
+        Ok(table)
+    }
+
+    /// Column `name` as `(step, value)` points.
+    pub fn series(&self, name: &str) -> Vec<(f64, f64)> {
+        let Some(c) = self.header.iter().position(|h| h == name) else {
+            return Vec::new();
+        };
+        self.rows.iter().map(|r| (r[0], r[c])).collect()
+    }
+}
+
+/// How a [`Trainer`] runs.
+#[derive(Debug, Clone)]
+pub struct Trainer {
+    /// Loop settings.
+    pub config: TrainConfig,
+    /// Run seed.
+    pub seed: u64,
+    /// Continue from the run's checkpoint when there is one.
+    pub resume: bool,
+    /// Stop (with a checkpoint) once this many steps are done, keeping the schedule of
+    /// `config.steps`; `--resume` continues.
+    pub stop_after: Option<usize>,
+    /// Show a progress bar.
+    pub progress: bool,
+    /// The autodiff device the model lives on.
+    pub device: Device,
+}
+
+/// The result of [`Trainer::run`].
+#[derive(Debug)]
+pub struct TrainOutcome<M> {
+    /// The model after the last step.
+    pub model: M,
+    /// Steps completed.
+    pub steps: usize,
+    /// Training metrics of the whole run (resumed part included).
+    pub metrics: Table,
+    /// Validation metrics.
+    pub validation: Table,
+}
+
+impl Trainer {
+    fn optimizer(&self) -> ModuleOptimizer {
+        let c = &self.config;
+        AdamWConfig::new()
+            .with_beta_1(c.beta1 as f32)
+            .with_beta_2(c.beta2 as f32)
+            .with_epsilon(c.eps as f32)
+            .with_weight_decay(c.weight_decay as f32)
+            .init()
+    }
+
+    /// Trains `model` on `objective` in `run`, writing metrics, plots and checkpoints there.
+    pub fn run<O: Objective>(
+        &self,
+        objective: &O,
+        model: O::Model,
+        run: &RunDir,
+        title: &str,
+    ) -> Result<TrainOutcome<O::Model>> {
+        let c = &self.config;
+        let mut header: Vec<String> = vec!["step".into(), "lr".into(), "loss".into()];
+        header.extend(objective.term_names().iter().map(|s| s.to_string()));
+        header.push("grad_norm".into());
+        let mut val_header: Vec<String> = vec!["step".into()];
+        val_header.extend(objective.validation_names().iter().map(|s| s.to_string()));
+        let (metrics_path, val_path) = (
+            run.path.join("metrics.csv"),
+            run.path.join("validation.csv"),
+        );
+
+        let mut model = model;
+        let mut optim = self.optimizer();
+        let mut start = 0;
+        run.settle()?;
+        if !self.resume && run.checkpoint().exists() {
+            bail!(
+                "{}: the run already has a checkpoint; resume it or use another run directory",
+                run.path.display()
+            );
+        }
+        if self.resume && run.checkpoint().join("state.json").exists() {
+            let (m, o, state) = run.load_checkpoint(model, optim)?;
+            if state.seed != self.seed {
+                bail!(
+                    "{}: checkpoint seed {} differs from the config's {}",
+                    run.checkpoint().display(),
+                    state.seed,
+                    self.seed
+                );
+            }
+            (model, optim, start) = (m, o, state.step);
+            run.log(&format!("resumed at step {start}"))?;
+        } else {
+            run.log(&format!("started: {} steps", c.steps))?;
+        }
+        let mut metrics = Table::read_until(&metrics_path, header, start)?;
+        let mut validation = Table::read_until(&val_path, val_header, start)?;
+        let end = self.stop_after.map_or(c.steps, |s| s.min(c.steps));
+
+        let bar = if self.progress {
+            ProgressBar::new(c.steps as u64)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} {msg} ({per_sec}, eta {eta})",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(title.to_string());
+        bar.set_position(start as u64);
+        let timer = Instant::now();
+        let mut last_saved = start;
+        for step in start..end {
+            self.device.seed(device_seed(self.seed, step));
+            self.device
+                .clone()
+                .inner()
+                .seed(device_seed(self.seed, step));
+            let out = objective.loss(&model, step)?;
+            let loss = out.total.clone().into_scalar::<f32>() as f64;
+            let terms: Vec<f64> = out
+                .terms
+                .iter()
+                .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
+                .collect();
+            let mut grads = GradientsParams::from_grads(out.total.backward(), &model);
+            let norm = clip_global_norm(&model, &mut grads, c.clip_norm);
+            if !loss.is_finite() || !norm.is_finite() {
+                let msg = format!(
+                    "{title}: the loss is {loss} (gradient norm {norm}) at step {}; stopped. \
+                     The last good checkpoint (step {last_saved}) is kept in {}",
+                    step + 1,
+                    run.checkpoint().display()
+                );
+                run.log(&msg)?;
+                bar.abandon();
+                bail!(msg);
+            }
+            let lr = learning_rate(c, step);
+            model = optim.step(lr, model, grads);
+            let mut row = vec![(step + 1) as f64, lr, loss];
+            row.extend(terms);
+            row.push(norm);
+            metrics.rows.push(row);
+            let done = step + 1;
+            let rate = (done - start) as f64 * objective.samples_per_step() as f64
+                / timer.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!("loss {loss:.4} lr {lr:.2e} {rate:.0} samples/s"));
+            bar.inc(1);
+            if done % c.val_every == 0 || done == c.steps {
+                let values = objective.validate(&model.valid())?;
+                run.log(&format!(
+                    "step {done}: validation {}",
+                    validation
+                        .header
+                        .iter()
+                        .skip(1)
+                        .zip(&values)
+                        .map(|(n, v)| format!("{n} {v:.5}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))?;
+                let mut row = vec![done as f64];
+                row.extend(values);
+                validation.rows.push(row);
+            }
+            if done % c.checkpoint_every == 0 || done == end {
+                self.save(run, &model, &optim, done, &metrics, &validation, title)?;
+                last_saved = done;
+            }
+        }
+        bar.finish_and_clear();
+        if end == c.steps {
+            run.log(&format!("finished: {} steps", c.steps))?;
+        } else {
+            run.log(&format!("stopped after step {end} (resume with --resume)"))?;
+        }
+        Ok(TrainOutcome {
+            model,
+            steps: end,
+            metrics,
+            validation,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn save<M: Module + Clone>(
+        &self,
+        run: &RunDir,
+        model: &M,
+        optim: &ModuleOptimizer,
+        step: usize,
+        metrics: &Table,
+        validation: &Table,
+        title: &str,
+    ) -> Result<()> {
+        run.save_checkpoint(
+            model,
+            optim,
+            &CheckpointState {
+                step,
+                seed: self.seed,
+            },
+        )?;
+        write_file(&run.path.join("metrics.csv"), metrics.to_csv().as_bytes())?;
+        write_file(
+            &run.path.join("validation.csv"),
+            validation.to_csv().as_bytes(),
+        )?;
+        let mut series = vec![render::Series {
+            name: "train loss".into(),
+            points: metrics.series("loss"),
+        }];
+        if let Some(name) = validation.header.get(1) {
+            series.push(render::Series {
+                name: format!("validation {name}"),
+                points: validation.series(name),
+            });
+        }
+        render::curves(
+            &series,
+            &format!("{title}: loss"),
+            "step",
+            &run.path.join("loss.png"),
+        )?;
+        run.log(&format!("checkpoint at step {step}"))
+    }
+}

@@ -1,0 +1,306 @@
+//! `train-mld`: the latent denoiser on latents of the frozen VAE, conditioned on action-word
+//! embeddings with text dropout for classifier-free guidance; at the end, guided DDIM samples
+//! of every test action word are scored by a nearest-neighbour recogniser.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use model::diffusion::NoiseSchedule;
+use model::{Denoiser, FeatureNorm, MotionVae, MotionVaeConfig};
+use rand::Rng;
+
+use crate::config::ExperimentConfig;
+use crate::motions::{MotionBatch, MotionSampler};
+use crate::recognition::{Labelled, recognise};
+use crate::sample::{Generator, generate_labelled};
+use crate::stage::{Stage, StageArgs, poses, save_stats, write_json};
+use crate::texts::TextTable;
+use crate::train::{Objective, StepLoss, Trainer, step_rng};
+
+/// `s2a train-mld` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainMldArgs {
+    #[command(flatten)]
+    /// Shared stage arguments.
+    pub stage: StageArgs,
+    /// The `train-vae` run whose VAE encodes the training latents.
+    #[arg(long)]
+    pub vae: PathBuf,
+    /// Generated samples per test action word for the recognition score.
+    #[arg(long, default_value_t = 8)]
+    pub samples_per_word: usize,
+}
+
+/// The frozen VAE of a `train-vae` run (its recorded config and checkpoint), in evaluation
+/// mode on `device`.
+pub fn load_vae(run: &Path, device: &Device) -> Result<(MotionVaeConfig, MotionVae)> {
+    let config = ExperimentConfig::read(&run.join("config.toml"))
+        .with_context(|| format!("{}: not a train-vae run", run.display()))?;
+    let file = run.join("checkpoint").join("model.bpk");
+    if !file.exists() {
+        bail!(
+            "{}: no VAE checkpoint (run train-vae first)",
+            file.display()
+        );
+    }
+    let vae = config
+        .vae
+        .init(device)
+        .try_load_file(&file)
+        .with_context(|| format!("{}: cannot load the VAE", file.display()))?;
+    Ok((config.vae, vae.valid()))
+}
+
+/// The denoising objective.
+pub struct MldObjective {
+    /// Training crops.
+    pub train: MotionSampler,
+    /// The frozen VAE (plain device).
+    pub vae: MotionVae,
+    /// Action-word embeddings.
+    pub texts: TextTable,
+    /// The DDPM schedule.
+    pub schedule: NoiseSchedule,
+    /// Probability of the empty prompt.
+    pub text_dropout: f64,
+    /// Samples per step.
+    pub batch_size: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// Plain device.
+    pub device: Device,
+    /// Validation: batches with fixed timesteps and noise.
+    pub val: Vec<(MotionBatch, Vec<usize>, Tensor<3>, Tensor<3>)>,
+}
+
+impl MldObjective {
+    fn eps_loss(
+        &self,
+        model: &Denoiser,
+        z0: Tensor<3>,
+        noise: Tensor<3>,
+        t: &[usize],
+        text: Tensor<2>,
+    ) -> Tensor<1> {
+        let device = noise.device();
+        let z_t = self.schedule.add_noise(z0, noise.clone(), t);
+        let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
+        let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
+        let eps = model.forward(z_t, ts, text, None);
+        (eps - noise).powi_scalar(2).mean()
+    }
+
+    /// Fixed validation inputs for `batches`: timesteps spread over the schedule, noise and
+    /// VAE latents from a generator seeded by the run seed.
+    pub fn validation_set(
+        vae: &MotionVae,
+        batches: Vec<MotionBatch>,
+        steps: usize,
+        seed: u64,
+        device: &Device,
+    ) -> Vec<(MotionBatch, Vec<usize>, Tensor<3>, Tensor<3>)> {
+        device.seed(seed ^ 0x7A11);
+        batches
+            .into_iter()
+            .enumerate()
+            .map(|(k, b)| {
+                let n = b.lengths.len();
+                let t: Vec<usize> = (0..n).map(|i| ((k * n + i) * 997 + 13) % steps).collect();
+                let z0 = vae.encode(b.motion.clone(), b.frame_mask.clone()).rsample();
+                let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), device);
+                (b, t, z0, noise)
+            })
+            .collect()
+    }
+}
+
+impl Objective for MldObjective {
+    type Model = Denoiser;
+
+    fn term_names(&self) -> Vec<&'static str> {
+        vec!["text_dropped"]
+    }
+
+    fn validation_names(&self) -> Vec<&'static str> {
+        vec!["eps_mse"]
+    }
+
+    fn loss(&self, model: &Denoiser, step: usize) -> Result<StepLoss> {
+        let mut rng = step_rng(self.seed, step);
+        let crops = self.train.train_crops(step, self.batch_size);
+        let batch = self.train.batch(&crops, &self.device);
+        let z0 = self
+            .vae
+            .encode(batch.motion, batch.frame_mask)
+            .rsample()
+            .autodiff();
+        let b = crops.len();
+        let t: Vec<usize> = (0..b)
+            .map(|_| rng.random_range(0..self.schedule.len()))
+            .collect();
+        let dropped: Vec<bool> = (0..b).map(|_| rng.random_bool(self.text_dropout)).collect();
+        let ad = z0.device();
+        let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), &ad);
+        let text = self.texts.batch(&batch.action_words, &dropped, &ad)?;
+        let loss = self.eps_loss(model, z0, noise, &t, text);
+        let frac = dropped.iter().filter(|&&d| d).count() as f32 / b as f32;
+        Ok(StepLoss {
+            total: loss,
+            terms: vec![("text_dropped", Tensor::<1>::from_floats([frac], &ad))],
+        })
+    }
+
+    fn validate(&self, model: &Denoiser) -> Result<Vec<f64>> {
+        let mut sum = 0.0;
+        for (batch, t, z0, noise) in &self.val {
+            let none = vec![false; t.len()];
+            let text = self.texts.batch(&batch.action_words, &none, &self.device)?;
+            let l = self.eps_loss(model, z0.clone(), noise.clone(), t, text);
+            sum += l.into_scalar::<f32>() as f64;
+        }
+        Ok(vec![sum / self.val.len().max(1) as f64])
+    }
+
+    fn samples_per_step(&self) -> usize {
+        self.batch_size
+    }
+}
+
+/// Distinct action words of the segments of `sampler`.
+fn words_of(samplers: &[&MotionSampler]) -> Vec<String> {
+    let mut w: Vec<String> = samplers
+        .iter()
+        .flat_map(|s| s.data.segments.iter())
+        .flat_map(|seg| seg.captions.iter().map(|c| c.action_word.clone()))
+        .collect();
+    w.sort();
+    w.dedup();
+    w
+}
+
+/// `s2a train-mld`.
+pub fn run(args: &TrainMldArgs) -> Result<()> {
+    let stage = Stage::open(&args.stage)?;
+    let c = &stage.config;
+    let (vae_config, vae) = load_vae(&args.vae, &stage.device)?;
+    if vae_config.latent_shape() != [c.denoiser.latent_tokens, c.denoiser.transformer.d_model] {
+        bail!(
+            "{}: the VAE's latent {:?} differs from the denoiser's [{}, {}]",
+            args.vae.display(),
+            vae_config.latent_shape(),
+            c.denoiser.latent_tokens,
+            c.denoiser.transformer.d_model
+        );
+    }
+    let vae_path = std::fs::canonicalize(&args.vae)?;
+    crate::train::write_file(
+        &stage.run.path.join("vae_run.txt"),
+        format!("{}\n", vae_path.display()).as_bytes(),
+    )?;
+    let train = stage.split(&c.data.train_split)?;
+    let val = stage.split(&c.data.val_split)?;
+    let test = stage.split(&c.data.test_split)?;
+    let sampler = MotionSampler::new(train, &c.data, c.seed);
+    let val_sampler = MotionSampler::new(val, &c.data, c.seed);
+    let test_sampler = MotionSampler::new(test, &c.data, c.seed);
+    let words = words_of(&[&sampler, &val_sampler, &test_sampler]);
+    let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
+    if texts.dim != c.denoiser.text_dim {
+        bail!(
+            "denoiser.text_dim is {} but the text encoder {} gives {}-dim embeddings",
+            c.denoiser.text_dim,
+            texts.encoder,
+            texts.dim
+        );
+    }
+    let bs = c.train_mld.batch_size;
+    let val_batches = crate::train_vae::batches(
+        &val_sampler,
+        c.train_mld.val_batches * bs,
+        bs,
+        &stage.device,
+    );
+    let objective = MldObjective {
+        val: MldObjective::validation_set(
+            &vae,
+            val_batches,
+            c.diffusion.train_steps,
+            c.seed,
+            &stage.device,
+        ),
+        train: sampler.clone(),
+        vae: vae.clone(),
+        texts: texts.clone(),
+        schedule: c.diffusion.schedule(),
+        text_dropout: c.diffusion.text_dropout,
+        batch_size: bs,
+        seed: c.seed,
+        device: stage.device.clone(),
+    };
+    let trainer = Trainer {
+        config: c.train_mld.clone(),
+        seed: c.seed,
+        resume: args.stage.resume,
+        stop_after: args.stage.stop_after,
+        progress: true,
+        device: stage.autodiff.clone(),
+    };
+    let model = c.denoiser.init(&stage.autodiff);
+    println!(
+        "train-mld: {} parameters, {} action words ({}), {} steps of {bs}",
+        model.num_params(),
+        words.len(),
+        texts.encoder,
+        c.train_mld.steps
+    );
+    let out = trainer.run(&objective, model, &stage.run, "mld")?;
+    if out.steps < c.train_mld.steps {
+        println!(
+            "train-mld: stopped after {} steps; continue with --resume",
+            out.steps
+        );
+        return Ok(());
+    }
+    // Recognition of guided samples of every test word.
+    let generator = Generator {
+        denoiser: out.model.valid(),
+        vae,
+        diffusion: c.diffusion.clone(),
+        texts,
+        norm: FeatureNorm::new(
+            &sampler.data.stats.mean,
+            &sampler.data.stats.std,
+            &stage.device,
+        ),
+        device: stage.device.clone(),
+    };
+    save_stats(&stage.run, &sampler.data.stats)?;
+    let test_words = words_of(&[&test_sampler]);
+    let frames = c.data.crop_min_frames;
+    let generated = generate_labelled(
+        &generator,
+        &test_words,
+        args.samples_per_word,
+        frames,
+        c.seed,
+    )?;
+    let mut references = Vec::new();
+    for batch in crate::train_vae::batches(&test_sampler, test_sampler.len(), bs, &stage.device) {
+        let joints = generator.norm.joints(batch.motion.clone());
+        for (b, word) in batch.action_words.iter().enumerate() {
+            references.push(Labelled {
+                word: word.clone(),
+                joints: poses(&joints, b, batch.lengths[b])?,
+            });
+        }
+    }
+    let report = recognise(&generated, &references);
+    write_json(&stage.run.path.join("test_metrics.json"), &report)?;
+    println!(
+        "train-mld: nearest-neighbour recognition of {} guided samples: accuracy {:.3} (chance {:.3}, {} classes)",
+        report.samples, report.accuracy, report.chance, report.classes
+    );
+    Ok(())
+}

@@ -1,0 +1,252 @@
+//! `train-vae`: the motion VAE on crops of the training split, validated on fixed crops of the
+//! validation split, and scored on the test split against a mean-pose baseline.
+
+use anyhow::Result;
+use burn::prelude::*;
+use model::{FeatureNorm, MotionVae, VaeLossConfig, root_aligned_mpjpe};
+use render::FilmstripRow;
+use serde::Serialize;
+
+use crate::motions::{MotionBatch, MotionSampler};
+use crate::stage::{Stage, StageArgs, poses, write_json};
+use crate::train::{Objective, StepLoss, Trainer};
+
+/// The VAE objective over a sampler of training crops.
+pub struct VaeObjective {
+    /// Training crops.
+    pub train: MotionSampler,
+    /// Fixed validation batches.
+    pub val: Vec<MotionBatch>,
+    /// Feature statistics on the device.
+    pub norm: FeatureNorm,
+    /// Loss weights.
+    pub loss: VaeLossConfig,
+    /// Samples per step.
+    pub batch_size: usize,
+    /// Device of the training batches (the model's autodiff device).
+    pub device: Device,
+}
+
+/// Reconstruction of `batch` from the latent mean (no sampling): `(features, joints, target
+/// joints)`.
+pub fn reconstruct_mean(
+    vae: &MotionVae,
+    batch: &MotionBatch,
+    norm: &FeatureNorm,
+) -> (Tensor<3>, Tensor<4>, Tensor<4>) {
+    let dist = vae.encode(batch.motion.clone(), batch.frame_mask.clone());
+    let rec = vae.decode(dist.mean, batch.frame_mask.clone());
+    let joints = norm.joints(rec.clone());
+    (rec, joints, norm.joints(batch.motion.clone()))
+}
+
+impl Objective for VaeObjective {
+    type Model = MotionVae;
+
+    fn term_names(&self) -> Vec<&'static str> {
+        vec!["features", "joints", "kl"]
+    }
+
+    fn validation_names(&self) -> Vec<&'static str> {
+        vec!["loss", "features", "joints", "kl", "mpjpe_m"]
+    }
+
+    fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
+        let crops = self.train.train_crops(step, self.batch_size);
+        let batch = self.train.batch(&crops, &self.device);
+        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
+        let rec = model.decode(dist.rsample(), batch.frame_mask.clone());
+        let l = self
+            .loss
+            .loss(rec, batch.motion, &batch.frame_mask, &dist, &self.norm);
+        Ok(StepLoss {
+            total: l.total,
+            terms: vec![("features", l.features), ("joints", l.joints), ("kl", l.kl)],
+        })
+    }
+
+    fn validate(&self, model: &MotionVae) -> Result<Vec<f64>> {
+        let mut sums = [0.0f64; 5];
+        for batch in &self.val {
+            let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
+            let rec = model.decode(dist.mean.clone(), batch.frame_mask.clone());
+            let joints = self.norm.joints(rec.clone());
+            let target = self.norm.joints(batch.motion.clone());
+            let l = self.loss.loss(
+                rec,
+                batch.motion.clone(),
+                &batch.frame_mask,
+                &dist,
+                &self.norm,
+            );
+            let mpjpe = root_aligned_mpjpe(joints, target, &batch.frame_mask);
+            for (s, t) in sums
+                .iter_mut()
+                .zip([l.total, l.features, l.joints, l.kl, mpjpe])
+            {
+                *s += t.into_scalar::<f32>() as f64;
+            }
+        }
+        let n = self.val.len().max(1) as f64;
+        Ok(sums.iter().map(|s| s / n).collect())
+    }
+
+    fn samples_per_step(&self) -> usize {
+        self.batch_size
+    }
+}
+
+/// Test-split scores of a VAE (`test_metrics.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct VaeReport {
+    /// Test crops scored.
+    pub crops: usize,
+    /// Root-aligned MPJPE of the reconstruction from the latent mean, metres.
+    pub mpjpe_m: f64,
+    /// Root-aligned MPJPE of the training split's mean root-relative pose, metres.
+    pub mean_pose_mpjpe_m: f64,
+}
+
+/// Mean root-relative pose of `batches`, `[1, 1, 22, 3]`.
+fn mean_pose(batches: &[MotionBatch], norm: &FeatureNorm) -> Tensor<4> {
+    let mut sum: Option<Tensor<4>> = None;
+    let mut count = 0.0;
+    for b in batches {
+        let j = norm.joints(b.motion.clone());
+        let rel = j.clone() - j.slice(s![.., .., 0..1, ..]);
+        let m: Tensor<4> = b.frame_mask.clone().unsqueeze_dim::<3>(2).unsqueeze_dim(3);
+        let s = (rel * m).sum_dim(0).sum_dim(1); // [1, 1, 22, 3]
+        count += b.frame_mask.clone().sum().into_scalar::<f32>() as f64;
+        sum = Some(match sum {
+            Some(t) => t + s,
+            None => s,
+        });
+    }
+    sum.expect("at least one batch").div_scalar(count.max(1.0))
+}
+
+/// Scores `vae` on `test` batches; the baseline's mean pose comes from `train` batches.
+pub fn evaluate(
+    vae: &MotionVae,
+    test: &[MotionBatch],
+    train: &[MotionBatch],
+    norm: &FeatureNorm,
+) -> VaeReport {
+    let mean = mean_pose(train, norm);
+    let (mut rec_sum, mut base_sum, mut frames, mut crops) = (0.0, 0.0, 0.0, 0);
+    for b in test {
+        let (_, joints, target) = reconstruct_mean(vae, b, norm);
+        let n = b.frame_mask.clone().sum().into_scalar::<f32>() as f64;
+        let rec =
+            root_aligned_mpjpe(joints, target.clone(), &b.frame_mask).into_scalar::<f32>() as f64;
+        let [bs, t, _, _] = target.dims();
+        let base = root_aligned_mpjpe(mean.clone().expand([bs, t, 22, 3]), target, &b.frame_mask)
+            .into_scalar::<f32>() as f64;
+        rec_sum += rec * n;
+        base_sum += base * n;
+        frames += n;
+        crops += bs;
+    }
+    VaeReport {
+        crops,
+        mpjpe_m: rec_sum / frames.max(1.0),
+        mean_pose_mpjpe_m: base_sum / frames.max(1.0),
+    }
+}
+
+/// Batches of at most `size` crops.
+pub fn batches(
+    sampler: &MotionSampler,
+    count: usize,
+    size: usize,
+    device: &Device,
+) -> Vec<MotionBatch> {
+    let crops = sampler.fixed_crops(count);
+    crops
+        .chunks(size.max(1))
+        .map(|c| sampler.batch(c, device))
+        .collect()
+}
+
+/// `s2a train-vae`.
+pub fn run(args: &StageArgs) -> Result<()> {
+    let stage = Stage::open(args)?;
+    let c = &stage.config;
+    let train = stage.split(&c.data.train_split)?;
+    let val = stage.split(&c.data.val_split)?;
+    let norm = FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device);
+    let sampler = MotionSampler::new(train.clone(), &c.data, c.seed);
+    let val_sampler = MotionSampler::new(val, &c.data, c.seed);
+    let bs = c.train_vae.batch_size;
+    crate::stage::save_stats(&stage.run, &train.stats)?;
+    let objective = VaeObjective {
+        train: sampler.clone(),
+        val: batches(
+            &val_sampler,
+            c.train_vae.val_batches * bs,
+            bs,
+            &stage.device,
+        ),
+        norm: norm.clone(),
+        loss: c.vae_loss.clone(),
+        batch_size: bs,
+        device: stage.autodiff.clone(),
+    };
+    let trainer = Trainer {
+        config: c.train_vae.clone(),
+        seed: c.seed,
+        resume: args.resume,
+        stop_after: args.stop_after,
+        progress: true,
+        device: stage.autodiff.clone(),
+    };
+    let model = c.vae.init(&stage.autodiff);
+    println!(
+        "train-vae: {} parameters, {} training segments, {} steps of {bs}",
+        model.num_params(),
+        sampler.len(),
+        c.train_vae.steps
+    );
+    let out = trainer.run(&objective, model, &stage.run, "vae")?;
+    if out.steps < c.train_vae.steps {
+        println!(
+            "train-vae: stopped after {} steps; continue with --resume",
+            out.steps
+        );
+        return Ok(());
+    }
+    let vae = out.model.valid();
+    let test = stage.split(&c.data.test_split)?;
+    let test_sampler = MotionSampler::new(test, &c.data, c.seed);
+    let test_batches = batches(&test_sampler, test_sampler.len(), bs, &stage.device);
+    let train_batches = batches(&sampler, sampler.len().min(1024), bs, &stage.device);
+    let report = evaluate(&vae, &test_batches, &train_batches, &norm);
+    write_json(&stage.run.path.join("test_metrics.json"), &report)?;
+    println!(
+        "train-vae: test MPJPE {:.4} m over {} crops (mean-pose baseline {:.4} m)",
+        report.mpjpe_m, report.crops, report.mean_pose_mpjpe_m
+    );
+    let first = &test_batches[0];
+    let (_, joints, target) = reconstruct_mean(&vae, first, &norm);
+    let mut rows = Vec::new();
+    for b in 0..first.lengths.len().min(3) {
+        let n = first.lengths[b];
+        let word = &first.action_words[b];
+        rows.push(FilmstripRow {
+            label: format!("{word}: data"),
+            joints: poses(&target, b, n)?,
+        });
+        rows.push(FilmstripRow {
+            label: format!("{word}: VAE"),
+            joints: poses(&joints, b, n)?,
+        });
+    }
+    let png = stage.run.path.join("reconstruction.png");
+    render::filmstrip(&rows, 8, &png)?;
+    println!(
+        "train-vae: wrote {} and {}",
+        stage.run.path.join("test_metrics.json").display(),
+        png.display()
+    );
+    Ok(())
+}

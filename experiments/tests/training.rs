@@ -1,0 +1,292 @@
+//! The training loop on a micro VAE over a small procedural dataset: learning happens, resume
+//! is exact, a NaN stops the run and keeps the last good checkpoint.
+
+use std::sync::Arc;
+
+use anyhow::Result;
+use burn::prelude::*;
+use data::{MotionDataset, ReaderConfig};
+use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
+use experiments::config::{DataSection, TrainConfig};
+use experiments::motions::MotionSampler;
+use experiments::train::{Objective, RunDir, StepLoss, Trainer, clip_global_norm, learning_rate};
+use experiments::train_vae::{VaeObjective, batches};
+use model::{FeatureNorm, MotionVae, MotionVaeConfig, TransformerShape, VaeLossConfig};
+
+/// The device generator is process-wide: tests that check exact numbers run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn dataset() -> (tempfile::TempDir, Arc<MotionDataset>, Arc<MotionDataset>) {
+    let dir = tempfile::tempdir().unwrap();
+    synth(&SynthOptions {
+        out: dir.path().to_path_buf(),
+        clips: 40,
+        seed: 3,
+        progress: false,
+    })
+    .unwrap();
+    prepare(&PrepareOptions {
+        progress: false,
+        ..PrepareOptions::new(dir.path())
+    })
+    .unwrap();
+    let r = ReaderConfig::default();
+    let train = Arc::new(MotionDataset::load(dir.path(), "train", &r).unwrap());
+    let val = Arc::new(MotionDataset::load(dir.path(), "test", &r).unwrap());
+    (dir, train, val)
+}
+
+fn section() -> DataSection {
+    DataSection {
+        crop_min_frames: 20,
+        crop_max_frames: 24,
+        ..DataSection::default()
+    }
+}
+
+fn vae_config() -> MotionVaeConfig {
+    MotionVaeConfig {
+        max_positions: 32,
+        transformer: TransformerShape {
+            d_model: 16,
+            d_ff: 32,
+            heads: 2,
+            layers: 3,
+            dropout: 0.1,
+        },
+        ..MotionVaeConfig::default()
+    }
+}
+
+fn train_config(steps: usize) -> TrainConfig {
+    TrainConfig {
+        steps,
+        batch_size: 4,
+        lr: 2e-3,
+        warmup_steps: 2,
+        val_every: 3,
+        val_batches: 1,
+        checkpoint_every: 3,
+        ..TrainConfig::default()
+    }
+}
+
+fn objective(
+    train: &Arc<MotionDataset>,
+    val: &Arc<MotionDataset>,
+    dev: &Device,
+    ad: &Device,
+) -> VaeObjective {
+    let sampler = MotionSampler::new(train.clone(), &section(), 11);
+    let val_sampler = MotionSampler::new(val.clone(), &section(), 11);
+    VaeObjective {
+        train: sampler,
+        val: batches(&val_sampler, 4, 4, dev),
+        norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, dev),
+        loss: VaeLossConfig::default(),
+        batch_size: 4,
+        device: ad.clone(),
+    }
+}
+
+fn trainer(steps: usize, ad: &Device) -> Trainer {
+    Trainer {
+        config: train_config(steps),
+        seed: 11,
+        resume: false,
+        stop_after: None,
+        progress: false,
+        device: ad.clone(),
+    }
+}
+
+fn params(m: &MotionVae) -> Vec<f32> {
+    let mut out = Vec::new();
+    for p in [
+        m.embedding.weight.val().into_data(),
+        m.positions.val().into_data(),
+        m.head.weight.val().into_data(),
+    ] {
+        out.extend(p.try_to_vec::<f32>().unwrap());
+    }
+    out
+}
+
+#[test]
+fn resume_after_n_steps_equals_an_uninterrupted_run_bit_for_bit() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (_d, train, val) = dataset();
+    let dev = Device::flex();
+    let ad = dev.clone().autodiff();
+    let obj = objective(&train, &val, &dev, &ad);
+    let runs = tempfile::tempdir().unwrap();
+
+    dev.seed(5);
+    let whole = RunDir::create(&runs.path().join("whole")).unwrap();
+    let full = trainer(8, &ad)
+        .run(&obj, vae_config().init(&ad), &whole, "vae")
+        .unwrap();
+    assert_eq!(full.steps, 8);
+    assert_eq!(full.metrics.rows.len(), 8);
+
+    dev.seed(5);
+    let split = RunDir::create(&runs.path().join("split")).unwrap();
+    let mut first = trainer(8, &ad);
+    first.stop_after = Some(4);
+    let part = first
+        .run(&obj, vae_config().init(&ad), &split, "vae")
+        .unwrap();
+    assert_eq!(part.steps, 4);
+    assert!(split.model_file().is_file());
+    // a fresh process would start from other random weights: resume must load them
+    dev.seed(12345);
+    let mut second = trainer(8, &ad);
+    second.resume = true;
+    let rest = second
+        .run(&obj, vae_config().init(&ad), &split, "vae")
+        .unwrap();
+    assert_eq!(rest.steps, 8);
+
+    let losses = |t: &experiments::train::Table| t.rows.iter().map(|r| r[2]).collect::<Vec<_>>();
+    assert_eq!(
+        losses(&full.metrics),
+        losses(&rest.metrics),
+        "losses differ after resume"
+    );
+    assert_eq!(full.validation.rows, rest.validation.rows);
+    assert_eq!(
+        params(&full.model),
+        params(&rest.model),
+        "weights differ after resume"
+    );
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "validation.csv",
+        "loss.png",
+        "train.log",
+    ] {
+        if f != "config.toml" {
+            assert!(split.path.join(f).is_file(), "{f}");
+        }
+    }
+    let csv = std::fs::read_to_string(split.path.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 9, "{csv}");
+    assert!(csv.starts_with("step,lr,loss,features,joints,kl,grad_norm"));
+}
+
+#[test]
+fn training_lowers_the_validation_loss() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (_d, train, val) = dataset();
+    let dev = Device::flex();
+    let ad = dev.clone().autodiff();
+    dev.seed(5);
+    let obj = objective(&train, &val, &dev, &ad);
+    let runs = tempfile::tempdir().unwrap();
+    let run = RunDir::create(runs.path()).unwrap();
+    let mut t = trainer(60, &ad);
+    t.config.val_every = 20;
+    t.config.checkpoint_every = 60;
+    t.config.warmup_steps = 3;
+    let model = vae_config().init(&ad);
+    let before = obj.validate(&model.valid()).unwrap()[0];
+    let out = t.run(&obj, model, &run, "vae").unwrap();
+    let after = *out.validation.rows.last().unwrap().get(1).unwrap();
+    assert!(after < 0.9 * before, "validation loss {before} → {after}");
+}
+
+/// The VAE objective with its loss replaced by NaN from step `bad` on.
+struct Poisoned {
+    inner: VaeObjective,
+    bad: usize,
+}
+
+impl Objective for Poisoned {
+    type Model = MotionVae;
+    fn term_names(&self) -> Vec<&'static str> {
+        self.inner.term_names()
+    }
+    fn validation_names(&self) -> Vec<&'static str> {
+        self.inner.validation_names()
+    }
+    fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
+        let mut l = self.inner.loss(model, step)?;
+        if step >= self.bad {
+            l.total = l.total.mul_scalar(f32::NAN);
+        }
+        Ok(l)
+    }
+    fn validate(&self, model: &MotionVae) -> Result<Vec<f64>> {
+        self.inner.validate(model)
+    }
+    fn samples_per_step(&self) -> usize {
+        4
+    }
+}
+
+#[test]
+fn a_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (_d, train, val) = dataset();
+    let dev = Device::flex();
+    let ad = dev.clone().autodiff();
+    let obj = Poisoned {
+        inner: objective(&train, &val, &dev, &ad),
+        bad: 4,
+    };
+    let runs = tempfile::tempdir().unwrap();
+    let run = RunDir::create(runs.path()).unwrap();
+    let err = trainer(8, &ad)
+        .run(&obj, vae_config().init(&ad), &run, "vae")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("NaN") && err.contains("step 5") && err.contains("step 3"),
+        "{err}"
+    );
+    let state = std::fs::read_to_string(run.checkpoint().join("state.json")).unwrap();
+    assert!(state.contains("\"step\": 3"), "{state}");
+    assert!(
+        std::fs::read_to_string(run.path.join("train.log"))
+            .unwrap()
+            .contains("NaN")
+    );
+}
+
+#[test]
+fn schedule_warms_up_then_decays_to_zero_and_clipping_uses_the_global_norm() {
+    let c = TrainConfig {
+        steps: 110,
+        lr: 1e-3,
+        warmup_steps: 10,
+        ..TrainConfig::default()
+    };
+    assert!((learning_rate(&c, 0) - 1e-4).abs() < 1e-12);
+    assert!((learning_rate(&c, 9) - 1e-3).abs() < 1e-12);
+    assert!((learning_rate(&c, 10) - 1e-3).abs() < 1e-12);
+    assert!((learning_rate(&c, 60) - 5e-4).abs() < 1e-9);
+    assert!(learning_rate(&c, 109) < 1e-6);
+
+    // two parameters with gradients (3, 4): global norm 5, clipped to 1 → (0.6, 0.8)
+    #[derive(Module, Debug)]
+    struct Two {
+        a: burn::module::Param<Tensor<1>>,
+        b: burn::module::Param<Tensor<1>>,
+    }
+    let ad = Device::flex().autodiff();
+    let m = Two {
+        a: burn::module::Param::from_tensor(Tensor::from_floats([1.0], &ad)),
+        b: burn::module::Param::from_tensor(Tensor::from_floats([1.0], &ad)),
+    };
+    let loss = m.a.val().mul_scalar(3.0).sum() + m.b.val().mul_scalar(4.0).sum();
+    let mut g = burn::optim::GradientsParams::from_grads(loss.backward(), &m);
+    let norm = clip_global_norm(&m, &mut g, 1.0);
+    assert!((norm - 5.0).abs() < 1e-5);
+    let ga = g.get::<1>(m.a.id).unwrap().into_scalar::<f32>();
+    let gb = g.get::<1>(m.b.id).unwrap().into_scalar::<f32>();
+    assert!(
+        (ga - 0.6).abs() < 1e-5 && (gb - 0.8).abs() < 1e-5,
+        "{ga} {gb}"
+    );
+}
