@@ -32,6 +32,59 @@ fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
 }
 
+/// Where the VAE step's time goes: the per-call cost of the operations one paper-sized block
+/// runs on `[64 · 198, 256]` tokens (the VAE's 18 blocks each run them once forward).
+fn op_breakdown(dev: &Device) -> Vec<Measurement> {
+    let tokens = 64 * 198;
+    let x = randn([tokens, 256], dev);
+    let w = randn([256, 1024], dev);
+    let h = randn([tokens, 1024], dev);
+    let scores = randn([64, 4, 198, 198], dev);
+    let q = randn([64, 4, 198, 64], dev);
+    let k = randn([64, 4, 64, 198], dev);
+    let ms = |f: &mut dyn FnMut()| seconds(3, f) * 1e3;
+    let flops = 2.0 * tokens as f64 * 256.0 * 1024.0;
+    let mm = ms(&mut || {
+        let _ = x.clone().matmul(w.clone()).into_data();
+    });
+    let gelu = ms(&mut || {
+        let _ = burn::tensor::activation::gelu(h.clone()).into_data();
+    });
+    let softmax = ms(&mut || {
+        let _ = burn::tensor::activation::softmax(scores.clone(), 3).into_data();
+    });
+    let attn = ms(&mut || {
+        let _ = q.clone().matmul(k.clone()).into_data();
+    });
+    vec![
+        Measurement {
+            name: "op_matmul_12672x256x1024_ms".into(),
+            value: mm,
+            unit: "ms",
+        },
+        Measurement {
+            name: "op_matmul_12672x256x1024_gflops".into(),
+            value: flops / mm / 1e6,
+            unit: "GFLOP/s",
+        },
+        Measurement {
+            name: "op_gelu_erf_12672x1024_ms".into(),
+            value: gelu,
+            unit: "ms",
+        },
+        Measurement {
+            name: "op_softmax_64x4x198x198_ms".into(),
+            value: softmax,
+            unit: "ms",
+        },
+        Measurement {
+            name: "op_attention_scores_64x4x198x64x198_ms".into(),
+            value: attn,
+            unit: "ms",
+        },
+    ]
+}
+
 /// The three measurements (paper configuration, batch 64).
 pub fn bench_mld() -> Result<Vec<Measurement>> {
     let dev = Backend::from_env()?.device();
@@ -99,6 +152,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
         let m = vae.decode(z0, Tensor::ones([1, 40], &dev));
         let _ = m.into_data();
     });
+    let mut out = op_breakdown(&dev);
     // Measured on this 2-core machine with PyTorch 2.15 on two threads (the figures).
     let torch = [16.0, 0.12, 0.30];
     let ours = [vae_step, den_step, sample];
@@ -107,7 +161,6 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
         "denoiser_train_step_batch64_paper_s",
         "ddim50_cfg_sample_decode40_paper_s",
     ];
-    let mut out = Vec::new();
     for ((name, v), p) in names.iter().zip(ours).zip(torch) {
         out.push(Measurement {
             name: name.to_string(),

@@ -114,6 +114,15 @@ impl TrainConfig {
     }
 }
 
+/// The training stages that read a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageKind {
+    /// `train-vae`.
+    Vae,
+    /// `train-mld`.
+    Mld,
+}
+
 /// The whole run configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -202,6 +211,27 @@ impl ExperimentConfig {
             );
         }
         Ok(())
+    }
+
+    /// The sections stage `stage` depends on, the others reset to their defaults: what a
+    /// resumed run must keep unchanged.
+    pub fn relevant_to(&self, stage: StageKind) -> Self {
+        let mut c = self.clone();
+        let d = Self::default();
+        match stage {
+            StageKind::Vae => {
+                c.denoiser = d.denoiser;
+                c.diffusion = d.diffusion;
+                c.train_mld = d.train_mld;
+                c.conditions = d.conditions;
+            }
+            StageKind::Mld => {
+                c.vae_loss = d.vae_loss;
+                c.train_vae = d.train_vae;
+                c.conditions = d.conditions;
+            }
+        }
+        c
     }
 
     /// The resolved configuration as TOML.

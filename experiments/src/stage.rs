@@ -11,8 +11,8 @@ use data::MotionDataset;
 use model::Backend;
 use motion::skeleton::{JOINTS, Pose};
 
-use crate::config::ExperimentConfig;
-use crate::train::{RunDir, write_file};
+use crate::config::{ExperimentConfig, StageKind, TrainConfig};
+use crate::train::{Objective, RunDir, Trainer, write_file};
 
 /// Command-line arguments shared by the training stages.
 #[derive(Debug, Clone, clap::Args)]
@@ -51,8 +51,8 @@ pub struct Stage {
 
 impl Stage {
     /// Reads the config, applies overrides, creates the run and writes `config.toml`. A resumed
-    /// run must keep the recorded configuration.
-    pub fn open(args: &StageArgs) -> Result<Self> {
+    /// run must keep the sections its stage depends on.
+    pub fn open(args: &StageArgs, kind: StageKind) -> Result<Self> {
         let mut config = ExperimentConfig::read(&args.config)?;
         if let Some(root) = &args.data {
             config.data.root = root.clone();
@@ -71,7 +71,7 @@ impl Stage {
         }
         if args.resume && recorded.exists() {
             let before = ExperimentConfig::read(&recorded)?;
-            if before != config {
+            if before.relevant_to(kind) != config.relevant_to(kind) {
                 anyhow::bail!(
                     "{}: the run was started with another configuration; resume with the same \
                      --config and overrides, or start a new --run",
@@ -89,6 +89,40 @@ impl Stage {
             device,
             autodiff,
         })
+    }
+
+    /// The trainer of a stage with loop settings `config`, on the autodiff device.
+    pub fn trainer(&self, config: &TrainConfig, args: &StageArgs) -> Trainer {
+        Trainer {
+            config: config.clone(),
+            seed: self.config.seed,
+            resume: args.resume,
+            stop_after: args.stop_after,
+            progress: true,
+            device: self.autodiff.clone(),
+        }
+    }
+
+    /// Trains `model` in the run under `name`, after printing `intro` with its parameter
+    /// count; `None` when the run stopped before its configured steps (`--stop-after`).
+    pub fn train<O: Objective>(
+        &self,
+        trainer: &Trainer,
+        objective: &O,
+        model: O::Model,
+        name: &str,
+        intro: &str,
+    ) -> Result<Option<O::Model>> {
+        println!("{name}: {} parameters, {intro}", model.num_params());
+        let out = trainer.run(objective, model, &self.run, name)?;
+        if out.steps < trainer.config.steps {
+            println!(
+                "{name}: stopped after {} steps; continue with --resume",
+                out.steps
+            );
+            return Ok(None);
+        }
+        Ok(Some(out.model))
     }
 
     /// Loads `split` of the configured dataset.

@@ -11,13 +11,13 @@ use model::diffusion::NoiseSchedule;
 use model::{Denoiser, FeatureNorm, MotionVae, MotionVaeConfig};
 use rand::Rng;
 
-use crate::config::ExperimentConfig;
+use crate::config::{ExperimentConfig, StageKind};
 use crate::motions::{MotionBatch, MotionSampler};
 use crate::recognition::{Labelled, recognise};
 use crate::sample::{Generator, generate_labelled};
 use crate::stage::{Stage, StageArgs, poses, save_stats, write_json};
 use crate::texts::TextTable;
-use crate::train::{Objective, StepLoss, Trainer, step_rng};
+use crate::train::{Objective, StepLoss, step_rng};
 
 /// `s2a train-mld` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -182,7 +182,7 @@ fn words_of(samplers: &[&MotionSampler]) -> Vec<String> {
 
 /// `s2a train-mld`.
 pub fn run(args: &TrainMldArgs) -> Result<()> {
-    let stage = Stage::open(&args.stage)?;
+    let stage = Stage::open(&args.stage, StageKind::Mld)?;
     let c = &stage.config;
     let (vae_config, vae) = load_vae(&args.vae, &stage.device)?;
     if vae_config.latent_shape() != [c.denoiser.latent_tokens, c.denoiser.transformer.d_model] {
@@ -239,33 +239,20 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         seed: c.seed,
         device: stage.device.clone(),
     };
-    let trainer = Trainer {
-        config: c.train_mld.clone(),
-        seed: c.seed,
-        resume: args.stage.resume,
-        stop_after: args.stage.stop_after,
-        progress: true,
-        device: stage.autodiff.clone(),
-    };
-    let model = c.denoiser.init(&stage.autodiff);
-    println!(
-        "train-mld: {} parameters, {} action words ({}), {} steps of {bs}",
-        model.num_params(),
+    let trainer = stage.trainer(&c.train_mld, &args.stage);
+    let intro = format!(
+        "{} action words ({}), {} steps of {bs}",
         words.len(),
         texts.encoder,
         c.train_mld.steps
     );
-    let out = trainer.run(&objective, model, &stage.run, "mld")?;
-    if out.steps < c.train_mld.steps {
-        println!(
-            "train-mld: stopped after {} steps; continue with --resume",
-            out.steps
-        );
+    let model = c.denoiser.init(&stage.autodiff);
+    let Some(trained) = stage.train(&trainer, &objective, model, "mld", &intro)? else {
         return Ok(());
-    }
+    };
     // Recognition of guided samples of every test word.
     let generator = Generator {
-        denoiser: out.model.valid(),
+        denoiser: trained.valid(),
         vae,
         diffusion: c.diffusion.clone(),
         texts,

@@ -7,9 +7,10 @@ use model::{FeatureNorm, MotionVae, VaeLossConfig, root_aligned_mpjpe};
 use render::FilmstripRow;
 use serde::Serialize;
 
+use crate::config::StageKind;
 use crate::motions::{MotionBatch, MotionSampler};
 use crate::stage::{Stage, StageArgs, poses, write_json};
-use crate::train::{Objective, StepLoss, Trainer};
+use crate::train::{Objective, StepLoss};
 
 /// The VAE objective over a sampler of training crops.
 pub struct VaeObjective {
@@ -170,7 +171,7 @@ pub fn batches(
 
 /// `s2a train-vae`.
 pub fn run(args: &StageArgs) -> Result<()> {
-    let stage = Stage::open(args)?;
+    let stage = Stage::open(args, StageKind::Vae)?;
     let c = &stage.config;
     let train = stage.split(&c.data.train_split)?;
     let val = stage.split(&c.data.val_split)?;
@@ -192,30 +193,23 @@ pub fn run(args: &StageArgs) -> Result<()> {
         batch_size: bs,
         device: stage.autodiff.clone(),
     };
-    let trainer = Trainer {
-        config: c.train_vae.clone(),
-        seed: c.seed,
-        resume: args.resume,
-        stop_after: args.stop_after,
-        progress: true,
-        device: stage.autodiff.clone(),
-    };
-    let model = c.vae.init(&stage.autodiff);
-    println!(
-        "train-vae: {} parameters, {} training segments, {} steps of {bs}",
-        model.num_params(),
+    let trainer = stage.trainer(&c.train_vae, args);
+    let intro = format!(
+        "{} training segments, {} steps of {bs}",
         sampler.len(),
         c.train_vae.steps
     );
-    let out = trainer.run(&objective, model, &stage.run, "vae")?;
-    if out.steps < c.train_vae.steps {
-        println!(
-            "train-vae: stopped after {} steps; continue with --resume",
-            out.steps
-        );
+    let Some(trained) = stage.train(
+        &trainer,
+        &objective,
+        c.vae.init(&stage.autodiff),
+        "vae",
+        &intro,
+    )?
+    else {
         return Ok(());
-    }
-    let vae = out.model.valid();
+    };
+    let vae = trained.valid();
     let test = stage.split(&c.data.test_split)?;
     let test_sampler = MotionSampler::new(test, &c.data, c.seed);
     let test_batches = batches(&test_sampler, test_sampler.len(), bs, &stage.device);

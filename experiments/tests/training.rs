@@ -159,16 +159,8 @@ fn resume_after_n_steps_equals_an_uninterrupted_run_bit_for_bit() {
         params(&rest.model),
         "weights differ after resume"
     );
-    for f in [
-        "config.toml",
-        "metrics.csv",
-        "validation.csv",
-        "loss.png",
-        "train.log",
-    ] {
-        if f != "config.toml" {
-            assert!(split.path.join(f).is_file(), "{f}");
-        }
+    for f in ["metrics.csv", "validation.csv", "loss.png", "train.log"] {
+        assert!(split.path.join(f).is_file(), "{f}");
     }
     let csv = std::fs::read_to_string(split.path.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 9, "{csv}");

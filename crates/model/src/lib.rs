@@ -6,20 +6,26 @@
 //! - [`vae`]: the motion VAE (`[B, T, 263]` ↔ latent `[B, k, d]`);
 //! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
 //! - [`diffusion`]: noise schedule, DDPM targets and posterior, DDIM, classifier-free guidance;
-//! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective.
+//! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective;
+//! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
+//! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants.
 
+pub mod control;
 pub mod denoiser;
 pub mod device;
 pub mod diffusion;
+pub mod encoders;
 pub mod losses;
 pub mod recover;
 pub mod skip;
 pub mod vae;
 
+pub use control::{Conditions, ControlConfig, ControlVariant, ControlledDenoiser};
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
 pub use diffusion::{Ddim, DiffusionConfig, NoiseSchedule};
+pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use losses::{FeatureNorm, VaeLoss, VaeLossConfig, root_aligned_mpjpe};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
-pub use skip::{SkipTransformer, SkipTransformerConfig, TransformerShape};
+pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 pub use vae::{LatentDistribution, MotionVae, MotionVaeConfig};

@@ -7,6 +7,7 @@
 //! block (`Linear(2d → d)` of the concatenation). The forward pass exposes every block's
 //! output and accepts one additive residual per block (ControlNet injection).
 
+use burn::module::Param;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::nn::transformer::{PositionWiseFeedForward, PositionWiseFeedForwardConfig};
 use burn::nn::{
@@ -73,6 +74,39 @@ impl Default for TransformerShape {
     }
 }
 
+/// Initial values of a learned position table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionInit {
+    /// U(0, 1) in every entry (the official code).
+    #[default]
+    Uniform,
+    /// The sinusoidal table of Vaswani et al. (`sin`/`cos` of `p / 10000^(2i/d)`), still
+    /// trained: frames start distinguishable, which speeds up short CPU runs.
+    Sinusoidal,
+}
+
+impl PositionInit {
+    /// A learned table `[n, d]`.
+    pub fn table(self, n: usize, d: usize, device: &Device) -> Param<Tensor<2>> {
+        match self {
+            PositionInit::Uniform => {
+                Initializer::Uniform { min: 0.0, max: 1.0 }.init([n, d], device)
+            }
+            PositionInit::Sinusoidal => {
+                let data: Vec<f32> = (0..n * d)
+                    .map(|k| {
+                        let (p, i) = ((k / d) as f64, k % d);
+                        let f = p / 10_000f64.powf((i - i % 2) as f64 / d as f64);
+                        (if i % 2 == 0 { f.sin() } else { f.cos() }) as f32
+                    })
+                    .collect();
+                Param::from_tensor(Tensor::from_data(TensorData::new(data, [n, d]), device))
+            }
+        }
+    }
+}
+
 /// Weight initialisation of every matrix in the stacks (the official code re-initialises
 /// parameters with more than one dimension this way).
 pub(crate) fn xavier() -> Initializer {
@@ -118,7 +152,8 @@ fn norm(d: usize, device: &Device) -> LayerNorm {
 }
 
 impl Block {
-    fn new(shape: &TransformerShape, cross: bool, device: &Device) -> Self {
+    /// A block of `shape`, with cross-attention when `cross`.
+    pub fn new(shape: &TransformerShape, cross: bool, device: &Device) -> Self {
         Self {
             self_attention: attention(shape, device),
             norm_self: norm(shape.d_model, device),

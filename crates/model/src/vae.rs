@@ -9,7 +9,7 @@ use burn::tensor::Distribution;
 use motion::FEATURE_DIM;
 use serde::{Deserialize, Serialize};
 
-use crate::skip::{SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
+use crate::skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// Architecture of [`MotionVae`] (the `[vae]` config section).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -21,6 +21,8 @@ pub struct MotionVaeConfig {
     pub latent_tokens: usize,
     /// Longest sequence the learned positions cover (tokens plus frames).
     pub max_positions: usize,
+    /// Initial values of the learned positions.
+    pub position_init: PositionInit,
     /// Encoder and decoder stacks.
     pub transformer: TransformerShape,
 }
@@ -31,6 +33,7 @@ impl Default for MotionVaeConfig {
             features: FEATURE_DIM,
             latent_tokens: 1,
             max_positions: 500,
+            position_init: PositionInit::Uniform,
             transformer: TransformerShape::paper(),
         }
     }
@@ -65,7 +68,6 @@ impl MotionVaeConfig {
     /// A freshly initialised VAE.
     pub fn init(&self, device: &Device) -> MotionVae {
         let [k, d] = self.latent_shape();
-        let uniform = Initializer::Uniform { min: 0.0, max: 1.0 };
         MotionVae {
             embedding: LinearConfig::new(self.features, d)
                 .with_initializer(xavier())
@@ -75,9 +77,9 @@ impl MotionVaeConfig {
                 std: 1.0,
             }
             .init([2 * k, d], device),
-            positions: uniform.init([self.max_positions, d], device),
+            positions: self.position_init.table(self.max_positions, d, device),
             encoder: SkipTransformerConfig::encoder(self.transformer).init(device),
-            query_positions: uniform.init([self.max_positions, d], device),
+            query_positions: self.position_init.table(self.max_positions, d, device),
             decoder: SkipTransformerConfig::decoder(self.transformer).init(device),
             head: LinearConfig::new(d, self.features)
                 .with_initializer(xavier())

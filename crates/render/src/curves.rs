@@ -56,6 +56,8 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
             .configure_mesh()
             .x_desc(x_label)
             .y_desc("value (log)")
+            .y_labels(8)
+            .y_label_formatter(&|v| format!("{v:.3}"))
             .label_style(("sans-serif", 14))
             .draw()?;
         for (i, (s, pts)) in series.iter().zip(&kept).enumerate() {

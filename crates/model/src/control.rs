@@ -1,0 +1,273 @@
+//! The multi-conditional generator of the paper's Sec. 4: a trajectory ControlNet `F_tr` and a
+//! trajectory-aware keypose adapter `F_k` on top of the frozen MLD denoiser, with the variants
+//! of Table 2.
+//!
+//! Full method: `r = F_tr(z_t + E_tr(T), t, a)`, `r' = F_k(z_t, t, a + P(E_k(K)), r)`,
+//! `ε = ε_θ(z_t, t, a; Z(r'))`: only the adapter's zero-initialised residuals reach the frozen
+//! denoiser. `P` (ReLU → Linear(d → D_text)) maps the keypose token to the text width.
+
+use burn::module::{ModuleMapper, Param};
+use burn::nn::activation::Relu;
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::denoiser::Denoiser;
+use crate::encoders::{ConditionEncoder, ConditionEncoderConfig};
+use crate::skip::xavier;
+
+/// Which generator of the paper's Table 2 (and Table A1) is built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlVariant {
+    /// Trajectory ControlNet + trajectory-aware keypose adapter on the action embedding.
+    #[default]
+    Full,
+    /// One ControlNet whose hint holds the keypose and the trajectories in one matrix.
+    SingleControlNet,
+    /// A trajectory ControlNet and a parallel keypose ControlNet; residuals summed.
+    DoubleControlNet,
+    /// The adapter takes the keypose on the latent (`z'_t = z_t + E_k(K)`) instead of `a'`.
+    GlobalKeypose,
+}
+
+/// The `[control]` config section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// The generator variant.
+    pub variant: ControlVariant,
+    /// `E_tr`.
+    pub trajectory_encoder: ConditionEncoderConfig,
+    /// `E_k`.
+    pub keypose_encoder: ConditionEncoderConfig,
+    /// Scale of the residuals entering the denoiser.
+    pub control_scale: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            variant: ControlVariant::Full,
+            trajectory_encoder: ConditionEncoderConfig::default(),
+            keypose_encoder: ConditionEncoderConfig::keypose(),
+            control_scale: 1.0,
+        }
+    }
+}
+
+/// Gives every parameter a fresh id (a trainable copy must not share ids with its source,
+/// since gradients and optimiser state are keyed by them).
+struct FreshIds;
+
+impl ModuleMapper for FreshIds {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let (_, value, _) = param.consume();
+        Param::from_tensor(value.detach())
+    }
+}
+
+fn zero_linear(i: usize, o: usize, device: &Device) -> Linear {
+    LinearConfig::new(i, o)
+        .with_initializer(Initializer::Zeros)
+        .init(device)
+}
+
+/// A trainable copy of the denoiser emitting one zero-initialised residual per block, with an
+/// optional embedding of a condition token added to the latent tokens.
+#[derive(Module, Debug)]
+pub struct ControlBranch {
+    /// The copy (initialised from the denoiser's weights).
+    pub copy: Denoiser,
+    /// `Linear → Linear → zero Linear` on the condition token (no activations).
+    pub cond: Vec<Linear>,
+    /// One zero-initialised `Linear(d → d)` per block.
+    pub heads: Vec<Linear>,
+}
+
+impl ControlBranch {
+    /// A branch initialised from `base`.
+    pub fn from_denoiser(base: &Denoiser, device: &Device) -> Self {
+        let d = base.positions.dims()[1];
+        let copy = base.clone().map(&mut FreshIds).train();
+        let layers = base.encoder.layers();
+        let lin = |i, o| {
+            LinearConfig::new(i, o)
+                .with_initializer(xavier())
+                .init(device)
+        };
+        Self {
+            copy,
+            cond: vec![lin(d, d), lin(d, d), zero_linear(d, d, device)],
+            heads: (0..layers).map(|_| zero_linear(d, d, device)).collect(),
+        }
+    }
+
+    /// `z_t + cond(token)` (the token `[B, 1, d]` broadcast over the latent tokens).
+    pub fn condition_latent(&self, z_t: Tensor<3>, token: Tensor<3>) -> Tensor<3> {
+        let c = self.cond.iter().fold(token, |x, l| l.forward(x));
+        z_t + c
+    }
+
+    /// Residuals `L × [B, S, d]` of the branch at `z` (already conditioned), `t`, `text`,
+    /// with `incoming` residuals added inside its own blocks.
+    pub fn residuals(
+        &self,
+        z: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        incoming: Option<&[Tensor<3>]>,
+    ) -> Vec<Tensor<3>> {
+        let out = self.copy.forward_blocks(z, t, text, incoming);
+        out.blocks
+            .into_iter()
+            .zip(&self.heads)
+            .map(|(b, h)| h.forward(b))
+            .collect()
+    }
+}
+
+/// 3D conditions of a batch, normalised, zero outside their masks.
+#[derive(Debug, Clone)]
+pub struct Conditions {
+    /// `T_3D`, `[B, N, 22, 3]`.
+    pub trajectory: Tensor<4>,
+    /// `[B, N, 22]`.
+    pub trajectory_mask: Tensor<3>,
+    /// `K_3D` on its frame, `[B, N, 22, 3]`.
+    pub keypose: Tensor<4>,
+    /// `[B, N, 22]`.
+    pub keypose_mask: Tensor<3>,
+}
+
+/// The frozen denoiser with its control branches (see the module docs).
+#[derive(Module, Debug)]
+pub struct ControlledDenoiser {
+    /// The frozen MLD denoiser.
+    pub base: Denoiser,
+    /// `E_tr` (in the single-ControlNet variant it reads trajectory and keypose channels).
+    pub trajectory_encoder: ConditionEncoder,
+    /// `E_k` (absent in the single-ControlNet variant).
+    pub keypose_encoder: Option<ConditionEncoder>,
+    /// `F_tr`.
+    pub controlnet: ControlBranch,
+    /// `F_k` (the adapter, or the parallel keypose ControlNet).
+    pub adapter: Option<ControlBranch>,
+    /// `P`: keypose token → text width (full method only).
+    pub keypose_proj: Option<Linear>,
+    relu: Relu,
+    /// The variant, as its index in [`ControlVariant`] order.
+    pub variant: usize,
+    /// Residual scale.
+    pub control_scale: f64,
+}
+
+const VARIANTS: [ControlVariant; 4] = [
+    ControlVariant::Full,
+    ControlVariant::SingleControlNet,
+    ControlVariant::DoubleControlNet,
+    ControlVariant::GlobalKeypose,
+];
+
+impl ControlConfig {
+    /// Builds the generator around `base`, which is frozen; the branches start from its
+    /// weights with zero heads, so at initialisation the output equals `base`'s.
+    pub fn init(&self, base: Denoiser, device: &Device) -> ControlledDenoiser {
+        let text_dim = base.text_proj.weight.dims()[0];
+        let d = base.positions.dims()[1];
+        let single = self.variant == ControlVariant::SingleControlNet;
+        let mut traj = self.trajectory_encoder.clone();
+        if single {
+            traj.channels *= 2;
+        }
+        ControlledDenoiser {
+            trajectory_encoder: traj.init(device),
+            keypose_encoder: (!single).then(|| self.keypose_encoder.init(device)),
+            controlnet: ControlBranch::from_denoiser(&base, device),
+            adapter: (!single).then(|| ControlBranch::from_denoiser(&base, device)),
+            keypose_proj: (self.variant == ControlVariant::Full).then(|| {
+                LinearConfig::new(d, text_dim)
+                    .with_initializer(xavier())
+                    .init(device)
+            }),
+            base: base.freeze(),
+            relu: Relu::new(),
+            variant: VARIANTS
+                .iter()
+                .position(|v| *v == self.variant)
+                .unwrap_or(0),
+            control_scale: self.control_scale,
+        }
+    }
+}
+
+impl ControlledDenoiser {
+    /// The variant.
+    pub fn variant(&self) -> ControlVariant {
+        VARIANTS[self.variant]
+    }
+
+    /// The residuals that reach the frozen denoiser, `L × [B, S, d]`.
+    pub fn residuals(
+        &self,
+        z_t: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        c: &Conditions,
+    ) -> Vec<Tensor<3>> {
+        let variant = self.variant();
+        let traj_token = match variant {
+            ControlVariant::SingleControlNet => {
+                let values = Tensor::cat(vec![c.trajectory.clone(), c.keypose.clone()], 3);
+                let mask = (c.trajectory_mask.clone() + c.keypose_mask.clone()).clamp_max(1.0);
+                self.trajectory_encoder.forward(values, mask)
+            }
+            _ => self
+                .trajectory_encoder
+                .forward(c.trajectory.clone(), c.trajectory_mask.clone()),
+        };
+        let z_tr = self.controlnet.condition_latent(z_t.clone(), traj_token);
+        let r = self
+            .controlnet
+            .residuals(z_tr, t.clone(), text.clone(), None);
+        let (Some(adapter), Some(kenc)) = (&self.adapter, &self.keypose_encoder) else {
+            return r;
+        };
+        let k = kenc.forward(c.keypose.clone(), c.keypose_mask.clone());
+        match variant {
+            ControlVariant::Full => {
+                let proj = self
+                    .keypose_proj
+                    .as_ref()
+                    .expect("full variant has a projection");
+                let grounded = text + proj.forward(self.relu.forward(k)).squeeze_dim::<2>(1);
+                adapter.residuals(z_t, t, grounded, Some(&r))
+            }
+            ControlVariant::GlobalKeypose => {
+                let z_k = adapter.condition_latent(z_t, k);
+                adapter.residuals(z_k, t, text, Some(&r))
+            }
+            _ => {
+                let z_k = adapter.condition_latent(z_t, k);
+                let rk = adapter.residuals(z_k, t, text, None);
+                r.into_iter().zip(rk).map(|(a, b)| a + b).collect()
+            }
+        }
+    }
+
+    /// Predicted noise `[B, k, d]` under the conditions `c`.
+    pub fn forward(
+        &self,
+        z_t: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        c: &Conditions,
+    ) -> Tensor<3> {
+        let r: Vec<Tensor<3>> = self
+            .residuals(z_t.clone(), t.clone(), text.clone(), c)
+            .into_iter()
+            .map(|x| x.mul_scalar(self.control_scale))
+            .collect();
+        self.base.forward(z_t, t, text, Some(&r))
+    }
+}

@@ -1,0 +1,200 @@
+//! The controlled generator at initialisation and after a training step (micro sizes, Flex).
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use model::{
+    ConditionEncoderConfig, Conditions, ControlConfig, ControlVariant, DenoiserConfig,
+    TransformerShape,
+};
+
+fn shape(layers: usize) -> TransformerShape {
+    TransformerShape {
+        d_model: 16,
+        d_ff: 32,
+        heads: 2,
+        layers,
+        dropout: 0.1,
+    }
+}
+
+fn config(variant: ControlVariant) -> ControlConfig {
+    ControlConfig {
+        variant,
+        trajectory_encoder: ConditionEncoderConfig {
+            max_positions: 16,
+            transformer: shape(3),
+            ..ConditionEncoderConfig::default()
+        },
+        keypose_encoder: ConditionEncoderConfig {
+            skip: false,
+            max_positions: 16,
+            transformer: shape(2),
+            ..ConditionEncoderConfig::default()
+        },
+        control_scale: 1.0,
+    }
+}
+
+fn denoiser_config() -> DenoiserConfig {
+    DenoiserConfig {
+        text_dim: 12,
+        time_features: 16,
+        max_positions: 4,
+        transformer: shape(3),
+        ..DenoiserConfig::default()
+    }
+}
+
+/// Every float parameter of `m`, in visiting order.
+fn flat<M: Module>(m: &M) -> Vec<f32> {
+    struct Collect(Vec<f32>);
+    impl burn::module::ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+            self.0
+                .extend(p.val().into_data().try_to_vec::<f32>().unwrap());
+        }
+    }
+    let mut c = Collect(Vec::new());
+    m.visit(&mut c);
+    c.0
+}
+
+fn randn<const D: usize>(s: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::random(s, Distribution::Normal(0.0, 1.0), device)
+}
+
+/// Batch of 2 with a 10-frame window: trajectories of joints 0 and 10 on frames 0..6, the
+/// keypose on frame 0.
+fn conditions(device: &Device) -> Conditions {
+    let (b, n) = (2, 10);
+    let mut tm = vec![0.0f32; b * n * 22];
+    let mut km = vec![0.0f32; b * n * 22];
+    for i in 0..b {
+        for f in 0..6 {
+            tm[(i * n + f) * 22] = 1.0;
+            tm[(i * n + f) * 22 + 10] = 1.0;
+        }
+        for j in 0..22 {
+            km[i * n * 22 + j] = 1.0;
+        }
+    }
+    let tm = Tensor::<3>::from_data(TensorData::new(tm, [b, n, 22]), device);
+    let km = Tensor::<3>::from_data(TensorData::new(km, [b, n, 22]), device);
+    Conditions {
+        trajectory: randn([b, n, 22, 3], device) * tm.clone().unsqueeze_dim::<4>(3),
+        trajectory_mask: tm,
+        keypose: randn([b, n, 22, 3], device) * km.clone().unsqueeze_dim::<4>(3),
+        keypose_mask: km,
+    }
+}
+
+#[test]
+fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
+    let dev = Device::flex();
+    dev.seed(3);
+    let base = denoiser_config().init(&dev);
+    let c = conditions(&dev);
+    let (z, t, text) = (
+        randn([2, 1, 16], &dev),
+        Tensor::<1>::from_floats([10.0, 900.0], &dev),
+        randn([2, 12], &dev),
+    );
+    let plain = base
+        .valid()
+        .forward(z.clone(), t.clone(), text.clone(), None);
+    for v in [
+        ControlVariant::Full,
+        ControlVariant::SingleControlNet,
+        ControlVariant::DoubleControlNet,
+        ControlVariant::GlobalKeypose,
+    ] {
+        let g = config(v).init(base.clone(), &dev).valid();
+        let out = g.forward(z.clone(), t.clone(), text.clone(), &c);
+        assert_eq!(out.into_data(), plain.clone().into_data(), "{v:?}");
+    }
+}
+
+#[test]
+fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
+    let dev = Device::flex();
+    dev.seed(4);
+    let ad = dev.clone().autodiff();
+    let base = denoiser_config().init(&ad);
+    let mut g = config(ControlVariant::Full).init(base, &ad);
+    let c = conditions(&ad);
+    let (z, t, text) = (
+        randn([2, 1, 16], &ad),
+        Tensor::<1>::from_floats([10.0, 900.0], &ad),
+        randn([2, 12], &ad),
+    );
+    let target = randn([2, 1, 16], &ad);
+    let base_before = flat(&g.base);
+    let enc_before = g.trajectory_encoder.embedding.weight.val().into_data();
+    let kenc_before = g
+        .keypose_encoder
+        .as_ref()
+        .unwrap()
+        .embedding
+        .weight
+        .val()
+        .into_data();
+    let head_before = g.adapter.as_ref().unwrap().heads[0]
+        .weight
+        .val()
+        .into_data();
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    for _ in 0..6 {
+        let l = (g.forward(z.clone(), t.clone(), text.clone(), &c) - target.clone())
+            .powi_scalar(2)
+            .mean();
+        let grads = GradientsParams::from_grads(l.backward(), &g);
+        g = optim.step(1e-3, g, grads);
+    }
+    assert_eq!(flat(&g.base), base_before, "frozen weights moved");
+    assert_ne!(
+        g.adapter.as_ref().unwrap().heads[0]
+            .weight
+            .val()
+            .into_data(),
+        head_before
+    );
+    // gradients reach the encoders once the zero-initialised layers between them and the
+    // output have moved: adapter heads (step 1), ControlNet heads (2), the latent embedding (3)
+    assert_ne!(
+        g.trajectory_encoder.embedding.weight.val().into_data(),
+        enc_before,
+        "E_tr did not train"
+    );
+    assert_ne!(
+        g.keypose_encoder
+            .as_ref()
+            .unwrap()
+            .embedding
+            .weight
+            .val()
+            .into_data(),
+        kenc_before,
+        "E_k did not train"
+    );
+    // and the conditions now change the output
+    let g = g.valid();
+    let c2 = conditions(&dev);
+    let a = g.forward(
+        z.clone().inner(),
+        t.clone().inner(),
+        text.clone().inner(),
+        &Conditions {
+            trajectory: c.trajectory.clone().inner(),
+            trajectory_mask: c.trajectory_mask.clone().inner(),
+            keypose: c.keypose.clone().inner(),
+            keypose_mask: c.keypose_mask.clone().inner(),
+        },
+    );
+    let b = g.forward(z.inner(), t.inner(), text.inner(), &c2);
+    assert!((a - b).abs().max().into_scalar::<f32>() > 1e-6);
+}
