@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
 use experiments::sample::SampleArgs;
 use experiments::stage::StageArgs;
+use experiments::train_control::TrainControlArgs;
 use experiments::train_mld::TrainMldArgs;
 
 #[derive(Parser)]
@@ -33,6 +34,9 @@ enum Command {
     TrainVae(StageArgs),
     /// Train the MLD denoiser on latents of a trained VAE (--vae RUN).
     TrainMld(TrainMldArgs),
+    /// Train the trajectory ControlNet, keypose adapter and 3D encoders on a frozen MLD
+    /// (--mld RUN).
+    TrainControl(TrainControlArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
@@ -51,6 +55,7 @@ fn main() -> Result<()> {
         Command::Embed(args) => args.run(),
         Command::TrainVae(args) => experiments::train_vae::run(&args),
         Command::TrainMld(args) => experiments::train_mld::run(&args),
+        Command::TrainControl(args) => experiments::train_control::run(&args),
         Command::Sample(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name.as_deref())? {

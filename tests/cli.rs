@@ -221,6 +221,32 @@ warmup_steps = 2
 val_every = 3
 checkpoint_every = 3
 val_batches = 1
+[conditions]
+window = 20
+[control.trajectory_encoder]
+max_positions = 24
+[control.trajectory_encoder.transformer]
+d_model = 16
+d_ff = 32
+heads = 2
+layers = 3
+dropout = 0.1
+[control.keypose_encoder]
+skip = false
+max_positions = 24
+[control.keypose_encoder.transformer]
+d_model = 16
+d_ff = 32
+heads = 2
+layers = 2
+dropout = 0.1
+[train_control]
+steps = 4
+batch_size = 4
+warmup_steps = 2
+val_every = 2
+checkpoint_every = 2
+val_batches = 1
 "#,
         root = root.display(),
         model = text::default_model_dir().display()
@@ -325,6 +351,28 @@ fn synth_prepare_train_vae_train_mld_sample() {
     let feats = motion::io::read_npy_f32(&samples.join("jump_00.features.npy")).unwrap();
     assert_eq!(feats.shape, vec![24, 263]);
     assert!(samples.join("filmstrip.png").is_file());
+
+    let control = dir.path().join("runs/control");
+    let out = s2a(&[
+        "train-control",
+        "--config",
+        cfg,
+        "--run",
+        control.to_str().unwrap(),
+        "--mld",
+        mld_s,
+    ]);
+    assert_ok(&out);
+    let csv = std::fs::read_to_string(control.join("metrics.csv")).unwrap();
+    assert!(
+        csv.starts_with("step,lr,loss,recon,trajectory,keypose,grad_norm"),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), 5);
+    assert!(
+        control.join("condition_stats.json").is_file()
+            && control.join("checkpoint/model.bpk").is_file()
+    );
 
     // bad input: a misspelt config field is named
     std::fs::write(

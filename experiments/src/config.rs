@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use data::{ConditionConfig, ReaderConfig};
-use model::{DenoiserConfig, DiffusionConfig, MotionVaeConfig, VaeLossConfig};
+use model::{
+    ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig, MotionVaeConfig,
+    VaeLossConfig,
+};
 use serde::{Deserialize, Serialize};
 
 /// Where the data is and how training crops it (`[data]`).
@@ -121,6 +124,8 @@ pub enum StageKind {
     Vae,
     /// `train-mld`.
     Mld,
+    /// `train-control`.
+    Control,
 }
 
 /// The whole run configuration.
@@ -147,6 +152,12 @@ pub struct ExperimentConfig {
     pub train_vae: TrainConfig,
     /// Denoiser training.
     pub train_mld: TrainConfig,
+    /// ControlNet, adapter and 3D encoders.
+    pub control: ControlConfig,
+    /// Condition-loss weights of the control stage.
+    pub control_loss: ControlLossConfig,
+    /// Control training.
+    pub train_control: TrainConfig,
 }
 
 impl Default for ExperimentConfig {
@@ -162,6 +173,9 @@ impl Default for ExperimentConfig {
             diffusion: DiffusionConfig::default(),
             train_vae: TrainConfig::default(),
             train_mld: TrainConfig::default(),
+            control: ControlConfig::default(),
+            control_loss: ControlLossConfig::default(),
+            train_control: TrainConfig::default(),
         }
     }
 }
@@ -188,6 +202,34 @@ impl ExperimentConfig {
         self.conditions.validate()?;
         self.train_vae.validate("train_vae")?;
         self.train_mld.validate("train_mld")?;
+        self.train_control.validate("train_control")?;
+        s(self
+            .control
+            .trajectory_encoder
+            .validate("control.trajectory_encoder"))?;
+        s(self
+            .control
+            .keypose_encoder
+            .validate("control.keypose_encoder"))?;
+        for (what, e) in [
+            ("trajectory_encoder", &self.control.trajectory_encoder),
+            ("keypose_encoder", &self.control.keypose_encoder),
+        ] {
+            if e.transformer.d_model != self.denoiser.transformer.d_model {
+                bail!(
+                    "control.{what}.transformer.d_model {} differs from the denoiser's {}",
+                    e.transformer.d_model,
+                    self.denoiser.transformer.d_model
+                );
+            }
+            if e.max_positions <= self.conditions.window {
+                bail!(
+                    "control.{what}.max_positions {} must exceed the window of {} frames",
+                    e.max_positions,
+                    self.conditions.window
+                );
+            }
+        }
         let d = &self.data;
         if d.crop_unit == 0 || d.crop_min_frames == 0 || d.crop_min_frames > d.crop_max_frames {
             bail!("data: expected 0 < crop_min_frames ≤ crop_max_frames and crop_unit > 0");
@@ -196,6 +238,13 @@ impl ExperimentConfig {
             bail!(
                 "data.crop_max_frames {} exceeds the VAE's {} positions",
                 d.crop_max_frames,
+                self.vae.max_frames()
+            );
+        }
+        if self.conditions.window > self.vae.max_frames() {
+            bail!(
+                "conditions.window {} exceeds the VAE's {} positions",
+                self.conditions.window,
                 self.vae.max_frames()
             );
         }
@@ -219,6 +268,14 @@ impl ExperimentConfig {
         let mut c = self.clone();
         let d = Self::default();
         match stage {
+            StageKind::Vae | StageKind::Mld => {
+                c.control = d.control.clone();
+                c.control_loss = d.control_loss.clone();
+                c.train_control = d.train_control.clone();
+            }
+            StageKind::Control => {}
+        }
+        match stage {
             StageKind::Vae => {
                 c.denoiser = d.denoiser;
                 c.diffusion = d.diffusion;
@@ -229,6 +286,11 @@ impl ExperimentConfig {
                 c.vae_loss = d.vae_loss;
                 c.train_vae = d.train_vae;
                 c.conditions = d.conditions;
+            }
+            StageKind::Control => {
+                c.vae_loss = d.vae_loss;
+                c.train_vae = d.train_vae;
+                c.train_mld = d.train_mld;
             }
         }
         c

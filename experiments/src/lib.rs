@@ -5,7 +5,7 @@
 //! - [`texts`]: action-word embeddings through the text cache;
 //! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
 //! - [`stage`]: run setup shared by the stages;
-//! - [`train_vae`], [`train_mld`]: the `train-vae` and `train-mld` stages;
+//! - [`train_vae`], [`train_mld`], [`train_control`]: the training stages;
 //! - [`sample`]: text-to-motion generation and `s2a sample`;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
 //! - [`bench`], [`bench_mld`]: the benchmarks behind `s2a bench`.
@@ -19,5 +19,6 @@ pub mod sample;
 pub mod stage;
 pub mod texts;
 pub mod train;
+pub mod train_control;
 pub mod train_mld;
 pub mod train_vae;

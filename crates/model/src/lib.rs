@@ -25,7 +25,10 @@ pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
 pub use diffusion::{Ddim, DiffusionConfig, NoiseSchedule};
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
-pub use losses::{FeatureNorm, VaeLoss, VaeLossConfig, root_aligned_mpjpe};
+pub use losses::{
+    ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig, masked_position_loss,
+    root_aligned_mpjpe,
+};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 pub use vae::{LatentDistribution, MotionVae, MotionVaeConfig};

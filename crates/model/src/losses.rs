@@ -147,3 +147,56 @@ pub fn root_aligned_mpjpe(pred: Tensor<4>, target: Tensor<4>, frame_mask: &Tenso
     let d = (rel(pred) - rel(target)).powi_scalar(2).sum_dim(3).sqrt(); // [B, T, 22, 1]
     masked_mean(d, frame_mask)
 }
+
+/// Per-joint position statistics on the device, `[1, 1, 22, 3]` each (condition
+/// normalisation).
+#[derive(Debug, Clone)]
+pub struct PositionNorm {
+    /// Mean.
+    pub mean: Tensor<4>,
+    /// Standard deviation.
+    pub std: Tensor<4>,
+}
+
+impl PositionNorm {
+    /// From row-major `22 × 3` host values.
+    pub fn new(mean: &[f32], std: &[f32], device: &Device) -> Self {
+        let t = |v: &[f32]| Tensor::from_data(TensorData::new(v.to_vec(), [1, 1, 22, 3]), device);
+        Self {
+            mean: t(mean),
+            std: t(std),
+        }
+    }
+
+    /// `(p − mean) / std`; `[B, N, 22, 3]`.
+    pub fn normalize(&self, p: Tensor<4>) -> Tensor<4> {
+        (p - self.mean.clone()) / self.std.clone()
+    }
+}
+
+/// `Σ_masked Σ_xyz (pred − target)² / #masked` over `[B, N, 22, 3]` with `mask` `[B, N, 22]`
+/// (the official "sum" condition loss); `[1]`.
+pub fn masked_position_loss(pred: Tensor<4>, target: Tensor<4>, mask: &Tensor<3>) -> Tensor<1> {
+    let m = mask.clone().unsqueeze_dim::<4>(3);
+    let count = mask.clone().sum().clamp_min(1.0);
+    ((pred - target).powi_scalar(2) * m).sum().div(count)
+}
+
+/// Weights of the generator's condition losses (the `[control_loss]` config section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlLossConfig {
+    /// λ_tr on the trajectory loss (0 for Table A1's "w/o L_key & L_tr").
+    pub trajectory: f64,
+    /// λ_key on the keypose loss.
+    pub keypose: f64,
+}
+
+impl Default for ControlLossConfig {
+    fn default() -> Self {
+        Self {
+            trajectory: 1.0,
+            keypose: 2.0,
+        }
+    }
+}

@@ -1,0 +1,324 @@
+//! `train-control`: the trajectory ControlNet, keypose adapter and 3D encoders on top of a
+//! frozen `train-mld` run (VAE and denoiser frozen), with `L_recon + λ_tr L_tr + λ_key L_key`
+//! on the one-step clean estimate decoded by the frozen VAE.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use burn::data::dataloader::batcher::Batcher;
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use data::conditions::condition_stats;
+use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KEYPOSE_FILE, KeyposeTable};
+use model::diffusion::NoiseSchedule;
+use model::{
+    Conditions, ControlLossConfig, ControlledDenoiser, FeatureNorm, MotionVae, PositionNorm,
+    masked_position_loss,
+};
+use rand::Rng;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{ExperimentConfig, StageKind};
+use crate::stage::{Stage, StageArgs, save_stats, write_json};
+use crate::texts::TextTable;
+use crate::train::{Objective, StepLoss, step_rng};
+use crate::train_mld::load_vae;
+
+/// `s2a train-control` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainControlArgs {
+    #[command(flatten)]
+    /// Shared stage arguments.
+    pub stage: StageArgs,
+    /// The `train-mld` run whose denoiser (and VAE) stay frozen.
+    #[arg(long)]
+    pub mld: PathBuf,
+}
+
+/// Condition statistics on the device.
+#[derive(Debug, Clone)]
+pub struct ConditionNorm {
+    /// Trajectory (canonical positions).
+    pub trajectory: PositionNorm,
+    /// Keypose (root-relative positions).
+    pub keypose: PositionNorm,
+}
+
+impl ConditionNorm {
+    /// From the data crate's statistics.
+    pub fn new(stats: &data::ConditionStats, device: &Device) -> Self {
+        let flat = |p: &motion::Pose| p.iter().flatten().copied().collect::<Vec<f32>>();
+        let t = &stats.trajectory;
+        let k = &stats.keypose;
+        Self {
+            trajectory: PositionNorm::new(&flat(&t.mean), &flat(&t.std), device),
+            keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
+        }
+    }
+}
+
+/// The conditions of a batch as the generator takes them, on `device`.
+pub fn conditions(b: &ConditionBatch, device: &Device) -> Conditions {
+    let to = |t: &Tensor<4>| t.clone().to_device(device);
+    let to3 = |t: &Tensor<3>| t.clone().to_device(device);
+    Conditions {
+        trajectory: to(&b.trajectory_3d),
+        trajectory_mask: to3(&b.trajectory_mask),
+        keypose: to(&b.keypose_3d),
+        keypose_mask: to3(&b.keypose_mask),
+    }
+}
+
+/// The control objective.
+pub struct ControlObjective {
+    /// Training items.
+    pub train: ConditionDataset,
+    /// Pads and normalises items.
+    pub batcher: ConditionBatcher,
+    /// Frozen VAE (plain device).
+    pub vae: MotionVae,
+    /// Action-word embeddings.
+    pub texts: TextTable,
+    /// DDPM schedule.
+    pub schedule: NoiseSchedule,
+    /// Text dropout probability.
+    pub text_dropout: f64,
+    /// Loss weights.
+    pub loss: ControlLossConfig,
+    /// Feature statistics.
+    pub norm: FeatureNorm,
+    /// Condition statistics.
+    pub cond_norm: ConditionNorm,
+    /// Samples per step.
+    pub batch_size: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// Plain device.
+    pub device: Device,
+    /// Validation batches (fixed evaluation cases).
+    pub val: Vec<ConditionBatch>,
+}
+
+impl ControlObjective {
+    /// The training batch of `step` (items depend only on the seed and the step).
+    pub fn batch(&self, step: usize) -> Result<ConditionBatch> {
+        let n = self.train.cases().len();
+        let mut cached: Option<(u64, Vec<usize>)> = None;
+        let mut items = Vec::with_capacity(self.batch_size);
+        for i in 0..self.batch_size {
+            let g = step * self.batch_size + i;
+            let epoch = (g / n) as u64;
+            if cached.as_ref().is_none_or(|(e, _)| *e != epoch) {
+                let mut p: Vec<usize> = (0..n).collect();
+                p.shuffle(&mut ChaCha8Rng::seed_from_u64(self.seed ^ 0xC0DE ^ epoch));
+                cached = Some((epoch, p));
+            }
+            self.train.epoch().set(epoch);
+            let index = cached.as_ref().expect("set above").1[g % n];
+            items.push(self.train.item(index)?);
+        }
+        Ok(self.batcher.batch(items, &self.device))
+    }
+
+    /// Loss terms `[total, recon, trajectory, keypose]` at timesteps `t` with `noise`.
+    fn terms(
+        &self,
+        model: &ControlledDenoiser,
+        batch: &ConditionBatch,
+        t: &[usize],
+        noise: Tensor<3>,
+        dropped: &[bool],
+    ) -> Result<[Tensor<1>; 4]> {
+        let device = noise.device();
+        let z0 = self
+            .vae
+            .encode(batch.motion.clone(), batch.frame_mask.clone())
+            .rsample()
+            .to_device(&device);
+        let z_t = self.schedule.add_noise(z0, noise.clone(), t);
+        let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
+        let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
+        let text = self.texts.batch(&batch.action_words, dropped, &device)?;
+        let c = conditions(batch, &device);
+        let eps = model.forward(z_t.clone(), ts, text, &c);
+        let recon = (eps.clone() - noise).powi_scalar(2).mean();
+        let x0 = self.schedule.predicted_origin(z_t, eps, t);
+        let mask = batch.frame_mask.clone().to_device(&device);
+        let joints = self.norm.joints(self.vae.decode(x0, mask));
+        let l_tr = masked_position_loss(
+            self.cond_norm.trajectory.normalize(joints.clone()),
+            c.trajectory,
+            &c.trajectory_mask,
+        );
+        let rel = joints.clone() - joints.slice(s![.., .., 0..1, ..]);
+        let l_key = masked_position_loss(
+            self.cond_norm.keypose.normalize(rel),
+            c.keypose,
+            &c.keypose_mask,
+        );
+        let total = recon.clone()
+            + l_tr.clone().mul_scalar(self.loss.trajectory)
+            + l_key.clone().mul_scalar(self.loss.keypose);
+        Ok([total, recon, l_tr, l_key])
+    }
+}
+
+impl Objective for ControlObjective {
+    type Model = ControlledDenoiser;
+
+    fn term_names(&self) -> Vec<&'static str> {
+        vec!["recon", "trajectory", "keypose"]
+    }
+
+    fn validation_names(&self) -> Vec<&'static str> {
+        vec!["loss", "recon", "trajectory", "keypose"]
+    }
+
+    fn loss(&self, model: &ControlledDenoiser, step: usize) -> Result<StepLoss> {
+        let mut rng = step_rng(self.seed, step);
+        let batch = self.batch(step)?;
+        let b = batch.lengths.len();
+        let t: Vec<usize> = (0..b)
+            .map(|_| rng.random_range(0..self.schedule.len()))
+            .collect();
+        let dropped: Vec<bool> = (0..b).map(|_| rng.random_bool(self.text_dropout)).collect();
+        let ad = model.base.positions.device();
+        let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
+        let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &ad);
+        let [total, recon, tr, key] = self.terms(model, &batch, &t, noise, &dropped)?;
+        Ok(StepLoss {
+            total,
+            terms: vec![("recon", recon), ("trajectory", tr), ("keypose", key)],
+        })
+    }
+
+    fn validate(&self, model: &ControlledDenoiser) -> Result<Vec<f64>> {
+        let mut sums = [0.0f64; 4];
+        self.device.seed(self.seed ^ 0x7A11);
+        for (i, batch) in self.val.iter().enumerate() {
+            let b = batch.lengths.len();
+            let t: Vec<usize> = (0..b)
+                .map(|j| ((i * b + j) * 997 + 13) % self.schedule.len())
+                .collect();
+            let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
+            let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &self.device);
+            let terms = self.terms(model, batch, &t, noise, &vec![false; b])?;
+            for (s, v) in sums.iter_mut().zip(terms) {
+                *s += v.into_scalar::<f32>() as f64;
+            }
+        }
+        let n = self.val.len().max(1) as f64;
+        Ok(sums.iter().map(|s| s / n).collect())
+    }
+
+    fn samples_per_step(&self) -> usize {
+        self.batch_size
+    }
+}
+
+/// `s2a train-control`.
+pub fn run(args: &TrainControlArgs) -> Result<()> {
+    let stage = Stage::open(&args.stage, StageKind::Control)?;
+    let c = &stage.config;
+    let mld_config = ExperimentConfig::read(&args.mld.join("config.toml"))
+        .with_context(|| format!("{}: not a train-mld run", args.mld.display()))?;
+    let vae_txt = args.mld.join("vae_run.txt");
+    let vae_run = PathBuf::from(
+        std::fs::read_to_string(&vae_txt)
+            .with_context(|| format!("{}: cannot read (not a train-mld run?)", vae_txt.display()))?
+            .trim(),
+    );
+    let (_, vae) = load_vae(&vae_run, &stage.device)?;
+    let train = stage.split(&c.data.train_split)?;
+    let val = stage.split(&c.data.val_split)?;
+    let table_path = c.data.root.join(KEYPOSE_FILE);
+    let keyposes = Arc::new(if table_path.exists() {
+        KeyposeTable::read(&table_path)?
+    } else {
+        KeyposeTable::default()
+    });
+    let stats = condition_stats(&c.conditions, &train)?;
+    let mut words: Vec<String> = train
+        .segments
+        .iter()
+        .chain(&val.segments)
+        .flat_map(|s| s.captions.iter().map(|c| c.action_word.clone()))
+        .collect();
+    words.sort();
+    words.dedup();
+    let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
+    let mut dc = mld_config.denoiser.clone();
+    dc.text_dim = texts.dim;
+    let file = args.mld.join("checkpoint").join("model.bpk");
+    if !file.exists() {
+        bail!("{}: no denoiser checkpoint", file.display());
+    }
+    let base = dc
+        .init(&stage.autodiff)
+        .try_load_file(&file)
+        .with_context(|| format!("{}: cannot load the denoiser", file.display()))?;
+    let batcher = ConditionBatcher::new(stats.clone());
+    let bs = c.train_control.batch_size;
+    let val_set = ConditionDataset::eval(
+        val.clone(),
+        keyposes.clone(),
+        c.conditions.clone(),
+        data::Protocol::Average,
+        c.seed,
+    )?;
+    let cases = val_set.cases().len().min(c.train_control.val_batches * bs);
+    let val_batches = (0..cases)
+        .collect::<Vec<_>>()
+        .chunks(bs)
+        .map(|idx| {
+            let items = idx
+                .iter()
+                .map(|&i| val_set.item(i))
+                .collect::<data::Result<Vec<_>>>()?;
+            Ok(batcher.batch(items, &stage.device))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let objective = ControlObjective {
+        train: ConditionDataset::train(train.clone(), keyposes, c.conditions.clone(), c.seed)?,
+        batcher,
+        vae,
+        texts,
+        schedule: mld_config.diffusion.schedule(),
+        text_dropout: c.diffusion.text_dropout,
+        loss: c.control_loss.clone(),
+        norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
+        cond_norm: ConditionNorm::new(&stats, &stage.device),
+        batch_size: bs,
+        seed: c.seed,
+        device: stage.device.clone(),
+        val: val_batches,
+    };
+    save_stats(&stage.run, &train.stats)?;
+    let flat = |p: &motion::Pose| p.iter().flatten().copied().collect::<Vec<f32>>();
+    write_json(
+        &stage.run.path.join("condition_stats.json"),
+        &serde_json::json!({
+            "trajectory_mean": flat(&stats.trajectory.mean),
+            "trajectory_std": flat(&stats.trajectory.std),
+            "keypose_mean": flat(&stats.keypose.mean),
+            "keypose_std": flat(&stats.keypose.std),
+        }),
+    )?;
+    crate::train::write_file(
+        &stage.run.path.join("mld_run.txt"),
+        format!("{}\n", std::fs::canonicalize(&args.mld)?.display()).as_bytes(),
+    )?;
+    let model = c.control.init(base, &stage.autodiff);
+    let trainer = stage.trainer(&c.train_control, &args.stage);
+    let intro = format!(
+        "variant {:?}, {} training windows, {} steps of {bs}",
+        c.control.variant,
+        objective.train.cases().len(),
+        c.train_control.steps
+    );
+    stage.train(&trainer, &objective, model, "control", &intro)?;
+    Ok(())
+}
