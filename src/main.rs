@@ -4,6 +4,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
+use experiments::evaluate::EvaluateArgs;
 use experiments::sample::SampleArgs;
 use experiments::stage::StageArgs;
 use experiments::train_control::TrainControlArgs;
@@ -40,6 +41,8 @@ enum Command {
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
+    /// Keypose and trajectory errors of a train-control run against the MLD without control.
+    Evaluate(EvaluateArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
         /// One of: process_file, recover_from_ric, prepare, synth, conditions, text, mld (default: all).
@@ -57,6 +60,7 @@ fn main() -> Result<()> {
         Command::TrainMld(args) => experiments::train_mld::run(&args),
         Command::TrainControl(args) => experiments::train_control::run(&args),
         Command::Sample(args) => args.run(),
+        Command::Evaluate(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name.as_deref())? {
                 println!("{}", serde_json::to_string(&m)?);

@@ -374,6 +374,23 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && control.join("checkpoint/model.bpk").is_file()
     );
 
+    let out = s2a(&[
+        "evaluate",
+        "--run",
+        control.to_str().unwrap(),
+        "--max-cases",
+        "6",
+        "--batch-size",
+        "3",
+    ]);
+    assert_ok(&out);
+    let report = std::fs::read_to_string(control.join("eval_average_test.json")).unwrap();
+    assert!(
+        report.contains("keypose_mpjpe_3d_m") && report.contains("mld_without_control"),
+        "{report}"
+    );
+    assert!(report.contains("\"samples\": 6"), "{report}");
+
     // bad input: a misspelt config field is named
     std::fs::write(
         &config,

@@ -7,12 +7,14 @@
 //! - [`stage`]: run setup shared by the stages;
 //! - [`train_vae`], [`train_mld`], [`train_control`]: the training stages;
 //! - [`sample`]: text-to-motion generation and `s2a sample`;
+//! - [`evaluate`]: 3D-conditioned generation and its keypose and trajectory errors;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
 //! - [`bench`], [`bench_mld`]: the benchmarks behind `s2a bench`.
 
 pub mod bench;
 pub mod bench_mld;
 pub mod config;
+pub mod evaluate;
 pub mod motions;
 pub mod recognition;
 pub mod sample;

@@ -1,0 +1,260 @@
+//! 3D-conditioned generation and its condition errors: guided DDIM with the controlled
+//! denoiser (the unconditional half runs the frozen denoiser without control), then the
+//! keypose MPJPE-3D (root-relative, on the keypose frame) and the trajectory Avg.Err-3D (on the
+//! controlled joints and frames), in metres, against the ground truth of the window.
+
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use data::ConditionBatch;
+use model::diffusion::guide;
+use model::{ControlledDenoiser, DiffusionConfig, FeatureNorm, MotionVae};
+use serde::Serialize;
+
+use crate::texts::TextTable;
+use crate::train_control::conditions;
+
+/// What drives the denoising.
+pub enum Driver<'a> {
+    /// The controlled generator.
+    Controlled(&'a ControlledDenoiser),
+    /// Its frozen denoiser alone (the "MLD without control" row).
+    Uncontrolled(&'a ControlledDenoiser),
+}
+
+/// Joints `[B, N, 22, 3]` generated for `batch` (its words, conditions and lengths) from noise
+/// seeded by `seed`.
+pub fn generate(
+    driver: &Driver,
+    vae: &MotionVae,
+    texts: &TextTable,
+    norm: &FeatureNorm,
+    diffusion: &DiffusionConfig,
+    batch: &ConditionBatch,
+    seed: u64,
+    device: &Device,
+) -> anyhow::Result<Tensor<4>> {
+    let model = match driver {
+        Driver::Controlled(m) | Driver::Uncontrolled(m) => *m,
+    };
+    let b = batch.lengths.len();
+    let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
+    device.seed(seed);
+    let mut z = Tensor::<3>::random([b, k, d], Distribution::Normal(0.0, 1.0), device);
+    let text = texts.batch(&batch.action_words, &vec![false; b], device)?;
+    let empty = texts.empty(device).expand([b, texts.dim]);
+    let c = conditions(batch, device);
+    let ddim = diffusion.ddim();
+    for (i, &t) in ddim.timesteps.iter().enumerate() {
+        let ts = Tensor::<1>::full([b], t as f32, device);
+        let eps_u = model
+            .base
+            .forward(z.clone(), ts.clone(), empty.clone(), None);
+        let eps_c = match driver {
+            Driver::Controlled(m) => m.forward(z.clone(), ts, text.clone(), &c),
+            Driver::Uncontrolled(m) => m.base.forward(z.clone(), ts, text.clone(), None),
+        };
+        z = ddim
+            .step(z, guide(eps_u, eps_c, diffusion.guidance), i, None)
+            .prev;
+    }
+    Ok(norm.joints(vae.decode(z, batch.frame_mask.clone())))
+}
+
+/// Condition errors of one evaluation.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ConditionErrors {
+    /// Samples scored.
+    pub samples: usize,
+    /// Keypose MPJPE-3D, root-relative, metres.
+    pub keypose_mpjpe_3d_m: f64,
+    /// Trajectory Avg.Err-3D, metres.
+    pub trajectory_error_3d_m: f64,
+}
+
+/// Sums of the two errors over `joints` `[B, N, 22, 3]` against `batch`: `(keypose error sum,
+/// keypose joint count, trajectory error sum, trajectory entry count)`.
+pub fn error_sums(joints: &Tensor<4>, batch: &ConditionBatch) -> (f64, f64, f64, f64) {
+    let gt = batch.joints.clone();
+    let rel = |j: Tensor<4>| j.clone() - j.slice(s![.., .., 0..1, ..]);
+    let dist =
+        |a: Tensor<4>, b: Tensor<4>| (a - b).powi_scalar(2).sum_dim(3).sqrt().squeeze_dim::<3>(3);
+    let key = dist(rel(joints.clone()), rel(gt.clone())) * batch.keypose_mask.clone();
+    let traj = dist(joints.clone(), gt) * batch.trajectory_mask.clone();
+    let v = |t: Tensor<3>| t.sum().into_scalar::<f32>() as f64;
+    (
+        v(key),
+        v(batch.keypose_mask.clone()),
+        v(traj),
+        v(batch.trajectory_mask.clone()),
+    )
+}
+
+impl ConditionErrors {
+    /// Accumulates the errors of `joints` for `batch`.
+    pub fn add(&mut self, joints: &Tensor<4>, batch: &ConditionBatch, sums: &mut [f64; 4]) {
+        let (a, b, c, d) = error_sums(joints, batch);
+        for (s, v) in sums.iter_mut().zip([a, b, c, d]) {
+            *s += v;
+        }
+        self.samples += batch.lengths.len();
+        self.keypose_mpjpe_3d_m = sums[0] / sums[1].max(1.0);
+        self.trajectory_error_3d_m = sums[2] / sums[3].max(1.0);
+    }
+}
+
+/// `s2a evaluate` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvaluateArgs {
+    /// A `train-control` run.
+    #[arg(long)]
+    pub run: std::path::PathBuf,
+    /// `average` (each trajectory joint alone) or `cross` (joint subsets).
+    #[arg(long, default_value = "average")]
+    pub protocol: String,
+    /// Split to score.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Score at most this many cases (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub max_cases: usize,
+    /// Samples per batch.
+    #[arg(long, default_value_t = 32)]
+    pub batch_size: usize,
+}
+
+/// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct EvaluationReport {
+    /// Protocol name.
+    pub protocol: String,
+    /// Split.
+    pub split: String,
+    /// The generator variant.
+    pub variant: String,
+    /// The controlled generator.
+    pub controlled: ConditionErrors,
+    /// The frozen MLD without control, same noise.
+    pub mld_without_control: ConditionErrors,
+}
+
+impl EvaluateArgs {
+    /// Runs `s2a evaluate`.
+    pub fn run(&self) -> anyhow::Result<()> {
+        use anyhow::{Context, bail};
+        use std::sync::Arc;
+        let protocol = match self.protocol.as_str() {
+            "average" => data::Protocol::Average,
+            "cross" => data::Protocol::Cross,
+            other => bail!("--protocol {other:?}: expected average or cross"),
+        };
+        let config = crate::config::ExperimentConfig::read(&self.run.join("config.toml"))
+            .with_context(|| format!("{}: not a train-control run", self.run.display()))?;
+        let mld_txt = self.run.join("mld_run.txt");
+        let mld_run = std::path::PathBuf::from(
+            std::fs::read_to_string(&mld_txt)
+                .with_context(|| {
+                    format!(
+                        "{}: cannot read (not a train-control run?)",
+                        mld_txt.display()
+                    )
+                })?
+                .trim(),
+        );
+        let g = crate::sample::Generator::load(&mld_run, &[])?;
+        let device = g.device.clone();
+        let mut reader = config.reader.clone();
+        reader.progress = true;
+        let root = &config.data.root;
+        let train = data::MotionDataset::load(root, &config.data.train_split, &reader)?;
+        let test = Arc::new(data::MotionDataset::load(root, &self.split, &reader)?);
+        let stats = data::conditions::condition_stats(&config.conditions, &train)?;
+        let table = root.join(data::KEYPOSE_FILE);
+        let keyposes = Arc::new(if table.exists() {
+            data::KeyposeTable::read(&table)?
+        } else {
+            data::KeyposeTable::default()
+        });
+        let mut words: Vec<String> = test
+            .segments
+            .iter()
+            .flat_map(|s| s.captions.iter().map(|c| c.action_word.clone()))
+            .collect();
+        words.sort();
+        words.dedup();
+        let texts = TextTable::load(&config.data.text_model, &self.run, &words)?;
+        let file = self.run.join("checkpoint").join("model.bpk");
+        let model = config
+            .control
+            .init(g.denoiser.clone(), &device)
+            .try_load_file(&file)
+            .with_context(|| format!("{}: cannot load the generator", file.display()))?
+            .valid();
+        let cases = data::ConditionDataset::eval(
+            test,
+            keyposes,
+            config.conditions.clone(),
+            protocol,
+            config.seed,
+        )?;
+        let n = match self.max_cases {
+            0 => cases.cases().len(),
+            m => m.min(cases.cases().len()),
+        };
+        let batcher = data::ConditionBatcher::new(stats);
+        let (mut with, mut without) = (ConditionErrors::default(), ConditionErrors::default());
+        let (mut s1, mut s2) = ([0.0; 4], [0.0; 4]);
+        let idx: Vec<usize> = (0..n).collect();
+        for (k, chunk) in idx.chunks(self.batch_size.max(1)).enumerate() {
+            let items = chunk
+                .iter()
+                .map(|&i| cases.item(i))
+                .collect::<data::Result<Vec<_>>>()?;
+            let batch = burn::data::dataloader::batcher::Batcher::batch(&batcher, items, &device);
+            let seed = config.seed.wrapping_add(k as u64);
+            let j = generate(
+                &Driver::Controlled(&model),
+                &g.vae,
+                &texts,
+                &g.norm,
+                &g.diffusion,
+                &batch,
+                seed,
+                &device,
+            )?;
+            with.add(&j, &batch, &mut s1);
+            let j = generate(
+                &Driver::Uncontrolled(&model),
+                &g.vae,
+                &texts,
+                &g.norm,
+                &g.diffusion,
+                &batch,
+                seed,
+                &device,
+            )?;
+            without.add(&j, &batch, &mut s2);
+        }
+        let report = EvaluationReport {
+            protocol: self.protocol.clone(),
+            split: self.split.clone(),
+            variant: format!("{:?}", config.control.variant),
+            controlled: with,
+            mld_without_control: without,
+        };
+        let out = self
+            .run
+            .join(format!("eval_{}_{}.json", self.protocol, self.split));
+        crate::stage::write_json(&out, &report)?;
+        println!(
+            "evaluate ({} cases, {}): keypose MPJPE-3D {:.4} m (MLD without control {:.4}), trajectory Avg.Err-3D {:.4} m ({:.4}) → {}",
+            report.controlled.samples,
+            report.variant,
+            report.controlled.keypose_mpjpe_3d_m,
+            report.mld_without_control.keypose_mpjpe_3d_m,
+            report.controlled.trajectory_error_3d_m,
+            report.mld_without_control.trajectory_error_3d_m,
+            out.display()
+        );
+        Ok(())
+    }
+}
