@@ -7,6 +7,7 @@ use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
 use experiments::evaluate::EvaluateArgs;
 use experiments::sample::SampleArgs;
 use experiments::stage::StageArgs;
+use experiments::tables::TablesArgs;
 use experiments::train_control::TrainControlArgs;
 use experiments::train_mld::TrainMldArgs;
 
@@ -43,6 +44,8 @@ enum Command {
     Sample(SampleArgs),
     /// Keypose and trajectory errors of a train-control run against the MLD without control.
     Evaluate(EvaluateArgs),
+    /// The Table 2 shape (Markdown) from evaluated train-control runs.
+    Tables(TablesArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
         /// One of: process_file, recover_from_ric, prepare, synth, conditions, text, mld (default: all).
@@ -61,6 +64,7 @@ fn main() -> Result<()> {
         Command::TrainControl(args) => experiments::train_control::run(&args),
         Command::Sample(args) => args.run(),
         Command::Evaluate(args) => args.run(),
+        Command::Tables(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name.as_deref())? {
                 println!("{}", serde_json::to_string(&m)?);

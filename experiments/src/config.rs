@@ -203,33 +203,6 @@ impl ExperimentConfig {
         self.train_vae.validate("train_vae")?;
         self.train_mld.validate("train_mld")?;
         self.train_control.validate("train_control")?;
-        s(self
-            .control
-            .trajectory_encoder
-            .validate("control.trajectory_encoder"))?;
-        s(self
-            .control
-            .keypose_encoder
-            .validate("control.keypose_encoder"))?;
-        for (what, e) in [
-            ("trajectory_encoder", &self.control.trajectory_encoder),
-            ("keypose_encoder", &self.control.keypose_encoder),
-        ] {
-            if e.transformer.d_model != self.denoiser.transformer.d_model {
-                bail!(
-                    "control.{what}.transformer.d_model {} differs from the denoiser's {}",
-                    e.transformer.d_model,
-                    self.denoiser.transformer.d_model
-                );
-            }
-            if e.max_positions <= self.conditions.window {
-                bail!(
-                    "control.{what}.max_positions {} must exceed the window of {} frames",
-                    e.max_positions,
-                    self.conditions.window
-                );
-            }
-        }
         let d = &self.data;
         if d.crop_unit == 0 || d.crop_min_frames == 0 || d.crop_min_frames > d.crop_max_frames {
             bail!("data: expected 0 < crop_min_frames ≤ crop_max_frames and crop_unit > 0");
@@ -258,6 +231,40 @@ impl ExperimentConfig {
                 self.vae.latent_tokens,
                 self.vae.transformer.d_model
             );
+        }
+        Ok(())
+    }
+
+    /// Checks that the control sections fit the denoiser and the window (what `train-control`
+    /// needs; other stages ignore these sections).
+    pub fn validate_control(&self) -> Result<()> {
+        let s = |r: Result<(), String>| r.map_err(anyhow::Error::msg);
+        s(self
+            .control
+            .trajectory_encoder
+            .validate("control.trajectory_encoder"))?;
+        s(self
+            .control
+            .keypose_encoder
+            .validate("control.keypose_encoder"))?;
+        for (what, e) in [
+            ("trajectory_encoder", &self.control.trajectory_encoder),
+            ("keypose_encoder", &self.control.keypose_encoder),
+        ] {
+            if e.transformer.d_model != self.denoiser.transformer.d_model {
+                bail!(
+                    "control.{what}.transformer.d_model {} differs from the denoiser's {}",
+                    e.transformer.d_model,
+                    self.denoiser.transformer.d_model
+                );
+            }
+            if e.max_positions <= self.conditions.window {
+                bail!(
+                    "control.{what}.max_positions {} must exceed the window of {} frames",
+                    e.max_positions,
+                    self.conditions.window
+                );
+            }
         }
         Ok(())
     }

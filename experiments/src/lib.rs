@@ -8,6 +8,7 @@
 //! - [`train_vae`], [`train_mld`], [`train_control`]: the training stages;
 //! - [`sample`]: text-to-motion generation and `s2a sample`;
 //! - [`evaluate`]: 3D-conditioned generation and its keypose and trajectory errors;
+//! - [`tables`]: Markdown tables from evaluation reports;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
 //! - [`bench`], [`bench_mld`]: the benchmarks behind `s2a bench`.
 
@@ -19,6 +20,7 @@ pub mod motions;
 pub mod recognition;
 pub mod sample;
 pub mod stage;
+pub mod tables;
 pub mod texts;
 pub mod train;
 pub mod train_control;

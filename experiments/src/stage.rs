@@ -53,7 +53,18 @@ impl Stage {
     /// Reads the config, applies overrides, creates the run and writes `config.toml`. A resumed
     /// run must keep the sections its stage depends on.
     pub fn open(args: &StageArgs, kind: StageKind) -> Result<Self> {
+        Self::open_with(args, kind, |_| Ok(()))
+    }
+
+    /// [`Self::open`] with stage-specific overrides applied to the config before it is
+    /// recorded.
+    pub fn open_with(
+        args: &StageArgs,
+        kind: StageKind,
+        overrides: impl FnOnce(&mut ExperimentConfig) -> Result<()>,
+    ) -> Result<Self> {
         let mut config = ExperimentConfig::read(&args.config)?;
+        overrides(&mut config)?;
         if let Some(root) = &args.data {
             config.data.root = root.clone();
         }

@@ -13,8 +13,8 @@ use data::conditions::condition_stats;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KEYPOSE_FILE, KeyposeTable};
 use model::diffusion::NoiseSchedule;
 use model::{
-    Conditions, ControlLossConfig, ControlledDenoiser, FeatureNorm, MotionVae, PositionNorm,
-    masked_position_loss,
+    Conditions, ControlLossConfig, ControlVariant, ControlledDenoiser, FeatureNorm, MotionVae,
+    PositionNorm, masked_position_loss,
 };
 use rand::Rng;
 use rand::SeedableRng;
@@ -36,6 +36,23 @@ pub struct TrainControlArgs {
     /// The `train-mld` run whose denoiser (and VAE) stay frozen.
     #[arg(long)]
     pub mld: PathBuf,
+    /// Override `control.variant`: full, single_controlnet, double_controlnet, global_keypose.
+    #[arg(long)]
+    pub variant: Option<String>,
+    /// Set λ_tr = λ_key = 0 (Table A1's "w/o L_key & L_tr").
+    #[arg(long)]
+    pub without_condition_losses: bool,
+}
+
+/// The variant called `name` (its config spelling).
+pub fn parse_variant(name: &str) -> Result<ControlVariant> {
+    #[derive(serde::Deserialize)]
+    struct V {
+        v: ControlVariant,
+    }
+    toml::from_str::<V>(&format!("v = {name:?}"))
+        .map(|v| v.v)
+        .map_err(|_| anyhow::anyhow!("--variant {name:?}: expected full, single_controlnet, double_controlnet or global_keypose"))
 }
 
 /// Condition statistics on the device.
@@ -148,16 +165,26 @@ impl ControlObjective {
         let x0 = self.schedule.predicted_origin(z_t, eps, t);
         let mask = batch.frame_mask.clone().to_device(&device);
         let joints = self.norm.joints(self.vae.decode(x0, mask));
+        let weight = |m: &Tensor<3>| {
+            if !self.loss.alpha_weighting {
+                return m.clone();
+            }
+            let a: Vec<f32> = t
+                .iter()
+                .map(|&t| self.schedule.alphas_cumprod[t] as f32)
+                .collect();
+            m.clone() * Tensor::<3>::from_data(TensorData::new(a, [t.len(), 1, 1]), &device)
+        };
         let l_tr = masked_position_loss(
             self.cond_norm.trajectory.normalize(joints.clone()),
             c.trajectory,
-            &c.trajectory_mask,
+            &weight(&c.trajectory_mask),
         );
         let rel = joints.clone() - joints.slice(s![.., .., 0..1, ..]);
         let l_key = masked_position_loss(
             self.cond_norm.keypose.normalize(rel),
             c.keypose,
-            &c.keypose_mask,
+            &weight(&c.keypose_mask),
         );
         let total = recon.clone()
             + l_tr.clone().mul_scalar(self.loss.trajectory)
@@ -221,7 +248,17 @@ impl Objective for ControlObjective {
 
 /// `s2a train-control`.
 pub fn run(args: &TrainControlArgs) -> Result<()> {
-    let stage = Stage::open(&args.stage, StageKind::Control)?;
+    let stage = Stage::open_with(&args.stage, StageKind::Control, |c| {
+        if let Some(v) = &args.variant {
+            c.control.variant = parse_variant(v)?;
+        }
+        if args.without_condition_losses {
+            c.control_loss.trajectory = 0.0;
+            c.control_loss.keypose = 0.0;
+        }
+        Ok(())
+    })?;
+    stage.config.validate_control()?;
     let c = &stage.config;
     let mld_config = ExperimentConfig::read(&args.mld.join("config.toml"))
         .with_context(|| format!("{}: not a train-mld run", args.mld.display()))?;
@@ -321,4 +358,27 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     );
     stage.train(&trainer, &objective, model, "control", &intro)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_parse_by_their_config_names() {
+        for (name, v) in [
+            ("full", ControlVariant::Full),
+            ("single_controlnet", ControlVariant::SingleControlNet),
+            ("double_controlnet", ControlVariant::DoubleControlNet),
+            ("global_keypose", ControlVariant::GlobalKeypose),
+        ] {
+            assert_eq!(parse_variant(name).unwrap(), v);
+        }
+        assert!(
+            parse_variant("triple")
+                .unwrap_err()
+                .to_string()
+                .contains("expected full")
+        );
+    }
 }

@@ -24,8 +24,10 @@ pub enum ControlVariant {
     #[default]
     Full,
     /// One ControlNet whose hint holds the keypose and the trajectories in one matrix.
+    #[serde(rename = "single_controlnet")]
     SingleControlNet,
     /// A trajectory ControlNet and a parallel keypose ControlNet; residuals summed.
+    #[serde(rename = "double_controlnet")]
     DoubleControlNet,
     /// The adapter takes the keypose on the latent (`z'_t = z_t + E_k(K)`) instead of `a'`.
     GlobalKeypose,

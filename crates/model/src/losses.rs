@@ -190,6 +190,9 @@ pub struct ControlLossConfig {
     pub trajectory: f64,
     /// λ_key on the keypose loss.
     pub keypose: f64,
+    /// Weight each sample's condition losses by ᾱ_t, the confidence of its one-step x̂₀
+    /// (false: every timestep counts alike, as the paper writes them).
+    pub alpha_weighting: bool,
 }
 
 impl Default for ControlLossConfig {
@@ -197,6 +200,7 @@ impl Default for ControlLossConfig {
         Self {
             trajectory: 1.0,
             keypose: 2.0,
+            alpha_weighting: false,
         }
     }
 }

@@ -9,6 +9,9 @@ use model::{
     TransformerShape,
 };
 
+/// The device generator is process-wide: the tests here draw one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn shape(layers: usize) -> TransformerShape {
     TransformerShape {
         d_model: 16,
@@ -92,6 +95,7 @@ fn conditions(device: &Device) -> Conditions {
 
 #[test]
 fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dev = Device::flex();
     dev.seed(3);
     let base = denoiser_config().init(&dev);
@@ -118,6 +122,7 @@ fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
 
 #[test]
 fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dev = Device::flex();
     dev.seed(4);
     let ad = dev.clone().autodiff();

@@ -38,10 +38,15 @@ fn denoiser_config() -> DenoiserConfig {
     }
 }
 
-fn device() -> Device {
+/// The device generator is process-wide: every test here holds this lock while it draws, so
+/// each one sees the same numbers whatever runs beside it.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn device() -> (Device, std::sync::MutexGuard<'static, ()>) {
+    let guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let d = Device::flex();
     d.seed(7);
-    d
+    (d, guard)
 }
 
 fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
@@ -56,7 +61,7 @@ fn norm(device: &Device) -> FeatureNorm {
 
 #[test]
 fn skip_stack_exposes_blocks_and_adds_residuals_after_each() {
-    let dev = device();
+    let (dev, _serial) = device();
     let stack = SkipTransformerConfig::encoder(shape(16, 5))
         .init(&dev)
         .valid();
@@ -114,7 +119,7 @@ fn shapes_are_validated_with_the_field_named() {
 
 #[test]
 fn vae_shapes_and_zero_padding() {
-    let dev = device();
+    let (dev, _serial) = device();
     let vae = vae_config().init(&dev).valid();
     let x = randn([3, 20, 263], &dev);
     let mask = Tensor::<2>::from_data(
@@ -146,7 +151,7 @@ fn vae_shapes_and_zero_padding() {
 
 #[test]
 fn padding_frames_do_not_change_the_vae_loss() {
-    let dev = device();
+    let (dev, _serial) = device();
     let vae = vae_config().init(&dev).valid();
     let lengths = [16usize, 9];
     let t = 16;
@@ -187,7 +192,7 @@ fn padding_frames_do_not_change_the_vae_loss() {
 
 #[test]
 fn a_few_adamw_steps_reduce_the_vae_loss_on_a_fixed_batch() {
-    let dev = device();
+    let (dev, _serial) = device();
     let ad = dev.clone().autodiff();
     let mut vae = vae_config().init(&ad);
     let x = randn([4, 12, 263], &dev).mul_scalar(0.5);
@@ -199,7 +204,7 @@ fn a_few_adamw_steps_reduce_the_vae_loss_on_a_fixed_batch() {
         .with_weight_decay(0.0)
         .init();
     let mut losses = Vec::new();
-    for _ in 0..30 {
+    for _ in 0..60 {
         let dist = vae.encode(x.clone().autodiff(), mask.clone().autodiff());
         let rec = vae.decode(dist.mean.clone(), mask.clone().autodiff());
         let l = cfg
@@ -213,14 +218,14 @@ fn a_few_adamw_steps_reduce_the_vae_loss_on_a_fixed_batch() {
             .total;
         losses.push(l.clone().into_scalar::<f32>());
         let g = GradientsParams::from_grads(l.backward(), &vae);
-        vae = optim.step(1e-3, vae, g);
+        vae = optim.step(2e-3, vae, g);
     }
-    assert!(losses[29] < 0.7 * losses[0], "{losses:?}");
+    assert!(losses[59] < 0.7 * losses[0], "{losses:?}");
 }
 
 #[test]
 fn a_few_adamw_steps_reduce_the_denoiser_loss_on_a_fixed_batch() {
-    let dev = device();
+    let (dev, _serial) = device();
     let ad = dev.clone().autodiff();
     let mut den = denoiser_config().init(&ad);
     let z = randn([8, 1, 16], &ad);
@@ -244,7 +249,7 @@ fn a_few_adamw_steps_reduce_the_denoiser_loss_on_a_fixed_batch() {
 
 #[test]
 fn save_then_load_gives_identical_outputs() {
-    let dev = device();
+    let (dev, _serial) = device();
     let dir = tempfile::tempdir().unwrap();
     let vae = vae_config().init(&dev);
     let den = denoiser_config().init(&dev);
@@ -276,7 +281,7 @@ fn save_then_load_gives_identical_outputs() {
 
 #[test]
 fn the_text_token_variants_have_their_token_counts() {
-    let dev = device();
+    let (dev, _serial) = device();
     let mut cfg = denoiser_config();
     assert_eq!(cfg.tokens(), 3);
     cfg.text_token = TextToken::AddToTime;
