@@ -120,6 +120,10 @@ pub struct EvaluateArgs {
     /// Samples per batch.
     #[arg(long, default_value_t = 32)]
     pub batch_size: usize,
+    /// Guidance scale, overriding the MLD run's `diffusion.guidance` (the report's name gets
+    /// a `_w<W>` suffix).
+    #[arg(long)]
+    pub guidance: Option<f64>,
 }
 
 /// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>.json`).
@@ -160,7 +164,10 @@ impl EvaluateArgs {
                 })?
                 .trim(),
         );
-        let g = crate::sample::Generator::load(&mld_run, &[])?;
+        let mut g = crate::sample::Generator::load(&mld_run, &[])?;
+        if let Some(w) = self.guidance {
+            g.diffusion.guidance = w;
+        }
         let device = g.device.clone();
         let mut reader = config.reader.clone();
         reader.progress = true;
@@ -241,9 +248,11 @@ impl EvaluateArgs {
             controlled: with,
             mld_without_control: without,
         };
-        let out = self
-            .run
-            .join(format!("eval_{}_{}.json", self.protocol, self.split));
+        let suffix = self.guidance.map(|w| format!("_w{w}")).unwrap_or_default();
+        let out = self.run.join(format!(
+            "eval_{}_{}{suffix}.json",
+            self.protocol, self.split
+        ));
         crate::stage::write_json(&out, &report)?;
         println!(
             "evaluate ({} cases, {}): keypose MPJPE-3D {:.4} m (MLD without control {:.4}), trajectory Avg.Err-3D {:.4} m ({:.4}) → {}",
