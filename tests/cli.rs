@@ -391,6 +391,33 @@ fn synth_prepare_train_vae_train_mld_sample() {
     );
     assert!(report.contains("\"samples\": 6"), "{report}");
 
+    let out = s2a(&[
+        "evaluate",
+        "--run",
+        control.to_str().unwrap(),
+        "--max-cases",
+        "3",
+        "--guidance",
+        "2",
+        "--control-in-uncond",
+    ]);
+    assert_ok(&out);
+    assert!(control.join("eval_average_test_w2_both.json").is_file());
+    let table = dir.path().join("table.md");
+    let out = s2a(&[
+        "tables",
+        "--out",
+        table.to_str().unwrap(),
+        control.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let md = std::fs::read_to_string(&table).unwrap();
+    assert!(
+        md.contains("| MLD without control |")
+            && md.contains("| Ours (trajectory ControlNet + keypose adapter) |"),
+        "{md}"
+    );
+
     // bad input: a misspelt config field is named
     std::fs::write(
         &config,

@@ -19,6 +19,9 @@ pub enum Driver<'a> {
     Controlled(&'a ControlledDenoiser),
     /// Its frozen denoiser alone (the "MLD without control" row).
     Uncontrolled(&'a ControlledDenoiser),
+    /// The controlled generator in both halves of guidance (the unconditional half keeps the
+    /// conditions and drops only the text), so that `w` scales the text alone.
+    ControlledBoth(&'a ControlledDenoiser),
 }
 
 /// Joints `[B, N, 22, 3]` generated for `batch` (its words, conditions and lengths) from noise
@@ -34,7 +37,7 @@ pub fn generate(
     device: &Device,
 ) -> anyhow::Result<Tensor<4>> {
     let model = match driver {
-        Driver::Controlled(m) | Driver::Uncontrolled(m) => *m,
+        Driver::Controlled(m) | Driver::Uncontrolled(m) | Driver::ControlledBoth(m) => *m,
     };
     let b = batch.lengths.len();
     let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
@@ -46,11 +49,16 @@ pub fn generate(
     let ddim = diffusion.ddim();
     for (i, &t) in ddim.timesteps.iter().enumerate() {
         let ts = Tensor::<1>::full([b], t as f32, device);
-        let eps_u = model
-            .base
-            .forward(z.clone(), ts.clone(), empty.clone(), None);
+        let eps_u = match driver {
+            Driver::ControlledBoth(m) => m.forward(z.clone(), ts.clone(), empty.clone(), &c),
+            _ => model
+                .base
+                .forward(z.clone(), ts.clone(), empty.clone(), None),
+        };
         let eps_c = match driver {
-            Driver::Controlled(m) => m.forward(z.clone(), ts, text.clone(), &c),
+            Driver::Controlled(m) | Driver::ControlledBoth(m) => {
+                m.forward(z.clone(), ts, text.clone(), &c)
+            }
             Driver::Uncontrolled(m) => m.base.forward(z.clone(), ts, text.clone(), None),
         };
         z = ddim
@@ -124,6 +132,10 @@ pub struct EvaluateArgs {
     /// a `_w<W>` suffix).
     #[arg(long)]
     pub guidance: Option<f64>,
+    /// Keep the control in the unconditional half of guidance too (the official code runs it
+    /// on the conditional half only); the report's name gets a `_both` suffix.
+    #[arg(long)]
+    pub control_in_uncond: bool,
 }
 
 /// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>.json`).
@@ -210,6 +222,11 @@ impl EvaluateArgs {
         let batcher = data::ConditionBatcher::new(stats);
         let (mut with, mut without) = (ConditionErrors::default(), ConditionErrors::default());
         let (mut s1, mut s2) = ([0.0; 4], [0.0; 4]);
+        let controlled = if self.control_in_uncond {
+            Driver::ControlledBoth(&model)
+        } else {
+            Driver::Controlled(&model)
+        };
         let idx: Vec<usize> = (0..n).collect();
         for (k, chunk) in idx.chunks(self.batch_size.max(1)).enumerate() {
             let items = chunk
@@ -219,7 +236,7 @@ impl EvaluateArgs {
             let batch = burn::data::dataloader::batcher::Batcher::batch(&batcher, items, &device);
             let seed = config.seed.wrapping_add(k as u64);
             let j = generate(
-                &Driver::Controlled(&model),
+                &controlled,
                 &g.vae,
                 &texts,
                 &g.norm,
@@ -248,7 +265,10 @@ impl EvaluateArgs {
             controlled: with,
             mld_without_control: without,
         };
-        let suffix = self.guidance.map(|w| format!("_w{w}")).unwrap_or_default();
+        let mut suffix = self.guidance.map(|w| format!("_w{w}")).unwrap_or_default();
+        if self.control_in_uncond {
+            suffix.push_str("_both");
+        }
         let out = self.run.join(format!(
             "eval_{}_{}{suffix}.json",
             self.protocol, self.split
