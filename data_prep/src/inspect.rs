@@ -9,7 +9,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use data::batcher::item_rng;
 use data::conditions::{ConditionItem, View2d, build_item};
-use data::{DataConfig, KEYPOSE_FILE, KeyposeTable, MotionDataset};
+use data::{DataConfig, KeyposeTable, MotionDataset};
 use render::{Panel2d, sheet_2d};
 
 /// Settings of one `dataset` run.
@@ -90,12 +90,7 @@ pub fn inspect(opts: &InspectOptions) -> Result<InspectSummary> {
     let mut reader = opts.config.reader.clone();
     reader.progress = true;
     let data = MotionDataset::load(&opts.root, &opts.split, &reader)?;
-    let table_path = opts.root.join(KEYPOSE_FILE);
-    let keyposes = if table_path.is_file() {
-        KeyposeTable::read(&table_path)?
-    } else {
-        KeyposeTable::default()
-    };
+    let keyposes = KeyposeTable::of_root(&opts.root)?;
     let manifest = opts.out.join(format!("manifest_{}.csv", opts.split));
     let skips_path = opts.out.join(format!("skips_{}.csv", opts.split));
     data.write_manifest(&manifest)?;

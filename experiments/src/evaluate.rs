@@ -97,16 +97,30 @@ pub fn error_sums(joints: &Tensor<4>, batch: &ConditionBatch) -> (f64, f64, f64,
     )
 }
 
-impl ConditionErrors {
-    /// Accumulates the errors of `joints` for `batch`.
-    pub fn add(&mut self, joints: &Tensor<4>, batch: &ConditionBatch, sums: &mut [f64; 4]) {
+/// Running sums behind [`ConditionErrors`].
+#[derive(Debug, Clone, Default)]
+pub struct ErrorSums {
+    samples: usize,
+    sums: [f64; 4],
+}
+
+impl ErrorSums {
+    /// Adds the errors of `joints` for `batch`.
+    pub fn add(&mut self, joints: &Tensor<4>, batch: &ConditionBatch) {
         let (a, b, c, d) = error_sums(joints, batch);
-        for (s, v) in sums.iter_mut().zip([a, b, c, d]) {
+        for (s, v) in self.sums.iter_mut().zip([a, b, c, d]) {
             *s += v;
         }
         self.samples += batch.lengths.len();
-        self.keypose_mpjpe_3d_m = sums[0] / sums[1].max(1.0);
-        self.trajectory_error_3d_m = sums[2] / sums[3].max(1.0);
+    }
+
+    /// The mean errors so far.
+    pub fn errors(&self) -> ConditionErrors {
+        ConditionErrors {
+            samples: self.samples,
+            keypose_mpjpe_3d_m: self.sums[0] / self.sums[1].max(1.0),
+            trajectory_error_3d_m: self.sums[2] / self.sums[3].max(1.0),
+        }
     }
 }
 
@@ -165,17 +179,7 @@ impl EvaluateArgs {
         };
         let config = crate::config::ExperimentConfig::read(&self.run.join("config.toml"))
             .with_context(|| format!("{}: not a train-control run", self.run.display()))?;
-        let mld_txt = self.run.join("mld_run.txt");
-        let mld_run = std::path::PathBuf::from(
-            std::fs::read_to_string(&mld_txt)
-                .with_context(|| {
-                    format!(
-                        "{}: cannot read (not a train-control run?)",
-                        mld_txt.display()
-                    )
-                })?
-                .trim(),
-        );
+        let mld_run = crate::stage::linked_run(&self.run, crate::stage::MLD_LINK)?;
         let mut g = crate::sample::Generator::load(&mld_run, &[])?;
         if let Some(w) = self.guidance {
             g.diffusion.guidance = w;
@@ -187,19 +191,8 @@ impl EvaluateArgs {
         let train = data::MotionDataset::load(root, &config.data.train_split, &reader)?;
         let test = Arc::new(data::MotionDataset::load(root, &self.split, &reader)?);
         let stats = data::conditions::condition_stats(&config.conditions, &train)?;
-        let table = root.join(data::KEYPOSE_FILE);
-        let keyposes = Arc::new(if table.exists() {
-            data::KeyposeTable::read(&table)?
-        } else {
-            data::KeyposeTable::default()
-        });
-        let mut words: Vec<String> = test
-            .segments
-            .iter()
-            .flat_map(|s| s.captions.iter().map(|c| c.action_word.clone()))
-            .collect();
-        words.sort();
-        words.dedup();
+        let keyposes = Arc::new(data::KeyposeTable::of_root(root)?);
+        let words = crate::train_mld::action_words(&[&test]);
         let texts = TextTable::load(&config.data.text_model, &self.run, &words)?;
         let file = self.run.join("checkpoint").join("model.bpk");
         let model = config
@@ -220,13 +213,13 @@ impl EvaluateArgs {
             m => m.min(cases.cases().len()),
         };
         let batcher = data::ConditionBatcher::new(stats);
-        let (mut with, mut without) = (ConditionErrors::default(), ConditionErrors::default());
-        let (mut s1, mut s2) = ([0.0; 4], [0.0; 4]);
         let controlled = if self.control_in_uncond {
             Driver::ControlledBoth(&model)
         } else {
             Driver::Controlled(&model)
         };
+        let drivers = [controlled, Driver::Uncontrolled(&model)];
+        let mut sums = [ErrorSums::default(), ErrorSums::default()];
         let idx: Vec<usize> = (0..n).collect();
         for (k, chunk) in idx.chunks(self.batch_size.max(1)).enumerate() {
             let items = chunk
@@ -235,35 +228,26 @@ impl EvaluateArgs {
                 .collect::<data::Result<Vec<_>>>()?;
             let batch = burn::data::dataloader::batcher::Batcher::batch(&batcher, items, &device);
             let seed = config.seed.wrapping_add(k as u64);
-            let j = generate(
-                &controlled,
-                &g.vae,
-                &texts,
-                &g.norm,
-                &g.diffusion,
-                &batch,
-                seed,
-                &device,
-            )?;
-            with.add(&j, &batch, &mut s1);
-            let j = generate(
-                &Driver::Uncontrolled(&model),
-                &g.vae,
-                &texts,
-                &g.norm,
-                &g.diffusion,
-                &batch,
-                seed,
-                &device,
-            )?;
-            without.add(&j, &batch, &mut s2);
+            for (driver, acc) in drivers.iter().zip(sums.iter_mut()) {
+                let j = generate(
+                    driver,
+                    &g.vae,
+                    &texts,
+                    &g.norm,
+                    &g.diffusion,
+                    &batch,
+                    seed,
+                    &device,
+                )?;
+                acc.add(&j, &batch);
+            }
         }
         let report = EvaluationReport {
             protocol: self.protocol.clone(),
             split: self.split.clone(),
             variant: format!("{:?}", config.control.variant),
-            controlled: with,
-            mld_without_control: without,
+            controlled: sums[0].errors(),
+            mld_without_control: sums[1].errors(),
         };
         let mut suffix = self.guidance.map(|w| format!("_w{w}")).unwrap_or_default();
         if self.control_in_uncond {

@@ -38,14 +38,7 @@ impl Generator {
         let config = ExperimentConfig::read(&run.join("config.toml"))
             .with_context(|| format!("{}: not a train-mld run", run.display()))?;
         let device = Backend::from_env()?.device();
-        let vae_txt = run.join("vae_run.txt");
-        let vae_run = PathBuf::from(
-            std::fs::read_to_string(&vae_txt)
-                .with_context(|| {
-                    format!("{}: cannot read (not a train-mld run?)", vae_txt.display())
-                })?
-                .trim(),
-        );
+        let vae_run = crate::stage::linked_run(run, crate::stage::VAE_LINK)?;
         let (_, vae) = load_vae(&vae_run, &device)?;
         let file = run.join("checkpoint").join("model.bpk");
         if !file.exists() {

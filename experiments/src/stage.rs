@@ -167,6 +167,19 @@ pub fn poses(joints: &Tensor<4>, b: usize, frames: usize) -> Result<Vec<Pose>> {
         .collect())
 }
 
+/// File in a run naming the `train-vae` run it builds on.
+pub const VAE_LINK: &str = "vae_run.txt";
+/// File in a run naming the `train-mld` run it builds on.
+pub const MLD_LINK: &str = "mld_run.txt";
+
+/// The run directory recorded in `run/<link>` ([`VAE_LINK`], [`MLD_LINK`]).
+pub fn linked_run(run: &Path, link: &str) -> Result<PathBuf> {
+    let file = run.join(link);
+    let text = std::fs::read_to_string(&file)
+        .with_context(|| format!("{}: cannot read (wrong kind of run?)", file.display()))?;
+    Ok(PathBuf::from(text.trim()))
+}
+
 /// Writes `value` as pretty JSON to `path` atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     write_file(path, &serde_json::to_vec_pretty(value)?)

@@ -70,15 +70,20 @@ pub fn learning_rate(config: &TrainConfig, step: usize) -> f64 {
     config.lr * 0.5 * (1.0 + (std::f64::consts::PI * progress.min(1.0)).cos())
 }
 
+/// Sums the squared gradients on the device (one read-back per step, not one per tensor).
 struct SquaredNorm<'a> {
     grads: &'a GradientsParams,
-    total: f64,
+    total: Option<Tensor<1>>,
 }
 
 impl ModuleVisitor for SquaredNorm<'_> {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if let Some(g) = self.grads.get::<D>(param.id) {
-            self.total += g.powi_scalar(2).sum().into_scalar::<f32>() as f64;
+            let sq = g.powi_scalar(2).sum();
+            self.total = Some(match self.total.take() {
+                Some(t) => t + sq,
+                None => sq,
+            });
         }
     }
 }
@@ -100,9 +105,11 @@ impl ModuleVisitor for Scale<'_> {
 /// gradient is scaled by `max_norm / (norm + 1e-6)`, as `torch.nn.utils.clip_grad_norm_`.
 /// Returns the norm before clipping.
 pub fn clip_global_norm<M: Module>(module: &M, grads: &mut GradientsParams, max_norm: f64) -> f64 {
-    let mut sq = SquaredNorm { grads, total: 0.0 };
+    let mut sq = SquaredNorm { grads, total: None };
     module.visit(&mut sq);
-    let norm = sq.total.sqrt();
+    let norm = sq
+        .total
+        .map_or(0.0, |t| (t.into_scalar::<f32>() as f64).sqrt());
     if max_norm > 0.0 && norm > max_norm {
         let mut scale = Scale {
             grads,

@@ -10,7 +10,7 @@ use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use data::conditions::condition_stats;
-use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KEYPOSE_FILE, KeyposeTable};
+use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
 use model::diffusion::NoiseSchedule;
 use model::{
     Conditions, ControlLossConfig, ControlVariant, ControlledDenoiser, FeatureNorm, MotionVae,
@@ -22,10 +22,10 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{ExperimentConfig, StageKind};
-use crate::stage::{Stage, StageArgs, save_stats, write_json};
+use crate::stage::{MLD_LINK, Stage, StageArgs, VAE_LINK, linked_run, save_stats, write_json};
 use crate::texts::TextTable;
 use crate::train::{Objective, StepLoss, step_rng};
-use crate::train_mld::load_vae;
+use crate::train_mld::{action_words, load_vae};
 
 /// `s2a train-control` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -262,30 +262,13 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     let c = &stage.config;
     let mld_config = ExperimentConfig::read(&args.mld.join("config.toml"))
         .with_context(|| format!("{}: not a train-mld run", args.mld.display()))?;
-    let vae_txt = args.mld.join("vae_run.txt");
-    let vae_run = PathBuf::from(
-        std::fs::read_to_string(&vae_txt)
-            .with_context(|| format!("{}: cannot read (not a train-mld run?)", vae_txt.display()))?
-            .trim(),
-    );
+    let vae_run = linked_run(&args.mld, VAE_LINK)?;
     let (_, vae) = load_vae(&vae_run, &stage.device)?;
     let train = stage.split(&c.data.train_split)?;
     let val = stage.split(&c.data.val_split)?;
-    let table_path = c.data.root.join(KEYPOSE_FILE);
-    let keyposes = Arc::new(if table_path.exists() {
-        KeyposeTable::read(&table_path)?
-    } else {
-        KeyposeTable::default()
-    });
+    let keyposes = Arc::new(KeyposeTable::of_root(&c.data.root)?);
     let stats = condition_stats(&c.conditions, &train)?;
-    let mut words: Vec<String> = train
-        .segments
-        .iter()
-        .chain(&val.segments)
-        .flat_map(|s| s.captions.iter().map(|c| c.action_word.clone()))
-        .collect();
-    words.sort();
-    words.dedup();
+    let words = action_words(&[&train, &val]);
     let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
     let mut dc = mld_config.denoiser.clone();
     dc.text_dim = texts.dim;
@@ -345,7 +328,7 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         }),
     )?;
     crate::train::write_file(
-        &stage.run.path.join("mld_run.txt"),
+        &stage.run.path.join(MLD_LINK),
         format!("{}\n", std::fs::canonicalize(&args.mld)?.display()).as_bytes(),
     )?;
     let model = c.control.init(base, &stage.autodiff);

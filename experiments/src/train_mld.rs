@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use burn::prelude::*;
 use burn::tensor::Distribution;
+use data::MotionDataset;
 use model::diffusion::NoiseSchedule;
 use model::{Denoiser, FeatureNorm, MotionVae, MotionVaeConfig};
 use rand::Rng;
@@ -168,11 +169,11 @@ impl Objective for MldObjective {
     }
 }
 
-/// Distinct action words of the segments of `sampler`.
-fn words_of(samplers: &[&MotionSampler]) -> Vec<String> {
-    let mut w: Vec<String> = samplers
+/// Distinct action words of the segments of `splits`, sorted.
+pub fn action_words(splits: &[&MotionDataset]) -> Vec<String> {
+    let mut w: Vec<String> = splits
         .iter()
-        .flat_map(|s| s.data.segments.iter())
+        .flat_map(|d| d.segments.iter())
         .flat_map(|seg| seg.captions.iter().map(|c| c.action_word.clone()))
         .collect();
     w.sort();
@@ -196,7 +197,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     }
     let vae_path = std::fs::canonicalize(&args.vae)?;
     crate::train::write_file(
-        &stage.run.path.join("vae_run.txt"),
+        &stage.run.path.join(crate::stage::VAE_LINK),
         format!("{}\n", vae_path.display()).as_bytes(),
     )?;
     let train = stage.split(&c.data.train_split)?;
@@ -205,7 +206,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     let sampler = MotionSampler::new(train, &c.data, c.seed);
     let val_sampler = MotionSampler::new(val, &c.data, c.seed);
     let test_sampler = MotionSampler::new(test, &c.data, c.seed);
-    let words = words_of(&[&sampler, &val_sampler, &test_sampler]);
+    let words = action_words(&[&sampler.data, &val_sampler.data, &test_sampler.data]);
     let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
     if texts.dim != c.denoiser.text_dim {
         bail!(
@@ -264,7 +265,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         device: stage.device.clone(),
     };
     save_stats(&stage.run, &sampler.data.stats)?;
-    let test_words = words_of(&[&test_sampler]);
+    let test_words = action_words(&[&test_sampler.data]);
     let frames = c.data.crop_min_frames;
     let generated = generate_labelled(
         &generator,

@@ -64,6 +64,17 @@ impl KeyposeTable {
             .collect()
     }
 
+    /// The table of dataset `root` (`root/keyposes.csv`), or an empty one where the root has
+    /// none (real HumanML3D before keyposes are selected).
+    pub fn of_root(root: &Path) -> Result<Self> {
+        let path = root.join(KEYPOSE_FILE);
+        if path.is_file() {
+            Self::read(&path)
+        } else {
+            Ok(Self::default())
+        }
+    }
+
     /// Reads a table; a malformed row is an error naming the file, the row and the field.
     pub fn read(path: &Path) -> Result<Self> {
         let err = |message: String| DataError::Table {
