@@ -403,6 +403,14 @@ fn synth_prepare_train_vae_train_mld_sample() {
     ]);
     assert_ok(&out);
     assert!(control.join("eval_average_test_w2_both.json").is_file());
+    // the PNG header's IHDR chunk holds the width and height
+    let png = std::fs::read(control.join("overlay_average_test.png")).unwrap();
+    let be = |o: usize| u32::from_be_bytes(png[o..o + 4].try_into().unwrap());
+    assert_eq!(
+        (be(16), be(20)),
+        (3 * 300, 4 * 322),
+        "three panels for each of four cases"
+    );
     let table = dir.path().join("table.md");
     let out = s2a(&[
         "tables",

@@ -20,7 +20,7 @@ pub struct Measurement {
 }
 
 /// The names `s2a bench NAME` accepts.
-pub const BENCHMARKS: [&str; 7] = [
+pub const BENCHMARKS: [&str; 8] = [
     "process_file",
     "recover_from_ric",
     "prepare",
@@ -28,6 +28,7 @@ pub const BENCHMARKS: [&str; 7] = [
     "conditions",
     "text",
     "mld",
+    "control",
 ];
 
 /// Median of `samples` (sorted in place).
@@ -322,6 +323,7 @@ pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
             "conditions" => bench_conditions()?,
             "text" => bench_text()?,
             "mld" => crate::bench_mld::bench_mld()?,
+            "control" => crate::bench_control::bench_control()?,
             _ => bench_synth()?,
         });
     }

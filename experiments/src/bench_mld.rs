@@ -15,7 +15,7 @@ use model::{
 use crate::bench::Measurement;
 
 /// Seconds per call of `f`: the median of `runs` timed calls after one warm-up call.
-fn seconds(runs: usize, mut f: impl FnMut()) -> f64 {
+pub(crate) fn seconds(runs: usize, mut f: impl FnMut()) -> f64 {
     f();
     let mut t: Vec<f64> = (0..runs)
         .map(|_| {
@@ -28,7 +28,7 @@ fn seconds(runs: usize, mut f: impl FnMut()) -> f64 {
     t[t.len() / 2]
 }
 
-fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
+pub(crate) fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
 }
 

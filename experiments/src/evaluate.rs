@@ -7,7 +7,7 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use data::ConditionBatch;
 use model::diffusion::guide;
-use model::{ControlledDenoiser, DiffusionConfig, FeatureNorm, MotionVae};
+use model::{Conditions, ControlledDenoiser, Ddim, DiffusionConfig, FeatureNorm, MotionVae};
 use serde::Serialize;
 
 use crate::texts::TextTable;
@@ -24,6 +24,56 @@ pub enum Driver<'a> {
     ControlledBoth(&'a ControlledDenoiser),
 }
 
+impl Driver<'_> {
+    /// The generator behind the driver.
+    pub fn model(&self) -> &ControlledDenoiser {
+        match self {
+            Driver::Controlled(m) | Driver::Uncontrolled(m) | Driver::ControlledBoth(m) => m,
+        }
+    }
+}
+
+/// Guided DDIM from the noise `z` `[B, k, d]` with `text` and `empty` `[B, D]` under the
+/// conditions `c` → the clean latent `[B, k, d]`.
+pub fn denoise(
+    driver: &Driver,
+    ddim: &Ddim,
+    guidance: f64,
+    mut z: Tensor<3>,
+    text: Tensor<2>,
+    empty: Tensor<2>,
+    c: &Conditions,
+) -> Tensor<3> {
+    let model = driver.model();
+    let b = z.dims()[0];
+    let device = z.device();
+    // under the in-place text update the embeddings carry the keypose term to the next step
+    let (mut text, mut empty) = (text, empty);
+    for (i, &t) in ddim.timesteps.iter().enumerate() {
+        let ts = Tensor::<1>::full([b], t as f32, &device);
+        let eps_u = match driver {
+            Driver::ControlledBoth(m) => {
+                let (eps, next) = m.step(z.clone(), ts.clone(), empty.clone(), c);
+                empty = next;
+                eps
+            }
+            _ => model
+                .base
+                .forward(z.clone(), ts.clone(), empty.clone(), None),
+        };
+        let eps_c = match driver {
+            Driver::Controlled(m) | Driver::ControlledBoth(m) => {
+                let (eps, next) = m.step(z.clone(), ts, text.clone(), c);
+                text = next;
+                eps
+            }
+            Driver::Uncontrolled(m) => m.base.forward(z.clone(), ts, text.clone(), None),
+        };
+        z = ddim.step(z, guide(eps_u, eps_c, guidance), i, None).prev;
+    }
+    z
+}
+
 /// Joints `[B, N, 22, 3]` generated for `batch` (its words, conditions and lengths) from noise
 /// seeded by `seed`.
 pub fn generate(
@@ -36,36 +86,74 @@ pub fn generate(
     seed: u64,
     device: &Device,
 ) -> anyhow::Result<Tensor<4>> {
-    let model = match driver {
-        Driver::Controlled(m) | Driver::Uncontrolled(m) | Driver::ControlledBoth(m) => *m,
-    };
+    let model = driver.model();
     let b = batch.lengths.len();
     let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
     device.seed(seed);
-    let mut z = Tensor::<3>::random([b, k, d], Distribution::Normal(0.0, 1.0), device);
+    let z = Tensor::<3>::random([b, k, d], Distribution::Normal(0.0, 1.0), device);
     let text = texts.batch(&batch.action_words, &vec![false; b], device)?;
     let empty = texts.empty(device).expand([b, texts.dim]);
     let c = conditions(batch, device);
-    let ddim = diffusion.ddim();
-    for (i, &t) in ddim.timesteps.iter().enumerate() {
-        let ts = Tensor::<1>::full([b], t as f32, device);
-        let eps_u = match driver {
-            Driver::ControlledBoth(m) => m.forward(z.clone(), ts.clone(), empty.clone(), &c),
-            _ => model
-                .base
-                .forward(z.clone(), ts.clone(), empty.clone(), None),
-        };
-        let eps_c = match driver {
-            Driver::Controlled(m) | Driver::ControlledBoth(m) => {
-                m.forward(z.clone(), ts, text.clone(), &c)
-            }
-            Driver::Uncontrolled(m) => m.base.forward(z.clone(), ts, text.clone(), None),
-        };
-        z = ddim
-            .step(z, guide(eps_u, eps_c, diffusion.guidance), i, None)
-            .prev;
-    }
+    let z = denoise(
+        driver,
+        &diffusion.ddim(),
+        diffusion.guidance,
+        z,
+        text,
+        empty,
+        &c,
+    );
     Ok(norm.joints(vae.decode(z, batch.frame_mask.clone())))
+}
+
+/// Draws one row per sample of `batch`: the trajectory condition (the ground truth on its
+/// mask) over the controlled motion, over the MLD without control (`motions` in that order)
+/// and over the ground truth.
+fn overlay(
+    variant: &str,
+    motions: &[Tensor<4>],
+    batch: &ConditionBatch,
+    path: &std::path::Path,
+) -> anyhow::Result<()> {
+    let [_, n, j] = batch.trajectory_mask.dims();
+    let mask: Vec<f32> = batch
+        .trajectory_mask
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("trajectory mask: {e:?}"))?;
+    let mut rows = Vec::new();
+    for (i, word) in batch.action_words.iter().enumerate() {
+        let len = batch.lengths[i].min(n);
+        let truth = crate::stage::poses(&batch.joints, i, len)?;
+        let condition: Vec<(usize, usize, [f32; 3])> = (0..len)
+            .flat_map(|f| (0..j).map(move |k| (f, k)))
+            .filter(|&(f, k)| mask[(i * n + f) * j + k] > 0.5)
+            .map(|(f, k)| (k, f, truth[f][k]))
+            .collect();
+        let panels = [
+            (
+                format!("{word}: {variant}"),
+                crate::stage::poses(&motions[0], i, len)?,
+            ),
+            (
+                format!("{word}: MLD without control"),
+                crate::stage::poses(&motions[1], i, len)?,
+            ),
+            (format!("{word}: ground truth"), truth),
+        ];
+        rows.push(
+            panels
+                .into_iter()
+                .map(|(title, motion)| render::OverlayPanel {
+                    title,
+                    motion,
+                    condition: condition.clone(),
+                })
+                .collect::<Vec<_>>(),
+        );
+    }
+    render::trajectory_overlay(&rows, 5, path)
 }
 
 /// Condition errors of one evaluation.
@@ -150,6 +238,11 @@ pub struct EvaluateArgs {
     /// on the conditional half only); the report's name gets a `_both` suffix.
     #[arg(long)]
     pub control_in_uncond: bool,
+    /// Test cases drawn in the overlay picture (`RUN/overlay_<protocol>_<split>….png`: the
+    /// trajectory condition over the controlled motion, the MLD without control and the
+    /// ground truth); 0 draws none.
+    #[arg(long, default_value_t = 4)]
+    pub pictures: usize,
 }
 
 /// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>.json`).
@@ -258,6 +351,37 @@ impl EvaluateArgs {
             self.protocol, self.split
         ));
         crate::stage::write_json(&out, &report)?;
+        if self.pictures > 0 {
+            let picked: Vec<usize> = (0..self.pictures.min(n))
+                .map(|i| i * n / self.pictures.min(n))
+                .collect();
+            let items = picked
+                .iter()
+                .map(|&i| cases.item(i))
+                .collect::<data::Result<Vec<_>>>()?;
+            let batch = burn::data::dataloader::batcher::Batcher::batch(&batcher, items, &device);
+            let motions = drivers
+                .iter()
+                .map(|d| {
+                    generate(
+                        d,
+                        &g.vae,
+                        &texts,
+                        &g.norm,
+                        &g.diffusion,
+                        &batch,
+                        config.seed,
+                        &device,
+                    )
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let picture = self.run.join(format!(
+                "overlay_{}_{}{suffix}.png",
+                self.protocol, self.split
+            ));
+            overlay(&report.variant, &motions, &batch, &picture)?;
+            println!("overlay of {} cases → {}", picked.len(), picture.display());
+        }
         println!(
             "evaluate ({} cases, {}): keypose MPJPE-3D {:.4} m (MLD without control {:.4}), trajectory Avg.Err-3D {:.4} m ({:.4}) → {}",
             report.controlled.samples,

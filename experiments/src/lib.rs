@@ -10,9 +10,10 @@
 //! - [`evaluate`]: 3D-conditioned generation and its keypose and trajectory errors;
 //! - [`tables`]: Markdown tables from evaluation reports;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
-//! - [`bench`], [`bench_mld`]: the benchmarks behind `s2a bench`.
+//! - [`bench`], [`bench_mld`], [`bench_control`]: the benchmarks behind `s2a bench`.
 
 pub mod bench;
+pub mod bench_control;
 pub mod bench_mld;
 pub mod config;
 pub mod evaluate;

@@ -13,8 +13,8 @@ use data::conditions::condition_stats;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
 use model::diffusion::NoiseSchedule;
 use model::{
-    Conditions, ControlLossConfig, ControlVariant, ControlledDenoiser, FeatureNorm, MotionVae,
-    PositionNorm, masked_position_loss,
+    ConditionLossSpace, Conditions, ControlLossConfig, ControlVariant, ControlledDenoiser,
+    FeatureNorm, MotionVae, PositionNorm, masked_pose_loss, masked_position_loss,
 };
 use rand::Rng;
 use rand::SeedableRng;
@@ -95,20 +95,12 @@ pub struct ControlObjective {
     pub train: ConditionDataset,
     /// Pads and normalises items.
     pub batcher: ConditionBatcher,
-    /// Frozen VAE (plain device).
-    pub vae: MotionVae,
+    /// The loss.
+    pub loss: GeneratorLoss,
     /// Action-word embeddings.
     pub texts: TextTable,
-    /// DDPM schedule.
-    pub schedule: NoiseSchedule,
     /// Text dropout probability.
     pub text_dropout: f64,
-    /// Loss weights.
-    pub loss: ControlLossConfig,
-    /// Feature statistics.
-    pub norm: FeatureNorm,
-    /// Condition statistics.
-    pub cond_norm: ConditionNorm,
     /// Samples per step.
     pub batch_size: usize,
     /// Run seed.
@@ -140,7 +132,8 @@ impl ControlObjective {
         Ok(self.batcher.batch(items, &self.device))
     }
 
-    /// Loss terms `[total, recon, trajectory, keypose]` at timesteps `t` with `noise`.
+    /// Loss terms `[total, recon, trajectory, keypose]` of `batch` at timesteps `t` with
+    /// `noise` (`dropped` marks samples whose text is dropped).
     fn terms(
         &self,
         model: &ControlledDenoiser,
@@ -150,23 +143,64 @@ impl ControlObjective {
         dropped: &[bool],
     ) -> Result<[Tensor<1>; 4]> {
         let device = noise.device();
+        let text = self.texts.batch(&batch.action_words, dropped, &device)?;
+        Ok(self.loss.terms(
+            model,
+            batch.motion.clone(),
+            batch.frame_mask.clone(),
+            text,
+            conditions(batch, &device),
+            t,
+            noise,
+        ))
+    }
+}
+
+/// `L_gen = L_recon + λ_tr L_tr + λ_key L_key` with the frozen VAE.
+pub struct GeneratorLoss {
+    /// Frozen VAE (plain device).
+    pub vae: MotionVae,
+    /// DDPM schedule.
+    pub schedule: NoiseSchedule,
+    /// Loss weights and space.
+    pub config: ControlLossConfig,
+    /// Feature statistics.
+    pub norm: FeatureNorm,
+    /// Condition statistics.
+    pub cond_norm: ConditionNorm,
+}
+
+impl GeneratorLoss {
+    /// Loss terms `[total, recon, trajectory, keypose]` for normalised `motion` `[B, N, 263]`
+    /// (plain device) with `frame_mask` `[B, N]`, `text` `[B, D]` and conditions `c` on the
+    /// model's device, at timesteps `t` with `noise` `[B, k, d]`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn terms(
+        &self,
+        model: &ControlledDenoiser,
+        motion: Tensor<3>,
+        frame_mask: Tensor<2>,
+        text: Tensor<2>,
+        c: Conditions,
+        t: &[usize],
+        noise: Tensor<3>,
+    ) -> [Tensor<1>; 4] {
+        let device = noise.device();
         let z0 = self
             .vae
-            .encode(batch.motion.clone(), batch.frame_mask.clone())
+            .encode(motion, frame_mask.clone())
             .rsample()
             .to_device(&device);
         let z_t = self.schedule.add_noise(z0, noise.clone(), t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
         let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
-        let text = self.texts.batch(&batch.action_words, dropped, &device)?;
-        let c = conditions(batch, &device);
         let eps = model.forward(z_t.clone(), ts, text, &c);
         let recon = (eps.clone() - noise).powi_scalar(2).mean();
         let x0 = self.schedule.predicted_origin(z_t, eps, t);
-        let mask = batch.frame_mask.clone().to_device(&device);
+        let mask = frame_mask.to_device(&device);
         let joints = self.norm.joints(self.vae.decode(x0, mask));
         let weight = |m: &Tensor<3>| {
-            if !self.loss.alpha_weighting {
+            if !self.config.alpha_weighting {
                 return m.clone();
             }
             let a: Vec<f32> = t
@@ -175,21 +209,33 @@ impl ControlObjective {
                 .collect();
             m.clone() * Tensor::<3>::from_data(TensorData::new(a, [t.len(), 1, 1]), &device)
         };
-        let l_tr = masked_position_loss(
-            self.cond_norm.trajectory.normalize(joints.clone()),
-            c.trajectory,
-            &weight(&c.trajectory_mask),
-        );
-        let rel = joints.clone() - joints.slice(s![.., .., 0..1, ..]);
-        let l_key = masked_position_loss(
-            self.cond_norm.keypose.normalize(rel),
-            c.keypose,
-            &weight(&c.keypose_mask),
-        );
+        let rel = joints.clone() - joints.clone().slice(s![.., .., 0..1, ..]);
+        let (traj, key) = (&self.cond_norm.trajectory, &self.cond_norm.keypose);
+        let (l_tr, l_key) = match self.config.space {
+            ConditionLossSpace::Metres => {
+                let target = |n: &PositionNorm, v: Tensor<4>, m: &Tensor<3>| {
+                    n.denormalize(v) * m.clone().unsqueeze_dim::<4>(3)
+                };
+                let tr_target = target(traj, c.trajectory, &c.trajectory_mask);
+                let key_target = target(key, c.keypose, &c.keypose_mask);
+                (
+                    masked_position_loss(joints, tr_target, &weight(&c.trajectory_mask)),
+                    masked_pose_loss(rel, key_target, &weight(&c.keypose_mask)),
+                )
+            }
+            ConditionLossSpace::Normalised => (
+                masked_position_loss(
+                    traj.normalize(joints),
+                    c.trajectory,
+                    &weight(&c.trajectory_mask),
+                ),
+                masked_position_loss(key.normalize(rel), c.keypose, &weight(&c.keypose_mask)),
+            ),
+        };
         let total = recon.clone()
-            + l_tr.clone().mul_scalar(self.loss.trajectory)
-            + l_key.clone().mul_scalar(self.loss.keypose);
-        Ok([total, recon, l_tr, l_key])
+            + l_tr.clone().mul_scalar(self.config.trajectory)
+            + l_key.clone().mul_scalar(self.config.keypose);
+        [total, recon, l_tr, l_key]
     }
 }
 
@@ -209,7 +255,7 @@ impl Objective for ControlObjective {
         let batch = self.batch(step)?;
         let b = batch.lengths.len();
         let t: Vec<usize> = (0..b)
-            .map(|_| rng.random_range(0..self.schedule.len()))
+            .map(|_| rng.random_range(0..self.loss.schedule.len()))
             .collect();
         let dropped: Vec<bool> = (0..b).map(|_| rng.random_bool(self.text_dropout)).collect();
         let ad = model.base.positions.device();
@@ -228,7 +274,7 @@ impl Objective for ControlObjective {
         for (i, batch) in self.val.iter().enumerate() {
             let b = batch.lengths.len();
             let t: Vec<usize> = (0..b)
-                .map(|j| ((i * b + j) * 997 + 13) % self.schedule.len())
+                .map(|j| ((i * b + j) * 997 + 13) % self.loss.schedule.len())
                 .collect();
             let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
             let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &self.device);
@@ -304,13 +350,15 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     let objective = ControlObjective {
         train: ConditionDataset::train(train.clone(), keyposes, c.conditions.clone(), c.seed)?,
         batcher,
-        vae,
+        loss: GeneratorLoss {
+            vae,
+            schedule: mld_config.diffusion.schedule(),
+            config: c.control_loss.clone(),
+            norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
+            cond_norm: ConditionNorm::new(&stats, &stage.device),
+        },
         texts,
-        schedule: mld_config.diffusion.schedule(),
         text_dropout: c.diffusion.text_dropout,
-        loss: c.control_loss.clone(),
-        norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
-        cond_norm: ConditionNorm::new(&stats, &stage.device),
         batch_size: bs,
         seed: c.seed,
         device: stage.device.clone(),

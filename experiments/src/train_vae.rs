@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use burn::prelude::*;
-use model::{FeatureNorm, MotionVae, VaeLossConfig, root_aligned_mpjpe};
+use model::{FeatureNorm, MotionVae, VaeLossConfig, masked_mean, root_aligned_mpjpe};
 use render::FilmstripRow;
 use serde::Serialize;
 
@@ -106,6 +106,9 @@ pub struct VaeReport {
     pub mpjpe_m: f64,
     /// Root-aligned MPJPE of the training split's mean root-relative pose, metres.
     pub mean_pose_mpjpe_m: f64,
+    /// MPJPE of the reconstruction in global positions (the root path included), metres: the
+    /// floor of any trajectory error a generator decoding through this VAE can reach.
+    pub global_mpjpe_m: f64,
 }
 
 /// Mean root-relative pose of `batches`, `[1, 1, 22, 3]`.
@@ -134,9 +137,15 @@ pub fn evaluate(
     norm: &FeatureNorm,
 ) -> VaeReport {
     let mean = mean_pose(train, norm);
-    let (mut rec_sum, mut base_sum, mut frames, mut crops) = (0.0, 0.0, 0.0, 0);
+    let (mut rec_sum, mut base_sum, mut global_sum, mut frames, mut crops) =
+        (0.0, 0.0, 0.0, 0.0, 0);
     for b in test {
         let (_, joints, target) = reconstruct_mean(vae, b, norm);
+        let global = (joints.clone() - target.clone())
+            .powi_scalar(2)
+            .sum_dim(3)
+            .sqrt();
+        let global = masked_mean(global, &b.frame_mask).into_scalar::<f32>() as f64;
         let n = b.frame_mask.clone().sum().into_scalar::<f32>() as f64;
         let rec =
             root_aligned_mpjpe(joints, target.clone(), &b.frame_mask).into_scalar::<f32>() as f64;
@@ -144,6 +153,7 @@ pub fn evaluate(
         let base = root_aligned_mpjpe(mean.clone().expand([bs, t, 22, 3]), target, &b.frame_mask)
             .into_scalar::<f32>() as f64;
         rec_sum += rec * n;
+        global_sum += global * n;
         base_sum += base * n;
         frames += n;
         crops += bs;
@@ -152,6 +162,7 @@ pub fn evaluate(
         crops,
         mpjpe_m: rec_sum / frames.max(1.0),
         mean_pose_mpjpe_m: base_sum / frames.max(1.0),
+        global_mpjpe_m: global_sum / frames.max(1.0),
     }
 }
 

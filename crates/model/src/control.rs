@@ -33,6 +33,20 @@ pub enum ControlVariant {
     GlobalKeypose,
 }
 
+/// How the full method's keypose term reaches the action embedding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TextUpdate {
+    /// The paper: the adapter reads `a' = a + P(E_k(K))`; the ControlNet and the frozen
+    /// denoiser read `a`.
+    #[default]
+    Clean,
+    /// The official code's in-place `+=`: the frozen denoiser reads `a'` too, and during
+    /// sampling the term accumulates across steps (step `s` gives the ControlNet
+    /// `a + s·P(E_k(K))` and the adapter and denoiser `a + (s+1)·P(E_k(K))`).
+    InPlace,
+}
+
 /// The `[control]` config section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -45,6 +59,8 @@ pub struct ControlConfig {
     pub keypose_encoder: ConditionEncoderConfig,
     /// Scale of the residuals entering the denoiser.
     pub control_scale: f64,
+    /// Clean (paper) or in-place (official) keypose text update.
+    pub text_update: TextUpdate,
 }
 
 impl Default for ControlConfig {
@@ -54,6 +70,7 @@ impl Default for ControlConfig {
             trajectory_encoder: ConditionEncoderConfig::default(),
             keypose_encoder: ConditionEncoderConfig::keypose(),
             control_scale: 1.0,
+            text_update: TextUpdate::Clean,
         }
     }
 }
@@ -162,6 +179,8 @@ pub struct ControlledDenoiser {
     pub variant: usize,
     /// Residual scale.
     pub control_scale: f64,
+    /// Whether the keypose term is added in place (see [`TextUpdate::InPlace`]).
+    pub text_in_place: bool,
 }
 
 const VARIANTS: [ControlVariant; 4] = [
@@ -199,6 +218,7 @@ impl ControlConfig {
                 .position(|v| *v == self.variant)
                 .unwrap_or(0),
             control_scale: self.control_scale,
+            text_in_place: self.text_update == TextUpdate::InPlace,
         }
     }
 }
@@ -209,14 +229,15 @@ impl ControlledDenoiser {
         VARIANTS[self.variant]
     }
 
-    /// The residuals that reach the frozen denoiser, `L × [B, S, d]`.
+    /// The residuals that reach the frozen denoiser, `L × [B, S, d]`, and (full method) the
+    /// grounded action embedding `a' = a + P(E_k(K))` `[B, D]` the adapter read.
     pub fn residuals(
         &self,
         z_t: Tensor<3>,
         t: Tensor<1>,
         text: Tensor<2>,
         c: &Conditions,
-    ) -> Vec<Tensor<3>> {
+    ) -> (Vec<Tensor<3>>, Option<Tensor<2>>) {
         let variant = self.variant();
         let traj_token = match variant {
             ControlVariant::SingleControlNet => {
@@ -233,7 +254,7 @@ impl ControlledDenoiser {
             .controlnet
             .residuals(z_tr, t.clone(), text.clone(), None);
         let (Some(adapter), Some(kenc)) = (&self.adapter, &self.keypose_encoder) else {
-            return r;
+            return (r, None);
         };
         let k = kenc.forward(c.keypose.clone(), c.keypose_mask.clone());
         match variant {
@@ -243,21 +264,43 @@ impl ControlledDenoiser {
                     .as_ref()
                     .expect("full variant has a projection");
                 let grounded = text + proj.forward(self.relu.forward(k)).squeeze_dim::<2>(1);
-                adapter.residuals(z_t, t, grounded, Some(&r))
+                let out = adapter.residuals(z_t, t, grounded.clone(), Some(&r));
+                (out, Some(grounded))
             }
             ControlVariant::GlobalKeypose => {
                 let z_k = adapter.condition_latent(z_t, k);
-                adapter.residuals(z_k, t, text, Some(&r))
+                (adapter.residuals(z_k, t, text, Some(&r)), None)
             }
             _ => {
                 let z_k = adapter.condition_latent(z_t, k);
                 let rk = adapter.residuals(z_k, t, text, None);
-                r.into_iter().zip(rk).map(|(a, b)| a + b).collect()
+                (r.into_iter().zip(rk).map(|(a, b)| a + b).collect(), None)
             }
         }
     }
 
-    /// Predicted noise `[B, k, d]` under the conditions `c`.
+    /// Predicted noise `[B, k, d]` under the conditions `c`, and the action embedding the
+    /// next denoising step starts from: `text` itself, or `a'` under the in-place update.
+    pub fn step(
+        &self,
+        z_t: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        c: &Conditions,
+    ) -> (Tensor<3>, Tensor<2>) {
+        let (r, grounded) = self.residuals(z_t.clone(), t.clone(), text.clone(), c);
+        let r: Vec<Tensor<3>> = r
+            .into_iter()
+            .map(|x| x.mul_scalar(self.control_scale))
+            .collect();
+        let next = match grounded {
+            Some(g) if self.text_in_place => g,
+            _ => text,
+        };
+        (self.base.forward(z_t, t, next.clone(), Some(&r)), next)
+    }
+
+    /// Predicted noise `[B, k, d]` under the conditions `c` (one step of [`Self::step`]).
     pub fn forward(
         &self,
         z_t: Tensor<3>,
@@ -265,11 +308,6 @@ impl ControlledDenoiser {
         text: Tensor<2>,
         c: &Conditions,
     ) -> Tensor<3> {
-        let r: Vec<Tensor<3>> = self
-            .residuals(z_t.clone(), t.clone(), text.clone(), c)
-            .into_iter()
-            .map(|x| x.mul_scalar(self.control_scale))
-            .collect();
-        self.base.forward(z_t, t, text, Some(&r))
+        self.step(z_t, t, text, c).0
     }
 }

@@ -20,14 +20,14 @@ pub mod recover;
 pub mod skip;
 pub mod vae;
 
-pub use control::{Conditions, ControlConfig, ControlVariant, ControlledDenoiser};
+pub use control::{Conditions, ControlConfig, ControlVariant, ControlledDenoiser, TextUpdate};
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
 pub use diffusion::{Ddim, DiffusionConfig, NoiseSchedule};
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use losses::{
-    ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig, masked_position_loss,
-    root_aligned_mpjpe,
+    ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
+    masked_mean, masked_pose_loss, masked_position_loss, root_aligned_mpjpe,
 };
 pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};

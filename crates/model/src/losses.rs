@@ -172,6 +172,11 @@ impl PositionNorm {
     pub fn normalize(&self, p: Tensor<4>) -> Tensor<4> {
         (p - self.mean.clone()) / self.std.clone()
     }
+
+    /// `p · std + mean` (metres again); `[B, N, 22, 3]`.
+    pub fn denormalize(&self, p: Tensor<4>) -> Tensor<4> {
+        p * self.std.clone() + self.mean.clone()
+    }
 }
 
 /// `Σ_masked Σ_xyz (pred − target)² / #masked` over `[B, N, 22, 3]` with `mask` `[B, N, 22]`
@@ -180,6 +185,34 @@ pub fn masked_position_loss(pred: Tensor<4>, target: Tensor<4>, mask: &Tensor<3>
     let m = mask.clone().unsqueeze_dim::<4>(3);
     let count = mask.clone().sum().clamp_min(1.0);
     ((pred - target).powi_scalar(2) * m).sum().div(count)
+}
+
+/// `Σ_masked Σ_xyz (pred − target)² / #frames holding any masked joint` over `[B, N, 22, 3]`
+/// with `mask` `[B, N, 22]`: the paper's keypose loss, a squared distance between whole poses
+/// per keypose frame; `[1]`.
+pub fn masked_pose_loss(pred: Tensor<4>, target: Tensor<4>, mask: &Tensor<3>) -> Tensor<1> {
+    let m = mask.clone().unsqueeze_dim::<4>(3);
+    let frames = mask
+        .clone()
+        .sum_dim(2)
+        .greater_elem(0.0)
+        .float()
+        .sum()
+        .clamp_min(1.0);
+    ((pred - target).powi_scalar(2) * m).sum().div(frames)
+}
+
+/// Where the generator's condition losses compare positions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ConditionLossSpace {
+    /// Metres, as the paper writes them: `L_tr` per masked joint-frame, `L_key` per keypose
+    /// frame summed over its joints.
+    #[default]
+    Metres,
+    /// The official code: positions z-normalised by the condition statistics, both losses per
+    /// masked joint-frame.
+    Normalised,
 }
 
 /// Weights of the generator's condition losses (the `[control_loss]` config section).
@@ -193,6 +226,8 @@ pub struct ControlLossConfig {
     /// Weight each sample's condition losses by ᾱ_t, the confidence of its one-step x̂₀
     /// (false: every timestep counts alike, as the paper writes them).
     pub alpha_weighting: bool,
+    /// Metres (paper) or normalised positions (official code).
+    pub space: ConditionLossSpace,
 }
 
 impl Default for ControlLossConfig {
@@ -201,6 +236,7 @@ impl Default for ControlLossConfig {
             trajectory: 1.0,
             keypose: 2.0,
             alpha_weighting: false,
+            space: ConditionLossSpace::Metres,
         }
     }
 }

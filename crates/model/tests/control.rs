@@ -37,6 +37,7 @@ fn config(variant: ControlVariant) -> ControlConfig {
             ..ConditionEncoderConfig::default()
         },
         control_scale: 1.0,
+        text_update: model::TextUpdate::Clean,
     }
 }
 
@@ -202,4 +203,67 @@ fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
     );
     let b = g.forward(z.inner(), t.inner(), text.inner(), &c2);
     assert!((a - b).abs().max().into_scalar::<f32>() > 1e-6);
+}
+
+#[test]
+fn condition_losses_count_joint_frames_and_keypose_frames() {
+    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dev = Device::default();
+    // two samples of 3 frames: a keypose on frame 1 of sample 0 (all 22 joints), none in
+    // sample 1; every coordinate off by 0.1 m
+    let mut m = vec![0f32; 2 * 3 * 22];
+    for j in 0..22 {
+        m[22 + j] = 1.0;
+    }
+    let mask = Tensor::<3>::from_data(TensorData::new(m, [2, 3, 22]), &dev);
+    let pred = Tensor::<4>::full([2, 3, 22, 3], 0.1, &dev);
+    let target = Tensor::<4>::zeros([2, 3, 22, 3], &dev);
+    let per_frame =
+        model::masked_pose_loss(pred.clone(), target.clone(), &mask).into_scalar::<f32>();
+    let per_joint = model::masked_position_loss(pred, target, &mask).into_scalar::<f32>();
+    assert!((per_frame - 22.0 * 3.0 * 0.01).abs() < 1e-5, "{per_frame}");
+    assert!((per_joint - 3.0 * 0.01).abs() < 1e-6, "{per_joint}");
+}
+
+#[test]
+fn the_in_place_text_update_accumulates_the_keypose_term_across_steps() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dev = Device::flex();
+    dev.seed(5);
+    let base = denoiser_config().init(&dev).valid();
+    let c = conditions(&dev);
+    let (z, t, text) = (
+        randn([2, 1, 16], &dev),
+        Tensor::<1>::from_floats([10.0, 900.0], &dev),
+        randn([2, 12], &dev),
+    );
+    let clean = config(ControlVariant::Full)
+        .init(base.clone(), &dev)
+        .valid();
+    let mut cfg = config(ControlVariant::Full);
+    cfg.text_update = model::TextUpdate::InPlace;
+    assert!(cfg.init(base.clone(), &dev).text_in_place);
+    let mut in_place = clean.clone();
+    in_place.text_in_place = true;
+    // clean: the frozen denoiser reads `a` and the next step starts from `a` again
+    let (eps, next) = clean.step(z.clone(), t.clone(), text.clone(), &c);
+    let plain = base.forward(z.clone(), t.clone(), text.clone(), None);
+    assert_eq!(eps.into_data(), plain.into_data());
+    assert_eq!(next.into_data(), text.clone().into_data());
+    // in place: it reads a + k, and the term builds up (a + k, then a + 2k)
+    let (eps1, a1) = in_place.step(z.clone(), t.clone(), text.clone(), &c);
+    let (_, a2) = in_place.step(z.clone(), t.clone(), a1.clone(), &c);
+    let k = a1.clone() - text.clone();
+    let k_size = k.clone().abs().max().into_scalar::<f32>();
+    assert!(k_size > 1e-3, "keypose term {k_size}");
+    let twice = (a2 - text.clone() - k.clone().mul_scalar(2.0))
+        .abs()
+        .max()
+        .into_scalar::<f32>();
+    assert!(
+        twice < 1e-4 * k_size.max(1.0),
+        "a + 2k expected, off by {twice}"
+    );
+    let grounded = base.forward(z, t, a1, None);
+    assert_eq!(eps1.into_data(), grounded.into_data());
 }

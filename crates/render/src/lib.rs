@@ -2,14 +2,18 @@
 //!
 //! - [`filmstrip`]: rows of skeleton stick figures, one row per clip, frames left to right;
 //! - [`sheet2d`]: panels of projected 2D keyposes with their joint trajectories;
+//! - [`overlay`]: 3D trajectory conditions over generated motions;
 //! - [`curves`]: training curves on a log scale.
 
 pub mod curves;
 pub mod filmstrip;
+mod fit;
 mod font;
+pub mod overlay;
 mod png;
 pub mod sheet2d;
 
 pub use curves::{Series, curves};
 pub use filmstrip::{FilmstripRow, filmstrip};
+pub use overlay::{OverlayPanel, trajectory_overlay};
 pub use sheet2d::{Panel2d, sheet_2d};

@@ -10,6 +10,7 @@ use motion::skeleton::{JOINTS, PARENTS};
 use plotters::prelude::*;
 
 use crate::filmstrip::colour;
+use crate::fit::Fit;
 
 /// One panel: a title, a 2D keypose and trajectories (joint, points in order).
 #[derive(Debug, Clone)]
@@ -68,26 +69,8 @@ fn draw_panel(
     let all = placed
         .iter()
         .chain(panel.trajectories.iter().flat_map(|(_, t)| t.iter()));
-    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-    for p in all {
-        for k in 0..2 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-3);
-    let scale = (PANEL as f32 - 2.0 * MARGIN) / span;
-    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
-    let (cx, cy) = (
-        x0 + PANEL as i32 / 2,
-        y0 + TITLE_H as i32 + PANEL as i32 / 2,
-    );
-    let px = |p: [f32; 2]| {
-        (
-            cx + ((p[0] - centre[0]) * scale) as i32,
-            cy - ((p[1] - centre[1]) * scale) as i32,
-        )
-    };
+    let fit = Fit::new(all, (x0, y0 + TITLE_H as i32), PANEL, MARGIN);
+    let px = |p: [f32; 2]| fit.px(p);
     root.draw(&Rectangle::new(
         [
             (x0 + 2, y0 + TITLE_H as i32),

@@ -1,0 +1,133 @@
+//! `s2a bench control`: the train-step time of the full 3D-conditioned generator (trajectory
+//! ControlNet, keypose adapter and encoders on the frozen denoiser and VAE, paper
+//! configuration, batch 64, `N` = 40 frames, six trajectory joints plus the keypose) and the
+//! latency of one 3D-conditioned guided 50-step DDIM sample decoded to 40 frames.
+
+use anyhow::Result;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use data::TRAJECTORY_JOINTS;
+use model::{
+    Backend, Conditions, ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig,
+    FeatureNorm, MotionVaeConfig, PositionNorm,
+};
+use motion::skeleton::JOINTS;
+
+use crate::bench::Measurement;
+use crate::bench_mld::{randn, seconds};
+use crate::evaluate::{Driver, denoise};
+use crate::train_control::{ConditionNorm, GeneratorLoss};
+
+/// Random normalised conditions for `b` windows of `n` frames: the six evaluation joints on
+/// every frame and the keypose on frame 0.
+fn conditions(b: usize, n: usize, device: &Device) -> Conditions {
+    let mut traj = vec![0f32; b * n * JOINTS];
+    let mut key = vec![0f32; b * n * JOINTS];
+    for i in 0..b {
+        for f in 0..n {
+            for &j in &TRAJECTORY_JOINTS {
+                traj[(i * n + f) * JOINTS + j] = 1.0;
+            }
+        }
+        for j in 0..JOINTS {
+            key[i * n * JOINTS + j] = 1.0;
+        }
+    }
+    let mask = |v: Vec<f32>| Tensor::<3>::from_data(TensorData::new(v, [b, n, JOINTS]), device);
+    let (tm, km) = (mask(traj), mask(key));
+    let values = |m: &Tensor<3>| randn([b, n, JOINTS, 3], device) * m.clone().unsqueeze_dim(3);
+    Conditions {
+        trajectory: values(&tm),
+        trajectory_mask: tm,
+        keypose: values(&km),
+        keypose_mask: km,
+    }
+}
+
+/// The measurements (paper configuration).
+pub fn bench_control() -> Result<Vec<Measurement>> {
+    let dev = Backend::from_env()?.device();
+    dev.seed(0);
+    let ad = dev.clone().autodiff();
+    let (b, n) = (64, 40);
+    let den_cfg = DenoiserConfig::default();
+    let unit = |v: f32, k: usize| vec![v; k];
+    let loss = GeneratorLoss {
+        vae: MotionVaeConfig::default().init(&dev),
+        schedule: DiffusionConfig::default().schedule(),
+        config: ControlLossConfig::default(),
+        norm: FeatureNorm::new(&unit(0.0, 263), &unit(1.0, 263), &dev),
+        cond_norm: ConditionNorm {
+            trajectory: PositionNorm::new(&unit(0.0, 66), &unit(1.0, 66), &dev),
+            keypose: PositionNorm::new(&unit(0.0, 66), &unit(1.0, 66), &dev),
+        },
+    };
+    let mut model = ControlConfig::default().init(den_cfg.init(&ad), &ad);
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let motion = randn([b, n, 263], &dev).mul_scalar(0.1);
+    let frame_mask = Tensor::<2>::ones([b, n], &dev);
+    let text = randn([b, den_cfg.text_dim], &ad);
+    let c = conditions(b, n, &ad);
+    let t: Vec<usize> = (0..b).map(|i| (i * 997 + 13) % 1000).collect();
+    let [k, d] = [den_cfg.latent_tokens, den_cfg.transformer.d_model];
+    let step = seconds(3, || {
+        let noise = randn([b, k, d], &ad);
+        let [total, ..] = loss.terms(
+            &model,
+            motion.clone(),
+            frame_mask.clone(),
+            text.clone(),
+            c.clone(),
+            &t,
+            noise,
+        );
+        let g = GradientsParams::from_grads(total.backward(), &model);
+        model = optim.step(1e-4, model.clone(), g);
+        let _ = model.trajectory_encoder.embedding.weight.val().into_data();
+    });
+
+    let model = model.valid();
+    let vae = loss.vae;
+    let diffusion = DiffusionConfig::default();
+    let ddim = diffusion.ddim();
+    let c = conditions(1, n, &dev);
+    let text = randn([1, den_cfg.text_dim], &dev);
+    let empty = randn([1, den_cfg.text_dim], &dev);
+    let latency = |driver: Driver| {
+        seconds(3, || {
+            let z = randn([1, k, d], &dev);
+            let z0 = denoise(
+                &driver,
+                &ddim,
+                diffusion.guidance,
+                z,
+                text.clone(),
+                empty.clone(),
+                &c,
+            );
+            let _ = vae.decode(z0, Tensor::ones([1, n], &dev)).into_data();
+        })
+    };
+    let cond_half = latency(Driver::Controlled(&model));
+    let both = latency(Driver::ControlledBoth(&model));
+    Ok(vec![
+        Measurement {
+            name: "control_train_step_batch64_40frames_paper_s".into(),
+            value: step,
+            unit: "s",
+        },
+        Measurement {
+            name: "control_ddim50_cfg_sample_decode40_paper_s".into(),
+            value: cond_half,
+            unit: "s",
+        },
+        Measurement {
+            name: "control_ddim50_cfg_both_halves_sample_decode40_paper_s".into(),
+            value: both,
+            unit: "s",
+        },
+    ])
+}
