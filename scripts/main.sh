@@ -3,7 +3,9 @@
 # mini-HumanML3D, prepare it (features, new_joints, Mean/Std, mirrored clips), and load its
 # test split as training does (manifest, skips, a picture of the 2D conditions), fill its
 # text-embedding cache with the default encoder (all-MiniLM-L6-v2, fetched once), then train
-# the motion VAE and the MLD denoiser with configs/tiny.toml and sample a few action words.
+# the motion VAE and the MLD denoiser with configs/tiny.toml and sample a few action words,
+# then train the 3D-conditioned generator (trajectory ControlNet + keypose adapter) on the frozen
+# MLD and score it on the test split (Average protocol) with its trajectory-overlay picture.
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,3 +22,5 @@ cargo build --release --locked -p s2a
 ./target/release/s2a train-vae --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-vae" --resume
 ./target/release/s2a train-mld --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-mld" --vae "$RUNS/tiny-vae" --resume
 ./target/release/s2a sample --run "$RUNS/tiny-mld" --frames 40 --count 2 --out "$RUNS/tiny-samples" kick jump walk sit
+./target/release/s2a train-control --config configs/tiny.toml --data "$OUT" --mld "$RUNS/tiny-mld" --run "$RUNS/tiny-control-full" --resume
+./target/release/s2a evaluate --run "$RUNS/tiny-control-full" --control-in-uncond

@@ -65,11 +65,16 @@ impl TablesArgs {
         let mut md = format!(
             "| method | keypose MPJPE-3D (m) ↓ | trajectory Avg.Err-3D (m) ↓ |\n|---|---|---|\n| MLD without control | {bk:.4} | {bt:.4} |\n"
         );
+        let change = |v: f64, base: f64| format!("{:+.0}%", 100.0 * (v / base - 1.0));
         for (name, k, t) in rows {
-            md.push_str(&format!("| {name} | {k:.4} | {t:.4} |\n"));
+            md.push_str(&format!(
+                "| {name} | {k:.4} ({}) | {t:.4} ({}) |\n",
+                change(k, bk),
+                change(t, bt)
+            ));
         }
         md.push_str(&format!(
-            "\n{n} evaluation cases per row ({}).\n",
+            "\n{n} evaluation cases per row ({}); in brackets the change against the MLD without control.\n",
             self.report
         ));
         crate::train::write_file(&self.out, md.as_bytes())?;

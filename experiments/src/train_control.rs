@@ -101,6 +101,8 @@ pub struct ControlObjective {
     pub texts: TextTable,
     /// Text dropout probability.
     pub text_dropout: f64,
+    /// Steps in which the trajectory ControlNet trains alone.
+    pub controlnet_first_steps: usize,
     /// Samples per step.
     pub batch_size: usize,
     /// Run seed.
@@ -251,6 +253,17 @@ impl Objective for ControlObjective {
     }
 
     fn loss(&self, model: &ControlledDenoiser, step: usize) -> Result<StepLoss> {
+        // the ControlNet-first phase runs a copy of the model (the same parameters) with the
+        // second branch skipped
+        let first_phase;
+        let model = if step < self.controlnet_first_steps && model.chains_controlnet() {
+            let mut m = model.clone();
+            m.controlnet_only = true;
+            first_phase = m;
+            &first_phase
+        } else {
+            model
+        };
         let mut rng = step_rng(self.seed, step);
         let batch = self.batch(step)?;
         let b = batch.lengths.len();
@@ -301,6 +314,10 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         if args.without_condition_losses {
             c.control_loss.trajectory = 0.0;
             c.control_loss.keypose = 0.0;
+        }
+        if !c.control.variant.chains_controlnet() {
+            // nothing to train first: the resolved config records what runs
+            c.control.controlnet_first_steps = 0;
         }
         Ok(())
     })?;
@@ -359,6 +376,7 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         },
         texts,
         text_dropout: c.diffusion.text_dropout,
+        controlnet_first_steps: c.control.controlnet_first_steps,
         batch_size: bs,
         seed: c.seed,
         device: stage.device.clone(),

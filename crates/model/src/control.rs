@@ -47,6 +47,14 @@ pub enum TextUpdate {
     InPlace,
 }
 
+impl ControlVariant {
+    /// Whether the second branch reads the ControlNet's residuals (full method, global
+    /// keypose), so that the trajectory reaches the denoiser through both branches.
+    pub fn chains_controlnet(self) -> bool {
+        matches!(self, ControlVariant::Full | ControlVariant::GlobalKeypose)
+    }
+}
+
 /// The `[control]` config section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -61,6 +69,11 @@ pub struct ControlConfig {
     pub control_scale: f64,
     /// Clean (paper) or in-place (official) keypose text update.
     pub text_update: TextUpdate,
+    /// Training schedule: for this many first steps the trajectory ControlNet trains alone,
+    /// its residuals going to the frozen denoiser directly (variants whose second branch reads
+    /// them: full and global keypose), before the whole generator trains. 0: everything from
+    /// the start, as the paper describes it.
+    pub controlnet_first_steps: usize,
 }
 
 impl Default for ControlConfig {
@@ -71,6 +84,7 @@ impl Default for ControlConfig {
             keypose_encoder: ConditionEncoderConfig::keypose(),
             control_scale: 1.0,
             text_update: TextUpdate::Clean,
+            controlnet_first_steps: 0,
         }
     }
 }
@@ -181,6 +195,9 @@ pub struct ControlledDenoiser {
     pub control_scale: f64,
     /// Whether the keypose term is added in place (see [`TextUpdate::InPlace`]).
     pub text_in_place: bool,
+    /// Whether only the trajectory ControlNet runs, its residuals reaching the frozen
+    /// denoiser directly (the first phase of [`ControlConfig::controlnet_first_steps`]).
+    pub controlnet_only: bool,
 }
 
 const VARIANTS: [ControlVariant; 4] = [
@@ -219,6 +236,7 @@ impl ControlConfig {
                 .unwrap_or(0),
             control_scale: self.control_scale,
             text_in_place: self.text_update == TextUpdate::InPlace,
+            controlnet_only: false,
         }
     }
 }
@@ -227,6 +245,12 @@ impl ControlledDenoiser {
     /// The variant.
     pub fn variant(&self) -> ControlVariant {
         VARIANTS[self.variant]
+    }
+
+    /// Whether the second branch reads the ControlNet's residuals (see
+    /// [`ControlVariant::chains_controlnet`]).
+    pub fn chains_controlnet(&self) -> bool {
+        self.variant().chains_controlnet()
     }
 
     /// The residuals that reach the frozen denoiser, `L × [B, S, d]`, and (full method) the
@@ -256,6 +280,9 @@ impl ControlledDenoiser {
         let (Some(adapter), Some(kenc)) = (&self.adapter, &self.keypose_encoder) else {
             return (r, None);
         };
+        if self.controlnet_only {
+            return (r, None);
+        }
         let k = kenc.forward(c.keypose.clone(), c.keypose_mask.clone());
         match variant {
             ControlVariant::Full => {

@@ -38,6 +38,7 @@ fn config(variant: ControlVariant) -> ControlConfig {
         },
         control_scale: 1.0,
         text_update: model::TextUpdate::Clean,
+        controlnet_first_steps: 0,
     }
 }
 
@@ -266,4 +267,64 @@ fn the_in_place_text_update_accumulates_the_keypose_term_across_steps() {
     );
     let grounded = base.forward(z, t, a1, None);
     assert_eq!(eps1.into_data(), grounded.into_data());
+}
+
+#[test]
+fn in_the_controlnet_first_phase_only_the_trajectory_branch_trains() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dev = Device::flex();
+    dev.seed(6);
+    let ad = dev.clone().autodiff();
+    let mut g = config(ControlVariant::Full).init(denoiser_config().init(&ad), &ad);
+    assert!(g.chains_controlnet());
+    g.controlnet_only = true;
+    let c = conditions(&ad);
+    let (z, t, text) = (
+        randn([2, 1, 16], &ad),
+        Tensor::<1>::from_floats([10.0, 900.0], &ad),
+        randn([2, 12], &ad),
+    );
+    let target = randn([2, 1, 16], &ad);
+    let adapter_before = flat(g.adapter.as_ref().unwrap());
+    let heads_before = g.controlnet.heads[0].weight.val().into_data();
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    for _ in 0..4 {
+        let l = (g.forward(z.clone(), t.clone(), text.clone(), &c) - target.clone())
+            .powi_scalar(2)
+            .mean();
+        let grads = GradientsParams::from_grads(l.backward(), &g);
+        g = optim.step(1e-3, g, grads);
+    }
+    assert_eq!(
+        flat(g.adapter.as_ref().unwrap()),
+        adapter_before,
+        "adapter moved"
+    );
+    assert_ne!(g.controlnet.heads[0].weight.val().into_data(), heads_before);
+    // the residuals now reach the denoiser directly; the full path starts from zero heads
+    let g = g.valid();
+    let plain = g.base.forward(
+        z.clone().inner(),
+        t.clone().inner(),
+        text.clone().inner(),
+        None,
+    );
+    let c = Conditions {
+        trajectory: c.trajectory.inner(),
+        trajectory_mask: c.trajectory_mask.inner(),
+        keypose: c.keypose.inner(),
+        keypose_mask: c.keypose_mask.inner(),
+    };
+    let (zi, ti, texti) = (z.inner(), t.inner(), text.inner());
+    let first = g.forward(zi.clone(), ti.clone(), texti.clone(), &c);
+    assert_ne!(first.into_data(), plain.clone().into_data());
+    let mut full = g.clone();
+    full.controlnet_only = false;
+    assert_eq!(
+        full.forward(zi, ti, texti, &c).into_data(),
+        plain.into_data()
+    );
 }
