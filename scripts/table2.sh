@@ -2,7 +2,9 @@
 # The paper's Table 2 shape on the embedded dataset with configs/tiny.toml: trains the full
 # generator, its three variants and the full generator without condition losses on the frozen
 # tiny MLD of scripts/main.sh, evaluates each on the test split (Average protocol) against the
-# MLD without control, and writes docs/table2_tiny.md. Resumable: finished runs are kept.
+# MLD without control, both with the control in the conditional half of guidance only (the
+# official sampler) and in both halves, and writes docs/table2_tiny.md. Resumable: finished
+# runs are kept.
 #   scripts/table2.sh [DATA_DIR] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,15 +12,27 @@ DATA="${1:-data/mini-humanml3d}"
 RUNS="${2:-runs}"
 S2A=./target/release/s2a
 cargo build --release --locked -p s2a
+NAMES=(full single double global no-losses)
 train() { # NAME ARGS...
   local name="$1"; shift
   $S2A train-control --config configs/tiny.toml --data "$DATA" --mld "$RUNS/tiny-mld" \
     --run "$RUNS/tiny-control-$name" --resume "$@"
   $S2A evaluate --run "$RUNS/tiny-control-$name"
+  $S2A evaluate --run "$RUNS/tiny-control-$name" --control-in-uncond
 }
 train full
 train single --variant single_controlnet
 train double --variant double_controlnet
 train global --variant global_keypose
 train no-losses --without-condition-losses
-$S2A tables --out docs/table2_tiny.md "$RUNS"/tiny-control-{full,single,double,global,no-losses}
+RUNLIST=("${NAMES[@]/#/$RUNS/tiny-control-}")
+{
+  echo "### Control in the conditional half of guidance only (the official sampler)"
+  echo
+  $S2A tables --out "$RUNS/table2_cond.md" "${RUNLIST[@]}"
+  echo
+  echo "### Control in both halves of guidance (\`s2a evaluate --control-in-uncond\`)"
+  echo
+  $S2A tables --out "$RUNS/table2_both.md" --report eval_average_test_both.json "${RUNLIST[@]}"
+} > docs/table2_tiny.md
+cat docs/table2_tiny.md

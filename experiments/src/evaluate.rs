@@ -352,9 +352,9 @@ impl EvaluateArgs {
         ));
         crate::stage::write_json(&out, &report)?;
         if self.pictures > 0 {
-            let picked: Vec<usize> = (0..self.pictures.min(n))
-                .map(|i| i * n / self.pictures.min(n))
-                .collect();
+            // spread over the samples, each case one joint further along
+            let k = self.pictures.min(n);
+            let picked: Vec<usize> = (0..k).map(|i| (i * n / k + i) % n).collect();
             let items = picked
                 .iter()
                 .map(|&i| cases.item(i))
