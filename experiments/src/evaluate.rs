@@ -49,11 +49,12 @@ pub fn denoise(
     let device = z.device();
     // under the in-place text update the embeddings carry the keypose term to the next step
     let (mut text, mut empty) = (text, empty);
+    let tokens = model.encode(c);
     for (i, &t) in ddim.timesteps.iter().enumerate() {
         let ts = Tensor::<1>::full([b], t as f32, &device);
         let eps_u = match driver {
             Driver::ControlledBoth(m) => {
-                let (eps, next) = m.step(z.clone(), ts.clone(), empty.clone(), c);
+                let (eps, next) = m.step(z.clone(), ts.clone(), empty.clone(), c, Some(&tokens));
                 empty = next;
                 eps
             }
@@ -63,7 +64,7 @@ pub fn denoise(
         };
         let eps_c = match driver {
             Driver::Controlled(m) | Driver::ControlledBoth(m) => {
-                let (eps, next) = m.step(z.clone(), ts, text.clone(), c);
+                let (eps, next) = m.step(z.clone(), ts, text.clone(), c, Some(&tokens));
                 text = next;
                 eps
             }

@@ -173,6 +173,16 @@ pub struct Conditions {
     pub keypose_mask: Tensor<3>,
 }
 
+/// Encoded conditions: `E_tr(T)` (of trajectory and keypose together in the single-ControlNet
+/// variant) and, where the variant has a keypose encoder, `E_k(K)`; `[B, 1, d]` each.
+#[derive(Debug, Clone)]
+pub struct ConditionTokens {
+    /// The trajectory token.
+    pub trajectory: Tensor<3>,
+    /// The keypose token.
+    pub keypose: Option<Tensor<3>>,
+}
+
 /// The frozen denoiser with its control branches (see the module docs).
 #[derive(Module, Debug)]
 pub struct ControlledDenoiser {
@@ -253,17 +263,9 @@ impl ControlledDenoiser {
         self.variant().chains_controlnet()
     }
 
-    /// The residuals that reach the frozen denoiser, `L × [B, S, d]`, and (full method) the
-    /// grounded action embedding `a' = a + P(E_k(K))` `[B, D]` the adapter read.
-    pub fn residuals(
-        &self,
-        z_t: Tensor<3>,
-        t: Tensor<1>,
-        text: Tensor<2>,
-        c: &Conditions,
-    ) -> (Vec<Tensor<3>>, Option<Tensor<2>>) {
-        let variant = self.variant();
-        let traj_token = match variant {
+    /// `E_tr(T)` (of trajectory and keypose together in the single-ControlNet variant).
+    fn encode_trajectory(&self, c: &Conditions) -> Tensor<3> {
+        match self.variant() {
             ControlVariant::SingleControlNet => {
                 let values = Tensor::cat(vec![c.trajectory.clone(), c.keypose.clone()], 3);
                 let mask = (c.trajectory_mask.clone() + c.keypose_mask.clone()).clamp_max(1.0);
@@ -272,8 +274,38 @@ impl ControlledDenoiser {
             _ => self
                 .trajectory_encoder
                 .forward(c.trajectory.clone(), c.trajectory_mask.clone()),
+        }
+    }
+
+    /// The condition tokens of `c`. They depend on neither `z_t` nor `t`, so a sampler
+    /// encodes once per sample and passes them to every [`Self::step`].
+    pub fn encode(&self, c: &Conditions) -> ConditionTokens {
+        ConditionTokens {
+            trajectory: self.encode_trajectory(c),
+            keypose: self
+                .keypose_encoder
+                .as_ref()
+                .map(|e| e.forward(c.keypose.clone(), c.keypose_mask.clone())),
+        }
+    }
+
+    /// The residuals that reach the frozen denoiser, `L × [B, S, d]`, and (full method) the
+    /// grounded action embedding `a' = a + P(E_k(K))` `[B, D]` the adapter read. `tokens` are
+    /// `c` already encoded ([`Self::encode`]); without them the encoders run here, each just
+    /// before the branch that reads it.
+    pub fn residuals(
+        &self,
+        z_t: Tensor<3>,
+        t: Tensor<1>,
+        text: Tensor<2>,
+        c: &Conditions,
+        tokens: Option<&ConditionTokens>,
+    ) -> (Vec<Tensor<3>>, Option<Tensor<2>>) {
+        let traj = match tokens {
+            Some(tk) => tk.trajectory.clone(),
+            None => self.encode_trajectory(c),
         };
-        let z_tr = self.controlnet.condition_latent(z_t.clone(), traj_token);
+        let z_tr = self.controlnet.condition_latent(z_t.clone(), traj);
         let r = self
             .controlnet
             .residuals(z_tr, t.clone(), text.clone(), None);
@@ -283,8 +315,11 @@ impl ControlledDenoiser {
         if self.controlnet_only {
             return (r, None);
         }
-        let k = kenc.forward(c.keypose.clone(), c.keypose_mask.clone());
-        match variant {
+        let k = match tokens.and_then(|tk| tk.keypose.clone()) {
+            Some(k) => k,
+            None => kenc.forward(c.keypose.clone(), c.keypose_mask.clone()),
+        };
+        match self.variant() {
             ControlVariant::Full => {
                 let proj = self
                     .keypose_proj
@@ -306,16 +341,18 @@ impl ControlledDenoiser {
         }
     }
 
-    /// Predicted noise `[B, k, d]` under the conditions `c`, and the action embedding the
-    /// next denoising step starts from: `text` itself, or `a'` under the in-place update.
+    /// Predicted noise `[B, k, d]` under the conditions `c` (optionally already encoded, see
+    /// [`Self::residuals`]), and the action embedding the next denoising step starts from:
+    /// `text` itself, or `a'` under the in-place update.
     pub fn step(
         &self,
         z_t: Tensor<3>,
         t: Tensor<1>,
         text: Tensor<2>,
         c: &Conditions,
+        tokens: Option<&ConditionTokens>,
     ) -> (Tensor<3>, Tensor<2>) {
-        let (r, grounded) = self.residuals(z_t.clone(), t.clone(), text.clone(), c);
+        let (r, grounded) = self.residuals(z_t.clone(), t.clone(), text.clone(), c, tokens);
         let r: Vec<Tensor<3>> = r
             .into_iter()
             .map(|x| x.mul_scalar(self.control_scale))
@@ -335,6 +372,6 @@ impl ControlledDenoiser {
         text: Tensor<2>,
         c: &Conditions,
     ) -> Tensor<3> {
-        self.step(z_t, t, text, c).0
+        self.step(z_t, t, text, c, None).0
     }
 }

@@ -20,7 +20,9 @@ pub mod recover;
 pub mod skip;
 pub mod vae;
 
-pub use control::{Conditions, ControlConfig, ControlVariant, ControlledDenoiser, TextUpdate};
+pub use control::{
+    ConditionTokens, Conditions, ControlConfig, ControlVariant, ControlledDenoiser, TextUpdate,
+};
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
 pub use diffusion::{Ddim, DiffusionConfig, NoiseSchedule};

@@ -5,8 +5,8 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use model::{
-    ConditionEncoderConfig, Conditions, ControlConfig, ControlVariant, DenoiserConfig,
-    TransformerShape,
+    ConditionEncoderConfig, Conditions, ControlConfig, ControlVariant, ControlledDenoiser,
+    DenoiserConfig, TransformerShape,
 };
 
 /// The device generator is process-wide: the tests here draw one at a time.
@@ -95,6 +95,37 @@ fn conditions(device: &Device) -> Conditions {
     }
 }
 
+/// A latent `[2, 1, 16]`, timesteps 10 and 900, and text embeddings `[2, 12]`.
+fn inputs(device: &Device) -> (Tensor<3>, Tensor<1>, Tensor<2>) {
+    (
+        randn([2, 1, 16], device),
+        Tensor::<1>::from_floats([10.0, 900.0], device),
+        randn([2, 12], device),
+    )
+}
+
+/// `steps` AdamW steps (lr 1e-3) of `g` towards `target` at `(z_t, t, text)` under `c`.
+fn fit(
+    mut g: ControlledDenoiser,
+    steps: usize,
+    (z, t, text): (&Tensor<3>, &Tensor<1>, &Tensor<2>),
+    c: &Conditions,
+    target: &Tensor<3>,
+) -> ControlledDenoiser {
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    for _ in 0..steps {
+        let l = (g.forward(z.clone(), t.clone(), text.clone(), c) - target.clone())
+            .powi_scalar(2)
+            .mean();
+        let grads = GradientsParams::from_grads(l.backward(), &g);
+        g = optim.step(1e-3, g, grads);
+    }
+    g
+}
+
 #[test]
 fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -102,11 +133,7 @@ fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
     dev.seed(3);
     let base = denoiser_config().init(&dev);
     let c = conditions(&dev);
-    let (z, t, text) = (
-        randn([2, 1, 16], &dev),
-        Tensor::<1>::from_floats([10.0, 900.0], &dev),
-        randn([2, 12], &dev),
-    );
+    let (z, t, text) = inputs(&dev);
     let plain = base
         .valid()
         .forward(z.clone(), t.clone(), text.clone(), None);
@@ -131,11 +158,7 @@ fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
     let base = denoiser_config().init(&ad);
     let mut g = config(ControlVariant::Full).init(base, &ad);
     let c = conditions(&ad);
-    let (z, t, text) = (
-        randn([2, 1, 16], &ad),
-        Tensor::<1>::from_floats([10.0, 900.0], &ad),
-        randn([2, 12], &ad),
-    );
+    let (z, t, text) = inputs(&ad);
     let target = randn([2, 1, 16], &ad);
     let base_before = flat(&g.base);
     let enc_before = g.trajectory_encoder.embedding.weight.val().into_data();
@@ -151,17 +174,7 @@ fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
         .weight
         .val()
         .into_data();
-    let mut optim = AdamWConfig::new()
-        .with_epsilon(1e-8)
-        .with_weight_decay(0.0)
-        .init();
-    for _ in 0..6 {
-        let l = (g.forward(z.clone(), t.clone(), text.clone(), &c) - target.clone())
-            .powi_scalar(2)
-            .mean();
-        let grads = GradientsParams::from_grads(l.backward(), &g);
-        g = optim.step(1e-3, g, grads);
-    }
+    g = fit(g, 6, (&z, &t, &text), &c, &target);
     assert_eq!(flat(&g.base), base_before, "frozen weights moved");
     assert_ne!(
         g.adapter.as_ref().unwrap().heads[0]
@@ -233,11 +246,7 @@ fn the_in_place_text_update_accumulates_the_keypose_term_across_steps() {
     dev.seed(5);
     let base = denoiser_config().init(&dev).valid();
     let c = conditions(&dev);
-    let (z, t, text) = (
-        randn([2, 1, 16], &dev),
-        Tensor::<1>::from_floats([10.0, 900.0], &dev),
-        randn([2, 12], &dev),
-    );
+    let (z, t, text) = inputs(&dev);
     let clean = config(ControlVariant::Full)
         .init(base.clone(), &dev)
         .valid();
@@ -247,13 +256,18 @@ fn the_in_place_text_update_accumulates_the_keypose_term_across_steps() {
     let mut in_place = clean.clone();
     in_place.text_in_place = true;
     // clean: the frozen denoiser reads `a` and the next step starts from `a` again
-    let (eps, next) = clean.step(z.clone(), t.clone(), text.clone(), &c);
+    let (eps, next) = clean.step(z.clone(), t.clone(), text.clone(), &c, None);
     let plain = base.forward(z.clone(), t.clone(), text.clone(), None);
     assert_eq!(eps.into_data(), plain.into_data());
     assert_eq!(next.into_data(), text.clone().into_data());
     // in place: it reads a + k, and the term builds up (a + k, then a + 2k)
-    let (eps1, a1) = in_place.step(z.clone(), t.clone(), text.clone(), &c);
-    let (_, a2) = in_place.step(z.clone(), t.clone(), a1.clone(), &c);
+    let tokens = in_place.encode(&c);
+    let (eps1, a1) = in_place.step(z.clone(), t.clone(), text.clone(), &c, Some(&tokens));
+    let (_, a2) = in_place.step(z.clone(), t.clone(), a1.clone(), &c, Some(&tokens));
+    // encoding once gives what encoding at every step gives
+    let (eps_lazy, a1_lazy) = in_place.step(z.clone(), t.clone(), text.clone(), &c, None);
+    assert_eq!(eps_lazy.into_data(), eps1.clone().into_data());
+    assert_eq!(a1_lazy.into_data(), a1.clone().into_data());
     let k = a1.clone() - text.clone();
     let k_size = k.clone().abs().max().into_scalar::<f32>();
     assert!(k_size > 1e-3, "keypose term {k_size}");
@@ -279,25 +293,11 @@ fn in_the_controlnet_first_phase_only_the_trajectory_branch_trains() {
     assert!(g.chains_controlnet());
     g.controlnet_only = true;
     let c = conditions(&ad);
-    let (z, t, text) = (
-        randn([2, 1, 16], &ad),
-        Tensor::<1>::from_floats([10.0, 900.0], &ad),
-        randn([2, 12], &ad),
-    );
+    let (z, t, text) = inputs(&ad);
     let target = randn([2, 1, 16], &ad);
     let adapter_before = flat(g.adapter.as_ref().unwrap());
     let heads_before = g.controlnet.heads[0].weight.val().into_data();
-    let mut optim = AdamWConfig::new()
-        .with_epsilon(1e-8)
-        .with_weight_decay(0.0)
-        .init();
-    for _ in 0..4 {
-        let l = (g.forward(z.clone(), t.clone(), text.clone(), &c) - target.clone())
-            .powi_scalar(2)
-            .mean();
-        let grads = GradientsParams::from_grads(l.backward(), &g);
-        g = optim.step(1e-3, g, grads);
-    }
+    g = fit(g, 4, (&z, &t, &text), &c, &target);
     assert_eq!(
         flat(g.adapter.as_ref().unwrap()),
         adapter_before,
