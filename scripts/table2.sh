@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The paper's Table 2 shape on the embedded dataset with configs/tiny.toml: trains the full
 # generator, its three variants and the full generator without condition losses on the frozen
-# tiny MLD of scripts/main.sh, evaluates each on the test split (Average protocol) against the
+# tiny MLD of scripts/main.sh, evaluates each on the test split (Average and Cross protocols) against the
 # MLD without control, both with the control in the conditional half of guidance only (the
 # official sampler) and in both halves, and writes docs/table2_tiny.md. Resumable: finished
 # runs are kept.
@@ -17,8 +17,10 @@ train() { # NAME ARGS...
   local name="$1"; shift
   $S2A train-control --config configs/tiny.toml --data "$DATA" --mld "$RUNS/tiny-mld" \
     --run "$RUNS/tiny-control-$name" --resume "$@"
-  $S2A evaluate --run "$RUNS/tiny-control-$name"
-  $S2A evaluate --run "$RUNS/tiny-control-$name" --control-in-uncond
+  for protocol in average cross; do
+    $S2A evaluate --run "$RUNS/tiny-control-$name" --protocol $protocol
+    $S2A evaluate --run "$RUNS/tiny-control-$name" --protocol $protocol --control-in-uncond
+  done
 }
 train full
 train single --variant single_controlnet
@@ -27,12 +29,17 @@ train global --variant global_keypose
 train no-losses --without-condition-losses
 RUNLIST=("${NAMES[@]/#/$RUNS/tiny-control-}")
 {
-  echo "### Control in the conditional half of guidance only (the official sampler)"
-  echo
-  $S2A tables --out "$RUNS/table2_cond.md" "${RUNLIST[@]}"
-  echo
-  echo "### Control in both halves of guidance (\`s2a evaluate --control-in-uncond\`)"
-  echo
-  $S2A tables --out "$RUNS/table2_both.md" --report eval_average_test_both.json "${RUNLIST[@]}"
+  for protocol in average cross; do
+    echo "## ${protocol^} protocol"
+    echo
+    echo "### Control in the conditional half of guidance only (the official sampler)"
+    echo
+    $S2A tables --out "$RUNS/table2_${protocol}_cond.md" --report "eval_${protocol}_test.json" "${RUNLIST[@]}"
+    echo
+    echo "### Control in both halves of guidance (\`s2a evaluate --control-in-uncond\`)"
+    echo
+    $S2A tables --out "$RUNS/table2_${protocol}_both.md" --report "eval_${protocol}_test_both.json" "${RUNLIST[@]}"
+    echo
+  done
 } > docs/table2_tiny.md
 cat docs/table2_tiny.md
