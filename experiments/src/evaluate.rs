@@ -282,9 +282,8 @@ impl EvaluateArgs {
         let mut reader = config.reader.clone();
         reader.progress = true;
         let root = &config.data.root;
-        let train = data::MotionDataset::load(root, &config.data.train_split, &reader)?;
         let test = Arc::new(data::MotionDataset::load(root, &self.split, &reader)?);
-        let stats = data::conditions::condition_stats(&config.conditions, &train)?;
+        let stats = crate::train_control::read_condition_stats(&self.run)?;
         let keyposes = Arc::new(data::KeyposeTable::of_root(root)?);
         let words = crate::train_mld::action_words(&[&test]);
         let texts = TextTable::load(&config.data.text_model, &self.run, &words)?;

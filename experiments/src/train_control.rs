@@ -67,7 +67,6 @@ pub struct ConditionNorm {
 impl ConditionNorm {
     /// From the data crate's statistics.
     pub fn new(stats: &data::ConditionStats, device: &Device) -> Self {
-        let flat = |p: &motion::Pose| p.iter().flatten().copied().collect::<Vec<f32>>();
         let t = &stats.trajectory;
         let k = &stats.keypose;
         Self {
@@ -75,6 +74,72 @@ impl ConditionNorm {
             keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
         }
     }
+}
+
+/// Row-major `22 × 3` values of a pose.
+fn flat(p: &motion::Pose) -> Vec<f32> {
+    p.iter().flatten().copied().collect()
+}
+
+/// File in a `train-control` run holding the condition statistics it normalised with.
+pub const CONDITION_STATS: &str = "condition_stats.json";
+
+/// [`CONDITION_STATS`]: means and stds, row-major `22 × 3` each.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct ConditionStatsFile {
+    trajectory_mean: Vec<f32>,
+    trajectory_std: Vec<f32>,
+    keypose_mean: Vec<f32>,
+    keypose_std: Vec<f32>,
+}
+
+impl ConditionStatsFile {
+    fn of(s: &data::ConditionStats) -> Self {
+        Self {
+            trajectory_mean: flat(&s.trajectory.mean),
+            trajectory_std: flat(&s.trajectory.std),
+            keypose_mean: flat(&s.keypose.mean),
+            keypose_std: flat(&s.keypose.std),
+        }
+    }
+}
+
+/// The condition statistics a `train-control` run recorded (so that evaluation normalises
+/// exactly as training did, without reloading the training split).
+pub fn read_condition_stats(run: &std::path::Path) -> Result<data::ConditionStats> {
+    let path = run.join(CONDITION_STATS);
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("{}: cannot read (not a train-control run?)", path.display()))?;
+    let f: ConditionStatsFile = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{}: not a condition-statistics file", path.display()))?;
+    let pose = |field: &str, v: &[f32]| -> Result<motion::Pose> {
+        if v.len() != 66 {
+            bail!(
+                "{}: {field} has {} values, expected 66 (22 joints × 3)",
+                path.display(),
+                v.len()
+            );
+        }
+        Ok(std::array::from_fn(|j| {
+            [v[3 * j], v[3 * j + 1], v[3 * j + 2]]
+        }))
+    };
+    let stats = |m: (&str, &[f32]), s: (&str, &[f32])| -> Result<data::PositionStats> {
+        Ok(data::PositionStats {
+            mean: pose(m.0, m.1)?,
+            std: pose(s.0, s.1)?,
+        })
+    };
+    Ok(data::ConditionStats {
+        trajectory: stats(
+            ("trajectory_mean", &f.trajectory_mean),
+            ("trajectory_std", &f.trajectory_std),
+        )?,
+        keypose: stats(
+            ("keypose_mean", &f.keypose_mean),
+            ("keypose_std", &f.keypose_std),
+        )?,
+    })
 }
 
 /// The conditions of a batch as the generator takes them, on `device`.
@@ -383,15 +448,9 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         val: val_batches,
     };
     save_stats(&stage.run, &train.stats)?;
-    let flat = |p: &motion::Pose| p.iter().flatten().copied().collect::<Vec<f32>>();
     write_json(
-        &stage.run.path.join("condition_stats.json"),
-        &serde_json::json!({
-            "trajectory_mean": flat(&stats.trajectory.mean),
-            "trajectory_std": flat(&stats.trajectory.std),
-            "keypose_mean": flat(&stats.keypose.mean),
-            "keypose_std": flat(&stats.keypose.std),
-        }),
+        &stage.run.path.join(CONDITION_STATS),
+        &ConditionStatsFile::of(&stats),
     )?;
     crate::train::write_file(
         &stage.run.path.join(MLD_LINK),
