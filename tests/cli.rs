@@ -386,7 +386,10 @@ fn synth_prepare_train_vae_train_mld_sample() {
     assert_ok(&out);
     let report = std::fs::read_to_string(control.join("eval_average_test.json")).unwrap();
     assert!(
-        report.contains("keypose_mpjpe_3d_m") && report.contains("mld_without_control"),
+        report.contains("keypose_mpjpe_3d_m")
+            && report.contains("mld_without_control")
+            && report.contains("vae_reconstruction")
+            && report.contains("\"separate\""),
         "{report}"
     );
     assert!(report.contains("\"samples\": 6"), "{report}");
@@ -403,6 +406,19 @@ fn synth_prepare_train_vae_train_mld_sample() {
     ]);
     assert_ok(&out);
     assert!(control.join("eval_average_test_w2_both.json").is_file());
+    let out = s2a(&[
+        "evaluate",
+        "--run",
+        control.to_str().unwrap(),
+        "--max-cases",
+        "3",
+        "--pictures",
+        "0",
+        "--condition-guidance",
+        "2.5",
+    ]);
+    assert_ok(&out);
+    assert!(control.join("eval_average_test_c2.5.json").is_file());
     // the PNG header's IHDR chunk holds the width and height
     let png = std::fs::read(control.join("overlay_average_test.png")).unwrap();
     let be = |o: usize| u32::from_be_bytes(png[o..o + 4].try_into().unwrap());
@@ -422,7 +438,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
     let md = std::fs::read_to_string(&table).unwrap();
     assert!(
         md.contains("| MLD without control |")
-            && md.contains("| Ours (trajectory ControlNet + keypose adapter) |"),
+            && md.contains("| Ours (trajectory ControlNet + keypose adapter) |")
+            && md.contains("| ground truth through the VAE (floor) |"),
         "{md}"
     );
 

@@ -15,7 +15,7 @@ use motion::skeleton::JOINTS;
 
 use crate::bench::Measurement;
 use crate::bench_mld::{randn, seconds};
-use crate::evaluate::{Driver, denoise};
+use crate::evaluate::{ControlGuidance, Driver, denoise};
 use crate::train_control::{ConditionNorm, GeneratorLoss};
 
 /// Random normalised conditions for `b` windows of `n` frames: the six evaluation joints on
@@ -71,7 +71,7 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
     let frame_mask = Tensor::<2>::ones([b, n], &dev);
     let text = randn([b, den_cfg.text_dim], &ad);
     let c = conditions(b, n, &ad);
-    let t: Vec<usize> = (0..b).map(|i| (i * 997 + 13) % 1000).collect();
+    let t = model::diffusion::spread_timesteps(0, b, 1000);
     let [k, d] = [den_cfg.latent_tokens, den_cfg.transformer.d_model];
     let step = seconds(3, || {
         let noise = randn([b, k, d], &ad);
@@ -111,8 +111,13 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
             let _ = vae.decode(z0, Tensor::ones([1, n], &dev)).into_data();
         })
     };
-    let cond_half = latency(Driver::Controlled(&model));
-    let both = latency(Driver::ControlledBoth(&model));
+    let cond_half = latency(Driver::Controlled(
+        &model,
+        ControlGuidance::Separate {
+            conditions: diffusion.guidance,
+        },
+    ));
+    let both = latency(Driver::Controlled(&model, ControlGuidance::Both));
     Ok(vec![
         Measurement {
             name: "control_train_step_batch64_40frames_paper_s".into(),

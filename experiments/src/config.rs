@@ -247,6 +247,11 @@ impl ExperimentConfig {
             .control
             .keypose_encoder
             .validate("control.keypose_encoder"))?;
+        if let Some(w) = self.control.condition_guidance
+            && !(w.is_finite() && w >= 0.0)
+        {
+            bail!("control.condition_guidance {w}: expected a finite scale ≥ 0");
+        }
         for (what, e) in [
             ("trajectory_encoder", &self.control.trajectory_encoder),
             ("keypose_encoder", &self.control.keypose_encoder),
@@ -280,7 +285,8 @@ impl ExperimentConfig {
                 c.control_loss = d.control_loss.clone();
                 c.train_control = d.train_control.clone();
             }
-            StageKind::Control => {}
+            // a sampling setting: evaluation reads it, training does not
+            StageKind::Control => c.control.condition_guidance = None,
         }
         match stage {
             StageKind::Vae => {

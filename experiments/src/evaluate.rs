@@ -1,5 +1,5 @@
 //! 3D-conditioned generation and its condition errors: guided DDIM with the controlled
-//! denoiser (the unconditional half runs the frozen denoiser without control), then the
+//! denoiser (the text and the conditions guided, by default both at the MLD's scale), then the
 //! keypose MPJPE-3D (root-relative, on the keypose frame) and the trajectory Avg.Err-3D (on the
 //! controlled joints and frames), in metres, against the ground truth of the window.
 
@@ -13,22 +13,36 @@ use serde::Serialize;
 use crate::texts::TextTable;
 use crate::train_control::conditions;
 
+/// How classifier-free guidance treats the controlled generator's conditions `c`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlGuidance {
+    /// Text and conditions guided by their own scales:
+    /// `ε = ε(∅) + w (ε(a) − ε(∅)) + w_c (ε(a, c) − ε(a))`, with the frozen denoiser for
+    /// `ε(∅)` and `ε(a)`. `w_c = w` is the official sampler, `ε(∅) + w (ε(a, c) − ε(∅))` (two
+    /// passes instead of three), and the paper's Eq. (cfg) on a text-guided base prediction.
+    Separate {
+        /// `w_c`.
+        conditions: f64,
+    },
+    /// The control in both halves: `ε = ε(∅, c) + w (ε(a, c) − ε(∅, c))`, so that `w` scales
+    /// the text alone and the conditions act at scale 1.
+    Both,
+}
+
 /// What drives the denoising.
 pub enum Driver<'a> {
-    /// The controlled generator.
-    Controlled(&'a ControlledDenoiser),
-    /// Its frozen denoiser alone (the "MLD without control" row).
+    /// The controlled generator, guided as named.
+    Controlled(&'a ControlledDenoiser, ControlGuidance),
+    /// Its frozen denoiser alone with text guidance (the "MLD without control" row).
     Uncontrolled(&'a ControlledDenoiser),
-    /// The controlled generator in both halves of guidance (the unconditional half keeps the
-    /// conditions and drops only the text), so that `w` scales the text alone.
-    ControlledBoth(&'a ControlledDenoiser),
 }
 
 impl Driver<'_> {
     /// The generator behind the driver.
     pub fn model(&self) -> &ControlledDenoiser {
         match self {
-            Driver::Controlled(m) | Driver::Uncontrolled(m) | Driver::ControlledBoth(m) => m,
+            Driver::Controlled(m, _) | Driver::Uncontrolled(m) => m,
         }
     }
 }
@@ -44,33 +58,43 @@ pub fn denoise(
     empty: Tensor<2>,
     c: &Conditions,
 ) -> Tensor<3> {
-    let model = driver.model();
     let b = z.dims()[0];
     let device = z.device();
+    let model = driver.model();
     // under the in-place text update the embeddings carry the keypose term to the next step
     let (mut text, mut empty) = (text, empty);
     let tokens = model.encode(c);
     for (i, &t) in ddim.timesteps.iter().enumerate() {
         let ts = Tensor::<1>::full([b], t as f32, &device);
-        let eps_u = match driver {
-            Driver::ControlledBoth(m) => {
-                let (eps, next) = m.step(z.clone(), ts.clone(), empty.clone(), c, Some(&tokens));
+        let eps = match driver {
+            Driver::Uncontrolled(m) => {
+                let eps_u = m.base.forward(z.clone(), ts.clone(), empty.clone(), None);
+                let eps_c = m.base.forward(z.clone(), ts, text.clone(), None);
+                guide(eps_u, eps_c, guidance)
+            }
+            Driver::Controlled(m, ControlGuidance::Both) => {
+                let (eps_u, next) = m.step(z.clone(), ts.clone(), empty.clone(), c, Some(&tokens));
                 empty = next;
-                eps
-            }
-            _ => model
-                .base
-                .forward(z.clone(), ts.clone(), empty.clone(), None),
-        };
-        let eps_c = match driver {
-            Driver::Controlled(m) | Driver::ControlledBoth(m) => {
-                let (eps, next) = m.step(z.clone(), ts, text.clone(), c, Some(&tokens));
+                let (eps_c, next) = m.step(z.clone(), ts, text.clone(), c, Some(&tokens));
                 text = next;
-                eps
+                guide(eps_u, eps_c, guidance)
             }
-            Driver::Uncontrolled(m) => m.base.forward(z.clone(), ts, text.clone(), None),
+            Driver::Controlled(m, ControlGuidance::Separate { conditions }) => {
+                let eps_u = m.base.forward(z.clone(), ts.clone(), empty.clone(), None);
+                let eps_a = (*conditions != guidance)
+                    .then(|| m.base.forward(z.clone(), ts.clone(), text.clone(), None));
+                let (eps_c, next) = m.step(z.clone(), ts, text.clone(), c, Some(&tokens));
+                text = next;
+                match eps_a {
+                    None => guide(eps_u, eps_c, guidance),
+                    Some(eps_a) => {
+                        guide(eps_u, eps_a.clone(), guidance)
+                            + (eps_c - eps_a).mul_scalar(*conditions)
+                    }
+                }
+            }
         };
-        z = ddim.step(z, guide(eps_u, eps_c, guidance), i, None).prev;
+        z = ddim.step(z, eps, i, None).prev;
     }
     z
 }
@@ -235,9 +259,15 @@ pub struct EvaluateArgs {
     /// a `_w<W>` suffix).
     #[arg(long)]
     pub guidance: Option<f64>,
-    /// Keep the control in the unconditional half of guidance too (the official code runs it
-    /// on the conditional half only); the report's name gets a `_both` suffix.
+    /// Guidance scale of the conditions `w_c`, apart from the text's (`--guidance`, else the
+    /// MLD run's): `ε(∅) + w (ε(a) − ε(∅)) + w_c (ε(a, c) − ε(a))`. Without it, the run's
+    /// `[control] condition_guidance`, else `w_c = w` (the official sampler). The report's
+    /// name gets a `_c<W_C>` suffix.
     #[arg(long)]
+    pub condition_guidance: Option<f64>,
+    /// Keep the control in the unconditional half of guidance too, so that `w` scales the
+    /// text alone and the conditions act at scale 1; the report's name gets a `_both` suffix.
+    #[arg(long, conflicts_with = "condition_guidance")]
     pub control_in_uncond: bool,
     /// Test cases drawn in the overlay picture (`RUN/overlay_<protocol>_<split>….png`: the
     /// trajectory condition over the controlled motion, the MLD without control and the
@@ -255,13 +285,32 @@ pub struct EvaluationReport {
     pub split: String,
     /// The generator variant.
     pub variant: String,
+    /// Text guidance scale `w`.
+    pub text_guidance: f64,
+    /// How guidance treats the conditions of the controlled row.
+    pub guidance: ControlGuidance,
     /// The controlled generator.
     pub controlled: ConditionErrors,
     /// The frozen MLD without control, same noise.
     pub mld_without_control: ConditionErrors,
+    /// The ground-truth window through the frozen VAE (posterior mean): the floor no
+    /// generator decoding through it can beat.
+    pub vae_reconstruction: ConditionErrors,
 }
 
 impl EvaluateArgs {
+    /// The guidance of the controlled generator the flags ask for, with text scale `w` and
+    /// the run's condition scale `configured` (`[control] condition_guidance`).
+    pub fn wiring(&self, w: f64, configured: Option<f64>) -> ControlGuidance {
+        if self.control_in_uncond {
+            ControlGuidance::Both
+        } else {
+            ControlGuidance::Separate {
+                conditions: self.condition_guidance.or(configured).unwrap_or(w),
+            }
+        }
+    }
+
     /// Runs `s2a evaluate`.
     pub fn run(&self) -> anyhow::Result<()> {
         use anyhow::{Context, bail};
@@ -306,13 +355,13 @@ impl EvaluateArgs {
             m => m.min(cases.cases().len()),
         };
         let batcher = data::ConditionBatcher::new(stats);
-        let controlled = if self.control_in_uncond {
-            Driver::ControlledBoth(&model)
-        } else {
-            Driver::Controlled(&model)
-        };
-        let drivers = [controlled, Driver::Uncontrolled(&model)];
+        let wiring = self.wiring(g.diffusion.guidance, config.control.condition_guidance);
+        let drivers = [
+            Driver::Controlled(&model, wiring),
+            Driver::Uncontrolled(&model),
+        ];
         let mut sums = [ErrorSums::default(), ErrorSums::default()];
+        let mut floor = ErrorSums::default();
         let idx: Vec<usize> = (0..n).collect();
         for (k, chunk) in idx.chunks(self.batch_size.max(1)).enumerate() {
             let items = chunk
@@ -321,6 +370,9 @@ impl EvaluateArgs {
                 .collect::<data::Result<Vec<_>>>()?;
             let batch = burn::data::dataloader::batcher::Batcher::batch(&batcher, items, &device);
             let seed = config.seed.wrapping_add(k as u64);
+            let mask = batch.frame_mask.clone();
+            let z = g.vae.encode(batch.motion.clone(), mask.clone()).mean;
+            floor.add(&g.norm.joints(g.vae.decode(z, mask)), &batch);
             for (driver, acc) in drivers.iter().zip(sums.iter_mut()) {
                 let j = generate(
                     driver,
@@ -339,10 +391,16 @@ impl EvaluateArgs {
             protocol: self.protocol.clone(),
             split: self.split.clone(),
             variant: format!("{:?}", config.control.variant),
+            text_guidance: g.diffusion.guidance,
+            guidance: wiring,
             controlled: sums[0].errors(),
             mld_without_control: sums[1].errors(),
+            vae_reconstruction: floor.errors(),
         };
         let mut suffix = self.guidance.map(|w| format!("_w{w}")).unwrap_or_default();
+        if let Some(w) = self.condition_guidance {
+            suffix.push_str(&format!("_c{w}"));
+        }
         if self.control_in_uncond {
             suffix.push_str("_both");
         }
@@ -383,13 +441,15 @@ impl EvaluateArgs {
             println!("overlay of {} cases → {}", picked.len(), picture.display());
         }
         println!(
-            "evaluate ({} cases, {}): keypose MPJPE-3D {:.4} m (MLD without control {:.4}), trajectory Avg.Err-3D {:.4} m ({:.4}) → {}",
+            "evaluate ({} cases, {}): keypose MPJPE-3D {:.4} m (MLD without control {:.4}, VAE floor {:.4}), trajectory Avg.Err-3D {:.4} m ({:.4}, {:.4}) → {}",
             report.controlled.samples,
             report.variant,
             report.controlled.keypose_mpjpe_3d_m,
             report.mld_without_control.keypose_mpjpe_3d_m,
+            report.vae_reconstruction.keypose_mpjpe_3d_m,
             report.controlled.trajectory_error_3d_m,
             report.mld_without_control.trajectory_error_3d_m,
+            report.vae_reconstruction.trajectory_error_3d_m,
             out.display()
         );
         Ok(())

@@ -51,34 +51,79 @@ impl TablesArgs {
             .with_context(|| format!("{}: not an evaluation report", path.display()))?;
             let get = |who: &str, what: &str| v[who][what].as_f64().unwrap_or(f64::NAN);
             baseline.get_or_insert((
-                get("mld_without_control", "keypose_mpjpe_3d_m"),
-                get("mld_without_control", "trajectory_error_3d_m"),
+                [
+                    get("mld_without_control", "keypose_mpjpe_3d_m"),
+                    get("mld_without_control", "trajectory_error_3d_m"),
+                ],
+                [
+                    get("vae_reconstruction", "keypose_mpjpe_3d_m"),
+                    get("vae_reconstruction", "trajectory_error_3d_m"),
+                ],
                 v["controlled"]["samples"].as_u64().unwrap_or(0),
             ));
             rows.push((
                 row_name(run)?,
-                get("controlled", "keypose_mpjpe_3d_m"),
-                get("controlled", "trajectory_error_3d_m"),
+                [
+                    get("controlled", "keypose_mpjpe_3d_m"),
+                    get("controlled", "trajectory_error_3d_m"),
+                ],
             ));
         }
-        let (bk, bt, n) = baseline.unwrap_or((f64::NAN, f64::NAN, 0));
-        let mut md = format!(
-            "| method | keypose MPJPE-3D (m) ↓ | trajectory Avg.Err-3D (m) ↓ |\n|---|---|---|\n| MLD without control | {bk:.4} | {bt:.4} |\n"
-        );
-        let change = |v: f64, base: f64| format!("{:+.0}%", 100.0 * (v / base - 1.0));
-        for (name, k, t) in rows {
-            md.push_str(&format!(
-                "| {name} | {k:.4} ({}) | {t:.4} ({}) |\n",
-                change(k, bk),
-                change(t, bt)
-            ));
-        }
-        md.push_str(&format!(
-            "\n{n} evaluation cases per row ({}); in brackets the change against the MLD without control.\n",
-            self.report
-        ));
+        let (base, floor, n) = baseline.unwrap_or(([f64::NAN; 2], [f64::NAN; 2], 0));
+        let md = md_table(&rows, base, floor, n, &self.report);
         crate::train::write_file(&self.out, md.as_bytes())?;
         print!("{md}");
         Ok(())
+    }
+}
+
+/// The Markdown table of `rows` (name, `[keypose, trajectory]` errors) against the MLD without
+/// control `base` and the VAE floor `floor`, for `n` cases of `report`.
+fn md_table(
+    rows: &[(String, [f64; 2])],
+    base: [f64; 2],
+    floor: [f64; 2],
+    n: u64,
+    report: &str,
+) -> String {
+    let cell = |v: [f64; 2], i: usize| {
+        let closed = 100.0 * (base[i] - v[i]) / (base[i] - floor[i]);
+        format!(
+            "{:.4} ({:+.0}%, {closed:.0}%)",
+            v[i],
+            100.0 * (v[i] / base[i] - 1.0)
+        )
+    };
+    let mut md = format!(
+        "| method | keypose MPJPE-3D (m) ↓ | trajectory Avg.Err-3D (m) ↓ |\n|---|---|---|\n| MLD without control | {:.4} | {:.4} |\n",
+        base[0], base[1]
+    );
+    for (name, v) in rows {
+        md.push_str(&format!("| {name} | {} | {} |\n", cell(*v, 0), cell(*v, 1)));
+    }
+    md.push_str(&format!(
+        "| ground truth through the VAE (floor) | {:.4} | {:.4} |\n",
+        floor[0], floor[1]
+    ));
+    md.push_str(&format!(
+        "\n{n} evaluation cases per row ({report}). In brackets: the change against the MLD without control, and the share of the gap between it and the floor that the row closes.\n"
+    ));
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_show_the_change_and_the_share_of_the_gap_to_the_floor() {
+        let rows = vec![("Ours".to_string(), [0.075, 0.25])];
+        let md = md_table(&rows, [0.1, 0.4], [0.05, 0.1], 7, "r.json");
+        assert!(
+            md.contains("| Ours | 0.0750 (-25%, 50%) | 0.2500 (-38%, 50%) |"),
+            "{md}"
+        );
+        assert!(md.contains("| ground truth through the VAE (floor) | 0.0500 | 0.1000 |"));
+        assert!(md.contains("7 evaluation cases per row (r.json)"));
     }
 }

@@ -41,8 +41,8 @@ pub trait Objective {
     fn validation_names(&self) -> Vec<&'static str>;
     /// The loss of step `step` (its batch and noise depend only on the seed and the step).
     fn loss(&self, model: &Self::Model, step: usize) -> Result<StepLoss>;
-    /// Validation metrics of `model` (already in evaluation mode).
-    fn validate(&self, model: &Self::Model) -> Result<Vec<f64>>;
+    /// Validation metrics of `model` (already in evaluation mode) after `done` steps.
+    fn validate(&self, model: &Self::Model, done: usize) -> Result<Vec<f64>>;
     /// Samples per step (for the rate).
     fn samples_per_step(&self) -> usize;
 }
@@ -448,7 +448,7 @@ impl Trainer {
             bar.set_message(format!("loss {loss:.4} lr {lr:.2e} {rate:.0} samples/s"));
             bar.inc(1);
             if done % c.val_every == 0 || done == c.steps {
-                let values = objective.validate(&model.valid())?;
+                let values = objective.validate(&model.valid(), done)?;
                 run.log(&format!(
                     "step {done}: validation {}",
                     validation

@@ -199,6 +199,16 @@ impl ControlObjective {
         Ok(self.batcher.batch(items, &self.device))
     }
 
+    /// In the ControlNet-first phase (`first`) of a chaining variant: a copy of `model` (the
+    /// same parameters) with the second branch skipped.
+    fn phase_model(&self, model: &ControlledDenoiser, first: bool) -> Option<ControlledDenoiser> {
+        (first && model.chains_controlnet()).then(|| {
+            let mut m = model.clone();
+            m.controlnet_only = true;
+            m
+        })
+    }
+
     /// Loss terms `[total, recon, trajectory, keypose]` of `batch` at timesteps `t` with
     /// `noise` (`dropped` marks samples whose text is dropped).
     fn terms(
@@ -318,17 +328,8 @@ impl Objective for ControlObjective {
     }
 
     fn loss(&self, model: &ControlledDenoiser, step: usize) -> Result<StepLoss> {
-        // the ControlNet-first phase runs a copy of the model (the same parameters) with the
-        // second branch skipped
-        let first_phase;
-        let model = if step < self.controlnet_first_steps && model.chains_controlnet() {
-            let mut m = model.clone();
-            m.controlnet_only = true;
-            first_phase = m;
-            &first_phase
-        } else {
-            model
-        };
+        let phase = self.phase_model(model, step < self.controlnet_first_steps);
+        let model = phase.as_ref().unwrap_or(model);
         let mut rng = step_rng(self.seed, step);
         let batch = self.batch(step)?;
         let b = batch.lengths.len();
@@ -346,14 +347,15 @@ impl Objective for ControlObjective {
         })
     }
 
-    fn validate(&self, model: &ControlledDenoiser) -> Result<Vec<f64>> {
+    fn validate(&self, model: &ControlledDenoiser, done: usize) -> Result<Vec<f64>> {
+        // during the ControlNet-first phase, validate what that phase trains
+        let phase = self.phase_model(model, done <= self.controlnet_first_steps);
+        let model = phase.as_ref().unwrap_or(model);
         let mut sums = [0.0f64; 4];
         self.device.seed(self.seed ^ 0x7A11);
         for (i, batch) in self.val.iter().enumerate() {
             let b = batch.lengths.len();
-            let t: Vec<usize> = (0..b)
-                .map(|j| ((i * b + j) * 997 + 13) % self.loss.schedule.len())
-                .collect();
+            let t = model::diffusion::spread_timesteps(i * b, b, self.loss.schedule.len());
             let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
             let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &self.device);
             let terms = self.terms(model, batch, &t, noise, &vec![false; b])?;

@@ -108,7 +108,7 @@ impl MldObjective {
             .enumerate()
             .map(|(k, b)| {
                 let n = b.lengths.len();
-                let t: Vec<usize> = (0..n).map(|i| ((k * n + i) * 997 + 13) % steps).collect();
+                let t = model::diffusion::spread_timesteps(k * n, n, steps);
                 let z0 = vae.encode(b.motion.clone(), b.frame_mask.clone()).rsample();
                 let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), device);
                 (b, t, z0, noise)
@@ -153,7 +153,7 @@ impl Objective for MldObjective {
         })
     }
 
-    fn validate(&self, model: &Denoiser) -> Result<Vec<f64>> {
+    fn validate(&self, model: &Denoiser, _done: usize) -> Result<Vec<f64>> {
         let mut sum = 0.0;
         for (batch, t, z0, noise) in &self.val {
             let none = vec![false; t.len()];

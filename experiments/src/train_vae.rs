@@ -66,7 +66,7 @@ impl Objective for VaeObjective {
         })
     }
 
-    fn validate(&self, model: &MotionVae) -> Result<Vec<f64>> {
+    fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
         let mut sums = [0.0f64; 5];
         for batch in &self.val {
             let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());

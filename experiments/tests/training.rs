@@ -182,7 +182,7 @@ fn training_lowers_the_validation_loss() {
     t.config.checkpoint_every = 60;
     t.config.warmup_steps = 3;
     let model = vae_config().init(&ad);
-    let before = obj.validate(&model.valid()).unwrap()[0];
+    let before = obj.validate(&model.valid(), 0).unwrap()[0];
     let out = t.run(&obj, model, &run, "vae").unwrap();
     let after = *out.validation.rows.last().unwrap().get(1).unwrap();
     assert!(after < 0.9 * before, "validation loss {before} → {after}");
@@ -209,8 +209,8 @@ impl Objective for Poisoned {
         }
         Ok(l)
     }
-    fn validate(&self, model: &MotionVae) -> Result<Vec<f64>> {
-        self.inner.validate(model)
+    fn validate(&self, model: &MotionVae, done: usize) -> Result<Vec<f64>> {
+        self.inner.validate(model, done)
     }
     fn samples_per_step(&self) -> usize {
         4

@@ -74,6 +74,10 @@ pub struct ControlConfig {
     /// them: full and global keypose), before the whole generator trains. 0: everything from
     /// the start, as the paper describes it.
     pub controlnet_first_steps: usize,
+    /// Sampling: the classifier-free guidance scale `w_c` of the conditions, apart from the
+    /// text's `w` (`ε(∅) + w (ε(a) − ε(∅)) + w_c (ε(a, c) − ε(a))`); absent: `w_c = w`, the
+    /// official sampler and the paper's `w_c = 7.5`.
+    pub condition_guidance: Option<f64>,
 }
 
 impl Default for ControlConfig {
@@ -85,6 +89,7 @@ impl Default for ControlConfig {
             control_scale: 1.0,
             text_update: TextUpdate::Clean,
             controlnet_first_steps: 0,
+            condition_guidance: None,
         }
     }
 }

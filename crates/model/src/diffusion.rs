@@ -248,6 +248,15 @@ impl Ddim {
     }
 }
 
+/// Timesteps in `0..steps` for the evaluation cases `first..first + n`, spread evenly over the
+/// range by the golden-ratio sequence (any number of cases covers it without clumping).
+pub fn spread_timesteps(first: usize, n: usize, steps: usize) -> Vec<usize> {
+    const PHI: f64 = 0.618_033_988_749_894_9;
+    (first..first + n)
+        .map(|i| (((i as f64 + 0.5) * PHI).fract() * steps as f64) as usize)
+        .collect()
+}
+
 /// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`.
 pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
     eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)

@@ -39,6 +39,7 @@ fn config(variant: ControlVariant) -> ControlConfig {
         control_scale: 1.0,
         text_update: model::TextUpdate::Clean,
         controlnet_first_steps: 0,
+        condition_guidance: None,
     }
 }
 

@@ -3,7 +3,7 @@
 use burn::prelude::*;
 use burn::tensor::Tolerance;
 use model::DiffusionConfig;
-use model::diffusion::{Ddim, NoiseSchedule, guide};
+use model::diffusion::{Ddim, NoiseSchedule, guide, spread_timesteps};
 
 #[test]
 fn scaled_linear_schedule_matches_its_definition() {
@@ -158,4 +158,17 @@ fn guidance_blends_conditional_and_unconditional() {
     guide(u, c.clone(), 1.0)
         .into_data()
         .assert_approx_eq::<f32>(&c.into_data(), Tolerance::absolute(1e-6));
+}
+
+#[test]
+fn validation_timesteps_cover_the_whole_range() {
+    let t = spread_timesteps(0, 64, 1000);
+    assert!(t.iter().all(|&v| v < 1000));
+    // every tenth of the schedule gets 5 to 8 of the 64 cases
+    for decile in 0..10 {
+        let hits = t.iter().filter(|&&v| v / 100 == decile).count();
+        assert!((5..=8).contains(&hits), "decile {decile}: {hits} of {t:?}");
+    }
+    // a batch continues the sequence where the previous one ended
+    assert_eq!(spread_timesteps(32, 32, 1000), t[32..].to_vec());
 }
