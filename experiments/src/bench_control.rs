@@ -117,6 +117,13 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
             conditions: diffusion.guidance,
         },
     ));
+    // a condition scale apart from the text's adds the frozen denoiser's pass with the text
+    let separate = latency(Driver::Controlled(
+        &model,
+        ControlGuidance::Separate {
+            conditions: diffusion.guidance / 3.0,
+        },
+    ));
     let both = latency(Driver::Controlled(&model, ControlGuidance::Both));
     Ok(vec![
         Measurement {
@@ -127,6 +134,11 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
         Measurement {
             name: "control_ddim50_cfg_sample_decode40_paper_s".into(),
             value: cond_half,
+            unit: "s",
+        },
+        Measurement {
+            name: "control_ddim50_cfg_condition_scale_sample_decode40_paper_s".into(),
+            value: separate,
             unit: "s",
         },
         Measurement {
