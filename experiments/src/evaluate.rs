@@ -60,10 +60,13 @@ pub fn denoise(
 ) -> Tensor<3> {
     let b = z.dims()[0];
     let device = z.device();
-    let model = driver.model();
     // under the in-place text update the embeddings carry the keypose term to the next step
     let (mut text, mut empty) = (text, empty);
-    let tokens = model.encode(c);
+    // the conditions, encoded once for the controlled generator (the MLD row reads none)
+    let tokens = match driver {
+        Driver::Controlled(m, _) => Some(m.encode(c)),
+        Driver::Uncontrolled(_) => None,
+    };
     for (i, &t) in ddim.timesteps.iter().enumerate() {
         let ts = Tensor::<1>::full([b], t as f32, &device);
         let eps = match driver {
@@ -73,9 +76,10 @@ pub fn denoise(
                 guide(eps_u, eps_c, guidance)
             }
             Driver::Controlled(m, ControlGuidance::Both) => {
-                let (eps_u, next) = m.step(z.clone(), ts.clone(), empty.clone(), c, Some(&tokens));
+                let (eps_u, next) =
+                    m.step(z.clone(), ts.clone(), empty.clone(), c, tokens.as_ref());
                 empty = next;
-                let (eps_c, next) = m.step(z.clone(), ts, text.clone(), c, Some(&tokens));
+                let (eps_c, next) = m.step(z.clone(), ts, text.clone(), c, tokens.as_ref());
                 text = next;
                 guide(eps_u, eps_c, guidance)
             }
@@ -83,7 +87,7 @@ pub fn denoise(
                 let eps_u = m.base.forward(z.clone(), ts.clone(), empty.clone(), None);
                 let eps_a = (*conditions != guidance)
                     .then(|| m.base.forward(z.clone(), ts.clone(), text.clone(), None));
-                let (eps_c, next) = m.step(z.clone(), ts, text.clone(), c, Some(&tokens));
+                let (eps_c, next) = m.step(z.clone(), ts, text.clone(), c, tokens.as_ref());
                 text = next;
                 match eps_a {
                     None => guide(eps_u, eps_c, guidance),
