@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what this project needs beyond the Rust toolchain. Idempotent.
-#   scripts/setup.sh          system packages for the tests (Mesa's Vulkan CPU driver for the wgpu test)
-#                             and the default text encoder's weights (scripts/fetch_models.sh)
+#   scripts/setup.sh          system packages for the tests (Mesa's Vulkan CPU driver for the wgpu test),
+#                             rustfmt and clippy, and the default text encoder's weights
+#                             (scripts/fetch_models.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -20,5 +21,14 @@ if [ ${#need_apt[@]} -gt 0 ]; then
     exit 1
   fi
 fi
+
+# the formatter and the linter the test command runs
+for tool in fmt clippy; do
+  if ! cargo "$tool" --version >/dev/null 2>&1; then
+    component=$([ "$tool" = fmt ] && echo rustfmt || echo clippy)
+    echo "setup: installing the $component component" >&2
+    rustup component add "$component"
+  fi
+done
 
 scripts/fetch_models.sh

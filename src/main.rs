@@ -48,8 +48,9 @@ enum Command {
     Tables(TablesArgs),
     /// Run benchmarks; prints one JSON object per line.
     Bench {
-        /// One of: process_file, recover_from_ric, prepare, synth, conditions, text, mld (default: all).
-        name: Option<String>,
+        /// The benchmark (default: all).
+        #[arg(value_enum)]
+        name: Option<experiments::bench::BenchName>,
     },
 }
 
@@ -66,7 +67,7 @@ fn main() -> Result<()> {
         Command::Evaluate(args) => args.run(),
         Command::Tables(args) => args.run(),
         Command::Bench { name } => {
-            for m in experiments::bench::run(name.as_deref())? {
+            for m in experiments::bench::run(name)? {
                 println!("{}", serde_json::to_string(&m)?);
             }
             Ok(())

@@ -11,11 +11,90 @@ fn assert_ok(out: &std::process::Output) {
     );
 }
 
+/// Runs `s2a` in the repository root (where `configs/` and `models/` are).
 fn s2a(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_s2a"))
         .args(args)
+        .current_dir(repo())
         .output()
         .expect("run s2a")
+}
+
+/// The repository root.
+fn repo() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every number in the JSON file `path`, with its key path; asserts there is at least one.
+fn json_numbers(path: &std::path::Path) -> Vec<(String, f64)> {
+    fn walk(v: &serde_json::Value, at: String, out: &mut Vec<(String, f64)>) {
+        match v {
+            serde_json::Value::Number(n) => out.push((at, n.as_f64().unwrap_or(f64::NAN))),
+            serde_json::Value::Object(m) => {
+                for (k, v) in m {
+                    walk(v, format!("{at}.{k}"), out);
+                }
+            }
+            serde_json::Value::Array(a) => {
+                for (i, v) in a.iter().enumerate() {
+                    walk(v, format!("{at}[{i}]"), out);
+                }
+            }
+            // serde_json writes NaN and infinities as null
+            serde_json::Value::Null => out.push((at, f64::NAN)),
+            _ => {}
+        }
+    }
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut out = Vec::new();
+    walk(
+        &serde_json::from_str(&text).unwrap(),
+        String::new(),
+        &mut out,
+    );
+    assert!(!out.is_empty(), "{}: no numbers", path.display());
+    out
+}
+
+/// Asserts that every number the report `path` holds is finite.
+fn assert_finite(path: &std::path::Path) {
+    for (key, v) in json_numbers(path) {
+        assert!(v.is_finite(), "{}: {key} = {v}", path.display());
+    }
+}
+
+/// The number at `key` (a path as [`json_numbers`] spells it) in the JSON file `path`.
+fn json_number(path: &std::path::Path, key: &str) -> f64 {
+    json_numbers(path)
+        .into_iter()
+        .find(|(k, _)| k == key)
+        .unwrap_or_else(|| panic!("{}: no {key}", path.display()))
+        .1
+}
+
+/// Outputs recorded before the sampler and artifacts refactor (issue 14); the refactor must
+/// reproduce them byte for byte. `S2A_BLESS=1` rewrites them (only for a deliberate change of
+/// numbers, said in the commit).
+const FIXTURES: &str = "tests/fixtures/micro";
+
+/// Asserts that `file` holds the same bytes as the fixture `name`.
+fn assert_fixture(file: &std::path::Path, name: &str) {
+    let fixture = repo().join(FIXTURES).join(name);
+    let got = std::fs::read(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    if std::env::var_os("S2A_BLESS").is_some() {
+        std::fs::create_dir_all(fixture.parent().unwrap()).unwrap();
+        std::fs::write(&fixture, &got).unwrap();
+        return;
+    }
+    let want = std::fs::read(&fixture)
+        .unwrap_or_else(|e| panic!("{}: {e} (S2A_BLESS=1 writes it)", fixture.display()));
+    assert!(
+        got == want,
+        "{} differs from the fixture {}:\n{}",
+        file.display(),
+        fixture.display(),
+        String::from_utf8_lossy(&got)
+    );
 }
 
 #[test]
@@ -130,7 +209,11 @@ fn bench_prints_one_json_object_per_line() {
     );
     let bad = s2a(&["bench", "nope"]);
     assert!(!bad.status.success());
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("available: process_file"));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        stderr.contains("process_file") && stderr.contains("recover_from_ric"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -178,92 +261,26 @@ fn embed_writes_rows_in_input_order() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
 }
 
-/// A micro run configuration for the end-to-end test (seconds on a CPU).
-fn micro_config(root: &std::path::Path) -> String {
-    format!(
-        r#"seed = 3
-[data]
-root = "{root}"
-val_split = "test"
-text_model = "{model}"
-crop_min_frames = 20
-crop_max_frames = 24
-[vae]
-max_positions = 32
-[vae.transformer]
-d_model = 16
-d_ff = 32
-heads = 2
-layers = 3
-dropout = 0.1
-[denoiser]
-time_features = 16
-max_positions = 4
-[denoiser.transformer]
-d_model = 16
-d_ff = 32
-heads = 2
-layers = 3
-dropout = 0.1
-[diffusion]
-sample_steps = 10
-[train_vae]
-steps = 6
-batch_size = 4
-warmup_steps = 2
-val_every = 3
-checkpoint_every = 3
-val_batches = 1
-[train_mld]
-steps = 6
-batch_size = 4
-warmup_steps = 2
-val_every = 3
-checkpoint_every = 3
-val_batches = 1
-[conditions]
-window = 20
-[control.trajectory_encoder]
-max_positions = 24
-[control.trajectory_encoder.transformer]
-d_model = 16
-d_ff = 32
-heads = 2
-layers = 3
-dropout = 0.1
-[control.keypose_encoder]
-skip = false
-max_positions = 24
-[control.keypose_encoder.transformer]
-d_model = 16
-d_ff = 32
-heads = 2
-layers = 2
-dropout = 0.1
-[train_control]
-steps = 4
-batch_size = 4
-warmup_steps = 2
-val_every = 2
-checkpoint_every = 2
-val_batches = 1
-"#,
-        root = root.display(),
-        model = text::default_model_dir().display()
-    )
+/// A procedural dataset of `clips` clips drawn with `seed`, prepared with mirrored copies,
+/// in `dir/mini`.
+fn mirrored_dataset(dir: &std::path::Path, clips: &str, seed: &str) -> std::path::PathBuf {
+    let root = dir.join("mini");
+    let root_s = root.to_str().unwrap();
+    assert_ok(&s2a(&[
+        "synth", "--out", root_s, "--clips", clips, "--seed", seed,
+    ]));
+    assert_ok(&s2a(&["prepare", root_s, "--mirror"]));
+    root
 }
 
 #[test]
 fn synth_prepare_train_vae_train_mld_sample() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("mini");
+    let root = mirrored_dataset(dir.path(), "40", "2");
     let root_s = root.to_str().unwrap();
-    assert_ok(&s2a(&[
-        "synth", "--out", root_s, "--clips", "40", "--seed", "2",
-    ]));
-    assert_ok(&s2a(&["prepare", root_s]));
+    let micro = std::fs::read_to_string(repo().join("configs/micro.toml")).unwrap();
     let config = dir.path().join("micro.toml");
-    std::fs::write(&config, micro_config(&root)).unwrap();
+    std::fs::write(&config, &micro).unwrap();
     let cfg = config.to_str().unwrap();
     let vae = dir.path().join("runs/vae");
     let vae_s = vae.to_str().unwrap();
@@ -272,13 +289,24 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "train-vae",
         "--config",
         cfg,
+        "--data",
+        root_s,
         "--run",
         vae_s,
         "--stop-after",
-        "3",
+        "100",
     ]));
     assert!(!vae.join("test_metrics.json").exists());
-    let out = s2a(&["train-vae", "--config", cfg, "--run", vae_s, "--resume"]);
+    let out = s2a(&[
+        "train-vae",
+        "--config",
+        cfg,
+        "--data",
+        root_s,
+        "--run",
+        vae_s,
+        "--resume",
+    ]);
     assert_ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -304,12 +332,22 @@ fn synth_prepare_train_vae_train_mld_sample() {
             .unwrap()
             .lines()
             .count(),
-        7
+        201
     );
     assert!(
         std::fs::read_to_string(vae.join("train.log"))
             .unwrap()
-            .contains("resumed at step 3")
+            .contains("resumed at step 100")
+    );
+    let vae_report = vae.join("test_metrics.json");
+    assert_finite(&vae_report);
+    let (mpjpe, mean_pose) = (
+        json_number(&vae_report, ".mpjpe_m"),
+        json_number(&vae_report, ".mean_pose_mpjpe_m"),
+    );
+    assert!(
+        mpjpe < mean_pose,
+        "the VAE ({mpjpe} m) does not beat the mean pose ({mean_pose} m)"
     );
 
     let mld = dir.path().join("runs/mld");
@@ -318,6 +356,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "train-mld",
         "--config",
         cfg,
+        "--data",
+        root_s,
         "--run",
         mld_s,
         "--vae",
@@ -328,7 +368,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     assert_ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("nearest-neighbour recognition"), "{stdout}");
-    assert!(mld.join("test_metrics.json").is_file());
+    assert_finite(&mld.join("test_metrics.json"));
 
     let samples = dir.path().join("samples");
     let out = s2a(&[
@@ -351,12 +391,20 @@ fn synth_prepare_train_vae_train_mld_sample() {
     let feats = motion::io::read_npy_f32(&samples.join("jump_00.features.npy")).unwrap();
     assert_eq!(feats.shape, vec![24, 263]);
     assert!(samples.join("filmstrip.png").is_file());
+    for name in ["kick_00", "kick_01", "jump_00", "jump_01"] {
+        for kind in ["joints", "features"] {
+            let file = format!("{name}.{kind}.npy");
+            assert_fixture(&samples.join(&file), &format!("sample/{file}"));
+        }
+    }
 
     let control = dir.path().join("runs/control");
     let out = s2a(&[
         "train-control",
         "--config",
         cfg,
+        "--data",
+        root_s,
         "--run",
         control.to_str().unwrap(),
         "--mld",
@@ -379,12 +427,12 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "--run",
         control.to_str().unwrap(),
         "--max-cases",
-        "6",
-        "--batch-size",
-        "3",
+        "64",
     ]);
     assert_ok(&out);
-    let report = std::fs::read_to_string(control.join("eval_average_test.json")).unwrap();
+    let eval = control.join("eval_average_test.json");
+    assert_fixture(&eval, "eval_average_test.json");
+    let report = std::fs::read_to_string(&eval).unwrap();
     assert!(
         report.contains("keypose_mpjpe_3d_m")
             && report.contains("mld_without_control")
@@ -392,7 +440,39 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && report.contains("\"separate\""),
         "{report}"
     );
-    assert!(report.contains("\"samples\": 6"), "{report}");
+    assert!(report.contains("\"samples\": 64"), "{report}");
+    assert_finite(&eval);
+    // η reaches the sampler: 0 reproduces the fixture, 0.5 draws step noise
+    for eta in ["0", "0.5"] {
+        let out = s2a(&[
+            "evaluate",
+            "--run",
+            control.to_str().unwrap(),
+            "--max-cases",
+            "64",
+            "--pictures",
+            "0",
+            "--eta",
+            eta,
+        ]);
+        assert_ok(&out);
+    }
+    assert_fixture(
+        &control.join("eval_average_test_eta0.json"),
+        "eval_average_test.json",
+    );
+    let noisy = control.join("eval_average_test_eta0.5.json");
+    assert_finite(&noisy);
+    for key in [
+        ".controlled.trajectory_error_3d_m",
+        ".mld_without_control.keypose_mpjpe_3d_m",
+    ] {
+        assert_ne!(
+            json_number(&noisy, key),
+            json_number(&eval, key),
+            "{key}: η = 0.5 ignored"
+        );
+    }
 
     let out = s2a(&[
         "evaluate",
@@ -405,7 +485,10 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "--control-in-uncond",
     ]);
     assert_ok(&out);
-    assert!(control.join("eval_average_test_w2_both.json").is_file());
+    assert_fixture(
+        &control.join("eval_average_test_w2_both.json"),
+        "eval_average_test_w2_both.json",
+    );
     let out = s2a(&[
         "evaluate",
         "--run",
@@ -418,7 +501,10 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "2.5",
     ]);
     assert_ok(&out);
-    assert!(control.join("eval_average_test_c2.5.json").is_file());
+    assert_fixture(
+        &control.join("eval_average_test_c2.5.json"),
+        "eval_average_test_c2.5.json",
+    );
     // the PNG header's IHDR chunk holds the width and height
     let png = std::fs::read(control.join("overlay_average_test.png")).unwrap();
     let be = |o: usize| u32::from_be_bytes(png[o..o + 4].try_into().unwrap());
@@ -446,17 +532,156 @@ fn synth_prepare_train_vae_train_mld_sample() {
     // bad input: a misspelt config field is named
     std::fs::write(
         &config,
-        micro_config(&root).replace("crop_unit", "x").replace(
+        micro.replace(
             "val_every = 3\ncheckpoint_every",
             "val_evry = 3\ncheckpoint_every",
         ),
     )
     .unwrap();
-    let out = s2a(&["train-vae", "--config", cfg, "--run", vae_s]);
+    let out = s2a(&[
+        "train-vae",
+        "--config",
+        cfg,
+        "--data",
+        root_s,
+        "--run",
+        vae_s,
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("val_evry") && err.contains("micro.toml"),
         "{err}"
     );
+}
+
+/// Runs a training stage of `s2a` with `args`, then the same stage interrupted after `stop`
+/// steps and resumed, and asserts that both logged the same losses, gradient norms and
+/// validation, and that `output` (a file `use_run` writes from a run) is the same bytes for
+/// both. Checkpoint bytes differ from process to process (they hold parameter ids).
+fn assert_resume_is_exact(
+    stage: &str,
+    args: &[&str],
+    runs: &std::path::Path,
+    stop: &str,
+    use_run: impl Fn(&std::path::Path) -> std::path::PathBuf,
+) {
+    let whole = runs.join(format!("{stage}-whole"));
+    let split = runs.join(format!("{stage}-split"));
+    let with_run = |run: &std::path::Path, extra: &[&str]| {
+        let mut a = vec![stage, "--run", run.to_str().unwrap()];
+        a.extend_from_slice(args);
+        a.extend_from_slice(extra);
+        let out = s2a(&a);
+        assert_ok(&out);
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    with_run(&whole, &[]);
+    let stopped = with_run(&split, &["--stop-after", stop]);
+    assert!(stopped.contains("continue with --resume"), "{stopped}");
+    with_run(&split, &["--resume"]);
+    let read = |p: std::path::PathBuf| {
+        std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    };
+    for f in ["metrics.csv", "validation.csv"] {
+        assert!(
+            read(whole.join(f)) == read(split.join(f)),
+            "{stage}: {f} differs after --stop-after {stop} and --resume"
+        );
+    }
+    assert!(
+        read(use_run(&whole)) == read(use_run(&split)),
+        "{stage}: the resumed run's outputs differ"
+    );
+}
+
+#[test]
+fn resumed_mld_and_control_runs_equal_uninterrupted_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = mirrored_dataset(dir.path(), "20", "4");
+    let root_s = root.to_str().unwrap();
+    // every second text dropped, and control batches of 8 so that the windows' epoch turns
+    // over after the interruption
+    let micro = std::fs::read_to_string(repo().join("configs/micro.toml")).unwrap();
+    let config = dir.path().join("resume.toml");
+    let edited = micro
+        .replace("[diffusion]\n", "[diffusion]\ntext_dropout = 0.5\n")
+        .replace(
+            "[train_control]\nsteps = 4\nbatch_size = 4\n",
+            "[train_control]\nsteps = 6\nbatch_size = 8\n",
+        );
+    assert_ne!(edited, micro);
+    std::fs::write(&config, edited).unwrap();
+    let cfg = config.to_str().unwrap();
+    let runs = dir.path().join("runs");
+    let vae = runs.join("vae");
+    let stage = |extra: &[&str]| {
+        let mut a = vec!["--config", cfg, "--data", root_s];
+        a.extend_from_slice(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let vae_args = stage(&["--run", vae.to_str().unwrap()]);
+    let mut a: Vec<&str> = vec!["train-vae"];
+    a.extend(vae_args.iter().map(String::as_str));
+    assert_ok(&s2a(&a));
+    let mld_args = stage(&["--vae", vae.to_str().unwrap(), "--samples-per-word", "1"]);
+    let mld_args: Vec<&str> = mld_args.iter().map(String::as_str).collect();
+    let sample = |run: &std::path::Path| {
+        let out = run.join("samples");
+        let r = run.to_str().unwrap();
+        let o = out.to_str().unwrap();
+        assert_ok(&s2a(&[
+            "sample", "--run", r, "--frames", "20", "--out", o, "kick",
+        ]));
+        out.join("kick_00.joints.npy")
+    };
+    assert_resume_is_exact("train-mld", &mld_args, &runs, "2", sample);
+    // the resumed steps dropped texts
+    let csv = std::fs::read_to_string(runs.join("train-mld-split/metrics.csv")).unwrap();
+    let dropped: Vec<f64> = csv
+        .lines()
+        .skip(3)
+        .map(|l| l.split(',').nth(3).unwrap().parse().unwrap())
+        .collect();
+    assert!(dropped.iter().any(|&d| d > 0.0), "{csv}");
+    let mld = runs.join("train-mld-whole");
+    let control_args = stage(&["--mld", mld.to_str().unwrap()]);
+    let control_args: Vec<&str> = control_args.iter().map(String::as_str).collect();
+    let windows = {
+        let probe = runs.join("probe");
+        let mut a = vec![
+            "train-control",
+            "--run",
+            probe.to_str().unwrap(),
+            "--stop-after",
+            "1",
+        ];
+        a.extend_from_slice(&control_args);
+        let out = s2a(&a);
+        assert_ok(&out);
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        let n: usize = stdout
+            .split(" training windows")
+            .next()
+            .and_then(|s| s.rsplit(", ").next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{stdout}"));
+        n
+    };
+    // interrupted at step 3 (24 windows) inside the first epoch, which ends before step 6
+    assert!(24 < windows && windows < 48, "{windows} training windows");
+    let evaluate = |run: &std::path::Path| {
+        let r = run.to_str().unwrap();
+        assert_ok(&s2a(&[
+            "evaluate",
+            "--run",
+            r,
+            "--max-cases",
+            "8",
+            "--pictures",
+            "0",
+        ]));
+        run.join("eval_average_test.json")
+    };
+    assert_resume_is_exact("train-control", &control_args, &runs, "3", evaluate);
 }

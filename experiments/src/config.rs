@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use data::{ConditionConfig, ReaderConfig};
 use model::{
     ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig, MotionVaeConfig,
-    VaeLossConfig,
+    TransformerShape, VaeLossConfig,
 };
 use serde::{Deserialize, Serialize};
 
@@ -117,6 +117,69 @@ impl TrainConfig {
     }
 }
 
+/// Shapes declared once for every stack (`[model]`): a stack's own section overrides single
+/// fields. Only what the file spells out is inherited; without it every stack keeps its own
+/// defaults (the paper's).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SharedShapes {
+    /// Latent tokens `k` of the VAE and the denoiser (`vae.latent_tokens`,
+    /// `denoiser.latent_tokens`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latent_tokens: Option<usize>,
+    /// The transformer of the VAE, the denoiser and both condition encoders
+    /// (`vae.transformer`, `denoiser.transformer`, `control.*_encoder.transformer`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transformer: Option<TransformerShape>,
+}
+
+/// The sections that inherit `[model] transformer`, as key paths.
+const STACKS: [&[&str]; 4] = [
+    &["vae"],
+    &["denoiser"],
+    &["control", "trajectory_encoder"],
+    &["control", "keypose_encoder"],
+];
+
+/// The table at `path` under `table`, created empty where missing; `None` where a key on the
+/// way holds something else than a table (deserialisation then reports it).
+fn table_at<'a>(table: &'a mut toml::Table, path: &[&str]) -> Option<&'a mut toml::Table> {
+    path.iter().try_fold(table, |t, key| {
+        t.entry(key.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+    })
+}
+
+/// Copies into each stack what `[model]` spells out and the stack does not: every field of
+/// `[model.transformer]` into its `transformer` table, and `latent_tokens` into the VAE and
+/// the denoiser.
+fn inherit(table: &mut toml::Table) {
+    let Some(shared) = table.get("model").and_then(|m| m.as_table()).cloned() else {
+        return;
+    };
+    let transformer = shared.get("transformer").and_then(|t| t.as_table());
+    for path in STACKS {
+        let (Some(shape), Some(stack)) = (transformer, table_at(table, path)) else {
+            continue;
+        };
+        if let Some(own) = table_at(stack, &["transformer"]) {
+            for (k, v) in shape {
+                own.entry(k.clone()).or_insert_with(|| v.clone());
+            }
+        }
+    }
+    if let Some(k) = shared.get("latent_tokens") {
+        for path in [&["vae"][..], &["denoiser"][..]] {
+            if let Some(stack) = table_at(table, path) {
+                stack
+                    .entry("latent_tokens".to_string())
+                    .or_insert_with(|| k.clone());
+            }
+        }
+    }
+}
+
 /// The training stages that read a configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StageKind {
@@ -134,6 +197,8 @@ pub enum StageKind {
 pub struct ExperimentConfig {
     /// Seed of every random choice in the run.
     pub seed: u64,
+    /// Shapes the stacks inherit.
+    pub model: SharedShapes,
     /// Data location and crops.
     pub data: DataSection,
     /// Segment reader.
@@ -164,6 +229,7 @@ impl Default for ExperimentConfig {
     fn default() -> Self {
         Self {
             seed: 1,
+            model: SharedShapes::default(),
             data: DataSection::default(),
             reader: ReaderConfig::default(),
             conditions: ConditionConfig::default(),
@@ -175,7 +241,10 @@ impl Default for ExperimentConfig {
             train_mld: TrainConfig::default(),
             control: ControlConfig::default(),
             control_loss: ControlLossConfig::default(),
-            train_control: TrainConfig::default(),
+            train_control: TrainConfig {
+                lr: 1e-5,
+                ..TrainConfig::default()
+            },
         }
     }
 }
@@ -185,7 +254,7 @@ impl ExperimentConfig {
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("{}: cannot read config", path.display()))?;
-        let config: Self = toml::from_str(&text)
+        let config = Self::parse(&text)
             .map_err(|e| anyhow::anyhow!("{}: invalid config: {e}", path.display()))?;
         config
             .validate()
@@ -193,12 +262,18 @@ impl ExperimentConfig {
         Ok(config)
     }
 
+    /// Parses TOML text, the stacks inheriting what `[model]` declares.
+    pub fn parse(text: &str) -> std::result::Result<Self, toml::de::Error> {
+        let mut table: toml::Table = toml::from_str(text)?;
+        inherit(&mut table);
+        table.try_into()
+    }
+
     /// Checks every section.
     pub fn validate(&self) -> Result<()> {
-        let s = |r: Result<(), String>| r.map_err(anyhow::Error::msg);
-        s(self.vae.validate())?;
-        s(self.denoiser.validate())?;
-        s(self.diffusion.validate())?;
+        self.vae.validate()?;
+        self.denoiser.validate()?;
+        self.diffusion.validate()?;
         self.conditions.validate()?;
         self.train_vae.validate("train_vae")?;
         self.train_mld.validate("train_mld")?;
@@ -238,15 +313,20 @@ impl ExperimentConfig {
     /// Checks that the control sections fit the denoiser and the window (what `train-control`
     /// needs; other stages ignore these sections).
     pub fn validate_control(&self) -> Result<()> {
-        let s = |r: Result<(), String>| r.map_err(anyhow::Error::msg);
-        s(self
-            .control
+        self.control
             .trajectory_encoder
-            .validate("control.trajectory_encoder"))?;
-        s(self
-            .control
+            .validate("control.trajectory_encoder")?;
+        self.control
             .keypose_encoder
-            .validate("control.keypose_encoder"))?;
+            .validate("control.keypose_encoder")?;
+        let layers = self.denoiser.transformer.layers;
+        if let model::BranchDepth::Blocks(n) = self.control.branch_blocks
+            && !(1..=layers).contains(&n)
+        {
+            bail!(
+                "control.branch_blocks {n}: expected 1..={layers} (the denoiser's blocks) or \"full\""
+            );
+        }
         if let Some(w) = self.control.condition_guidance
             && !(w.is_finite() && w >= 0.0)
         {

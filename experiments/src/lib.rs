@@ -1,22 +1,23 @@
-//! Experiment drivers of sketch2anim-rs: training stages, sampling, benchmarks.
+//! Experiment drivers of sketch2anim-rs: training stages, sampling, evaluation, benchmarks.
 //!
-//! - [`config`]: the run configuration (`configs/*.toml`);
+//! Shared layers (no stage imports another stage):
+//! - [`config`]: the run configuration (`configs/*.toml`), with shared shapes the stacks inherit;
+//! - [`artifacts`]: run-directory layout and loading of VAE, MLD and control runs, reports;
+//! - [`generation`]: text-to-motion and 3D-conditioned generation through the one sampler;
 //! - [`motions`]: deterministic batches of motion crops;
 //! - [`texts`]: action-word embeddings through the text cache;
 //! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
-//! - [`stage`]: run setup shared by the stages;
-//! - [`train_vae`], [`train_mld`], [`train_control`]: the training stages;
-//! - [`sample`]: text-to-motion generation and `s2a sample`;
-//! - [`evaluate`]: 3D-conditioned generation and its keypose and trajectory errors;
-//! - [`tables`]: Markdown tables from evaluation reports;
-//! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
-//! - [`bench`], [`bench_mld`], [`bench_control`]: the benchmarks behind `s2a bench`.
+//! - [`stage`]: run setup shared by the training stages;
+//! - [`recognition`]: the nearest-neighbour action recogniser for generated motions.
+//!
+//! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`],
+//! [`sample`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
+pub mod artifacts;
 pub mod bench;
-pub mod bench_control;
-pub mod bench_mld;
 pub mod config;
 pub mod evaluate;
+pub mod generation;
 pub mod motions;
 pub mod recognition;
 pub mod sample;

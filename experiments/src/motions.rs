@@ -137,6 +137,14 @@ impl MotionSampler {
             .collect()
     }
 
+    /// [`Self::fixed_crops`] of `count` in batches of at most `size`.
+    pub fn fixed_batches(&self, count: usize, size: usize, device: &Device) -> Vec<MotionBatch> {
+        self.fixed_crops(count)
+            .chunks(size.max(1))
+            .map(|c| self.batch(c, device))
+            .collect()
+    }
+
     /// Normalised, padded tensors of `crops`.
     pub fn batch(&self, crops: &[Crop], device: &Device) -> MotionBatch {
         let b = crops.len();

@@ -2,7 +2,7 @@
 //! overrides), pick the device, record the resolved config in the run, load splits, and turn
 //! tensors into pictures.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
@@ -11,8 +11,9 @@ use data::MotionDataset;
 use model::Backend;
 use motion::skeleton::{JOINTS, Pose};
 
+use crate::artifacts::{CONFIG, write_file};
 use crate::config::{ExperimentConfig, StageKind, TrainConfig};
-use crate::train::{Objective, RunDir, Trainer, write_file};
+use crate::train::{Objective, RunDir, Trainer};
 
 /// Command-line arguments shared by the training stages.
 #[derive(Debug, Clone, clap::Args)]
@@ -72,7 +73,7 @@ impl Stage {
             config.seed = seed;
         }
         let run = RunDir::create(&args.run)?;
-        let recorded = run.path.join("config.toml");
+        let recorded = run.path.join(CONFIG);
         if !args.resume && run.checkpoint().exists() {
             anyhow::bail!(
                 "{}: the run already has a checkpoint; pass --resume to continue it, or choose \
@@ -165,41 +166,4 @@ pub fn poses(joints: &Tensor<4>, b: usize, frames: usize) -> Result<Vec<Pose>> {
         .chunks(JOINTS * 3)
         .map(|f| std::array::from_fn(|j| [f[3 * j], f[3 * j + 1], f[3 * j + 2]]))
         .collect())
-}
-
-/// File in a run naming the `train-vae` run it builds on.
-pub const VAE_LINK: &str = "vae_run.txt";
-/// File in a run naming the `train-mld` run it builds on.
-pub const MLD_LINK: &str = "mld_run.txt";
-
-/// The run directory recorded in `run/<link>` ([`VAE_LINK`], [`MLD_LINK`]).
-pub fn linked_run(run: &Path, link: &str) -> Result<PathBuf> {
-    let file = run.join(link);
-    let text = std::fs::read_to_string(&file)
-        .with_context(|| format!("{}: cannot read (wrong kind of run?)", file.display()))?;
-    Ok(PathBuf::from(text.trim()))
-}
-
-/// Writes `value` as pretty JSON to `path` atomically.
-pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    write_file(path, &serde_json::to_vec_pretty(value)?)
-}
-
-/// Records the feature statistics a run normalises with (`Mean.npy`, `Std.npy`), so that
-/// sampling does not need the dataset.
-pub fn save_stats(run: &RunDir, stats: &data::FeatureStats) -> Result<()> {
-    for (name, v) in [("Mean.npy", &stats.mean), ("Std.npy", &stats.std)] {
-        let path = run.path.join(name);
-        motion::io::write_npy(&path, &[v.len()], v)
-            .with_context(|| format!("{}: cannot write", path.display()))?;
-    }
-    Ok(())
-}
-
-/// The statistics [`save_stats`] wrote into `run`.
-pub fn read_stats(run: &Path) -> Result<data::FeatureStats> {
-    Ok(data::FeatureStats::read(
-        &run.join("Mean.npy"),
-        &run.join("Std.npy"),
-    )?)
 }

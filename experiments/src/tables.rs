@@ -3,9 +3,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
-use crate::config::ExperimentConfig;
+use crate::artifacts::{ConditionErrors, EvaluationReport, read_config, write_file};
 
 /// `s2a tables` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -23,7 +23,7 @@ pub struct TablesArgs {
 
 /// Row name of a run: its variant, and "w/o L_key & L_tr" when both weights are 0.
 fn row_name(run: &std::path::Path) -> Result<String> {
-    let c = ExperimentConfig::read(&run.join("config.toml"))?;
+    let c = read_config(run, "train-control")?;
     let mut name = match c.control.variant {
         model::ControlVariant::Full => "Ours (trajectory ControlNet + keypose adapter)",
         model::ControlVariant::SingleControlNet => "Single ControlNet",
@@ -43,35 +43,18 @@ impl TablesArgs {
         let mut rows = Vec::new();
         let mut baseline = None;
         for run in &self.runs {
-            let path = run.join(&self.report);
-            let v: serde_json::Value = serde_json::from_slice(
-                &std::fs::read(&path)
-                    .with_context(|| format!("{}: run s2a evaluate first", path.display()))?,
-            )
-            .with_context(|| format!("{}: not an evaluation report", path.display()))?;
-            let get = |who: &str, what: &str| v[who][what].as_f64().unwrap_or(f64::NAN);
+            let r = EvaluationReport::read(&run.join(&self.report))?;
+            let errors = |e: &ConditionErrors| [e.keypose_mpjpe_3d_m, e.trajectory_error_3d_m];
             baseline.get_or_insert((
-                [
-                    get("mld_without_control", "keypose_mpjpe_3d_m"),
-                    get("mld_without_control", "trajectory_error_3d_m"),
-                ],
-                [
-                    get("vae_reconstruction", "keypose_mpjpe_3d_m"),
-                    get("vae_reconstruction", "trajectory_error_3d_m"),
-                ],
-                v["controlled"]["samples"].as_u64().unwrap_or(0),
+                errors(&r.mld_without_control),
+                errors(&r.vae_reconstruction),
+                r.controlled.samples as u64,
             ));
-            rows.push((
-                row_name(run)?,
-                [
-                    get("controlled", "keypose_mpjpe_3d_m"),
-                    get("controlled", "trajectory_error_3d_m"),
-                ],
-            ));
+            rows.push((row_name(run)?, errors(&r.controlled)));
         }
         let (base, floor, n) = baseline.unwrap_or(([f64::NAN; 2], [f64::NAN; 2], 0));
         let md = md_table(&rows, base, floor, n, &self.report);
-        crate::train::write_file(&self.out, md.as_bytes())?;
+        write_file(&self.out, md.as_bytes())?;
         print!("{md}");
         Ok(())
     }

@@ -83,3 +83,15 @@ impl TextTable {
         Tensor::from_data(TensorData::new(self.empty.clone(), [1, self.dim]), device)
     }
 }
+
+/// Distinct action words of the segments of `splits`, sorted.
+pub fn action_words(splits: &[&data::MotionDataset]) -> Vec<String> {
+    let mut w: Vec<String> = splits
+        .iter()
+        .flat_map(|d| d.segments.iter())
+        .flat_map(|seg| seg.captions.iter().map(|c| c.action_word.clone()))
+        .collect();
+    w.sort();
+    w.dedup();
+    w
+}

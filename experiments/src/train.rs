@@ -20,6 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::artifacts::write_file;
 use crate::config::TrainConfig;
 
 /// A training loss and the terms worth logging, each `[1]`.
@@ -129,12 +130,6 @@ struct CheckpointState {
     seed: u64,
 }
 
-/// Writes `bytes` to `path` atomically.
-pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
-    motion::io::write_atomic(path, bytes)
-        .with_context(|| format!("{}: cannot write", path.display()))
-}
-
 /// A run directory: `config.toml`, `train.log`, `metrics.csv`, `validation.csv`, `loss.png`
 /// and `checkpoint/` (`model.bpk`, `optim.bpk`, `state.json`).
 #[derive(Debug, Clone)]
@@ -160,7 +155,7 @@ impl RunDir {
 
     /// The checkpointed model weights.
     pub fn model_file(&self) -> PathBuf {
-        self.checkpoint().join("model.bpk")
+        crate::artifacts::model_file(&self.path)
     }
 
     /// Appends a line to `train.log`.

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::{Context, Result, bail};
+use anyhow::Result;
 use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
 use burn::tensor::Distribution;
@@ -21,11 +21,15 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{ExperimentConfig, StageKind};
-use crate::stage::{MLD_LINK, Stage, StageArgs, VAE_LINK, linked_run, save_stats, write_json};
-use crate::texts::TextTable;
+use crate::artifacts::{
+    MLD_LINK, VAE_LINK, VaeRun, flat, linked_run, load_denoiser, read_config, save_condition_stats,
+    save_stats, write_link,
+};
+use crate::config::StageKind;
+use crate::generation::conditions;
+use crate::stage::{Stage, StageArgs};
+use crate::texts::{TextTable, action_words};
 use crate::train::{Objective, StepLoss, step_rng};
-use crate::train_mld::{action_words, load_vae};
 
 /// `s2a train-control` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -36,23 +40,12 @@ pub struct TrainControlArgs {
     /// The `train-mld` run whose denoiser (and VAE) stay frozen.
     #[arg(long)]
     pub mld: PathBuf,
-    /// Override `control.variant`: full, single_controlnet, double_controlnet, global_keypose.
-    #[arg(long)]
-    pub variant: Option<String>,
+    /// Override `control.variant`.
+    #[arg(long, value_enum)]
+    pub variant: Option<ControlVariant>,
     /// Set λ_tr = λ_key = 0 (Table A1's "w/o L_key & L_tr").
     #[arg(long)]
     pub without_condition_losses: bool,
-}
-
-/// The variant called `name` (its config spelling).
-pub fn parse_variant(name: &str) -> Result<ControlVariant> {
-    #[derive(serde::Deserialize)]
-    struct V {
-        v: ControlVariant,
-    }
-    toml::from_str::<V>(&format!("v = {name:?}"))
-        .map(|v| v.v)
-        .map_err(|_| anyhow::anyhow!("--variant {name:?}: expected full, single_controlnet, double_controlnet or global_keypose"))
 }
 
 /// Condition statistics on the device.
@@ -73,84 +66,6 @@ impl ConditionNorm {
             trajectory: PositionNorm::new(&flat(&t.mean), &flat(&t.std), device),
             keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
         }
-    }
-}
-
-/// Row-major `22 × 3` values of a pose.
-fn flat(p: &motion::Pose) -> Vec<f32> {
-    p.iter().flatten().copied().collect()
-}
-
-/// File in a `train-control` run holding the condition statistics it normalised with.
-pub const CONDITION_STATS: &str = "condition_stats.json";
-
-/// [`CONDITION_STATS`]: means and stds, row-major `22 × 3` each.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-struct ConditionStatsFile {
-    trajectory_mean: Vec<f32>,
-    trajectory_std: Vec<f32>,
-    keypose_mean: Vec<f32>,
-    keypose_std: Vec<f32>,
-}
-
-impl ConditionStatsFile {
-    fn of(s: &data::ConditionStats) -> Self {
-        Self {
-            trajectory_mean: flat(&s.trajectory.mean),
-            trajectory_std: flat(&s.trajectory.std),
-            keypose_mean: flat(&s.keypose.mean),
-            keypose_std: flat(&s.keypose.std),
-        }
-    }
-}
-
-/// The condition statistics a `train-control` run recorded (so that evaluation normalises
-/// exactly as training did, without reloading the training split).
-pub fn read_condition_stats(run: &std::path::Path) -> Result<data::ConditionStats> {
-    let path = run.join(CONDITION_STATS);
-    let bytes = std::fs::read(&path)
-        .with_context(|| format!("{}: cannot read (not a train-control run?)", path.display()))?;
-    let f: ConditionStatsFile = serde_json::from_slice(&bytes)
-        .with_context(|| format!("{}: not a condition-statistics file", path.display()))?;
-    let pose = |field: &str, v: &[f32]| -> Result<motion::Pose> {
-        if v.len() != 66 {
-            bail!(
-                "{}: {field} has {} values, expected 66 (22 joints × 3)",
-                path.display(),
-                v.len()
-            );
-        }
-        Ok(std::array::from_fn(|j| {
-            [v[3 * j], v[3 * j + 1], v[3 * j + 2]]
-        }))
-    };
-    let stats = |m: (&str, &[f32]), s: (&str, &[f32])| -> Result<data::PositionStats> {
-        Ok(data::PositionStats {
-            mean: pose(m.0, m.1)?,
-            std: pose(s.0, s.1)?,
-        })
-    };
-    Ok(data::ConditionStats {
-        trajectory: stats(
-            ("trajectory_mean", &f.trajectory_mean),
-            ("trajectory_std", &f.trajectory_std),
-        )?,
-        keypose: stats(
-            ("keypose_mean", &f.keypose_mean),
-            ("keypose_std", &f.keypose_std),
-        )?,
-    })
-}
-
-/// The conditions of a batch as the generator takes them, on `device`.
-pub fn conditions(b: &ConditionBatch, device: &Device) -> Conditions {
-    let to = |t: &Tensor<4>| t.clone().to_device(device);
-    let to3 = |t: &Tensor<3>| t.clone().to_device(device);
-    Conditions {
-        trajectory: to(&b.trajectory_3d),
-        trajectory_mask: to3(&b.trajectory_mask),
-        keypose: to(&b.keypose_3d),
-        keypose_mask: to3(&b.keypose_mask),
     }
 }
 
@@ -209,8 +124,8 @@ impl ControlObjective {
         })
     }
 
-    /// Loss terms `[total, recon, trajectory, keypose]` of `batch` at timesteps `t` with
-    /// `noise` (`dropped` marks samples whose text is dropped).
+    /// Loss terms of `batch` at timesteps `t` with `noise` (`dropped` marks samples whose
+    /// text is dropped).
     fn terms(
         &self,
         model: &ControlledDenoiser,
@@ -218,7 +133,7 @@ impl ControlObjective {
         t: &[usize],
         noise: Tensor<3>,
         dropped: &[bool],
-    ) -> Result<[Tensor<1>; 4]> {
+    ) -> Result<GeneratorTerms> {
         let device = noise.device();
         let text = self.texts.batch(&batch.action_words, dropped, &device)?;
         Ok(self.loss.terms(
@@ -230,6 +145,27 @@ impl ControlObjective {
             t,
             noise,
         ))
+    }
+}
+
+/// The terms of `L_gen`, each a scalar `[1]`.
+#[derive(Debug, Clone)]
+pub struct GeneratorTerms {
+    /// `L_recon + λ_tr L_tr + λ_key L_key`.
+    pub total: Tensor<1>,
+    /// `L_recon`: ε-MSE.
+    pub recon: Tensor<1>,
+    /// `L_tr`.
+    pub trajectory: Tensor<1>,
+    /// `L_key`.
+    pub keypose: Tensor<1>,
+}
+
+impl GeneratorTerms {
+    /// `[total, recon, trajectory, keypose]` read back as numbers.
+    fn values(self) -> [f64; 4] {
+        [self.total, self.recon, self.trajectory, self.keypose]
+            .map(|t| t.into_scalar::<f32>() as f64)
     }
 }
 
@@ -248,9 +184,9 @@ pub struct GeneratorLoss {
 }
 
 impl GeneratorLoss {
-    /// Loss terms `[total, recon, trajectory, keypose]` for normalised `motion` `[B, N, 263]`
-    /// (plain device) with `frame_mask` `[B, N]`, `text` `[B, D]` and conditions `c` on the
-    /// model's device, at timesteps `t` with `noise` `[B, k, d]`.
+    /// Loss terms for normalised `motion` `[B, N, 263]` (plain device) with `frame_mask`
+    /// `[B, N]`, `text` `[B, D]` and conditions `c` on the model's device, at timesteps `t`
+    /// with `noise` `[B, k, d]`.
     #[allow(clippy::too_many_arguments)]
     pub fn terms(
         &self,
@@ -261,7 +197,7 @@ impl GeneratorLoss {
         c: Conditions,
         t: &[usize],
         noise: Tensor<3>,
-    ) -> [Tensor<1>; 4] {
+    ) -> GeneratorTerms {
         let device = noise.device();
         let z0 = self
             .vae
@@ -312,7 +248,12 @@ impl GeneratorLoss {
         let total = recon.clone()
             + l_tr.clone().mul_scalar(self.config.trajectory)
             + l_key.clone().mul_scalar(self.config.keypose);
-        [total, recon, l_tr, l_key]
+        GeneratorTerms {
+            total,
+            recon,
+            trajectory: l_tr,
+            keypose: l_key,
+        }
     }
 }
 
@@ -340,10 +281,14 @@ impl Objective for ControlObjective {
         let ad = model.base.positions.device();
         let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
         let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &ad);
-        let [total, recon, tr, key] = self.terms(model, &batch, &t, noise, &dropped)?;
+        let terms = self.terms(model, &batch, &t, noise, &dropped)?;
         Ok(StepLoss {
-            total,
-            terms: vec![("recon", recon), ("trajectory", tr), ("keypose", key)],
+            total: terms.total,
+            terms: vec![
+                ("recon", terms.recon),
+                ("trajectory", terms.trajectory),
+                ("keypose", terms.keypose),
+            ],
         })
     }
 
@@ -359,8 +304,8 @@ impl Objective for ControlObjective {
             let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
             let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &self.device);
             let terms = self.terms(model, batch, &t, noise, &vec![false; b])?;
-            for (s, v) in sums.iter_mut().zip(terms) {
-                *s += v.into_scalar::<f32>() as f64;
+            for (s, v) in sums.iter_mut().zip(terms.values()) {
+                *s += v;
             }
         }
         let n = self.val.len().max(1) as f64;
@@ -375,8 +320,8 @@ impl Objective for ControlObjective {
 /// `s2a train-control`.
 pub fn run(args: &TrainControlArgs) -> Result<()> {
     let stage = Stage::open_with(&args.stage, StageKind::Control, |c| {
-        if let Some(v) = &args.variant {
-            c.control.variant = parse_variant(v)?;
+        if let Some(v) = args.variant {
+            c.control.variant = v;
         }
         if args.without_condition_losses {
             c.control_loss.trajectory = 0.0;
@@ -390,26 +335,15 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     })?;
     stage.config.validate_control()?;
     let c = &stage.config;
-    let mld_config = ExperimentConfig::read(&args.mld.join("config.toml"))
-        .with_context(|| format!("{}: not a train-mld run", args.mld.display()))?;
-    let vae_run = linked_run(&args.mld, VAE_LINK)?;
-    let (_, vae) = load_vae(&vae_run, &stage.device)?;
+    let mld_config = read_config(&args.mld, "train-mld")?;
+    let vae = VaeRun::load(&linked_run(&args.mld, VAE_LINK)?, &stage.device)?.vae;
     let train = stage.split(&c.data.train_split)?;
     let val = stage.split(&c.data.val_split)?;
     let keyposes = Arc::new(KeyposeTable::of_root(&c.data.root)?);
     let stats = condition_stats(&c.conditions, &train)?;
     let words = action_words(&[&train, &val]);
     let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
-    let mut dc = mld_config.denoiser.clone();
-    dc.text_dim = texts.dim;
-    let file = args.mld.join("checkpoint").join("model.bpk");
-    if !file.exists() {
-        bail!("{}: no denoiser checkpoint", file.display());
-    }
-    let base = dc
-        .init(&stage.autodiff)
-        .try_load_file(&file)
-        .with_context(|| format!("{}: cannot load the denoiser", file.display()))?;
+    let base = load_denoiser(&mld_config.denoiser, texts.dim, &args.mld, &stage.autodiff)?;
     let batcher = ConditionBatcher::new(stats.clone());
     let bs = c.train_control.batch_size;
     let val_set = ConditionDataset::eval(
@@ -449,15 +383,9 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         device: stage.device.clone(),
         val: val_batches,
     };
-    save_stats(&stage.run, &train.stats)?;
-    write_json(
-        &stage.run.path.join(CONDITION_STATS),
-        &ConditionStatsFile::of(&stats),
-    )?;
-    crate::train::write_file(
-        &stage.run.path.join(MLD_LINK),
-        format!("{}\n", std::fs::canonicalize(&args.mld)?.display()).as_bytes(),
-    )?;
+    save_stats(&stage.run.path, &train.stats)?;
+    save_condition_stats(&stage.run.path, &stats)?;
+    write_link(&stage.run.path, MLD_LINK, &args.mld)?;
     let model = c.control.init(base, &stage.autodiff);
     let trainer = stage.trainer(&c.train_control, &args.stage);
     let intro = format!(
@@ -468,27 +396,4 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     );
     stage.train(&trainer, &objective, model, "control", &intro)?;
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn variants_parse_by_their_config_names() {
-        for (name, v) in [
-            ("full", ControlVariant::Full),
-            ("single_controlnet", ControlVariant::SingleControlNet),
-            ("double_controlnet", ControlVariant::DoubleControlNet),
-            ("global_keypose", ControlVariant::GlobalKeypose),
-        ] {
-            assert_eq!(parse_variant(name).unwrap(), v);
-        }
-        assert!(
-            parse_variant("triple")
-                .unwrap_err()
-                .to_string()
-                .contains("expected full")
-        );
-    }
 }

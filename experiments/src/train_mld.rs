@@ -2,22 +2,22 @@
 //! embeddings with text dropout for classifier-free guidance; at the end, guided DDIM samples
 //! of every test action word are scored by a nearest-neighbour recogniser.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use data::MotionDataset;
 use model::diffusion::NoiseSchedule;
-use model::{Denoiser, FeatureNorm, MotionVae, MotionVaeConfig};
+use model::{Denoiser, FeatureNorm, MotionVae};
 use rand::Rng;
 
-use crate::config::{ExperimentConfig, StageKind};
+use crate::artifacts::{MldRun, VAE_LINK, VaeRun, save_stats, write_json, write_link};
+use crate::config::StageKind;
+use crate::generation::generate_labelled;
 use crate::motions::{MotionBatch, MotionSampler};
 use crate::recognition::{Labelled, recognise};
-use crate::sample::{Generator, generate_labelled};
-use crate::stage::{Stage, StageArgs, poses, save_stats, write_json};
-use crate::texts::TextTable;
+use crate::stage::{Stage, StageArgs, poses};
+use crate::texts::{TextTable, action_words};
 use crate::train::{Objective, StepLoss, step_rng};
 
 /// `s2a train-mld` arguments.
@@ -34,24 +34,16 @@ pub struct TrainMldArgs {
     pub samples_per_word: usize,
 }
 
-/// The frozen VAE of a `train-vae` run (its recorded config and checkpoint), in evaluation
-/// mode on `device`.
-pub fn load_vae(run: &Path, device: &Device) -> Result<(MotionVaeConfig, MotionVae)> {
-    let config = ExperimentConfig::read(&run.join("config.toml"))
-        .with_context(|| format!("{}: not a train-vae run", run.display()))?;
-    let file = run.join("checkpoint").join("model.bpk");
-    if !file.exists() {
-        bail!(
-            "{}: no VAE checkpoint (run train-vae first)",
-            file.display()
-        );
-    }
-    let vae = config
-        .vae
-        .init(device)
-        .try_load_file(&file)
-        .with_context(|| format!("{}: cannot load the VAE", file.display()))?;
-    Ok((config.vae, vae.valid()))
+/// A fixed validation batch: its crops, timesteps, VAE latents and noise.
+pub struct ValidationBatch {
+    /// The crops.
+    pub batch: MotionBatch,
+    /// One timestep per sample, spread over the schedule.
+    pub timesteps: Vec<usize>,
+    /// Sampled VAE latents `[B, k, d]`.
+    pub z0: Tensor<3>,
+    /// Noise `[B, k, d]`.
+    pub noise: Tensor<3>,
 }
 
 /// The denoising objective.
@@ -73,7 +65,7 @@ pub struct MldObjective {
     /// Plain device.
     pub device: Device,
     /// Validation: batches with fixed timesteps and noise.
-    pub val: Vec<(MotionBatch, Vec<usize>, Tensor<3>, Tensor<3>)>,
+    pub val: Vec<ValidationBatch>,
 }
 
 impl MldObjective {
@@ -101,17 +93,24 @@ impl MldObjective {
         steps: usize,
         seed: u64,
         device: &Device,
-    ) -> Vec<(MotionBatch, Vec<usize>, Tensor<3>, Tensor<3>)> {
+    ) -> Vec<ValidationBatch> {
         device.seed(seed ^ 0x7A11);
         batches
             .into_iter()
             .enumerate()
-            .map(|(k, b)| {
-                let n = b.lengths.len();
-                let t = model::diffusion::spread_timesteps(k * n, n, steps);
-                let z0 = vae.encode(b.motion.clone(), b.frame_mask.clone()).rsample();
+            .map(|(k, batch)| {
+                let n = batch.lengths.len();
+                let timesteps = model::diffusion::spread_timesteps(k * n, n, steps);
+                let z0 = vae
+                    .encode(batch.motion.clone(), batch.frame_mask.clone())
+                    .rsample();
                 let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), device);
-                (b, t, z0, noise)
+                ValidationBatch {
+                    batch,
+                    timesteps,
+                    z0,
+                    noise,
+                }
             })
             .collect()
     }
@@ -155,10 +154,13 @@ impl Objective for MldObjective {
 
     fn validate(&self, model: &Denoiser, _done: usize) -> Result<Vec<f64>> {
         let mut sum = 0.0;
-        for (batch, t, z0, noise) in &self.val {
+        for v in &self.val {
+            let t = &v.timesteps;
             let none = vec![false; t.len()];
-            let text = self.texts.batch(&batch.action_words, &none, &self.device)?;
-            let l = self.eps_loss(model, z0.clone(), noise.clone(), t, text);
+            let text = self
+                .texts
+                .batch(&v.batch.action_words, &none, &self.device)?;
+            let l = self.eps_loss(model, v.z0.clone(), v.noise.clone(), t, text);
             sum += l.into_scalar::<f32>() as f64;
         }
         Ok(vec![sum / self.val.len().max(1) as f64])
@@ -169,37 +171,24 @@ impl Objective for MldObjective {
     }
 }
 
-/// Distinct action words of the segments of `splits`, sorted.
-pub fn action_words(splits: &[&MotionDataset]) -> Vec<String> {
-    let mut w: Vec<String> = splits
-        .iter()
-        .flat_map(|d| d.segments.iter())
-        .flat_map(|seg| seg.captions.iter().map(|c| c.action_word.clone()))
-        .collect();
-    w.sort();
-    w.dedup();
-    w
-}
-
 /// `s2a train-mld`.
 pub fn run(args: &TrainMldArgs) -> Result<()> {
     let stage = Stage::open(&args.stage, StageKind::Mld)?;
     let c = &stage.config;
-    let (vae_config, vae) = load_vae(&args.vae, &stage.device)?;
-    if vae_config.latent_shape() != [c.denoiser.latent_tokens, c.denoiser.transformer.d_model] {
+    let VaeRun {
+        config: vae_config,
+        vae,
+    } = VaeRun::load(&args.vae, &stage.device)?;
+    let latent = vae_config.vae.latent_shape();
+    if latent != [c.denoiser.latent_tokens, c.denoiser.transformer.d_model] {
         bail!(
-            "{}: the VAE's latent {:?} differs from the denoiser's [{}, {}]",
+            "{}: the VAE's latent {latent:?} differs from the denoiser's [{}, {}]",
             args.vae.display(),
-            vae_config.latent_shape(),
             c.denoiser.latent_tokens,
             c.denoiser.transformer.d_model
         );
     }
-    let vae_path = std::fs::canonicalize(&args.vae)?;
-    crate::train::write_file(
-        &stage.run.path.join(crate::stage::VAE_LINK),
-        format!("{}\n", vae_path.display()).as_bytes(),
-    )?;
+    write_link(&stage.run.path, VAE_LINK, &args.vae)?;
     let train = stage.split(&c.data.train_split)?;
     let val = stage.split(&c.data.val_split)?;
     let test = stage.split(&c.data.test_split)?;
@@ -208,21 +197,8 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     let test_sampler = MotionSampler::new(test, &c.data, c.seed);
     let words = action_words(&[&sampler.data, &val_sampler.data, &test_sampler.data]);
     let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
-    if texts.dim != c.denoiser.text_dim {
-        bail!(
-            "denoiser.text_dim is {} but the text encoder {} gives {}-dim embeddings",
-            c.denoiser.text_dim,
-            texts.encoder,
-            texts.dim
-        );
-    }
     let bs = c.train_mld.batch_size;
-    let val_batches = crate::train_vae::batches(
-        &val_sampler,
-        c.train_mld.val_batches * bs,
-        bs,
-        &stage.device,
-    );
+    let val_batches = val_sampler.fixed_batches(c.train_mld.val_batches * bs, bs, &stage.device);
     let objective = MldObjective {
         val: MldObjective::validation_set(
             &vae,
@@ -247,12 +223,12 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         texts.encoder,
         c.train_mld.steps
     );
-    let model = c.denoiser.init(&stage.autodiff);
+    let model = c.denoiser.init(texts.dim, &stage.autodiff);
     let Some(trained) = stage.train(&trainer, &objective, model, "mld", &intro)? else {
         return Ok(());
     };
     // Recognition of guided samples of every test word.
-    let generator = Generator {
+    let generator = MldRun {
         denoiser: trained.valid(),
         vae,
         diffusion: c.diffusion.clone(),
@@ -264,7 +240,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         ),
         device: stage.device.clone(),
     };
-    save_stats(&stage.run, &sampler.data.stats)?;
+    save_stats(&stage.run.path, &sampler.data.stats)?;
     let test_words = action_words(&[&test_sampler.data]);
     let frames = c.data.crop_min_frames;
     let generated = generate_labelled(
@@ -275,7 +251,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         c.seed,
     )?;
     let mut references = Vec::new();
-    for batch in crate::train_vae::batches(&test_sampler, test_sampler.len(), bs, &stage.device) {
+    for batch in test_sampler.fixed_batches(test_sampler.len(), bs, &stage.device) {
         let joints = generator.norm.joints(batch.motion.clone());
         for (b, word) in batch.action_words.iter().enumerate() {
             references.push(Labelled {

@@ -7,9 +7,10 @@ use model::{FeatureNorm, MotionVae, VaeLossConfig, masked_mean, root_aligned_mpj
 use render::FilmstripRow;
 use serde::Serialize;
 
+use crate::artifacts::{save_stats, write_json};
 use crate::config::StageKind;
 use crate::motions::{MotionBatch, MotionSampler};
-use crate::stage::{Stage, StageArgs, poses, write_json};
+use crate::stage::{Stage, StageArgs, poses};
 use crate::train::{Objective, StepLoss};
 
 /// The VAE objective over a sampler of training crops.
@@ -166,20 +167,6 @@ pub fn evaluate(
     }
 }
 
-/// Batches of at most `size` crops.
-pub fn batches(
-    sampler: &MotionSampler,
-    count: usize,
-    size: usize,
-    device: &Device,
-) -> Vec<MotionBatch> {
-    let crops = sampler.fixed_crops(count);
-    crops
-        .chunks(size.max(1))
-        .map(|c| sampler.batch(c, device))
-        .collect()
-}
-
 /// `s2a train-vae`.
 pub fn run(args: &StageArgs) -> Result<()> {
     let stage = Stage::open(args, StageKind::Vae)?;
@@ -190,15 +177,10 @@ pub fn run(args: &StageArgs) -> Result<()> {
     let sampler = MotionSampler::new(train.clone(), &c.data, c.seed);
     let val_sampler = MotionSampler::new(val, &c.data, c.seed);
     let bs = c.train_vae.batch_size;
-    crate::stage::save_stats(&stage.run, &train.stats)?;
+    save_stats(&stage.run.path, &train.stats)?;
     let objective = VaeObjective {
         train: sampler.clone(),
-        val: batches(
-            &val_sampler,
-            c.train_vae.val_batches * bs,
-            bs,
-            &stage.device,
-        ),
+        val: val_sampler.fixed_batches(c.train_vae.val_batches * bs, bs, &stage.device),
         norm: norm.clone(),
         loss: c.vae_loss.clone(),
         batch_size: bs,
@@ -223,8 +205,8 @@ pub fn run(args: &StageArgs) -> Result<()> {
     let vae = trained.valid();
     let test = stage.split(&c.data.test_split)?;
     let test_sampler = MotionSampler::new(test, &c.data, c.seed);
-    let test_batches = batches(&test_sampler, test_sampler.len(), bs, &stage.device);
-    let train_batches = batches(&sampler, sampler.len().min(1024), bs, &stage.device);
+    let test_batches = test_sampler.fixed_batches(test_sampler.len(), bs, &stage.device);
+    let train_batches = sampler.fixed_batches(sampler.len().min(1024), bs, &stage.device);
     let report = evaluate(&vae, &test_batches, &train_batches, &norm);
     write_json(&stage.run.path.join("test_metrics.json"), &report)?;
     println!(

@@ -10,7 +10,7 @@ use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
 use experiments::config::{DataSection, TrainConfig};
 use experiments::motions::MotionSampler;
 use experiments::train::{Objective, RunDir, StepLoss, Trainer, clip_global_norm, learning_rate};
-use experiments::train_vae::{VaeObjective, batches};
+use experiments::train_vae::VaeObjective;
 use model::{FeatureNorm, MotionVae, MotionVaeConfig, TransformerShape, VaeLossConfig};
 
 /// The device generator is process-wide: tests that check exact numbers run one at a time.
@@ -81,7 +81,7 @@ fn objective(
     let val_sampler = MotionSampler::new(val.clone(), &section(), 11);
     VaeObjective {
         train: sampler,
-        val: batches(&val_sampler, 4, 4, dev),
+        val: val_sampler.fixed_batches(4, 4, dev),
         norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, dev),
         loss: VaeLossConfig::default(),
         batch_size: 4,

@@ -8,14 +8,25 @@ use serde::{Deserialize, Serialize};
 
 use crate::conditions::TRAJECTORY_JOINTS;
 
-/// An evaluation protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// An evaluation protocol (`--protocol average|cross`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
 pub enum Protocol {
     /// Every test sample once per trajectory joint, that joint alone.
     Average,
     /// Every test sample once, with a random non-empty joint subset.
     Cross,
+}
+
+impl Protocol {
+    /// Its name in file names and on the command line (`average`, `cross`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Average => "average",
+            Protocol::Cross => "cross",
+        }
+    }
 }
 
 /// One evaluation case: a test sample and the trajectory joints it is controlled with.

@@ -16,18 +16,22 @@ use crate::denoiser::Denoiser;
 use crate::encoders::{ConditionEncoder, ConditionEncoderConfig};
 use crate::skip::xavier;
 
-/// Which generator of the paper's Table 2 (and Table A1) is built.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+/// Which generator of the paper's Table 2 (and Table A1) is built (`--variant`, with the
+/// config's spelling).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
 pub enum ControlVariant {
     /// Trajectory ControlNet + trajectory-aware keypose adapter on the action embedding.
     #[default]
     Full,
     /// One ControlNet whose hint holds the keypose and the trajectories in one matrix.
     #[serde(rename = "single_controlnet")]
+    #[value(name = "single_controlnet")]
     SingleControlNet,
     /// A trajectory ControlNet and a parallel keypose ControlNet; residuals summed.
     #[serde(rename = "double_controlnet")]
+    #[value(name = "double_controlnet")]
     DoubleControlNet,
     /// The adapter takes the keypose on the latent (`z'_t = z_t + E_k(K)`) instead of `a'`.
     GlobalKeypose,
@@ -78,6 +82,41 @@ pub struct ControlConfig {
     /// text's `w` (`ε(∅) + w (ε(a) − ε(∅)) + w_c (ε(a, c) − ε(a))`); absent: `w_c = w`, the
     /// official sampler and the paper's `w_c = 7.5`.
     pub condition_guidance: Option<f64>,
+    /// How much of the denoiser each branch copies: its first blocks in forward order, each
+    /// emitting one residual for the block of the same index (the paper's supplementary:
+    /// four), or `"full"`, the whole stack (the official code).
+    pub branch_blocks: BranchDepth,
+}
+
+/// How much of the denoiser a control branch copies (`control.branch_blocks`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum BranchDepth {
+    /// The first `n` blocks (`branch_blocks = 4`).
+    Blocks(usize),
+    /// Every block (`branch_blocks = "full"`).
+    Whole(WholeStack),
+}
+
+/// The spelling of [`BranchDepth::Whole`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WholeStack {
+    /// `"full"`.
+    Full,
+}
+
+impl BranchDepth {
+    /// The whole stack.
+    pub const FULL: Self = BranchDepth::Whole(WholeStack::Full);
+
+    /// Blocks copied from a stack of `layers` blocks.
+    pub fn blocks(self, layers: usize) -> usize {
+        match self {
+            BranchDepth::Blocks(n) => n,
+            BranchDepth::Whole(_) => layers,
+        }
+    }
 }
 
 impl Default for ControlConfig {
@@ -90,6 +129,7 @@ impl Default for ControlConfig {
             text_update: TextUpdate::Clean,
             controlnet_first_steps: 0,
             condition_guidance: None,
+            branch_blocks: BranchDepth::Blocks(4),
         }
     }
 }
@@ -111,11 +151,12 @@ fn zero_linear(i: usize, o: usize, device: &Device) -> Linear {
         .init(device)
 }
 
-/// A trainable copy of the denoiser emitting one zero-initialised residual per block, with an
-/// optional embedding of a condition token added to the latent tokens.
+/// A trainable copy of the denoiser's first blocks emitting one zero-initialised residual per
+/// block, with an optional embedding of a condition token added to the latent tokens.
 #[derive(Module, Debug)]
 pub struct ControlBranch {
-    /// The copy (initialised from the denoiser's weights).
+    /// The copy (initialised from the denoiser's weights; its stack truncated to the branch's
+    /// depth when that is less than the whole).
     pub copy: Denoiser,
     /// `Linear → Linear → zero Linear` on the condition token (no activations).
     pub cond: Vec<Linear>,
@@ -124,11 +165,14 @@ pub struct ControlBranch {
 }
 
 impl ControlBranch {
-    /// A branch initialised from `base`.
-    pub fn from_denoiser(base: &Denoiser, device: &Device) -> Self {
+    /// A branch initialised from `base`, copying as much of it as `depth` says.
+    pub fn from_denoiser(base: &Denoiser, depth: BranchDepth, device: &Device) -> Self {
         let d = base.positions.dims()[1];
-        let copy = base.clone().map(&mut FreshIds).train();
-        let layers = base.encoder.layers();
+        let mut copy = base.clone().map(&mut FreshIds).train();
+        if let BranchDepth::Blocks(n) = depth {
+            copy.encoder = copy.encoder.truncated(n);
+        }
+        let layers = copy.encoder.layers();
         let lin = |i, o| {
             LinearConfig::new(i, o)
                 .with_initializer(xavier())
@@ -147,8 +191,8 @@ impl ControlBranch {
         z_t + c
     }
 
-    /// Residuals `L × [B, S, d]` of the branch at `z` (already conditioned), `t`, `text`,
-    /// with `incoming` residuals added inside its own blocks.
+    /// Residuals `L' × [B, S, d]` (one per copied block) of the branch at `z` (already
+    /// conditioned), `t`, `text`, with `incoming` residuals added inside its own blocks.
     pub fn residuals(
         &self,
         z: Tensor<3>,
@@ -204,8 +248,9 @@ pub struct ControlledDenoiser {
     /// `P`: keypose token → text width (full method only).
     pub keypose_proj: Option<Linear>,
     relu: Relu,
-    /// The variant, as its index in [`ControlVariant`] order.
-    pub variant: usize,
+    /// The variant.
+    #[module(skip)]
+    pub variant: ControlVariant,
     /// Residual scale.
     pub control_scale: f64,
     /// Whether the keypose term is added in place (see [`TextUpdate::InPlace`]).
@@ -214,13 +259,6 @@ pub struct ControlledDenoiser {
     /// denoiser directly (the first phase of [`ControlConfig::controlnet_first_steps`]).
     pub controlnet_only: bool,
 }
-
-const VARIANTS: [ControlVariant; 4] = [
-    ControlVariant::Full,
-    ControlVariant::SingleControlNet,
-    ControlVariant::DoubleControlNet,
-    ControlVariant::GlobalKeypose,
-];
 
 impl ControlConfig {
     /// Builds the generator around `base`, which is frozen; the branches start from its
@@ -236,8 +274,9 @@ impl ControlConfig {
         ControlledDenoiser {
             trajectory_encoder: traj.init(device),
             keypose_encoder: (!single).then(|| self.keypose_encoder.init(device)),
-            controlnet: ControlBranch::from_denoiser(&base, device),
-            adapter: (!single).then(|| ControlBranch::from_denoiser(&base, device)),
+            controlnet: ControlBranch::from_denoiser(&base, self.branch_blocks, device),
+            adapter: (!single)
+                .then(|| ControlBranch::from_denoiser(&base, self.branch_blocks, device)),
             keypose_proj: (self.variant == ControlVariant::Full).then(|| {
                 LinearConfig::new(d, text_dim)
                     .with_initializer(xavier())
@@ -245,10 +284,7 @@ impl ControlConfig {
             }),
             base: base.freeze(),
             relu: Relu::new(),
-            variant: VARIANTS
-                .iter()
-                .position(|v| *v == self.variant)
-                .unwrap_or(0),
+            variant: self.variant,
             control_scale: self.control_scale,
             text_in_place: self.text_update == TextUpdate::InPlace,
             controlnet_only: false,
@@ -257,20 +293,15 @@ impl ControlConfig {
 }
 
 impl ControlledDenoiser {
-    /// The variant.
-    pub fn variant(&self) -> ControlVariant {
-        VARIANTS[self.variant]
-    }
-
     /// Whether the second branch reads the ControlNet's residuals (see
     /// [`ControlVariant::chains_controlnet`]).
     pub fn chains_controlnet(&self) -> bool {
-        self.variant().chains_controlnet()
+        self.variant.chains_controlnet()
     }
 
     /// `E_tr(T)` (of trajectory and keypose together in the single-ControlNet variant).
     fn encode_trajectory(&self, c: &Conditions) -> Tensor<3> {
-        match self.variant() {
+        match self.variant {
             ControlVariant::SingleControlNet => {
                 let values = Tensor::cat(vec![c.trajectory.clone(), c.keypose.clone()], 3);
                 let mask = (c.trajectory_mask.clone() + c.keypose_mask.clone()).clamp_max(1.0);
@@ -324,7 +355,7 @@ impl ControlledDenoiser {
             Some(k) => k,
             None => kenc.forward(c.keypose.clone(), c.keypose_mask.clone()),
         };
-        match self.variant() {
+        match self.variant {
             ControlVariant::Full => {
                 let proj = self
                     .keypose_proj

@@ -8,6 +8,7 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{ModelError, Result};
 use crate::skip::{SkipOutput, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// How the action-word embedding enters the token sequence.
@@ -27,9 +28,6 @@ pub enum TextToken {
 pub struct DenoiserConfig {
     /// Latent tokens `k` (must equal the VAE's).
     pub latent_tokens: usize,
-    /// Width of the text embedding (the encoder's `dim()`; 384 for MiniLM). Set by the
-    /// training binary from the embedding cache; a config value is checked against it.
-    pub text_dim: usize,
     /// Width of the sinusoidal timestep features before the time MLP.
     pub time_features: usize,
     /// Where the text goes.
@@ -44,7 +42,6 @@ impl Default for DenoiserConfig {
     fn default() -> Self {
         Self {
             latent_tokens: 1,
-            text_dim: 384,
             time_features: 256,
             text_token: TextToken::Separate,
             transformer: TransformerShape::paper(),
@@ -63,29 +60,32 @@ impl DenoiserConfig {
     }
 
     /// Checks sizes; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         self.transformer.validate("denoiser.transformer", true)?;
-        if self.latent_tokens == 0 || self.text_dim == 0 {
-            return Err("denoiser: latent_tokens and text_dim must be positive".into());
-        }
-        if self.time_features < 2 || self.time_features % 2 != 0 {
-            return Err(format!(
-                "denoiser.time_features {} must be even and ≥ 2",
-                self.time_features
+        if self.latent_tokens == 0 {
+            return Err(ModelError::Config(
+                "denoiser.latent_tokens must be positive".into(),
             ));
         }
+        if self.time_features < 2 || self.time_features % 2 != 0 {
+            return Err(ModelError::Config(format!(
+                "denoiser.time_features {} must be even and ≥ 2",
+                self.time_features
+            )));
+        }
         if self.max_positions < self.tokens() {
-            return Err(format!(
+            return Err(ModelError::Config(format!(
                 "denoiser.max_positions {} < {} tokens",
                 self.max_positions,
                 self.tokens()
-            ));
+            )));
         }
         Ok(())
     }
 
-    /// A freshly initialised denoiser.
-    pub fn init(&self, device: &Device) -> Denoiser {
+    /// A freshly initialised denoiser reading `text_dim`-wide embeddings (the text encoder's
+    /// width: 384 for MiniLM, 512 for CLIP ViT-B/32).
+    pub fn init(&self, text_dim: usize, device: &Device) -> Denoiser {
         let d = self.transformer.d_model;
         let linear = |i, o| {
             LinearConfig::new(i, o)
@@ -95,7 +95,7 @@ impl DenoiserConfig {
         Denoiser {
             time_in: linear(self.time_features, d),
             time_out: linear(d, d),
-            text_proj: linear(self.text_dim, d),
+            text_proj: linear(text_dim, d),
             positions: Initializer::Uniform { min: 0.0, max: 1.0 }
                 .init([self.max_positions, d], device),
             encoder: SkipTransformerConfig::encoder(self.transformer).init(device),

@@ -1,10 +1,10 @@
 //! Latent diffusion maths: the DDPM noise schedule and training targets, the DDPM posterior,
-//! DDIM sampling, and classifier-free guidance around a [`Denoiser`].
+//! and the DDIM step and its inverse. The guided loop over them is [`crate::sampling`].
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::denoiser::Denoiser;
+use crate::error::{ModelError, Result};
 
 /// Schedule and sampler settings (the `[diffusion]` config section).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,24 +45,30 @@ impl Default for DiffusionConfig {
 
 impl DiffusionConfig {
     /// Checks ranges; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         if self.train_steps < 2 {
-            return Err("diffusion.train_steps must be ≥ 2".into());
-        }
-        if !(0.0 < self.beta_start && self.beta_start < self.beta_end && self.beta_end < 1.0) {
-            return Err("diffusion: expected 0 < beta_start < beta_end < 1".into());
-        }
-        if self.sample_steps == 0 || self.sample_steps > self.train_steps {
-            return Err(format!(
-                "diffusion.sample_steps {} must be in 1..={}",
-                self.sample_steps, self.train_steps
+            return Err(ModelError::Config(
+                "diffusion.train_steps must be ≥ 2".into(),
             ));
         }
+        if !(0.0 < self.beta_start && self.beta_start < self.beta_end && self.beta_end < 1.0) {
+            return Err(ModelError::Config(
+                "diffusion: expected 0 < beta_start < beta_end < 1".into(),
+            ));
+        }
+        if self.sample_steps == 0 || self.sample_steps > self.train_steps {
+            return Err(ModelError::Config(format!(
+                "diffusion.sample_steps {} must be in 1..={}",
+                self.sample_steps, self.train_steps
+            )));
+        }
         if !(0.0..=1.0).contains(&self.text_dropout) {
-            return Err("diffusion.text_dropout must be in [0, 1]".into());
+            return Err(ModelError::Config(
+                "diffusion.text_dropout must be in [0, 1]".into(),
+            ));
         }
         if self.eta < 0.0 {
-            return Err("diffusion.eta must be ≥ 0".into());
+            return Err(ModelError::Config("diffusion.eta must be ≥ 0".into()));
         }
         Ok(())
     }
@@ -246,6 +252,25 @@ impl Ddim {
             pred_original: x0,
         }
     }
+
+    /// The deterministic inverse of step `i`: from `z` at the level after it (`ᾱ` of the next
+    /// timestep, or `ᾱ₀` after the last) up to `timesteps[i]`, with `eps` predicted at that
+    /// timestep: `x̂₀ = (z − √(1 − ᾱ_prev) ε)/√ᾱ_prev`, `z_t = √ᾱ_t x̂₀ + √(1 − ᾱ_t) ε`. With
+    /// the same ε it undoes [`Self::step`] at η = 0 exactly (up to rounding).
+    pub fn invert_step(&self, z: Tensor<3>, eps: Tensor<3>, i: usize) -> DdimStep {
+        let t = self.timesteps[i];
+        let a_t = self.schedule.alphas_cumprod[t];
+        let a_prev = match self.prev_timestep(i) {
+            Some(p) => self.schedule.alphas_cumprod[p],
+            None => self.schedule.alphas_cumprod[0],
+        };
+        let x0 = (z - eps.clone().mul_scalar((1.0 - a_prev).sqrt())).div_scalar(a_prev.sqrt());
+        let prev = x0.clone().mul_scalar(a_t.sqrt()) + eps.mul_scalar((1.0 - a_t).sqrt());
+        DdimStep {
+            prev,
+            pred_original: x0,
+        }
+    }
 }
 
 /// Timesteps in `0..steps` for the evaluation cases `first..first + n`, spread evenly over the
@@ -255,54 +280,4 @@ pub fn spread_timesteps(first: usize, n: usize, steps: usize) -> Vec<usize> {
     (first..first + n)
         .map(|i| (((i as f64 + 0.5) * PHI).fract() * steps as f64) as usize)
         .collect()
-}
-
-/// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`.
-pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
-    eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)
-}
-
-/// Noise prediction with classifier-free guidance at timestep `t` for every sample: one
-/// denoiser pass over `[uncond; cond]` (batch 2B) when `w ≠ 1`, else a conditional pass.
-/// `text`: `[B, D]`; `uncond`: `[1, D]` (the empty prompt).
-pub fn guided_eps(
-    denoiser: &Denoiser,
-    z_t: Tensor<3>,
-    t: usize,
-    text: Tensor<2>,
-    uncond: Tensor<2>,
-    w: f64,
-) -> Tensor<3> {
-    let b = z_t.dims()[0];
-    let device = z_t.device();
-    if (w - 1.0).abs() < f64::EPSILON {
-        let ts = Tensor::<1>::full([b], t as f32, &device);
-        return denoiser.forward(z_t, ts, text, None);
-    }
-    let d = uncond.dims()[1];
-    let texts = Tensor::cat(vec![uncond.expand([b, d]), text], 0);
-    let ts = Tensor::<1>::full([2 * b], t as f32, &device);
-    let eps = denoiser.forward(Tensor::cat(vec![z_t.clone(), z_t], 0), ts, texts, None);
-    let eps_u = eps.clone().slice(s![0..b, .., ..]);
-    let eps_c = eps.slice(s![b..2 * b, .., ..]);
-    guide(eps_u, eps_c, w)
-}
-
-/// DDIM sampling from `z_T` `[B, k, d]` with guidance `w`; returns `z₀`. `noise(i)` supplies
-/// the step noise when η > 0.
-pub fn sample_latents(
-    denoiser: &Denoiser,
-    ddim: &Ddim,
-    z_t: Tensor<3>,
-    text: Tensor<2>,
-    uncond: Tensor<2>,
-    w: f64,
-    mut noise: impl FnMut(usize) -> Option<Tensor<3>>,
-) -> Tensor<3> {
-    let mut z = z_t;
-    for (i, &t) in ddim.timesteps.iter().enumerate() {
-        let eps = guided_eps(denoiser, z.clone(), t, text.clone(), uncond.clone(), w);
-        z = ddim.step(z, eps, i, noise(i)).prev;
-    }
-    z
 }

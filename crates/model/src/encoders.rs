@@ -10,6 +10,7 @@ use burn::prelude::*;
 use motion::skeleton::JOINTS;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{ModelError, Result};
 use crate::skip::{Block, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// Architecture of a [`ConditionEncoder`] (`[trajectory_encoder]`, `[keypose_encoder]`).
@@ -51,13 +52,13 @@ impl ConditionEncoderConfig {
     }
 
     /// Checks sizes; `what` names the section.
-    pub fn validate(&self, what: &str) -> Result<(), String> {
+    pub fn validate(&self, what: &str) -> Result<()> {
         self.transformer
             .validate(&format!("{what}.transformer"), self.skip)?;
         if self.channels == 0 || self.max_positions < 2 {
-            return Err(format!(
+            return Err(ModelError::Config(format!(
                 "{what}: channels > 0 and max_positions ≥ 2 expected"
-            ));
+            )));
         }
         Ok(())
     }

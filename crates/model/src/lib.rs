@@ -5,32 +5,39 @@
 //! - [`skip`]: the skip-transformer stack shared by every network;
 //! - [`vae`]: the motion VAE (`[B, T, 263]` ↔ latent `[B, k, d]`);
 //! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
-//! - [`diffusion`]: noise schedule, DDPM targets and posterior, DDIM, classifier-free guidance;
+//! - [`diffusion`]: noise schedule, DDPM targets and posterior, the DDIM step and its inverse;
+//! - [`sampling`]: the one guided DDIM sampler (classifier-free guidance, ε hooks, inversion);
 //! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective;
 //! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
-//! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants.
+//! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants;
+//! - [`error`]: the crate's error type.
 
 pub mod control;
 pub mod denoiser;
 pub mod device;
 pub mod diffusion;
 pub mod encoders;
+pub mod error;
 pub mod losses;
 pub mod recover;
+pub mod sampling;
 pub mod skip;
 pub mod vae;
 
 pub use control::{
-    ConditionTokens, Conditions, ControlConfig, ControlVariant, ControlledDenoiser, TextUpdate,
+    BranchDepth, ConditionTokens, Conditions, ControlConfig, ControlVariant, ControlledDenoiser,
+    TextUpdate,
 };
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
-pub use diffusion::{Ddim, DiffusionConfig, NoiseSchedule};
+pub use diffusion::{Ddim, DdimStep, DiffusionConfig, NoiseSchedule};
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
+pub use error::ModelError;
 pub use losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
     masked_mean, masked_pose_loss, masked_position_loss, root_aligned_mpjpe,
 };
 pub use recover::{recover_from_ric, recover_root_rot_pos};
+pub use sampling::{ConditionGuidance, Guidance, GuidedEps};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 pub use vae::{LatentDistribution, MotionVae, MotionVaeConfig};

@@ -234,7 +234,7 @@ impl Default for ControlLossConfig {
     fn default() -> Self {
         Self {
             trajectory: 1.0,
-            keypose: 2.0,
+            keypose: 1.0,
             alpha_weighting: false,
             space: ConditionLossSpace::Metres,
         }

@@ -7,6 +7,7 @@
 //! block (`Linear(2d → d)` of the concatenation). The forward pass exposes every block's
 //! output and accepts one additive residual per block (ControlNet injection).
 
+use crate::error::{ModelError, Result};
 use burn::module::Param;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::nn::transformer::{PositionWiseFeedForward, PositionWiseFeedForwardConfig};
@@ -45,24 +46,29 @@ impl TransformerShape {
     }
 
     /// Checks the shape; `what` names the config section in the message.
-    pub fn validate(&self, what: &str, skip: bool) -> Result<(), String> {
+    pub fn validate(&self, what: &str, skip: bool) -> Result<()> {
         if self.d_model == 0 || self.d_ff == 0 || self.heads == 0 || self.layers == 0 {
-            return Err(format!("{what}: every size must be positive"));
+            return Err(ModelError::Config(format!(
+                "{what}: every size must be positive"
+            )));
         }
         if self.d_model % self.heads != 0 {
-            return Err(format!(
+            return Err(ModelError::Config(format!(
                 "{what}: d_model {} is not a multiple of heads {}",
                 self.d_model, self.heads
-            ));
+            )));
         }
         if skip && self.layers % 2 == 0 {
-            return Err(format!(
+            return Err(ModelError::Config(format!(
                 "{what}: a skip stack needs an odd number of layers, found {}",
                 self.layers
-            ));
+            )));
         }
         if !(0.0..1.0).contains(&self.dropout) {
-            return Err(format!("{what}: dropout {} is not in [0, 1)", self.dropout));
+            return Err(ModelError::Config(format!(
+                "{what}: dropout {} is not in [0, 1)",
+                self.dropout
+            )));
         }
         Ok(())
     }
@@ -232,7 +238,7 @@ impl SkipTransformerConfig {
         let block = || Block::new(&self.shape, self.cross_attention, device);
         SkipTransformer {
             input_blocks: (0..n).map(|_| block()).collect(),
-            middle: block(),
+            middle: Some(block()),
             output_blocks: (0..n).map(|_| block()).collect(),
             merges: (0..n)
                 .map(|_| {
@@ -261,8 +267,8 @@ pub struct SkipOutput {
 pub struct SkipTransformer {
     /// The `n` blocks before the middle one.
     pub input_blocks: Vec<Block>,
-    /// The middle block.
-    pub middle: Block,
+    /// The middle block (absent in a stack truncated before it).
+    pub middle: Option<Block>,
     /// The `n` blocks after it.
     pub output_blocks: Vec<Block>,
     /// `Linear(2d → d)` merging each output block's input with its mirror's output.
@@ -274,7 +280,23 @@ pub struct SkipTransformer {
 impl SkipTransformer {
     /// Number of blocks `L`.
     pub fn layers(&self) -> usize {
-        2 * self.input_blocks.len() + 1
+        self.input_blocks.len() + usize::from(self.middle.is_some()) + self.output_blocks.len()
+    }
+
+    /// The stack's first `blocks` blocks in forward order (input blocks, middle, output
+    /// blocks with their merges), without the final norm: what a ControlNet branch of that
+    /// depth copies.
+    pub fn truncated(mut self, blocks: usize) -> Self {
+        let n = self.input_blocks.len();
+        self.input_blocks.truncate(blocks.min(n));
+        if blocks <= n {
+            self.middle = None;
+        }
+        let outputs = blocks.saturating_sub(n + 1);
+        self.output_blocks.truncate(outputs);
+        self.merges.truncate(outputs);
+        self.norm = None;
+        self
     }
 
     /// Runs the stack.
@@ -282,8 +304,8 @@ impl SkipTransformer {
     /// - `x`: `[B, S, d]` tokens;
     /// - `mask_pad`: `[B, S]`, true on tokens that must not be attended to;
     /// - `memory`: `[B, M, d]` for decoder stacks;
-    /// - `residuals`: `L` tensors `[B, S, d]`; residual `i` is added right after block `i`
-    ///   (the skip stack keeps the sum).
+    /// - `residuals`: up to `L` tensors `[B, S, d]`; residual `i` is added right after block
+    ///   `i` (the skip stack keeps the sum); blocks past the last residual get none.
     pub fn forward(
         &self,
         x: Tensor<3>,
@@ -292,8 +314,8 @@ impl SkipTransformer {
         residuals: Option<&[Tensor<3>]>,
     ) -> SkipOutput {
         let mut blocks = Vec::with_capacity(self.layers());
-        let add = |i: usize, h: Tensor<3>| match residuals {
-            Some(r) => h + r[i].clone(),
+        let add = |i: usize, h: Tensor<3>| match residuals.and_then(|r| r.get(i)) {
+            Some(r) => h + r.clone(),
             None => h,
         };
         let mut h = x;
@@ -301,8 +323,10 @@ impl SkipTransformer {
             h = add(blocks.len(), block.forward(h, mask_pad, memory));
             blocks.push(h.clone());
         }
-        h = add(blocks.len(), self.middle.forward(h, mask_pad, memory));
-        blocks.push(h.clone());
+        if let Some(middle) = &self.middle {
+            h = add(blocks.len(), middle.forward(h, mask_pad, memory));
+            blocks.push(h.clone());
+        }
         let n = self.input_blocks.len();
         for (k, (block, merge)) in self.output_blocks.iter().zip(&self.merges).enumerate() {
             let skip = blocks[n - 1 - k].clone();

@@ -9,6 +9,7 @@ use burn::tensor::Distribution;
 use motion::FEATURE_DIM;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{ModelError, Result};
 use crate::skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// Architecture of [`MotionVae`] (the `[vae]` config section).
@@ -51,16 +52,18 @@ impl MotionVaeConfig {
     }
 
     /// Checks sizes; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         self.transformer.validate("vae.transformer", true)?;
         if self.features == 0 || self.latent_tokens == 0 {
-            return Err("vae: features and latent_tokens must be positive".into());
+            return Err(ModelError::Config(
+                "vae: features and latent_tokens must be positive".into(),
+            ));
         }
         if self.max_frames() == 0 {
-            return Err(format!(
+            return Err(ModelError::Config(format!(
                 "vae.max_positions {} leaves no room for frames",
                 self.max_positions
-            ));
+            )));
         }
         Ok(())
     }

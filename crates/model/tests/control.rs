@@ -1,108 +1,16 @@
 //! The controlled generator at initialisation and after a training step (micro sizes, Flex).
 
-use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
-use burn::tensor::Distribution;
-use model::{
-    ConditionEncoderConfig, Conditions, ControlConfig, ControlVariant, ControlledDenoiser,
-    DenoiserConfig, TransformerShape,
-};
+use model::{BranchDepth, Conditions, ControlVariant, ControlledDenoiser};
 
-/// The device generator is process-wide: the tests here draw one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+mod common;
 
-fn shape(layers: usize) -> TransformerShape {
-    TransformerShape {
-        d_model: 16,
-        d_ff: 32,
-        heads: 2,
-        layers,
-        dropout: 0.1,
-    }
-}
+use common::{conditions, control_config as config, flat, inner, inputs, randn, seeded};
 
-fn config(variant: ControlVariant) -> ControlConfig {
-    ControlConfig {
-        variant,
-        trajectory_encoder: ConditionEncoderConfig {
-            max_positions: 16,
-            transformer: shape(3),
-            ..ConditionEncoderConfig::default()
-        },
-        keypose_encoder: ConditionEncoderConfig {
-            skip: false,
-            max_positions: 16,
-            transformer: shape(2),
-            ..ConditionEncoderConfig::default()
-        },
-        control_scale: 1.0,
-        text_update: model::TextUpdate::Clean,
-        controlnet_first_steps: 0,
-        condition_guidance: None,
-    }
-}
-
-fn denoiser_config() -> DenoiserConfig {
-    DenoiserConfig {
-        text_dim: 12,
-        time_features: 16,
-        max_positions: 4,
-        transformer: shape(3),
-        ..DenoiserConfig::default()
-    }
-}
-
-/// Every float parameter of `m`, in visiting order.
-fn flat<M: Module>(m: &M) -> Vec<f32> {
-    struct Collect(Vec<f32>);
-    impl burn::module::ModuleVisitor for Collect {
-        fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
-            self.0
-                .extend(p.val().into_data().try_to_vec::<f32>().unwrap());
-        }
-    }
-    let mut c = Collect(Vec::new());
-    m.visit(&mut c);
-    c.0
-}
-
-fn randn<const D: usize>(s: [usize; D], device: &Device) -> Tensor<D> {
-    Tensor::random(s, Distribution::Normal(0.0, 1.0), device)
-}
-
-/// Batch of 2 with a 10-frame window: trajectories of joints 0 and 10 on frames 0..6, the
-/// keypose on frame 0.
-fn conditions(device: &Device) -> Conditions {
-    let (b, n) = (2, 10);
-    let mut tm = vec![0.0f32; b * n * 22];
-    let mut km = vec![0.0f32; b * n * 22];
-    for i in 0..b {
-        for f in 0..6 {
-            tm[(i * n + f) * 22] = 1.0;
-            tm[(i * n + f) * 22 + 10] = 1.0;
-        }
-        for j in 0..22 {
-            km[i * n * 22 + j] = 1.0;
-        }
-    }
-    let tm = Tensor::<3>::from_data(TensorData::new(tm, [b, n, 22]), device);
-    let km = Tensor::<3>::from_data(TensorData::new(km, [b, n, 22]), device);
-    Conditions {
-        trajectory: randn([b, n, 22, 3], device) * tm.clone().unsqueeze_dim::<4>(3),
-        trajectory_mask: tm,
-        keypose: randn([b, n, 22, 3], device) * km.clone().unsqueeze_dim::<4>(3),
-        keypose_mask: km,
-    }
-}
-
-/// A latent `[2, 1, 16]`, timesteps 10 and 900, and text embeddings `[2, 12]`.
-fn inputs(device: &Device) -> (Tensor<3>, Tensor<1>, Tensor<2>) {
-    (
-        randn([2, 1, 16], device),
-        Tensor::<1>::from_floats([10.0, 900.0], device),
-        randn([2, 12], device),
-    )
+/// The micro denoiser of these tests (3 blocks).
+fn denoiser_config() -> model::DenoiserConfig {
+    common::denoiser_config(3)
 }
 
 /// `steps` AdamW steps (lr 1e-3) of `g` towards `target` at `(z_t, t, text)` under `c`.
@@ -129,10 +37,8 @@ fn fit(
 
 #[test]
 fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dev = Device::flex();
-    dev.seed(3);
-    let base = denoiser_config().init(&dev);
+    let (dev, _serial) = seeded(3);
+    let base = denoiser_config().init(common::TEXT_DIM, &dev);
     let c = conditions(&dev);
     let (z, t, text) = inputs(&dev);
     let plain = base
@@ -152,11 +58,9 @@ fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
 
 #[test]
 fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dev = Device::flex();
-    dev.seed(4);
+    let (dev, _serial) = seeded(4);
     let ad = dev.clone().autodiff();
-    let base = denoiser_config().init(&ad);
+    let base = denoiser_config().init(common::TEXT_DIM, &ad);
     let mut g = config(ControlVariant::Full).init(base, &ad);
     let c = conditions(&ad);
     let (z, t, text) = inputs(&ad);
@@ -209,12 +113,7 @@ fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
         z.clone().inner(),
         t.clone().inner(),
         text.clone().inner(),
-        &Conditions {
-            trajectory: c.trajectory.clone().inner(),
-            trajectory_mask: c.trajectory_mask.clone().inner(),
-            keypose: c.keypose.clone().inner(),
-            keypose_mask: c.keypose_mask.clone().inner(),
-        },
+        &inner(&c),
     );
     let b = g.forward(z.inner(), t.inner(), text.inner(), &c2);
     assert!((a - b).abs().max().into_scalar::<f32>() > 1e-6);
@@ -222,7 +121,6 @@ fn a_step_moves_only_the_trainable_parts_and_gradients_reach_the_encoders() {
 
 #[test]
 fn condition_losses_count_joint_frames_and_keypose_frames() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dev = Device::default();
     // two samples of 3 frames: a keypose on frame 1 of sample 0 (all 22 joints), none in
     // sample 1; every coordinate off by 0.1 m
@@ -242,10 +140,8 @@ fn condition_losses_count_joint_frames_and_keypose_frames() {
 
 #[test]
 fn the_in_place_text_update_accumulates_the_keypose_term_across_steps() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dev = Device::flex();
-    dev.seed(5);
-    let base = denoiser_config().init(&dev).valid();
+    let (dev, _serial) = seeded(5);
+    let base = denoiser_config().init(common::TEXT_DIM, &dev).valid();
     let c = conditions(&dev);
     let (z, t, text) = inputs(&dev);
     let clean = config(ControlVariant::Full)
@@ -286,11 +182,10 @@ fn the_in_place_text_update_accumulates_the_keypose_term_across_steps() {
 
 #[test]
 fn in_the_controlnet_first_phase_only_the_trajectory_branch_trains() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let dev = Device::flex();
-    dev.seed(6);
+    let (dev, _serial) = seeded(6);
     let ad = dev.clone().autodiff();
-    let mut g = config(ControlVariant::Full).init(denoiser_config().init(&ad), &ad);
+    let mut g =
+        config(ControlVariant::Full).init(denoiser_config().init(common::TEXT_DIM, &ad), &ad);
     assert!(g.chains_controlnet());
     g.controlnet_only = true;
     let c = conditions(&ad);
@@ -313,12 +208,7 @@ fn in_the_controlnet_first_phase_only_the_trajectory_branch_trains() {
         text.clone().inner(),
         None,
     );
-    let c = Conditions {
-        trajectory: c.trajectory.inner(),
-        trajectory_mask: c.trajectory_mask.inner(),
-        keypose: c.keypose.inner(),
-        keypose_mask: c.keypose_mask.inner(),
-    };
+    let c = inner(&c);
     let (zi, ti, texti) = (z.inner(), t.inner(), text.inner());
     let first = g.forward(zi.clone(), ti.clone(), texti.clone(), &c);
     assert_ne!(first.into_data(), plain.clone().into_data());
@@ -328,4 +218,98 @@ fn in_the_controlnet_first_phase_only_the_trajectory_branch_trains() {
         full.forward(zi, ti, texti, &c).into_data(),
         plain.into_data()
     );
+}
+
+/// The largest change of the output of `g` at `(z, t, text)` when `change` replaces parts
+/// of the conditions `c` by fresh random values.
+fn sensitivity(
+    g: &ControlledDenoiser,
+    (z, t, text): (&Tensor<3>, &Tensor<1>, &Tensor<2>),
+    c: &Conditions,
+    change: impl Fn(&mut Conditions, &Conditions),
+) -> f32 {
+    let fresh = conditions(&z.device());
+    let mut other = c.clone();
+    change(&mut other, &fresh);
+    let a = g.forward(z.clone(), t.clone(), text.clone(), c);
+    let b = g.forward(z.clone(), t.clone(), text.clone(), &other);
+    (a - b).abs().max().into_scalar::<f32>()
+}
+
+#[test]
+fn every_variant_trains_its_own_branches_and_reads_both_conditions() {
+    for (seed, variant) in [
+        (11, ControlVariant::SingleControlNet),
+        (12, ControlVariant::DoubleControlNet),
+        (13, ControlVariant::GlobalKeypose),
+    ] {
+        let (dev, _serial) = seeded(seed);
+        let ad = dev.clone().autodiff();
+        let g = config(variant).init(denoiser_config().init(common::TEXT_DIM, &ad), &ad);
+        let c = conditions(&ad);
+        let (z, t, text) = inputs(&ad);
+        let target = randn([2, 1, 16], &ad);
+        let controlnet_before = flat(&g.controlnet);
+        let adapter_before = g.adapter.as_ref().map(flat);
+        let g = fit(g, 8, (&z, &t, &text), &c, &target).valid();
+        assert_ne!(
+            flat(&g.controlnet),
+            controlnet_before,
+            "{variant:?}: ControlNet"
+        );
+        if let Some(before) = adapter_before {
+            let after = flat(g.adapter.as_ref().expect("same variant"));
+            assert_ne!(after, before, "{variant:?}: keypose branch did not train");
+        }
+        let at = (&z.inner(), &t.inner(), &text.inner());
+        let c = inner(&c);
+        let keypose = sensitivity(&g, at, &c, |o, f| o.keypose = f.keypose.clone());
+        let trajectory = sensitivity(&g, at, &c, |o, f| o.trajectory = f.trajectory.clone());
+        assert!(
+            keypose > 1e-6,
+            "{variant:?}: the keypose does not reach the output"
+        );
+        assert!(
+            trajectory > 1e-6,
+            "{variant:?}: the trajectory does not reach the output"
+        );
+    }
+}
+
+#[test]
+fn branches_of_four_blocks_copy_the_first_blocks_and_start_as_the_denoiser() {
+    let (dev, _serial) = seeded(14);
+    let ad = dev.clone().autodiff();
+    let base = common::denoiser_config(9).init(common::TEXT_DIM, &ad);
+    let mut cfg = config(ControlVariant::Full);
+    cfg.branch_blocks = BranchDepth::Blocks(4);
+    let g = cfg.init(base.clone(), &ad);
+    let adapter = g.adapter.as_ref().expect("the full method has an adapter");
+    for branch in [&g.controlnet, adapter] {
+        assert_eq!(branch.heads.len(), 4);
+        assert_eq!(branch.copy.encoder.layers(), 4);
+        assert!(branch.copy.encoder.middle.is_none() && branch.copy.encoder.norm.is_none());
+    }
+    let c = conditions(&ad);
+    let (z, t, text) = inputs(&ad);
+    let plain = base.valid().forward(
+        z.clone().inner(),
+        t.clone().inner(),
+        text.clone().inner(),
+        None,
+    );
+    let at_init = g.clone().valid().forward(
+        z.clone().inner(),
+        t.clone().inner(),
+        text.clone().inner(),
+        &inner(&c),
+    );
+    assert_eq!(at_init.into_data(), plain.clone().into_data());
+    // a third of the whole copy's parameters: 4 of 9 blocks, no merges, no final norm
+    let whole = config(ControlVariant::Full).init(base, &ad);
+    assert!(flat(&g.controlnet).len() * 2 < flat(&whole.controlnet).len());
+    let target = randn([2, 1, 16], &ad);
+    let g = fit(g, 6, (&z, &t, &text), &c, &target).valid();
+    let moved = g.forward(z.inner(), t.inner(), text.inner(), &inner(&c));
+    assert_ne!(moved.into_data(), plain.into_data());
 }

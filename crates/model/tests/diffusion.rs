@@ -3,7 +3,8 @@
 use burn::prelude::*;
 use burn::tensor::Tolerance;
 use model::DiffusionConfig;
-use model::diffusion::{Ddim, NoiseSchedule, guide, spread_timesteps};
+use model::diffusion::{Ddim, NoiseSchedule, spread_timesteps};
+use model::sampling::guide;
 
 #[test]
 fn scaled_linear_schedule_matches_its_definition() {

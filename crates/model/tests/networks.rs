@@ -3,22 +3,13 @@
 use burn::module::Module;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
-use burn::tensor::{Distribution, Tolerance};
+use burn::tensor::Tolerance;
 use model::losses::FeatureNorm;
-use model::{
-    DenoiserConfig, MotionVaeConfig, SkipTransformerConfig, TextToken, TransformerShape,
-    VaeLossConfig,
-};
+use model::{DenoiserConfig, MotionVaeConfig, SkipTransformerConfig, TextToken, VaeLossConfig};
 
-fn shape(d: usize, layers: usize) -> TransformerShape {
-    TransformerShape {
-        d_model: d,
-        d_ff: 2 * d,
-        heads: 2,
-        layers,
-        dropout: 0.1,
-    }
-}
+mod common;
+
+use common::{TEXT_DIM, randn, shape};
 
 fn vae_config() -> MotionVaeConfig {
     MotionVaeConfig {
@@ -29,28 +20,11 @@ fn vae_config() -> MotionVaeConfig {
 }
 
 fn denoiser_config() -> DenoiserConfig {
-    DenoiserConfig {
-        text_dim: 12,
-        time_features: 16,
-        max_positions: 4,
-        transformer: shape(16, 5),
-        ..DenoiserConfig::default()
-    }
+    common::denoiser_config(5)
 }
-
-/// The device generator is process-wide: every test here holds this lock while it draws, so
-/// each one sees the same numbers whatever runs beside it.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn device() -> (Device, std::sync::MutexGuard<'static, ()>) {
-    let guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let d = Device::flex();
-    d.seed(7);
-    (d, guard)
-}
-
-fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
-    Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
+    common::seeded(7)
 }
 
 fn norm(device: &Device) -> FeatureNorm {
@@ -106,6 +80,7 @@ fn shapes_are_validated_with_the_field_named() {
     assert!(
         s.validate("vae.transformer", true)
             .unwrap_err()
+            .to_string()
             .contains("odd")
     );
     s.layers = 3;
@@ -113,6 +88,7 @@ fn shapes_are_validated_with_the_field_named() {
     assert!(
         s.validate("vae.transformer", true)
             .unwrap_err()
+            .to_string()
             .contains("vae.transformer")
     );
 }
@@ -227,7 +203,7 @@ fn a_few_adamw_steps_reduce_the_vae_loss_on_a_fixed_batch() {
 fn a_few_adamw_steps_reduce_the_denoiser_loss_on_a_fixed_batch() {
     let (dev, _serial) = device();
     let ad = dev.clone().autodiff();
-    let mut den = denoiser_config().init(&ad);
+    let mut den = denoiser_config().init(TEXT_DIM, &ad);
     let z = randn([8, 1, 16], &ad);
     let eps = randn([8, 1, 16], &ad);
     let t = Tensor::<1>::from_floats([5., 100., 250., 400., 600., 750., 900., 999.], &ad);
@@ -252,7 +228,7 @@ fn save_then_load_gives_identical_outputs() {
     let (dev, _serial) = device();
     let dir = tempfile::tempdir().unwrap();
     let vae = vae_config().init(&dev);
-    let den = denoiser_config().init(&dev);
+    let den = denoiser_config().init(TEXT_DIM, &dev);
     vae.clone().save_file(dir.path().join("vae.bpk")).unwrap();
     den.clone().save_file(dir.path().join("den.bpk")).unwrap();
     dev.seed(99); // fresh weights differ from the saved ones
@@ -261,7 +237,7 @@ fn save_then_load_gives_identical_outputs() {
         .try_load_file(dir.path().join("vae.bpk"))
         .unwrap();
     let den2 = denoiser_config()
-        .init(&dev)
+        .init(TEXT_DIM, &dev)
         .try_load_file(dir.path().join("den.bpk"))
         .unwrap();
     let x = randn([2, 10, 263], &dev);
@@ -286,7 +262,7 @@ fn the_text_token_variants_have_their_token_counts() {
     assert_eq!(cfg.tokens(), 3);
     cfg.text_token = TextToken::AddToTime;
     assert_eq!(cfg.tokens(), 2);
-    let den = cfg.init(&dev).valid();
+    let den = cfg.init(TEXT_DIM, &dev).valid();
     let out = den.forward_blocks(
         randn([2, 1, 16], &dev),
         Tensor::from_floats([1.0, 2.0], &dev),

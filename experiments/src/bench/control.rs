@@ -7,15 +7,15 @@ use anyhow::Result;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use data::TRAJECTORY_JOINTS;
+use model::sampling::{ConditionGuidance, Guidance, denoise};
 use model::{
     Backend, Conditions, ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig,
     FeatureNorm, MotionVaeConfig, PositionNorm,
 };
 use motion::skeleton::JOINTS;
 
-use crate::bench::Measurement;
-use crate::bench_mld::{randn, seconds};
-use crate::evaluate::{ControlGuidance, Driver, denoise};
+use super::mld::{TEXT_DIM, randn, seconds};
+use super::timer::Measurement;
 use crate::train_control::{ConditionNorm, GeneratorLoss};
 
 /// Random normalised conditions for `b` windows of `n` frames: the six evaluation joints on
@@ -62,28 +62,30 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
             keypose: PositionNorm::new(&unit(0.0, 66), &unit(1.0, 66), &dev),
         },
     };
-    let mut model = ControlConfig::default().init(den_cfg.init(&ad), &ad);
+    let mut model = ControlConfig::default().init(den_cfg.init(TEXT_DIM, &ad), &ad);
     let mut optim = AdamWConfig::new()
         .with_epsilon(1e-8)
         .with_weight_decay(0.0)
         .init();
     let motion = randn([b, n, 263], &dev).mul_scalar(0.1);
     let frame_mask = Tensor::<2>::ones([b, n], &dev);
-    let text = randn([b, den_cfg.text_dim], &ad);
+    let text = randn([b, TEXT_DIM], &ad);
     let c = conditions(b, n, &ad);
     let t = model::diffusion::spread_timesteps(0, b, 1000);
     let [k, d] = [den_cfg.latent_tokens, den_cfg.transformer.d_model];
     let step = seconds(3, || {
         let noise = randn([b, k, d], &ad);
-        let [total, ..] = loss.terms(
-            &model,
-            motion.clone(),
-            frame_mask.clone(),
-            text.clone(),
-            c.clone(),
-            &t,
-            noise,
-        );
+        let total = loss
+            .terms(
+                &model,
+                motion.clone(),
+                frame_mask.clone(),
+                text.clone(),
+                c.clone(),
+                &t,
+                noise,
+            )
+            .total;
         let g = GradientsParams::from_grads(total.backward(), &model);
         model = optim.step(1e-4, model.clone(), g);
         let _ = model.trajectory_encoder.embedding.weight.val().into_data();
@@ -94,37 +96,29 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
     let diffusion = DiffusionConfig::default();
     let ddim = diffusion.ddim();
     let c = conditions(1, n, &dev);
-    let text = randn([1, den_cfg.text_dim], &dev);
-    let empty = randn([1, den_cfg.text_dim], &dev);
-    let latency = |driver: Driver| {
+    let text = randn([1, TEXT_DIM], &dev);
+    let empty = randn([1, TEXT_DIM], &dev);
+    let latency = |wiring: ConditionGuidance| {
         seconds(3, || {
+            let guidance = Guidance::Controlled {
+                model: &model,
+                conditions: &c,
+                w: diffusion.guidance,
+                wiring,
+            };
             let z = randn([1, k, d], &dev);
-            let z0 = denoise(
-                &driver,
-                &ddim,
-                diffusion.guidance,
-                z,
-                text.clone(),
-                empty.clone(),
-                &c,
-            );
+            let z0 = denoise(&ddim, guidance, z, text.clone(), empty.clone());
             let _ = vae.decode(z0, Tensor::ones([1, n], &dev)).into_data();
         })
     };
-    let cond_half = latency(Driver::Controlled(
-        &model,
-        ControlGuidance::Separate {
-            conditions: diffusion.guidance,
-        },
-    ));
+    let cond_half = latency(ConditionGuidance::Separate {
+        conditions: diffusion.guidance,
+    });
     // a condition scale apart from the text's adds the frozen denoiser's pass with the text
-    let separate = latency(Driver::Controlled(
-        &model,
-        ControlGuidance::Separate {
-            conditions: diffusion.guidance / 3.0,
-        },
-    ));
-    let both = latency(Driver::Controlled(&model, ControlGuidance::Both));
+    let separate = latency(ConditionGuidance::Separate {
+        conditions: diffusion.guidance / 3.0,
+    });
+    let both = latency(ConditionGuidance::Both);
     Ok(vec![
         Measurement {
             name: "control_train_step_batch64_40frames_paper_s".into(),

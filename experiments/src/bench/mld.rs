@@ -1,34 +1,27 @@
 //! `s2a bench mld`: train-step times of the paper-sized VAE and denoiser and the latency of one
 //! guided 50-step DDIM sample plus decoding 40 frames, on the default device.
 
-use std::time::Instant;
-
 use anyhow::Result;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use model::diffusion::sample_latents;
+use model::sampling::{Guidance, denoise};
 use model::{
     Backend, DenoiserConfig, DiffusionConfig, FeatureNorm, MotionVaeConfig, VaeLossConfig,
 };
 
-use crate::bench::Measurement;
+use super::timer::{Measurement, time_per_call};
 
-/// Seconds per call of `f`: the median of `runs` timed calls after one warm-up call.
-pub(crate) fn seconds(runs: usize, mut f: impl FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+/// Width of the text embeddings the benchmarks feed (the default encoder's).
+pub(super) const TEXT_DIM: usize = 384;
+
+/// Median seconds per call of `f` over `runs` timed calls after a warm-up call.
+pub(super) fn seconds(runs: usize, f: impl FnMut()) -> f64 {
+    time_per_call(runs, 0.0, f).median
 }
 
-pub(crate) fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
+/// Standard-normal inputs.
+pub(super) fn randn<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
 }
 
@@ -115,7 +108,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
     });
 
     let den_cfg = DenoiserConfig::default();
-    let mut den = den_cfg.init(&ad);
+    let mut den = den_cfg.init(TEXT_DIM, &ad);
     let mut optim = AdamWConfig::new()
         .with_epsilon(1e-8)
         .with_weight_decay(0.0)
@@ -123,7 +116,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
     let z = randn([64, 1, 256], &ad);
     let eps = randn([64, 1, 256], &ad);
     let t = Tensor::<1>::random([64], Distribution::Uniform(0.0, 999.0), &ad);
-    let text = randn([64, den_cfg.text_dim], &ad);
+    let text = randn([64, TEXT_DIM], &ad);
     let den_step = seconds(10, || {
         let l = (den.forward(z.clone(), t.clone(), text.clone(), None) - eps.clone())
             .powi_scalar(2)
@@ -137,18 +130,15 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
     let vae = vae.valid();
     let diffusion = DiffusionConfig::default();
     let ddim = diffusion.ddim();
-    let text = randn([1, den_cfg.text_dim], &dev);
-    let empty = randn([1, den_cfg.text_dim], &dev);
+    let text = randn([1, TEXT_DIM], &dev);
+    let empty = randn([1, TEXT_DIM], &dev);
     let sample = seconds(5, || {
-        let z0 = sample_latents(
-            &den,
-            &ddim,
-            randn([1, 1, 256], &dev),
-            text.clone(),
-            empty.clone(),
-            diffusion.guidance,
-            |_| None,
-        );
+        let guidance = Guidance::Text {
+            denoiser: &den,
+            w: diffusion.guidance,
+        };
+        let z = randn([1, 1, 256], &dev);
+        let z0 = denoise(&ddim, guidance, z, text.clone(), empty.clone());
         let m = vae.decode(z0, Tensor::ones([1, 40], &dev));
         let _ = m.into_data();
     });

@@ -1,64 +1,13 @@
-//! Benchmarks printed as one JSON object per line: `{"name": ..., "value": ..., "unit": ...}`.
-//! Speed targets live here, never in timed unit tests.
+//! Benchmarks of the data side: `process_file`, `recover_from_ric`, `prepare`, `synth`, the
+//! condition pipeline and the text encoder.
 
 use std::time::Instant;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
 use motion::{FEET_THRESHOLD, Skeleton, process_file, recover_from_ric};
-use serde::Serialize;
 
-/// One measurement.
-#[derive(Debug, Clone, Serialize)]
-pub struct Measurement {
-    /// Benchmark name.
-    pub name: String,
-    /// The measured value.
-    pub value: f64,
-    /// Unit of `value`.
-    pub unit: &'static str,
-}
-
-/// The names `s2a bench NAME` accepts.
-pub const BENCHMARKS: [&str; 8] = [
-    "process_file",
-    "recover_from_ric",
-    "prepare",
-    "synth",
-    "conditions",
-    "text",
-    "mld",
-    "control",
-];
-
-/// Median of `samples` (sorted in place).
-fn median(samples: &mut [f64]) -> f64 {
-    samples.sort_by(f64::total_cmp);
-    samples[samples.len() / 2]
-}
-
-/// Wall time of one call, seconds: the median and the fastest of many.
-struct Timing {
-    median: f64,
-    min: f64,
-}
-
-/// Runs `f` repeatedly (at least 20 times and about `budget_s` seconds).
-fn time_per_call(budget_s: f64, mut f: impl FnMut()) -> Timing {
-    f();
-    let mut samples = Vec::new();
-    let start = Instant::now();
-    while samples.len() < 20 || start.elapsed().as_secs_f64() < budget_s {
-        let t = Instant::now();
-        f();
-        samples.push(t.elapsed().as_secs_f64());
-    }
-    let median = median(&mut samples);
-    Timing {
-        median,
-        min: samples[0],
-    }
-}
+use super::timer::{Measurement, time_per_call};
 
 /// A 170-frame procedural clip: the first walking clip of seed 0 played forward then backward.
 fn walk_170() -> Vec<motion::Pose> {
@@ -71,10 +20,10 @@ fn walk_170() -> Vec<motion::Pose> {
 }
 
 /// `process_file` on one 170-frame clip, on one thread.
-fn bench_process_file() -> Vec<Measurement> {
+pub fn bench_process_file() -> Vec<Measurement> {
     let clip = walk_170();
     let target = Skeleton::default();
-    let s = time_per_call(3.0, || {
+    let s = time_per_call(20, 3.0, || {
         std::hint::black_box(
             process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"),
         );
@@ -100,10 +49,10 @@ fn bench_process_file() -> Vec<Measurement> {
 }
 
 /// Plain `recover_from_ric` on one 169-row clip.
-fn bench_recover() -> Vec<Measurement> {
+pub fn bench_recover() -> Vec<Measurement> {
     let clip = walk_170();
     let rows = process_file(&clip, &Skeleton::default(), FEET_THRESHOLD).expect("valid clip");
-    let s = time_per_call(1.0, || {
+    let s = time_per_call(20, 1.0, || {
         std::hint::black_box(recover_from_ric(std::hint::black_box(&rows)));
     });
     vec![Measurement {
@@ -114,7 +63,7 @@ fn bench_recover() -> Vec<Measurement> {
 }
 
 /// `prepare` of 400 procedural clips (2–8 s) on all cores, with and without mirroring.
-fn bench_prepare() -> Result<Vec<Measurement>> {
+pub fn bench_prepare() -> Result<Vec<Measurement>> {
     let dir = tempfile::tempdir()?;
     let clips = 400;
     synth(&SynthOptions {
@@ -152,7 +101,7 @@ fn bench_prepare() -> Result<Vec<Measurement>> {
 }
 
 /// `synth` of 2,000 clips (joints, texts, splits, manifest) on all cores.
-fn bench_synth() -> Result<Vec<Measurement>> {
+pub fn bench_synth() -> Result<Vec<Measurement>> {
     let dir = tempfile::tempdir()?;
     let t = Instant::now();
     synth(&SynthOptions {
@@ -179,7 +128,7 @@ fn bench_synth() -> Result<Vec<Measurement>> {
 /// The data pipeline on 400 procedural clips: loading the train split, building one epoch of
 /// paper-mode training items (window, conditions, augmented 2D view) on one thread, and
 /// batching them (64 per batch) into Flex tensors.
-fn bench_conditions() -> Result<Vec<Measurement>> {
+pub fn bench_conditions() -> Result<Vec<Measurement>> {
     use burn::data::dataloader::batcher::Batcher;
     use data::conditions::condition_stats;
     use data::{ConditionBatcher, ConditionConfig, ConditionDataset, KeyposeTable};
@@ -239,7 +188,7 @@ fn bench_conditions() -> Result<Vec<Measurement>> {
 
 /// The default text encoder (all-MiniLM-L6-v2, Candle on the CPU): texts per second for
 /// batches of 1 and 64 simplified texts, and the embedding cache's hit path.
-fn bench_text() -> Result<Vec<Measurement>> {
+pub fn bench_text() -> Result<Vec<Measurement>> {
     use text::{EmbeddingCache, SentenceBert, TextEncoder};
     let encoder = SentenceBert::load(&text::default_model_dir())?;
     let words = [
@@ -272,17 +221,17 @@ fn bench_text() -> Result<Vec<Measurement>> {
         .collect();
     let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
     let mut k = 0;
-    let single = time_per_call(3.0, || {
+    let single = time_per_call(20, 3.0, || {
         encoder.encode(&refs[k % 64..k % 64 + 1]).expect("encode");
         k += 1;
     });
-    let batch = time_per_call(6.0, || {
+    let batch = time_per_call(20, 6.0, || {
         encoder.encode(&refs).expect("encode");
     });
     let dir = tempfile::tempdir()?;
     let mut cache = EmbeddingCache::open(dir.path(), &encoder)?;
     cache.lookup(&refs, &encoder)?;
-    let hits = time_per_call(1.0, || {
+    let hits = time_per_call(20, 1.0, || {
         cache.lookup(&refs, &encoder).expect("cached");
     });
     Ok(vec![
@@ -302,30 +251,4 @@ fn bench_text() -> Result<Vec<Measurement>> {
             unit: "texts/s",
         },
     ])
-}
-
-/// Runs the benchmark called `name`, or all of them for `None`.
-pub fn run(name: Option<&str>) -> Result<Vec<Measurement>> {
-    let names: Vec<&str> = match name {
-        None => BENCHMARKS.to_vec(),
-        Some(n) if BENCHMARKS.contains(&n) => vec![n],
-        Some(n) => bail!(
-            "unknown benchmark {n:?}; available: {}",
-            BENCHMARKS.join(", ")
-        ),
-    };
-    let mut out = Vec::new();
-    for n in names {
-        out.extend(match n {
-            "process_file" => bench_process_file(),
-            "recover_from_ric" => bench_recover(),
-            "prepare" => bench_prepare()?,
-            "conditions" => bench_conditions()?,
-            "text" => bench_text()?,
-            "mld" => crate::bench_mld::bench_mld()?,
-            "control" => crate::bench_control::bench_control()?,
-            _ => bench_synth()?,
-        });
-    }
-    Ok(out)
 }

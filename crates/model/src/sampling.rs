@@ -1,0 +1,261 @@
+//! The one guided DDIM sampler behind every generation path (`sample`, `evaluate`, the end of
+//! `train-mld`, the benchmarks, and later inference guidance, inversion and blending).
+//!
+//! - [`Guidance`] names the network and how classifier-free guidance combines its passes;
+//! - [`GuidedEps`] turns it into a guided noise prediction `ε(z_t, t)` (a [`NoisePredictor`]),
+//!   keeping the state the in-place text update carries from step to step;
+//! - [`run`] walks a range of the DDIM timesteps forwards (denoising, η honoured) or backwards
+//!   (deterministic DDIM inversion), with a [`StepHook`] that may correct ε after the network
+//!   call and sees `x̂₀` at every step.
+
+use std::ops::Range;
+
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use serde::{Deserialize, Serialize};
+
+use crate::control::{ConditionTokens, Conditions, ControlledDenoiser};
+use crate::denoiser::Denoiser;
+use crate::diffusion::{Ddim, DdimStep};
+use crate::error::{ModelError, Result};
+
+/// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`, all `[B, k, d]`.
+pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
+    eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)
+}
+
+/// How guidance treats the controlled generator's conditions `c`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConditionGuidance {
+    /// Text and conditions guided by their own scales:
+    /// `ε = ε(∅) + w (ε(a) − ε(∅)) + w_c (ε(a, c) − ε(a))`, with the frozen denoiser for
+    /// `ε(∅)` and `ε(a)`. `w_c = w` is the official sampler, `ε(∅) + w (ε(a, c) − ε(∅))` (two
+    /// passes instead of three), and the paper's Eq. (cfg) on a text-guided base prediction.
+    Separate {
+        /// `w_c`.
+        conditions: f64,
+    },
+    /// The control in both halves: `ε = ε(∅, c) + w (ε(a, c) − ε(∅, c))`, so that `w` scales
+    /// the text alone and the conditions act at scale 1.
+    Both,
+}
+
+/// The network a sampling run calls and how its guided ε is formed.
+#[derive(Clone, Copy)]
+pub enum Guidance<'a> {
+    /// Text only, with the MLD denoiser: `ε(∅) + w (ε(a) − ε(∅))` in one pass over the
+    /// batch `[∅; a]`, or a single conditional pass when `w = 1`.
+    Text {
+        /// The denoiser.
+        denoiser: &'a Denoiser,
+        /// Text scale `w`.
+        w: f64,
+    },
+    /// The controlled generator under `conditions`, text scale `w`.
+    Controlled {
+        /// The generator (its frozen denoiser gives the condition-free passes).
+        model: &'a ControlledDenoiser,
+        /// The 3D conditions, `[B, N, 22, 3]` and masks.
+        conditions: &'a Conditions,
+        /// Text scale `w`.
+        w: f64,
+        /// How the conditions are guided.
+        wiring: ConditionGuidance,
+    },
+}
+
+/// A noise prediction at `(z_t, t)`: what [`run`] calls once per step.
+pub trait NoisePredictor {
+    /// `ε` `[B, k, d]` for `z_t` `[B, k, d]` at timestep `t` (every sample).
+    fn eps(&mut self, z_t: Tensor<3>, t: usize) -> Tensor<3>;
+}
+
+/// [`Guidance`] with its texts: the guided ε of every step. Under the in-place text update
+/// the embeddings carry the keypose term from one step to the next.
+pub struct GuidedEps<'a> {
+    guidance: Guidance<'a>,
+    tokens: Option<ConditionTokens>,
+    text: Tensor<2>,
+    empty: Tensor<2>,
+}
+
+impl<'a> GuidedEps<'a> {
+    /// `text`: `[B, D]` action embeddings; `empty`: `[B, D]` or `[1, D]` the empty prompt. The
+    /// controlled generator's conditions are encoded here, once.
+    pub fn new(guidance: Guidance<'a>, text: Tensor<2>, empty: Tensor<2>) -> Self {
+        let tokens = match guidance {
+            Guidance::Controlled {
+                model, conditions, ..
+            } => Some(model.encode(conditions)),
+            Guidance::Text { .. } => None,
+        };
+        let [b, d] = text.dims();
+        Self {
+            guidance,
+            tokens,
+            text,
+            empty: empty.expand([b, d]),
+        }
+    }
+
+    /// The text pair's guided ε with the denoiser alone.
+    fn text_only(&self, denoiser: &Denoiser, z: Tensor<3>, t: usize, w: f64) -> Tensor<3> {
+        let b = z.dims()[0];
+        let device = z.device();
+        if (w - 1.0).abs() < f64::EPSILON {
+            let ts = Tensor::<1>::full([b], t as f32, &device);
+            return denoiser.forward(z, ts, self.text.clone(), None);
+        }
+        let texts = Tensor::cat(vec![self.empty.clone(), self.text.clone()], 0);
+        let ts = Tensor::<1>::full([2 * b], t as f32, &device);
+        let eps = denoiser.forward(Tensor::cat(vec![z.clone(), z], 0), ts, texts, None);
+        let eps_u = eps.clone().slice(s![0..b, .., ..]);
+        let eps_c = eps.slice(s![b..2 * b, .., ..]);
+        guide(eps_u, eps_c, w)
+    }
+}
+
+impl NoisePredictor for GuidedEps<'_> {
+    fn eps(&mut self, z: Tensor<3>, t: usize) -> Tensor<3> {
+        let (model, conditions, w, wiring) = match self.guidance {
+            Guidance::Text { denoiser, w } => return self.text_only(denoiser, z, t, w),
+            Guidance::Controlled {
+                model,
+                conditions,
+                w,
+                wiring,
+            } => (model, conditions, w, wiring),
+        };
+        let b = z.dims()[0];
+        let ts = Tensor::<1>::full([b], t as f32, &z.device());
+        let tokens = self.tokens.as_ref();
+        match wiring {
+            ConditionGuidance::Both => {
+                let (eps_u, next) = model.step(
+                    z.clone(),
+                    ts.clone(),
+                    self.empty.clone(),
+                    conditions,
+                    tokens,
+                );
+                self.empty = next;
+                let (eps_c, next) = model.step(z, ts, self.text.clone(), conditions, tokens);
+                self.text = next;
+                guide(eps_u, eps_c, w)
+            }
+            ConditionGuidance::Separate { conditions: w_c } => {
+                let base = &model.base;
+                let eps_u = base.forward(z.clone(), ts.clone(), self.empty.clone(), None);
+                let eps_a = (w_c != w)
+                    .then(|| base.forward(z.clone(), ts.clone(), self.text.clone(), None));
+                let (eps_c, next) = model.step(z, ts, self.text.clone(), conditions, tokens);
+                self.text = next;
+                match eps_a {
+                    None => guide(eps_u, eps_c, w),
+                    Some(eps_a) => guide(eps_u, eps_a.clone(), w) + (eps_c - eps_a).mul_scalar(w_c),
+                }
+            }
+        }
+    }
+}
+
+/// Which way [`run`] walks the timesteps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Denoising, `z_{τ_i} → z_{τ_{i+1}}`, with step noise when the sampler's η > 0.
+    Denoise,
+    /// Deterministic DDIM inversion, `z_{τ_{i+1}} → z_{τ_i}` over the range in reverse (η
+    /// is not used).
+    Invert,
+}
+
+/// Where a step is: its index in the DDIM timesteps and the timestep `t` the network sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepInfo {
+    /// Index into [`Ddim::timesteps`].
+    pub index: usize,
+    /// The timestep.
+    pub t: usize,
+    /// The direction of the run.
+    pub direction: Direction,
+}
+
+/// Called around every step of [`run`].
+pub trait StepHook {
+    /// The ε the step uses, given the network's `eps` at `z_t` (both `[B, k, d]`): inference
+    /// guidance changes it here. Identity by default.
+    fn correct(&mut self, _step: StepInfo, _z_t: &Tensor<3>, eps: Tensor<3>) -> Tensor<3> {
+        eps
+    }
+
+    /// Sees the step's outcome: the next latent and `x̂₀`.
+    fn observe(&mut self, _step: StepInfo, _out: &DdimStep) {}
+}
+
+/// A hook that changes nothing.
+pub struct NoHook;
+
+impl StepHook for NoHook {}
+
+/// Walks `steps` (indices into `ddim.timesteps`) from `z` `[B, k, d]` in `direction`, asking
+/// `eps` at every step and passing it through `hook`; returns the last latent. Denoising with
+/// η > 0 draws one standard-normal tensor per step from the device generator, after the
+/// network call.
+pub fn run(
+    ddim: &Ddim,
+    eps: &mut impl NoisePredictor,
+    z: Tensor<3>,
+    steps: Range<usize>,
+    direction: Direction,
+    hook: &mut impl StepHook,
+) -> Result<Tensor<3>> {
+    let len = ddim.timesteps.len();
+    if steps.start > steps.end || steps.end > len {
+        return Err(ModelError::StepRange {
+            start: steps.start,
+            end: steps.end,
+            len,
+        });
+    }
+    let order: Vec<usize> = match direction {
+        Direction::Denoise => steps.collect(),
+        Direction::Invert => steps.rev().collect(),
+    };
+    let mut z = z;
+    for index in order {
+        let info = StepInfo {
+            index,
+            t: ddim.timesteps[index],
+            direction,
+        };
+        let e = eps.eps(z.clone(), info.t);
+        let e = hook.correct(info, &z, e);
+        let out = match direction {
+            Direction::Denoise => {
+                let noise = (ddim.eta > 0.0)
+                    .then(|| Tensor::random(z.dims(), Distribution::Normal(0.0, 1.0), &z.device()));
+                ddim.step(z, e, index, noise)
+            }
+            Direction::Invert => ddim.invert_step(z, e, index),
+        };
+        hook.observe(info, &out);
+        z = out.prev;
+    }
+    Ok(z)
+}
+
+/// Denoises `z_T` `[B, k, d]` over every DDIM step under `guidance` with `text` `[B, D]` and
+/// `empty` (`[B, D]` or `[1, D]`) → `z₀` `[B, k, d]`.
+pub fn denoise(
+    ddim: &Ddim,
+    guidance: Guidance,
+    z: Tensor<3>,
+    text: Tensor<2>,
+    empty: Tensor<2>,
+) -> Tensor<3> {
+    let mut eps = GuidedEps::new(guidance, text, empty);
+    let steps = 0..ddim.timesteps.len();
+    run(ddim, &mut eps, z, steps, Direction::Denoise, &mut NoHook)
+        .expect("the full range is inside the timesteps")
+}

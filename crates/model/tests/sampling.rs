@@ -1,0 +1,253 @@
+//! The one guided DDIM sampler (`model::sampling`): classifier-free guidance of the controlled
+//! generator, the ε hook and the x̂₀ it sees, step ranges, η, and DDIM inversion.
+
+mod common;
+
+use burn::nn::LinearConfig;
+use burn::prelude::*;
+use model::sampling::{
+    ConditionGuidance, Direction, Guidance, NoHook, NoisePredictor, StepHook, StepInfo, denoise,
+    run,
+};
+use model::{ControlVariant, ControlledDenoiser, DdimStep, DiffusionConfig, ModelError};
+
+use common::{TEXT_DIM, conditions, control_config, denoiser_config, randn, seeded};
+
+/// The full generator on micro sizes with random (not zero) adapter heads, so that the
+/// conditions change the prediction.
+fn generator(device: &Device) -> ControlledDenoiser {
+    let base = denoiser_config(3).init(TEXT_DIM, device);
+    let mut g = control_config(ControlVariant::Full)
+        .init(base, device)
+        .valid();
+    let adapter = g.adapter.as_mut().expect("the full method has an adapter");
+    adapter.heads = (0..adapter.heads.len())
+        .map(|_| LinearConfig::new(16, 16).init(device))
+        .collect();
+    g
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
+}
+
+fn values(t: Tensor<3>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap()
+}
+
+#[test]
+fn condition_scale_separates_text_and_conditions() {
+    let (device, _serial) = seeded(3);
+    let g = generator(&device);
+    let c = conditions(&device);
+    let (z, text, empty) = (
+        randn([2, 1, 16], &device),
+        randn([2, TEXT_DIM], &device),
+        randn([2, TEXT_DIM], &device),
+    );
+    let diffusion = DiffusionConfig {
+        sample_steps: 5,
+        ..DiffusionConfig::default()
+    };
+    let (ddim, w) = (diffusion.ddim(), 7.5);
+    let sample = |guidance: Guidance| {
+        values(denoise(
+            &ddim,
+            guidance,
+            z.clone(),
+            text.clone(),
+            empty.clone(),
+        ))
+    };
+    let separate = |w_c| Guidance::Controlled {
+        model: &g,
+        conditions: &c,
+        w,
+        wiring: ConditionGuidance::Separate { conditions: w_c },
+    };
+    let uncontrolled = sample(Guidance::Text {
+        denoiser: &g.base,
+        w,
+    });
+    let official = sample(separate(w));
+    // the conditions matter: the official sampler moves away from the MLD's latent
+    assert!(max_diff(&official, &uncontrolled) > 1e-3);
+    // w_c = 0 drops the conditions and leaves the MLD's text guidance
+    assert!(max_diff(&sample(separate(0.0)), &uncontrolled) < 1e-5);
+    // the three-pass form at w_c ≈ w is the official two-pass form
+    let three_pass = sample(separate(w * (1.0 + 1e-9)));
+    assert!(max_diff(&three_pass, &official) < 1e-3, "{three_pass:?}");
+    // and between the two, the condition scale moves the result
+    let half = sample(separate(w / 2.0));
+    assert!(max_diff(&half, &official) > 1e-4 && max_diff(&half, &uncontrolled) > 1e-4);
+    // the control in both halves is a third wiring
+    let both = sample(Guidance::Controlled {
+        model: &g,
+        conditions: &c,
+        w,
+        wiring: ConditionGuidance::Both,
+    });
+    assert!(max_diff(&both, &official) > 1e-4 && max_diff(&both, &uncontrolled) > 1e-4);
+}
+
+/// ε that does not depend on the latent: `scale · index-dependent constant`.
+struct Constant(Tensor<3>);
+
+impl NoisePredictor for Constant {
+    fn eps(&mut self, _z: Tensor<3>, t: usize) -> Tensor<3> {
+        self.0.clone().mul_scalar(1.0 + t as f64 / 1000.0)
+    }
+}
+
+/// Records every step and replaces ε by `override_eps` where given.
+#[derive(Default)]
+struct Recorder {
+    steps: Vec<StepInfo>,
+    origins: Vec<Tensor<3>>,
+    override_eps: Option<Tensor<3>>,
+}
+
+impl StepHook for Recorder {
+    fn correct(&mut self, step: StepInfo, _z_t: &Tensor<3>, eps: Tensor<3>) -> Tensor<3> {
+        self.steps.push(step);
+        self.override_eps.clone().unwrap_or(eps)
+    }
+
+    fn observe(&mut self, _step: StepInfo, out: &DdimStep) {
+        self.origins.push(out.pred_original.clone());
+    }
+}
+
+#[test]
+fn inversion_undoes_denoising_over_any_range() {
+    let (device, _serial) = seeded(8);
+    let ddim = DiffusionConfig {
+        sample_steps: 10,
+        ..DiffusionConfig::default()
+    }
+    .ddim();
+    let z_t = randn([2, 1, 16], &device);
+    let mut eps = Constant(randn([2, 1, 16], &device));
+    for steps in [0..10, 3..7] {
+        let clean = run(
+            &ddim,
+            &mut eps,
+            z_t.clone(),
+            steps.clone(),
+            Direction::Denoise,
+            &mut NoHook,
+        )
+        .unwrap();
+        let mut rec = Recorder::default();
+        let back = run(
+            &ddim,
+            &mut eps,
+            clean,
+            steps.clone(),
+            Direction::Invert,
+            &mut rec,
+        )
+        .unwrap();
+        let gap = max_diff(&values(back), &values(z_t.clone()));
+        assert!(gap < 1e-4, "{steps:?}: inversion is off by {gap}");
+        // the inversion visits the range backwards, at the denoising timesteps
+        let visited: Vec<usize> = rec.steps.iter().map(|s| s.index).collect();
+        assert_eq!(visited, steps.clone().rev().collect::<Vec<_>>());
+        assert!(
+            rec.steps
+                .iter()
+                .all(|s| s.direction == Direction::Invert && s.t == ddim.timesteps[s.index])
+        );
+    }
+    let err = run(&ddim, &mut eps, z_t, 4..11, Direction::Denoise, &mut NoHook).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ModelError::StepRange {
+                end: 11,
+                len: 10,
+                ..
+            }
+        ),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_hook_corrects_eps_and_sees_every_clean_estimate() {
+    let (device, _serial) = seeded(9);
+    let ddim = DiffusionConfig {
+        sample_steps: 6,
+        ..DiffusionConfig::default()
+    }
+    .ddim();
+    let z_t = randn([1, 1, 16], &device);
+    let mut eps = Constant(randn([1, 1, 16], &device));
+    let mut rec = Recorder::default();
+    let plain = run(
+        &ddim,
+        &mut eps,
+        z_t.clone(),
+        0..6,
+        Direction::Denoise,
+        &mut rec,
+    )
+    .unwrap();
+    assert_eq!(rec.origins.len(), 6);
+    // the last step lands next to its x̂₀ (ᾱ₀ ≈ 1: z₀ = 0.9996 x̂₀ + 0.03 ε)
+    let last = rec.origins.last().unwrap().clone();
+    assert!(max_diff(&values(last), &values(plain.clone())) < 0.2);
+    // ε = 0 at every step: x̂₀ = z_t / √ᾱ_t, and DDIM scales by √(ᾱ_prev/ᾱ_t) each step
+    let mut zero = Recorder {
+        override_eps: Some(Tensor::zeros([1, 1, 16], &device)),
+        ..Recorder::default()
+    };
+    let out = run(
+        &ddim,
+        &mut eps,
+        z_t.clone(),
+        0..6,
+        Direction::Denoise,
+        &mut zero,
+    )
+    .unwrap();
+    let a = &ddim.schedule.alphas_cumprod;
+    let expect = z_t.mul_scalar((a[0] / a[ddim.timesteps[0]]).sqrt());
+    assert!(max_diff(&values(out.clone()), &values(expect)) < 1e-3);
+    assert!(max_diff(&values(out), &values(plain)) > 1e-2);
+}
+
+#[test]
+fn eta_draws_seeded_step_noise() {
+    let (device, _serial) = seeded(10);
+    let mut config = DiffusionConfig {
+        sample_steps: 8,
+        ..DiffusionConfig::default()
+    };
+    let z_t = randn([2, 1, 16], &device);
+    let mut eps = Constant(randn([2, 1, 16], &device));
+    let mut sample = |eta: f64, seed: u64| {
+        config.eta = eta;
+        device.seed(seed);
+        values(
+            run(
+                &config.ddim(),
+                &mut eps,
+                z_t.clone(),
+                0..8,
+                Direction::Denoise,
+                &mut NoHook,
+            )
+            .unwrap(),
+        )
+    };
+    let deterministic = sample(0.0, 1);
+    assert_eq!(sample(0.0, 2), deterministic, "η = 0 draws nothing");
+    let noisy = sample(0.5, 1);
+    assert!(max_diff(&noisy, &deterministic) > 1e-3, "η = 0.5 ignored");
+    assert_eq!(sample(0.5, 1), noisy, "the step noise is seeded");
+    assert_ne!(sample(0.5, 2), noisy);
+}

@@ -1,0 +1,307 @@
+//! The run-artifacts layer: what a run directory holds and how a later stage loads it. Every
+//! stage reads earlier runs through here and writes its own files with these helpers; no
+//! stage imports another.
+//!
+//! A run directory holds `config.toml` (the resolved configuration), `checkpoint/model.bpk`
+//! (weights), `Mean.npy`/`Std.npy` (the feature statistics it normalised with), a link file
+//! naming the run it builds on ([`VAE_LINK`], [`MLD_LINK`]), and for a control run
+//! [`CONDITION_STATS`]; evaluation writes [`EvaluationReport`]s beside them.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use data::{ConditionStats, FeatureStats, PositionStats, Protocol};
+use model::{
+    Backend, ConditionGuidance, ControlledDenoiser, Denoiser, DenoiserConfig, DiffusionConfig,
+    FeatureNorm, MotionVae,
+};
+use motion::Pose;
+use serde::{Deserialize, Serialize};
+
+use crate::config::ExperimentConfig;
+use crate::texts::TextTable;
+
+/// The resolved configuration of a run.
+pub const CONFIG: &str = "config.toml";
+/// File in a run naming the `train-vae` run it builds on.
+pub const VAE_LINK: &str = "vae_run.txt";
+/// File in a run naming the `train-mld` run it builds on.
+pub const MLD_LINK: &str = "mld_run.txt";
+/// File in a `train-control` run holding the condition statistics it normalised with.
+pub const CONDITION_STATS: &str = "condition_stats.json";
+
+/// The checkpointed weights of `run`.
+pub fn model_file(run: &Path) -> PathBuf {
+    run.join("checkpoint").join("model.bpk")
+}
+
+/// Writes `bytes` to `path` atomically (temporary file, then rename).
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    motion::io::write_atomic(path, bytes)
+        .with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// Writes `value` as pretty JSON to `path` atomically.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    write_file(path, &serde_json::to_vec_pretty(value)?)
+}
+
+/// The configuration `run` recorded; `kind` names the stage that writes such runs, for the
+/// message when it is not one.
+pub fn read_config(run: &Path, kind: &str) -> Result<ExperimentConfig> {
+    ExperimentConfig::read(&run.join(CONFIG))
+        .with_context(|| format!("{}: not a {kind} run", run.display()))
+}
+
+/// Records in `run/<link>` the run `target` builds on (its canonical path).
+pub fn write_link(run: &Path, link: &str, target: &Path) -> Result<()> {
+    let target = std::fs::canonicalize(target)
+        .with_context(|| format!("{}: no such run", target.display()))?;
+    write_file(
+        &run.join(link),
+        format!("{}\n", target.display()).as_bytes(),
+    )
+}
+
+/// The run directory recorded in `run/<link>` ([`VAE_LINK`], [`MLD_LINK`]).
+pub fn linked_run(run: &Path, link: &str) -> Result<PathBuf> {
+    let file = run.join(link);
+    let text = std::fs::read_to_string(&file)
+        .with_context(|| format!("{}: cannot read (wrong kind of run?)", file.display()))?;
+    Ok(PathBuf::from(text.trim()))
+}
+
+/// Records the feature statistics a run normalises with (`Mean.npy`, `Std.npy`), so that
+/// sampling does not need the dataset.
+pub fn save_stats(run: &Path, stats: &FeatureStats) -> Result<()> {
+    for (name, v) in [("Mean.npy", &stats.mean), ("Std.npy", &stats.std)] {
+        let path = run.join(name);
+        motion::io::write_npy(&path, &[v.len()], v)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The statistics [`save_stats`] wrote into `run`.
+pub fn read_stats(run: &Path) -> Result<FeatureStats> {
+    Ok(FeatureStats::read(
+        &run.join("Mean.npy"),
+        &run.join("Std.npy"),
+    )?)
+}
+
+/// Row-major `22 × 3` values of a pose.
+pub fn flat(p: &Pose) -> Vec<f32> {
+    p.iter().flatten().copied().collect()
+}
+
+/// [`CONDITION_STATS`]: means and stds, row-major `22 × 3` each.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ConditionStatsFile {
+    trajectory_mean: Vec<f32>,
+    trajectory_std: Vec<f32>,
+    keypose_mean: Vec<f32>,
+    keypose_std: Vec<f32>,
+}
+
+/// Records the condition statistics a control run normalises with.
+pub fn save_condition_stats(run: &Path, s: &ConditionStats) -> Result<()> {
+    let file = ConditionStatsFile {
+        trajectory_mean: flat(&s.trajectory.mean),
+        trajectory_std: flat(&s.trajectory.std),
+        keypose_mean: flat(&s.keypose.mean),
+        keypose_std: flat(&s.keypose.std),
+    };
+    write_json(&run.join(CONDITION_STATS), &file)
+}
+
+/// The condition statistics a `train-control` run recorded (so that evaluation normalises
+/// exactly as training did, without reloading the training split).
+pub fn read_condition_stats(run: &Path) -> Result<ConditionStats> {
+    let path = run.join(CONDITION_STATS);
+    let bytes = std::fs::read(&path)
+        .with_context(|| format!("{}: cannot read (not a train-control run?)", path.display()))?;
+    let f: ConditionStatsFile = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{}: not a condition-statistics file", path.display()))?;
+    let pose = |field: &str, v: &[f32]| -> Result<Pose> {
+        if v.len() != 66 {
+            bail!(
+                "{}: {field} has {} values, expected 66 (22 joints × 3)",
+                path.display(),
+                v.len()
+            );
+        }
+        Ok(std::array::from_fn(|j| {
+            [v[3 * j], v[3 * j + 1], v[3 * j + 2]]
+        }))
+    };
+    let stats = |m: (&str, &[f32]), s: (&str, &[f32])| -> Result<PositionStats> {
+        Ok(PositionStats {
+            mean: pose(m.0, m.1)?,
+            std: pose(s.0, s.1)?,
+        })
+    };
+    Ok(ConditionStats {
+        trajectory: stats(
+            ("trajectory_mean", &f.trajectory_mean),
+            ("trajectory_std", &f.trajectory_std),
+        )?,
+        keypose: stats(
+            ("keypose_mean", &f.keypose_mean),
+            ("keypose_std", &f.keypose_std),
+        )?,
+    })
+}
+
+/// Weights of `module` from `file`, with the file named in the error.
+fn load_weights<M: Module>(module: M, file: &Path, what: &str) -> Result<M> {
+    if !file.exists() {
+        bail!("{}: no {what} checkpoint", file.display());
+    }
+    module
+        .try_load_file(file)
+        .with_context(|| format!("{}: cannot load the {what}", file.display()))
+}
+
+/// The denoiser of `config` reading `text_dim`-wide embeddings, with the weights of the
+/// `train-mld` run `run`, on `device` (training mode; call `.valid()` to freeze).
+pub fn load_denoiser(
+    config: &DenoiserConfig,
+    text_dim: usize,
+    run: &Path,
+    device: &Device,
+) -> Result<Denoiser> {
+    load_weights(config.init(text_dim, device), &model_file(run), "denoiser")
+}
+
+/// A trained motion VAE: a `train-vae` run.
+pub struct VaeRun {
+    /// Its recorded configuration.
+    pub config: ExperimentConfig,
+    /// The VAE (evaluation mode).
+    pub vae: MotionVae,
+}
+
+impl VaeRun {
+    /// Loads the VAE of the `train-vae` run `run` on `device`.
+    pub fn load(run: &Path, device: &Device) -> Result<Self> {
+        let config = read_config(run, "train-vae")?;
+        let vae = load_weights(config.vae.init(device), &model_file(run), "VAE")?.valid();
+        Ok(Self { config, vae })
+    }
+}
+
+/// A trained text-to-motion generator: the frozen VAE and MLD denoiser of a `train-mld` run,
+/// with its sampler settings, text table and feature statistics.
+pub struct MldRun {
+    /// The denoiser (evaluation mode).
+    pub denoiser: Denoiser,
+    /// The VAE (evaluation mode).
+    pub vae: MotionVae,
+    /// Sampler settings (steps, η, guidance).
+    pub diffusion: DiffusionConfig,
+    /// Action-word embeddings (and the empty prompt).
+    pub texts: TextTable,
+    /// Feature statistics of the training data.
+    pub norm: FeatureNorm,
+    /// Device.
+    pub device: Device,
+}
+
+impl MldRun {
+    /// Loads the `train-mld` run `run` on the default device; `words` are embedded (and
+    /// cached in the run).
+    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        let config = read_config(run, "train-mld")?;
+        let device = Backend::from_env()?.device();
+        let vae = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?.vae;
+        let texts = TextTable::load(&config.data.text_model, run, words)?;
+        let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)?.valid();
+        let stats = read_stats(run)?;
+        Ok(Self {
+            denoiser,
+            vae,
+            diffusion: config.diffusion,
+            texts,
+            norm: FeatureNorm::new(&stats.mean, &stats.std, &device),
+            device,
+        })
+    }
+}
+
+/// A trained 3D-conditioned generator: a `train-control` run on its frozen MLD.
+pub struct ControlRun {
+    /// Its recorded configuration.
+    pub config: ExperimentConfig,
+    /// The MLD run it builds on.
+    pub mld: MldRun,
+    /// The generator (evaluation mode).
+    pub model: ControlledDenoiser,
+    /// The condition statistics it normalised with.
+    pub stats: ConditionStats,
+    /// Embeddings of `words` (cached in the control run).
+    pub texts: TextTable,
+}
+
+impl ControlRun {
+    /// Loads the `train-control` run `run` and its MLD; `words` are embedded.
+    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        let config = read_config(run, "train-control")?;
+        let mld = MldRun::load(&linked_run(run, MLD_LINK)?, &[])?;
+        let stats = read_condition_stats(run)?;
+        let texts = TextTable::load(&config.data.text_model, run, words)?;
+        let generator = config.control.init(mld.denoiser.clone(), &mld.device);
+        let model = load_weights(generator, &model_file(run), "generator")?.valid();
+        Ok(Self {
+            config,
+            mld,
+            model,
+            stats,
+            texts,
+        })
+    }
+}
+
+/// Condition errors of one evaluated generator.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ConditionErrors {
+    /// Samples scored.
+    pub samples: usize,
+    /// Keypose MPJPE-3D, root-relative, metres.
+    pub keypose_mpjpe_3d_m: f64,
+    /// Trajectory Avg.Err-3D, metres.
+    pub trajectory_error_3d_m: f64,
+}
+
+/// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>….json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvaluationReport {
+    /// The protocol.
+    pub protocol: Protocol,
+    /// Split.
+    pub split: String,
+    /// The generator variant (its Rust name).
+    pub variant: String,
+    /// Text guidance scale `w`.
+    pub text_guidance: f64,
+    /// How guidance treats the conditions of the controlled row.
+    pub guidance: ConditionGuidance,
+    /// The controlled generator.
+    pub controlled: ConditionErrors,
+    /// The frozen MLD without control, same noise.
+    pub mld_without_control: ConditionErrors,
+    /// The ground-truth window through the frozen VAE (posterior mean): the floor no
+    /// generator decoding through it can beat.
+    pub vae_reconstruction: ConditionErrors,
+}
+
+impl EvaluationReport {
+    /// Reads a report `s2a evaluate` wrote.
+    pub fn read(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path)
+            .with_context(|| format!("{}: run s2a evaluate first", path.display()))?;
+        serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: not an evaluation report", path.display()))
+    }
+}

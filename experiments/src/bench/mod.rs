@@ -1,0 +1,64 @@
+//! Benchmarks printed as one JSON object per line: `{"name": ..., "value": ..., "unit": ...}`.
+//! Speed targets live here, never in timed unit tests. One timer ([`timer`]) and a
+//! name → function registry ([`run`]).
+
+pub mod control;
+pub mod mld;
+pub mod pipeline;
+pub mod timer;
+
+use anyhow::Result;
+
+pub use timer::Measurement;
+
+/// The benchmarks `s2a bench NAME` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum BenchName {
+    /// `process_file` on a 170-frame clip, one thread.
+    ProcessFile,
+    /// Plain `recover_from_ric` on 169 rows.
+    RecoverFromRic,
+    /// `prepare` of 400 clips, with and without mirroring.
+    Prepare,
+    /// `synth` of 2,000 clips.
+    Synth,
+    /// Loading, condition items and batching on 400 clips.
+    Conditions,
+    /// The default text encoder and its cache.
+    Text,
+    /// Paper-sized VAE and denoiser steps and one guided sample.
+    Mld,
+    /// Paper-sized control step and 3D-conditioned samples.
+    Control,
+}
+
+impl BenchName {
+    /// The function that measures it.
+    fn measure(self) -> fn() -> Result<Vec<Measurement>> {
+        match self {
+            BenchName::ProcessFile => || Ok(pipeline::bench_process_file()),
+            BenchName::RecoverFromRic => || Ok(pipeline::bench_recover()),
+            BenchName::Prepare => pipeline::bench_prepare,
+            BenchName::Synth => pipeline::bench_synth,
+            BenchName::Conditions => pipeline::bench_conditions,
+            BenchName::Text => pipeline::bench_text,
+            BenchName::Mld => mld::bench_mld,
+            BenchName::Control => control::bench_control,
+        }
+    }
+}
+
+/// Runs the benchmark `name`, or all of them in declaration order for `None`.
+pub fn run(name: Option<BenchName>) -> Result<Vec<Measurement>> {
+    use clap::ValueEnum;
+    let names = match name {
+        Some(n) => vec![n],
+        None => BenchName::value_variants().to_vec(),
+    };
+    let mut out = Vec::new();
+    for n in names {
+        out.extend(n.measure()()?);
+    }
+    Ok(out)
+}

@@ -1,0 +1,103 @@
+//! Every file in `configs/` parses and validates, the stacks inherit the shared shapes, and a
+//! resolved configuration reads back as itself.
+
+use std::path::{Path, PathBuf};
+
+use experiments::config::ExperimentConfig;
+use model::{BranchDepth, TransformerShape};
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+}
+
+#[test]
+fn every_config_parses_validates_and_round_trips() {
+    let mut seen = Vec::new();
+    for entry in std::fs::read_dir(configs()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let c = ExperimentConfig::read(&path).unwrap_or_else(|e| panic!("{e:#}"));
+        c.validate_control()
+            .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        let again = ExperimentConfig::parse(&c.to_toml()).unwrap();
+        assert_eq!(
+            again,
+            c,
+            "{}: the resolved file reads back differently",
+            path.display()
+        );
+        seen.push(path.file_name().unwrap().to_string_lossy().to_string());
+    }
+    seen.sort();
+    assert_eq!(
+        seen,
+        [
+            "conditions-official.toml",
+            "micro.toml",
+            "paper.toml",
+            "tiny.toml"
+        ]
+    );
+}
+
+#[test]
+fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
+    let tiny = ExperimentConfig::read(&configs().join("tiny.toml")).unwrap();
+    let shape = TransformerShape {
+        d_model: 64,
+        d_ff: 128,
+        heads: 4,
+        layers: 3,
+        dropout: 0.1,
+    };
+    assert_eq!(tiny.denoiser.transformer, shape);
+    assert_eq!(tiny.control.trajectory_encoder.transformer, shape);
+    assert_eq!(
+        tiny.vae.transformer,
+        TransformerShape {
+            dropout: 0.0,
+            ..shape
+        }
+    );
+    assert_eq!(
+        tiny.control.keypose_encoder.transformer,
+        TransformerShape { layers: 2, ..shape }
+    );
+    assert_eq!(
+        [tiny.vae.latent_tokens, tiny.denoiser.latent_tokens],
+        [4, 4]
+    );
+    assert_eq!(tiny.control.branch_blocks, BranchDepth::FULL);
+    // the paper's published values
+    let paper = ExperimentConfig::read(&configs().join("paper.toml")).unwrap();
+    assert_eq!(paper.denoiser.transformer, TransformerShape::paper());
+    assert_eq!(paper.control.keypose_encoder.transformer.layers, 6);
+    assert_eq!(paper.control.branch_blocks, BranchDepth::Blocks(4));
+    assert_eq!(paper.train_control.lr, 1e-5);
+    assert_eq!(
+        [paper.control_loss.trajectory, paper.control_loss.keypose],
+        [1.0, 1.0]
+    );
+    // without [model], every stack keeps its own default
+    let bare = ExperimentConfig::parse(
+        "[vae.transformer]\nd_model = 16\nd_ff = 32\nheads = 2\nlayers = 3\ndropout = 0.0\n",
+    )
+    .unwrap();
+    assert_eq!(bare.denoiser.transformer, TransformerShape::paper());
+    assert_eq!(bare.control.keypose_encoder.transformer.layers, 6);
+    // a partial stack without a shared shape to complete it names the missing field
+    let err = ExperimentConfig::parse("[vae.transformer]\ndropout = 0.0\n").unwrap_err();
+    assert!(err.to_string().contains("d_model"), "{err}");
+    // a branch deeper than the denoiser is refused with the field's name
+    let deep = ExperimentConfig::parse(
+        "[model.transformer]\nd_model = 16\nd_ff = 32\nheads = 2\nlayers = 3\ndropout = 0.1\n[control]\nbranch_blocks = 4\n",
+    )
+    .unwrap();
+    let err = deep.validate_control().unwrap_err().to_string();
+    assert!(
+        err.contains("control.branch_blocks 4") && err.contains("1..=3"),
+        "{err}"
+    );
+}
