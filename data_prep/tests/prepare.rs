@@ -79,9 +79,9 @@ fn mean_and_std_match_a_direct_computation() {
     let std_file = read_npy_f32(&dir.path().join(STD_FILE)).unwrap();
     assert_eq!(mean_file.shape, vec![FEATURE_DIM]);
     assert_eq!(std_file.shape, vec![FEATURE_DIM]);
-    for d in 0..FEATURE_DIM {
+    for (d, (&got, &want)) in mean_file.data.iter().zip(&mean).enumerate() {
         assert!(
-            (mean_file.data[d] as f64 - mean[d]).abs() <= 1e-5 * (1.0 + mean[d].abs()),
+            (got as f64 - want).abs() <= 1e-5 * (1.0 + want.abs()),
             "mean dim {d}"
         );
     }

@@ -30,8 +30,8 @@ pub fn descriptor(joints: &[Pose]) -> Vec<f32> {
         let (a, frac) = (x.floor() as usize, x - x.floor());
         let b = (a + 1).min(t - 1);
         let lerp = |j: usize, c: usize| joints[a][j][c] * (1.0 - frac) + joints[b][j][c] * frac;
-        for c in 0..3 {
-            out.push(lerp(0, c) - origin[c]);
+        for (c, o) in origin.iter().enumerate() {
+            out.push(lerp(0, c) - o);
         }
         for j in 1..JOINTS {
             for c in 0..3 {

@@ -67,7 +67,7 @@ impl DenoiserConfig {
                 "denoiser.latent_tokens must be positive".into(),
             ));
         }
-        if self.time_features < 2 || self.time_features % 2 != 0 {
+        if self.time_features < 2 || !self.time_features.is_multiple_of(2) {
             return Err(ModelError::Config(format!(
                 "denoiser.time_features {} must be even and ≥ 2",
                 self.time_features

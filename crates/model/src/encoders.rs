@@ -102,8 +102,10 @@ pub struct PlainStack {
     pub norm: LayerNorm,
 }
 
-/// The encoder's transformer.
+/// The encoder's transformer. One value per encoder, so the size gap between the variants
+/// costs nothing worth a box.
 #[derive(Module, Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum Stack {
     /// Skip stack (final norm).
     Skip(SkipTransformer),

@@ -52,13 +52,13 @@ impl TransformerShape {
                 "{what}: every size must be positive"
             )));
         }
-        if self.d_model % self.heads != 0 {
+        if !self.d_model.is_multiple_of(self.heads) {
             return Err(ModelError::Config(format!(
                 "{what}: d_model {} is not a multiple of heads {}",
                 self.d_model, self.heads
             )));
         }
-        if skip && self.layers % 2 == 0 {
+        if skip && self.layers.is_multiple_of(2) {
             return Err(ModelError::Config(format!(
                 "{what}: a skip stack needs an odd number of layers, found {}",
                 self.layers

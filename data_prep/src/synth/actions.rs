@@ -144,6 +144,17 @@ fn swing_arms(spec: &mut FrameSpec, amount: f32) {
     }
 }
 
+/// How the upper body rides the steps of a locomotion.
+#[derive(Debug, Clone, Copy)]
+struct Carriage {
+    /// Pelvis drop while moving, metres.
+    dip: f32,
+    /// Arm swing amplitude.
+    arm_swing: f32,
+    /// Forward torso lean while moving, radians.
+    lean: f32,
+}
+
 /// Walking, running, turning and side-stepping: a body carried along `path` by planned steps.
 fn locomotion(
     body: &Body,
@@ -152,10 +163,13 @@ fn locomotion(
     total: f32,
     gait: Gait,
     lead: usize,
-    dip: f32,
-    arm_swing: f32,
-    lean: f32,
+    carriage: Carriage,
 ) -> Vec<FrameSpec> {
+    let Carriage {
+        dip,
+        arm_swing,
+        lean,
+    } = carriage;
     let tracks = plan_steps(body, path, move_time, gait, lead);
     (0..frames_for(total))
         .map(|i| {
@@ -380,9 +394,11 @@ fn walk(body: &Body, rng: &mut ChaCha8Rng, start: Start, direction: f32) -> Segm
         move_time + 0.8,
         gait,
         lead,
-        0.02,
-        0.5,
-        0.05 * direction,
+        Carriage {
+            dip: 0.02,
+            arm_swing: 0.5,
+            lean: 0.05 * direction,
+        },
     );
     let end = Start {
         xz: path(move_time).0,
@@ -427,9 +443,11 @@ fn walk_circle(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         move_time + 0.8,
         gait,
         rng.random_range(0..2),
-        0.02,
-        0.45,
-        0.05,
+        Carriage {
+            dip: 0.02,
+            arm_swing: 0.45,
+            lean: 0.05,
+        },
     );
     let end = {
         let (xz, heading) = path(move_time);
@@ -472,9 +490,11 @@ fn run(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         move_time + 1.0,
         gait,
         rng.random_range(0..2),
-        0.06,
-        0.9,
-        0.2,
+        Carriage {
+            dip: 0.06,
+            arm_swing: 0.9,
+            lean: 0.2,
+        },
     );
     let end = Start {
         xz: path(move_time).0,
@@ -870,9 +890,11 @@ fn turn(body: &Body, rng: &mut ChaCha8Rng, start: Start) -> Segment {
         move_time + 0.9,
         gait,
         lead,
-        0.03,
-        0.0,
-        0.0,
+        Carriage {
+            dip: 0.03,
+            arm_swing: 0.0,
+            lean: 0.0,
+        },
     );
     Segment {
         frames,
@@ -913,9 +935,11 @@ fn sidestep(body: &Body, rng: &mut ChaCha8Rng, start: Start, side: usize) -> Seg
         move_time + 0.8,
         gait,
         side,
-        0.04,
-        0.0,
-        0.0,
+        Carriage {
+            dip: 0.04,
+            arm_swing: 0.0,
+            lean: 0.0,
+        },
     );
     Segment {
         frames,

@@ -293,8 +293,8 @@ mod tests {
         };
         let pose = build_pose(&body, &spec);
         let lengths = motion::skeleton::bone_lengths(&pose);
-        for j in 1..JOINTS {
-            assert!((lengths[j] - body.lengths[j]).abs() < 1e-5, "bone {j}");
+        for (j, (got, want)) in lengths.iter().zip(&body.lengths).enumerate().skip(1) {
+            assert!((got - want).abs() < 1e-5, "bone {j}");
         }
         let lowest = pose.iter().map(|j| j[1]).fold(f32::INFINITY, f32::min);
         assert!((0.0..0.005).contains(&lowest), "lowest {lowest}");
