@@ -11,11 +11,8 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use data::conditions::condition_stats;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
-use model::diffusion::NoiseSchedule;
-use model::{
-    ConditionLossSpace, Conditions, ControlLossConfig, ControlVariant, ControlledDenoiser,
-    FeatureNorm, MotionVae, PositionNorm, masked_pose_loss, masked_position_loss,
-};
+use model::generator_loss::{ConditionNorm, GeneratorBatch, GeneratorLoss, GeneratorTerms};
+use model::{ControlVariant, ControlledDenoiser, FeatureNorm, PositionNorm};
 use rand::Rng;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -48,24 +45,12 @@ pub struct TrainControlArgs {
     pub without_condition_losses: bool,
 }
 
-/// Condition statistics on the device.
-#[derive(Debug, Clone)]
-pub struct ConditionNorm {
-    /// Trajectory (canonical positions).
-    pub trajectory: PositionNorm,
-    /// Keypose (root-relative positions).
-    pub keypose: PositionNorm,
-}
-
-impl ConditionNorm {
-    /// From the data crate's statistics.
-    pub fn new(stats: &data::ConditionStats, device: &Device) -> Self {
-        let t = &stats.trajectory;
-        let k = &stats.keypose;
-        Self {
-            trajectory: PositionNorm::new(&flat(&t.mean), &flat(&t.std), device),
-            keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
-        }
+/// The condition statistics of the data crate on the device.
+pub fn condition_norm(stats: &data::ConditionStats, device: &Device) -> ConditionNorm {
+    let (t, k) = (&stats.trajectory, &stats.keypose);
+    ConditionNorm {
+        trajectory: PositionNorm::new(&flat(&t.mean), &flat(&t.std), device),
+        keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
     }
 }
 
@@ -136,124 +121,15 @@ impl ControlObjective {
     ) -> Result<GeneratorTerms> {
         let device = noise.device();
         let text = self.texts.batch(&batch.action_words, dropped, &device)?;
-        Ok(self.loss.terms(
-            model,
-            batch.motion.clone(),
-            batch.frame_mask.clone(),
+        let batch = GeneratorBatch {
+            motion: batch.motion.clone(),
+            frame_mask: batch.frame_mask.clone(),
             text,
-            conditions(batch, &device),
-            t,
+            conditions: conditions(batch, &device),
+            timesteps: t.to_vec(),
             noise,
-        ))
-    }
-}
-
-/// The terms of `L_gen`, each a scalar `[1]`.
-#[derive(Debug, Clone)]
-pub struct GeneratorTerms {
-    /// `L_recon + λ_tr L_tr + λ_key L_key`.
-    pub total: Tensor<1>,
-    /// `L_recon`: ε-MSE.
-    pub recon: Tensor<1>,
-    /// `L_tr`.
-    pub trajectory: Tensor<1>,
-    /// `L_key`.
-    pub keypose: Tensor<1>,
-}
-
-impl GeneratorTerms {
-    /// `[total, recon, trajectory, keypose]` read back as numbers.
-    fn values(self) -> [f64; 4] {
-        [self.total, self.recon, self.trajectory, self.keypose]
-            .map(|t| t.into_scalar::<f32>() as f64)
-    }
-}
-
-/// `L_gen = L_recon + λ_tr L_tr + λ_key L_key` with the frozen VAE.
-pub struct GeneratorLoss {
-    /// Frozen VAE (plain device).
-    pub vae: MotionVae,
-    /// DDPM schedule.
-    pub schedule: NoiseSchedule,
-    /// Loss weights and space.
-    pub config: ControlLossConfig,
-    /// Feature statistics.
-    pub norm: FeatureNorm,
-    /// Condition statistics.
-    pub cond_norm: ConditionNorm,
-}
-
-impl GeneratorLoss {
-    /// Loss terms for normalised `motion` `[B, N, 263]` (plain device) with `frame_mask`
-    /// `[B, N]`, `text` `[B, D]` and conditions `c` on the model's device, at timesteps `t`
-    /// with `noise` `[B, k, d]`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn terms(
-        &self,
-        model: &ControlledDenoiser,
-        motion: Tensor<3>,
-        frame_mask: Tensor<2>,
-        text: Tensor<2>,
-        c: Conditions,
-        t: &[usize],
-        noise: Tensor<3>,
-    ) -> GeneratorTerms {
-        let device = noise.device();
-        let z0 = self
-            .vae
-            .encode(motion, frame_mask.clone())
-            .rsample()
-            .to_device(&device);
-        let z_t = self.schedule.add_noise(z0, noise.clone(), t);
-        let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
-        let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
-        let eps = model.forward(z_t.clone(), ts, text, &c);
-        let recon = (eps.clone() - noise).powi_scalar(2).mean();
-        let x0 = self.schedule.predicted_origin(z_t, eps, t);
-        let mask = frame_mask.to_device(&device);
-        let joints = self.norm.joints(self.vae.decode(x0, mask));
-        let weight = |m: &Tensor<3>| {
-            if !self.config.alpha_weighting {
-                return m.clone();
-            }
-            let a: Vec<f32> = t
-                .iter()
-                .map(|&t| self.schedule.alphas_cumprod[t] as f32)
-                .collect();
-            m.clone() * Tensor::<3>::from_data(TensorData::new(a, [t.len(), 1, 1]), &device)
         };
-        let rel = joints.clone() - joints.clone().slice(s![.., .., 0..1, ..]);
-        let (traj, key) = (&self.cond_norm.trajectory, &self.cond_norm.keypose);
-        let (l_tr, l_key) = match self.config.space {
-            ConditionLossSpace::Metres => {
-                let target = |n: &PositionNorm, v: Tensor<4>, m: &Tensor<3>| {
-                    n.denormalize(v) * m.clone().unsqueeze_dim::<4>(3)
-                };
-                let tr_target = target(traj, c.trajectory, &c.trajectory_mask);
-                let key_target = target(key, c.keypose, &c.keypose_mask);
-                (
-                    masked_position_loss(joints, tr_target, &weight(&c.trajectory_mask)),
-                    masked_pose_loss(rel, key_target, &weight(&c.keypose_mask)),
-                )
-            }
-            ConditionLossSpace::Normalised => (
-                masked_position_loss(
-                    traj.normalize(joints),
-                    c.trajectory,
-                    &weight(&c.trajectory_mask),
-                ),
-                masked_position_loss(key.normalize(rel), c.keypose, &weight(&c.keypose_mask)),
-            ),
-        };
-        let total = recon.clone()
-            + l_tr.clone().mul_scalar(self.config.trajectory)
-            + l_key.clone().mul_scalar(self.config.keypose);
-        GeneratorTerms {
-            total,
-            recon,
-            trajectory: l_tr,
-            keypose: l_key,
-        }
+        Ok(self.loss.terms(model, batch))
     }
 }
 
@@ -373,7 +249,7 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
             schedule: mld_config.diffusion.schedule(),
             config: c.control_loss.clone(),
             norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
-            cond_norm: ConditionNorm::new(&stats, &stage.device),
+            cond_norm: condition_norm(&stats, &stage.device),
         },
         texts,
         text_dropout: c.diffusion.text_dropout,

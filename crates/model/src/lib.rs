@@ -8,6 +8,7 @@
 //! - [`diffusion`]: noise schedule, DDPM targets and posterior, the DDIM step and its inverse;
 //! - [`sampling`]: the one guided DDIM sampler (classifier-free guidance, ε hooks, inversion);
 //! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective;
+//! - [`generator_loss`]: the 3D-conditioned generator's `L_recon + λ_tr L_tr + λ_key L_key`;
 //! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
 //! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants;
 //! - [`error`]: the crate's error type.
@@ -18,6 +19,7 @@ pub mod device;
 pub mod diffusion;
 pub mod encoders;
 pub mod error;
+pub mod generator_loss;
 pub mod losses;
 pub mod recover;
 pub mod sampling;

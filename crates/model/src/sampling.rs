@@ -5,8 +5,8 @@
 //! - [`GuidedEps`] turns it into a guided noise prediction `ε(z_t, t)` (a [`NoisePredictor`]),
 //!   keeping the state the in-place text update carries from step to step;
 //! - [`run`] walks a range of the DDIM timesteps forwards (denoising, η honoured) or backwards
-//!   (deterministic DDIM inversion), with a [`StepHook`] that may correct ε after the network
-//!   call and sees `x̂₀` at every step.
+//!   (deterministic DDIM inversion), with a [`StepHook`] that may move `z_t` before the network
+//!   call, correct ε after it, and sees `x̂₀` at every step.
 
 use std::ops::Range;
 
@@ -183,6 +183,13 @@ pub struct StepInfo {
 
 /// Called around every step of [`run`].
 pub trait StepHook {
+    /// The latent `[B, k, d]` the network sees at this step, given the running one: inference
+    /// guidance that optimises `z_t` itself (the paper's L-BFGS on the 2D trajectory) moves it
+    /// here. Identity by default.
+    fn adjust_latent(&mut self, _step: StepInfo, z_t: Tensor<3>) -> Tensor<3> {
+        z_t
+    }
+
     /// The ε the step uses, given the network's `eps` at `z_t` (both `[B, k, d]`): inference
     /// guidance changes it here. Identity by default.
     fn correct(&mut self, _step: StepInfo, _z_t: &Tensor<3>, eps: Tensor<3>) -> Tensor<3> {
@@ -229,6 +236,7 @@ pub fn run(
             t: ddim.timesteps[index],
             direction,
         };
+        z = hook.adjust_latent(info, z);
         let e = eps.eps(z.clone(), info.t);
         let e = hook.correct(info, &z, e);
         let out = match direction {

@@ -220,6 +220,53 @@ fn the_hook_corrects_eps_and_sees_every_clean_estimate() {
     assert!(max_diff(&values(out), &values(plain)) > 1e-2);
 }
 
+/// Moves the latent before every network call by `shift`.
+struct Nudge(f64);
+
+impl StepHook for Nudge {
+    fn adjust_latent(&mut self, _step: StepInfo, z_t: Tensor<3>) -> Tensor<3> {
+        z_t.add_scalar(self.0)
+    }
+}
+
+#[test]
+fn the_hook_can_move_the_latent_before_the_network_sees_it() {
+    let (device, _serial) = seeded(11);
+    let ddim = DiffusionConfig {
+        sample_steps: 4,
+        ..DiffusionConfig::default()
+    }
+    .ddim();
+    let z_t = randn([1, 1, 16], &device);
+    let mut eps = Constant(randn([1, 1, 16], &device));
+    let plain = run(
+        &ddim,
+        &mut eps,
+        z_t.clone(),
+        0..1,
+        Direction::Denoise,
+        &mut NoHook,
+    )
+    .unwrap();
+    let moved = run(
+        &ddim,
+        &mut eps,
+        z_t,
+        0..1,
+        Direction::Denoise,
+        &mut Nudge(0.5),
+    )
+    .unwrap();
+    // one step of a latent-independent ε: the shift passes through scaled by √(ᾱ_prev/ᾱ_t)
+    let a = &ddim.schedule.alphas_cumprod;
+    let scale = (a[ddim.timesteps[1]] / a[ddim.timesteps[0]]).sqrt() as f32;
+    let gap = values(moved - plain);
+    assert!(
+        gap.iter().all(|g| (g - 0.5 * scale).abs() < 1e-4),
+        "{gap:?}"
+    );
+}
+
 #[test]
 fn eta_draws_seeded_step_noise() {
     let (device, _serial) = seeded(10);

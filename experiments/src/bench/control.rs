@@ -7,6 +7,7 @@ use anyhow::Result;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use data::TRAJECTORY_JOINTS;
+use model::generator_loss::{ConditionNorm, GeneratorBatch, GeneratorLoss};
 use model::sampling::{ConditionGuidance, Guidance, denoise};
 use model::{
     Backend, Conditions, ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig,
@@ -16,7 +17,6 @@ use motion::skeleton::JOINTS;
 
 use super::mld::{TEXT_DIM, randn, seconds};
 use super::timer::Measurement;
-use crate::train_control::{ConditionNorm, GeneratorLoss};
 
 /// Random normalised conditions for `b` windows of `n` frames: the six evaluation joints on
 /// every frame and the keypose on frame 0.
@@ -75,17 +75,15 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
     let [k, d] = [den_cfg.latent_tokens, den_cfg.transformer.d_model];
     let step = seconds(3, || {
         let noise = randn([b, k, d], &ad);
-        let total = loss
-            .terms(
-                &model,
-                motion.clone(),
-                frame_mask.clone(),
-                text.clone(),
-                c.clone(),
-                &t,
-                noise,
-            )
-            .total;
+        let batch = GeneratorBatch {
+            motion: motion.clone(),
+            frame_mask: frame_mask.clone(),
+            text: text.clone(),
+            conditions: c.clone(),
+            timesteps: t.clone(),
+            noise,
+        };
+        let total = loss.terms(&model, batch).total;
         let g = GradientsParams::from_grads(total.backward(), &model);
         model = optim.step(1e-4, model.clone(), g);
         let _ = model.trajectory_encoder.embedding.weight.val().into_data();
