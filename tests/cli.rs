@@ -273,18 +273,29 @@ fn mirrored_dataset(dir: &std::path::Path, clips: &str, seed: &str) -> std::path
     root
 }
 
+/// `configs/micro.toml` as `edit` changes it, written to `dir/name`: the path and the text.
+fn micro_config(
+    dir: &std::path::Path,
+    name: &str,
+    edit: impl FnOnce(String) -> String,
+) -> (std::path::PathBuf, String) {
+    let micro = std::fs::read_to_string(repo().join("configs/micro.toml")).unwrap();
+    let text = edit(micro);
+    let path = dir.join(name);
+    std::fs::write(&path, &text).unwrap();
+    (path, text)
+}
+
 #[test]
 fn synth_prepare_train_vae_train_mld_sample() {
     let dir = tempfile::tempdir().unwrap();
     let root = mirrored_dataset(dir.path(), "40", "2");
     let root_s = root.to_str().unwrap();
-    let micro = std::fs::read_to_string(repo().join("configs/micro.toml")).unwrap();
-    let config = dir.path().join("micro.toml");
-    std::fs::write(&config, &micro).unwrap();
+    let (config, micro) = micro_config(dir.path(), "micro.toml", |m| m);
     let cfg = config.to_str().unwrap();
     let vae = dir.path().join("runs/vae");
     let vae_s = vae.to_str().unwrap();
-    // interrupted after 3 steps, then resumed to the end
+    // interrupted after 100 steps, then resumed to the end
     assert_ok(&s2a(&[
         "train-vae",
         "--config",
@@ -602,16 +613,16 @@ fn resumed_mld_and_control_runs_equal_uninterrupted_ones() {
     let root_s = root.to_str().unwrap();
     // every second text dropped, and control batches of 8 so that the windows' epoch turns
     // over after the interruption
-    let micro = std::fs::read_to_string(repo().join("configs/micro.toml")).unwrap();
-    let config = dir.path().join("resume.toml");
-    let edited = micro
-        .replace("[diffusion]\n", "[diffusion]\ntext_dropout = 0.5\n")
-        .replace(
-            "[train_control]\nsteps = 4\nbatch_size = 4\n",
-            "[train_control]\nsteps = 6\nbatch_size = 8\n",
-        );
-    assert_ne!(edited, micro);
-    std::fs::write(&config, edited).unwrap();
+    let (config, _) = micro_config(dir.path(), "resume.toml", |m| {
+        let edited = m
+            .replace("[diffusion]\n", "[diffusion]\ntext_dropout = 0.5\n")
+            .replace(
+                "[train_control]\nsteps = 4\nbatch_size = 4\n",
+                "[train_control]\nsteps = 6\nbatch_size = 8\n",
+            );
+        assert_ne!(edited, m);
+        edited
+    });
     let cfg = config.to_str().unwrap();
     let runs = dir.path().join("runs");
     let vae = runs.join("vae");
