@@ -69,7 +69,7 @@ fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
         [tiny.vae.latent_tokens, tiny.denoiser.latent_tokens],
         [4, 4]
     );
-    assert_eq!(tiny.control.branch_blocks, BranchDepth::FULL);
+    assert_eq!(tiny.control.branch_blocks, BranchDepth::Full);
     // the paper's published values
     let paper = ExperimentConfig::read(&configs().join("paper.toml")).unwrap();
     assert_eq!(paper.denoiser.transformer, TransformerShape::paper());
@@ -100,4 +100,13 @@ fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
         err.contains("control.branch_blocks 4") && err.contains("1..=3"),
         "{err}"
     );
+    // a depth that is neither a count nor "full" says what is expected
+    let err = ExperimentConfig::parse("[control]\nbranch_blocks = \"half\"\n").unwrap_err();
+    let err = err.to_string();
+    assert!(
+        err.contains("branch_blocks") && err.contains("\"full\"") && err.contains("half"),
+        "{err}"
+    );
+    let c = ExperimentConfig::parse("[control]\nbranch_blocks = \"full\"\n").unwrap();
+    assert_eq!(c.control.branch_blocks, BranchDepth::Full);
 }

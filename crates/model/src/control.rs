@@ -88,34 +88,52 @@ pub struct ControlConfig {
     pub branch_blocks: BranchDepth,
 }
 
-/// How much of the denoiser a control branch copies (`control.branch_blocks`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(untagged)]
+/// How much of the denoiser a control branch copies (`control.branch_blocks`: a block count
+/// or `"full"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BranchDepth {
     /// The first `n` blocks (`branch_blocks = 4`).
     Blocks(usize),
     /// Every block (`branch_blocks = "full"`).
-    Whole(WholeStack),
-}
-
-/// The spelling of [`BranchDepth::Whole`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum WholeStack {
-    /// `"full"`.
     Full,
 }
 
-impl BranchDepth {
-    /// The whole stack.
-    pub const FULL: Self = BranchDepth::Whole(WholeStack::Full);
-
-    /// Blocks copied from a stack of `layers` blocks.
-    pub fn blocks(self, layers: usize) -> usize {
+impl Serialize for BranchDepth {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         match self {
-            BranchDepth::Blocks(n) => n,
-            BranchDepth::Whole(_) => layers,
+            BranchDepth::Blocks(n) => s.serialize_u64(*n as u64),
+            BranchDepth::Full => s.serialize_str("full"),
         }
+    }
+}
+
+impl<'de> Deserialize<'de> for BranchDepth {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct Depth;
+        impl serde::de::Visitor<'_> for Depth {
+            type Value = BranchDepth;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number of blocks (e.g. 4) or \"full\"")
+            }
+            fn visit_u64<E: serde::de::Error>(self, n: u64) -> std::result::Result<Self::Value, E> {
+                Ok(BranchDepth::Blocks(n as usize))
+            }
+            fn visit_i64<E: serde::de::Error>(self, n: i64) -> std::result::Result<Self::Value, E> {
+                u64::try_from(n)
+                    .map(|n| BranchDepth::Blocks(n as usize))
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(n), &self))
+            }
+            fn visit_str<E: serde::de::Error>(
+                self,
+                v: &str,
+            ) -> std::result::Result<Self::Value, E> {
+                match v {
+                    "full" => Ok(BranchDepth::Full),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
+        }
+        d.deserialize_any(Depth)
     }
 }
 

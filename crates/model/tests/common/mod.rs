@@ -81,7 +81,7 @@ pub fn control_config(variant: ControlVariant) -> ControlConfig {
             transformer: shape(16, 2),
             ..ConditionEncoderConfig::default()
         },
-        branch_blocks: BranchDepth::FULL,
+        branch_blocks: BranchDepth::Full,
         ..ControlConfig::default()
     }
 }
