@@ -1,7 +1,8 @@
 //! `s2a bench control`: the train-step time of the full 3D-conditioned generator (trajectory
 //! ControlNet, keypose adapter and encoders on the frozen denoiser and VAE, paper
 //! configuration, batch 64, `N` = 40 frames, six trajectory joints plus the keypose) and the
-//! latency of one 3D-conditioned guided 50-step DDIM sample decoded to 40 frames.
+//! latency of one 3D-conditioned guided 50-step DDIM sample decoded to 40 frames, for the
+//! paper's four-block branches and, side by side, the official whole-denoiser branches.
 
 use anyhow::Result;
 use burn::optim::{AdamWConfig, GradientsParams};
@@ -10,8 +11,8 @@ use data::TRAJECTORY_JOINTS;
 use model::generator_loss::{ConditionNorm, GeneratorBatch, GeneratorLoss};
 use model::sampling::{ConditionGuidance, Guidance, denoise};
 use model::{
-    Backend, Conditions, ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig,
-    FeatureNorm, MotionVaeConfig, PositionNorm,
+    Backend, BranchDepth, Conditions, ControlConfig, ControlLossConfig, ControlledDenoiser,
+    DenoiserConfig, DiffusionConfig, FeatureNorm, MotionVae, MotionVaeConfig, PositionNorm,
 };
 use motion::skeleton::JOINTS;
 
@@ -44,99 +45,129 @@ fn conditions(b: usize, n: usize, device: &Device) -> Conditions {
     }
 }
 
-/// The measurements (paper configuration).
-pub fn bench_control() -> Result<Vec<Measurement>> {
-    let dev = Backend::from_env()?.device();
-    dev.seed(0);
-    let ad = dev.clone().autodiff();
-    let (b, n) = (64, 40);
-    let den_cfg = DenoiserConfig::default();
+/// The generator loss on the paper-sized frozen VAE, identity statistics.
+fn loss(dev: &Device) -> GeneratorLoss {
     let unit = |v: f32, k: usize| vec![v; k];
-    let loss = GeneratorLoss {
-        vae: MotionVaeConfig::default().init(&dev),
+    let positions = || PositionNorm::new(&unit(0.0, 66), &unit(1.0, 66), dev);
+    GeneratorLoss {
+        vae: MotionVaeConfig::default().init(dev),
         schedule: DiffusionConfig::default().schedule(),
         config: ControlLossConfig::default(),
-        norm: FeatureNorm::new(&unit(0.0, 263), &unit(1.0, 263), &dev),
+        norm: FeatureNorm::new(&unit(0.0, 263), &unit(1.0, 263), dev),
         cond_norm: ConditionNorm {
-            trajectory: PositionNorm::new(&unit(0.0, 66), &unit(1.0, 66), &dev),
-            keypose: PositionNorm::new(&unit(0.0, 66), &unit(1.0, 66), &dev),
+            trajectory: positions(),
+            keypose: positions(),
         },
-    };
-    let mut model = ControlConfig::default().init(den_cfg.init(TEXT_DIM, &ad), &ad);
+    }
+}
+
+/// Median seconds of one AdamW step of the generator `config` builds (batch `b` × `n`
+/// frames), and the trained generator in evaluation mode.
+fn train_step(
+    loss: &GeneratorLoss,
+    config: &ControlConfig,
+    (b, n): (usize, usize),
+    ad: &Device,
+) -> (f64, ControlledDenoiser) {
+    let den_cfg = DenoiserConfig::default();
+    let mut model = config.init(den_cfg.init(TEXT_DIM, ad), ad);
     let mut optim = AdamWConfig::new()
         .with_epsilon(1e-8)
         .with_weight_decay(0.0)
         .init();
+    let dev = loss.vae.positions.device();
     let motion = randn([b, n, 263], &dev).mul_scalar(0.1);
     let frame_mask = Tensor::<2>::ones([b, n], &dev);
-    let text = randn([b, TEXT_DIM], &ad);
-    let c = conditions(b, n, &ad);
+    let text = randn([b, TEXT_DIM], ad);
+    let c = conditions(b, n, ad);
     let t = model::diffusion::spread_timesteps(0, b, 1000);
     let [k, d] = [den_cfg.latent_tokens, den_cfg.transformer.d_model];
     let step = seconds(3, || {
-        let noise = randn([b, k, d], &ad);
         let batch = GeneratorBatch {
             motion: motion.clone(),
             frame_mask: frame_mask.clone(),
             text: text.clone(),
             conditions: c.clone(),
             timesteps: t.clone(),
-            noise,
+            noise: randn([b, k, d], ad),
         };
         let total = loss.terms(&model, batch).total;
         let g = GradientsParams::from_grads(total.backward(), &model);
         model = optim.step(1e-4, model.clone(), g);
         let _ = model.trajectory_encoder.embedding.weight.val().into_data();
     });
+    (step, model.valid())
+}
 
-    let model = model.valid();
-    let vae = loss.vae;
+/// Median seconds of one 3D-conditioned 50-step DDIM sample of `model` under `wiring`,
+/// decoded by `vae` to `n` frames.
+fn sample(model: &ControlledDenoiser, vae: &MotionVae, wiring: ConditionGuidance, n: usize) -> f64 {
+    let dev = vae.positions.device();
     let diffusion = DiffusionConfig::default();
     let ddim = diffusion.ddim();
     let c = conditions(1, n, &dev);
     let text = randn([1, TEXT_DIM], &dev);
     let empty = randn([1, TEXT_DIM], &dev);
-    let latency = |wiring: ConditionGuidance| {
-        seconds(3, || {
-            let guidance = Guidance::Controlled {
-                model: &model,
-                conditions: &c,
-                w: diffusion.guidance,
-                wiring,
-            };
-            let z = randn([1, k, d], &dev);
-            let z0 = denoise(&ddim, guidance, z, text.clone(), empty.clone());
-            let _ = vae.decode(z0, Tensor::ones([1, n], &dev)).into_data();
-        })
-    };
-    let cond_half = latency(ConditionGuidance::Separate {
-        conditions: diffusion.guidance,
-    });
-    // a condition scale apart from the text's adds the frozen denoiser's pass with the text
-    let separate = latency(ConditionGuidance::Separate {
-        conditions: diffusion.guidance / 3.0,
-    });
-    let both = latency(ConditionGuidance::Both);
-    Ok(vec![
-        Measurement {
-            name: "control_train_step_batch64_40frames_paper_s".into(),
+    let latent = [1, model.base.latent_tokens, model.base.positions.dims()[1]];
+    seconds(3, || {
+        let guidance = Guidance::Controlled {
+            model,
+            conditions: &c,
+            w: diffusion.guidance,
+            wiring,
+        };
+        let z0 = denoise(
+            &ddim,
+            guidance,
+            randn(latent, &dev),
+            text.clone(),
+            empty.clone(),
+        );
+        let _ = vae.decode(z0, Tensor::ones([1, n], &dev)).into_data();
+    })
+}
+
+/// The measurements: the paper's generator (four-block branches) and, beside it, the official
+/// whole-denoiser branches (`_whole_branches`).
+pub fn bench_control() -> Result<Vec<Measurement>> {
+    let dev = Backend::from_env()?.device();
+    dev.seed(0);
+    let ad = dev.clone().autodiff();
+    let loss = loss(&dev);
+    let w = DiffusionConfig::default().guidance;
+    let wirings = [
+        ("", ConditionGuidance::Separate { conditions: w }),
+        // a condition scale apart from the text's adds the frozen denoiser's pass with the text
+        (
+            "_condition_scale",
+            ConditionGuidance::Separate {
+                conditions: w / 3.0,
+            },
+        ),
+        ("_both_halves", ConditionGuidance::Both),
+    ];
+    let mut out = Vec::new();
+    for (depth, suffix) in [
+        (BranchDepth::Blocks(4), "paper"),
+        (BranchDepth::Full, "whole_branches"),
+    ] {
+        let config = ControlConfig {
+            branch_blocks: depth,
+            ..ControlConfig::default()
+        };
+        let (step, model) = train_step(&loss, &config, (64, 40), &ad);
+        out.push(Measurement {
+            name: format!("control_train_step_batch64_40frames_{suffix}_s"),
             value: step,
             unit: "s",
-        },
-        Measurement {
-            name: "control_ddim50_cfg_sample_decode40_paper_s".into(),
-            value: cond_half,
-            unit: "s",
-        },
-        Measurement {
-            name: "control_ddim50_cfg_condition_scale_sample_decode40_paper_s".into(),
-            value: separate,
-            unit: "s",
-        },
-        Measurement {
-            name: "control_ddim50_cfg_both_halves_sample_decode40_paper_s".into(),
-            value: both,
-            unit: "s",
-        },
-    ])
+        });
+        for (name, wiring) in wirings {
+            out.push(Measurement {
+                name: format!("control_ddim50_cfg{name}_sample_decode40_{suffix}_s"),
+                value: sample(&model, &loss.vae, wiring, 40),
+                unit: "s",
+            });
+        }
+    }
+    Ok(out)
 }
