@@ -72,9 +72,12 @@ fn json_number(path: &std::path::Path, key: &str) -> f64 {
         .1
 }
 
-/// Outputs recorded before the sampler and artifacts refactor (issue 14); the refactor must
-/// reproduce them byte for byte. `S2A_BLESS=1` rewrites them (only for a deliberate change of
-/// numbers, said in the commit).
+/// Outputs recorded before the sampler and artifacts refactor (issue 14, with the code of
+/// 0be98f5 on this project's 2-core AVX-512 machine); the refactor must reproduce them byte
+/// for byte. Flex picks its SIMD kernels at run time, so a CPU with other vector units may
+/// round differently: re-record there from a commit known to be right, never from a change
+/// under test. `S2A_BLESS=1` rewrites them (only for a deliberate change of numbers, said in
+/// the commit).
 const FIXTURES: &str = "tests/fixtures/micro";
 
 /// Asserts that `file` holds the same bytes as the fixture `name`.
