@@ -1,5 +1,16 @@
-//! Evaluation metrics. For now: the foot-skating ratio of GMD/OmniControl/Sketch2Anim.
+//! Evaluation metrics on plain arrays (no networks, f64 accumulation):
+//!
+//! - [`skating`]: the foot-skating ratio of GMD/OmniControl/Sketch2Anim;
+//! - [`control`]: root-aligned MPJPE (3D/2D) and the trajectory Avg.Err with failure rates;
+//! - [`retrieval`]: matching score and R-precision, Diversity, MultiModality, replications;
+//! - [`error`]: why a metric cannot be computed (an empty mask is an error, never a 0).
 
+pub mod control;
+pub mod error;
+pub mod retrieval;
 pub mod skating;
 
+pub use control::{Mpjpe, TrajectoryErrors, mpjpe, trajectory_errors};
+pub use error::MetricError;
+pub use retrieval::{Matching, Replicated, diversity, matching, multimodality, replicated};
 pub use skating::foot_skating_ratio;

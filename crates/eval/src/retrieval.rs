@@ -1,0 +1,140 @@
+//! Text–motion matching on embeddings (the T2M protocol, humanml3d spec §4): the matching
+//! score (MM-Dist) and R-precision top-1/2/3 over consecutive groups, Diversity and
+//! MultiModality from explicit index pairs, and the mean with its 95 % CI over replications.
+//! Distances are computed directly (`|t − m|`), so identical vectors give 0, never NaN.
+
+use crate::error::{MetricError, Result, same_len};
+
+/// `|a − b|` with f64 accumulation.
+fn distance(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Matching score and R-precision of a set of pairs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Matching {
+    /// Mean distance between each text and its own motion (MM-Dist).
+    pub matching_score: f64,
+    /// Share of pairs whose motion ranks within the `k` nearest of its text's group, k = 1, 2, 3.
+    pub r_precision: [f64; 3],
+    /// Pairs scored: the whole groups (the remainder is dropped, as the protocol does).
+    pub pairs: usize,
+}
+
+/// [`Matching`] of `text[i]` with `motion[i]` (rows of equal width), in consecutive groups of
+/// `group` in the given order; the MotionLCM variant shuffles the rows once before calling.
+/// Ties rank in index order, as a stable argsort does.
+pub fn matching(text: &[Vec<f32>], motion: &[Vec<f32>], group: usize) -> Result<Matching> {
+    same_len("matching rows (text, motion)", text.len(), motion.len())?;
+    let groups = text.len() / group.max(1);
+    if group == 0 || groups == 0 {
+        return Err(MetricError::Empty {
+            what: "matching groups",
+        });
+    }
+    let (mut score, mut hits) = (0.0f64, [0usize; 3]);
+    for g in 0..groups {
+        let rows = g * group..(g + 1) * group;
+        for i in rows.clone() {
+            let d: Vec<f64> = rows
+                .clone()
+                .map(|j| distance(&text[i], &motion[j]))
+                .collect();
+            let own = d[i - rows.start];
+            score += own;
+            // rank of its own motion: the entries strictly closer, and equal ones before it
+            let rank = d
+                .iter()
+                .enumerate()
+                .filter(|&(j, &x)| x < own || (x == own && j < i - rows.start))
+                .count();
+            for (k, h) in hits.iter_mut().enumerate() {
+                *h += usize::from(rank <= k);
+            }
+        }
+    }
+    let pairs = groups * group;
+    Ok(Matching {
+        matching_score: score / pairs as f64,
+        r_precision: hits.map(|h| h as f64 / pairs as f64),
+        pairs,
+    })
+}
+
+/// The mean distance over index pairs `(i, j)` of rows of `features`.
+fn mean_pair_distance(
+    what: &'static str,
+    rows: &[&[f32]],
+    pairs: &[(usize, usize)],
+) -> Result<f64> {
+    if pairs.is_empty() {
+        return Err(MetricError::Empty { what });
+    }
+    let mut sum = 0.0;
+    for &(i, j) in pairs {
+        for index in [i, j] {
+            if index >= rows.len() {
+                return Err(MetricError::Index {
+                    what,
+                    index,
+                    len: rows.len(),
+                });
+            }
+        }
+        sum += distance(rows[i], rows[j]);
+    }
+    Ok(sum / pairs.len() as f64)
+}
+
+/// Diversity: the mean `|a_i − a_j|` over `pairs` of rows of `features` (the protocol draws
+/// 300 pairs without replacement).
+pub fn diversity(features: &[Vec<f32>], pairs: &[(usize, usize)]) -> Result<f64> {
+    let rows: Vec<&[f32]> = features.iter().map(Vec::as_slice).collect();
+    mean_pair_distance("diversity pairs", &rows, pairs)
+}
+
+/// MultiModality: for activations `[texts][repeats][D]` (generations of each text), the mean
+/// `|a[t][f] − a[t][s]|` over every text and every pair `(f, s)` of repeat indices, the same
+/// pairs for every text (the protocol: 100 texts, 30 repeats, 10 pairs).
+pub fn multimodality(activations: &[Vec<Vec<f32>>], pairs: &[(usize, usize)]) -> Result<f64> {
+    if activations.is_empty() {
+        return Err(MetricError::Empty {
+            what: "multimodality texts",
+        });
+    }
+    let mut sum = 0.0;
+    for repeats in activations {
+        let rows: Vec<&[f32]> = repeats.iter().map(Vec::as_slice).collect();
+        sum += mean_pair_distance("multimodality pairs", &rows, pairs)?;
+    }
+    Ok(sum / activations.len() as f64)
+}
+
+/// A metric over replications.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Replicated {
+    /// Mean over the replications.
+    pub mean: f64,
+    /// Half-width of the 95 % confidence interval, `1.96 · std / √R` (std with ddof 0).
+    pub ci95: f64,
+}
+
+/// The mean and 95 % CI of `values` (one per replication).
+pub fn replicated(values: &[f64]) -> Result<Replicated> {
+    if values.is_empty() {
+        return Err(MetricError::Empty {
+            what: "replications",
+        });
+    }
+    let r = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / r;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / r;
+    Ok(Replicated {
+        mean,
+        ci95: 1.96 * var.sqrt() / r.sqrt(),
+    })
+}

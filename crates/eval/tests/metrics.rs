@@ -1,0 +1,126 @@
+//! The metrics on small inputs computed by hand.
+
+use eval::{MetricError, diversity, matching, mpjpe, multimodality, replicated, trajectory_errors};
+
+/// Equal to f32 input precision.
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-6
+}
+
+#[test]
+fn mpjpe_aligns_the_roots_and_averages_joints_then_frames() {
+    let gt = vec![
+        vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+        vec![[2.0, 0.0, 0.0], [2.0, 1.0, 0.0]],
+    ];
+    // frame 0: the root moved by (5, 5, 5) and the second joint by (0, 0, 1) relative to it;
+    // frame 1: the same pose translated, so 0
+    let pred = vec![
+        vec![[5.0, 5.0, 5.0], [5.0, 5.0, 6.0]],
+        vec![[-1.0, 3.0, 7.0], [-1.0, 4.0, 7.0]],
+    ];
+    let m = mpjpe(&gt, &pred).unwrap();
+    let frame0 = 2f64.sqrt() / 2.0;
+    assert!(
+        close(m.per_frame[0], frame0) && close(m.per_frame[1], 0.0),
+        "{m:?}"
+    );
+    assert!(close(m.mean, frame0 / 2.0));
+    // 2D works the same way
+    let gt2 = vec![vec![[0.0, 0.0], [3.0, 0.0]]];
+    let pred2 = vec![vec![[1.0, 1.0], [1.0, 5.0]]];
+    assert!(close(mpjpe(&gt2, &pred2).unwrap().mean, 5.0 / 2.0));
+    assert_eq!(
+        mpjpe::<3>(&[], &[]).unwrap_err(),
+        MetricError::Empty {
+            what: "mpjpe frames"
+        }
+    );
+    assert!(matches!(
+        mpjpe(&gt, &pred[..1]).unwrap_err(),
+        MetricError::Mismatch {
+            left: 2,
+            right: 1,
+            ..
+        }
+    ));
+}
+
+#[test]
+fn trajectory_errors_count_only_controlled_entries() {
+    let joints = vec![
+        vec![[0.1, 0.0, 0.0], [0.0, 0.3, 0.0]],
+        vec![[0.0, 0.0, 0.6], [9.0, 9.0, 9.0]],
+    ];
+    let hint = vec![vec![[0.0; 3]; 2]; 2];
+    let mask = vec![vec![true, true], vec![true, false]];
+    let e = trajectory_errors(&joints, &hint, &mask).unwrap();
+    assert!(close(e.avg_err, (0.1 + 0.3 + 0.6) / 3.0), "{e:?}");
+    assert_eq!([e.traj_fail_20cm, e.traj_fail_50cm], [1.0, 1.0]);
+    assert!(close(e.kps_fail_20cm, 2.0 / 3.0) && close(e.kps_fail_50cm, 1.0 / 3.0));
+    // within 20 cm everywhere: no failure
+    let near = vec![vec![[0.1, 0.0, 0.0], [0.0, 0.15, 0.0]]];
+    let e = trajectory_errors(&near, &hint[..1], &mask[..1]).unwrap();
+    assert_eq!([e.traj_fail_20cm, e.kps_fail_20cm], [0.0, 0.0]);
+    let none = vec![vec![false, false]; 2];
+    assert_eq!(
+        trajectory_errors(&joints, &hint, &none).unwrap_err(),
+        MetricError::Empty {
+            what: "control mask"
+        }
+    );
+}
+
+#[test]
+fn matching_ranks_within_consecutive_groups_and_drops_the_remainder() {
+    let v = |x: f32| vec![x];
+    let text = vec![v(0.0), v(10.0), v(0.0), v(10.0), v(99.0)];
+    let motion = vec![v(1.0), v(11.0), v(10.0), v(0.0), v(0.0)];
+    let m = matching(&text, &motion, 2).unwrap();
+    // group 0: each text's own motion is nearest; group 1: each is second; row 4 is dropped
+    assert_eq!(m.pairs, 4);
+    assert!(
+        close(m.matching_score, (1.0 + 1.0 + 10.0 + 10.0) / 4.0),
+        "{m:?}"
+    );
+    assert_eq!(m.r_precision, [0.5, 1.0, 1.0]);
+    // identical vectors: distance 0 (the expanded form would give NaN), ties in index order
+    let same = vec![v(1.0); 2];
+    let m = matching(&same, &same, 2).unwrap();
+    assert_eq!(m.matching_score, 0.0);
+    assert_eq!(m.r_precision, [0.5, 1.0, 1.0]);
+    assert!(matches!(
+        matching(&text[..1], &motion[..1], 2).unwrap_err(),
+        MetricError::Empty { .. }
+    ));
+}
+
+#[test]
+fn diversity_and_multimodality_average_the_given_pairs() {
+    let f = vec![vec![0.0, 0.0], vec![3.0, 4.0], vec![6.0, 8.0]];
+    assert!(close(diversity(&f, &[(0, 1), (0, 2)]).unwrap(), 7.5));
+    assert_eq!(
+        diversity(&f, &[(0, 3)]).unwrap_err(),
+        MetricError::Index {
+            what: "diversity pairs",
+            index: 3,
+            len: 3
+        }
+    );
+    let a = vec![
+        vec![vec![0.0], vec![1.0], vec![3.0]],
+        vec![vec![0.0], vec![0.0], vec![4.0]],
+    ];
+    assert!(close(
+        multimodality(&a, &[(0, 1), (1, 2)]).unwrap(),
+        (1.5 + 2.0) / 2.0
+    ));
+}
+
+#[test]
+fn replications_give_the_mean_and_a_ddof0_confidence_interval() {
+    let r = replicated(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+    assert!(close(r.mean, 2.5));
+    assert!(close(r.ci95, 1.96 * 1.25f64.sqrt() / 2.0), "{r:?}");
+    assert!(replicated(&[]).is_err());
+}
