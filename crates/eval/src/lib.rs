@@ -3,14 +3,20 @@
 //! - [`skating`]: the foot-skating ratio of GMD/OmniControl/Sketch2Anim;
 //! - [`control`]: root-aligned MPJPE (3D/2D) and the trajectory Avg.Err with failure rates;
 //! - [`retrieval`]: matching score and R-precision, Diversity, MultiModality, replications;
+//! - [`fid`]: the Fréchet distance of two embedding sets, robust to rank-deficient covariances;
+//! - [`jerk`]: FlowMDM's transition jerk curve, PJ and AUJ;
 //! - [`error`]: why a metric cannot be computed (an empty mask is an error, never a 0).
 
 pub mod control;
 pub mod error;
+pub mod fid;
+pub mod jerk;
 pub mod retrieval;
 pub mod skating;
 
 pub use control::{Mpjpe, TrajectoryErrors, mpjpe, trajectory_errors};
 pub use error::MetricError;
+pub use fid::fid;
+pub use jerk::{HUMANML3D_JERK, TransitionJerk, jerk_curve, transition_jerk};
 pub use retrieval::{Matching, Replicated, diversity, matching, multimodality, replicated};
 pub use skating::foot_skating_ratio;

@@ -124,3 +124,64 @@ fn replications_give_the_mean_and_a_ddof0_confidence_interval() {
     assert!(close(r.ci95, 1.96 * 1.25f64.sqrt() / 2.0), "{r:?}");
     assert!(replicated(&[]).is_err());
 }
+
+#[test]
+fn fid_matches_the_closed_forms_and_survives_rank_deficiency() {
+    let col = |v: &[f32]| v.iter().map(|x| vec![*x]).collect::<Vec<_>>();
+    // 1-D: (1 − 3)² + 2 + 8 − 2·√(2·8)
+    assert!(close(
+        eval::fid(&col(&[0.0, 2.0]), &col(&[1.0, 5.0])).unwrap(),
+        6.0
+    ));
+    // 2-D, diagonal covariances 4/3 and 16/3: |(1, 1)|² + Σ (√(4/3) − √(16/3))²
+    let real = vec![
+        vec![0.0, 0.0],
+        vec![2.0, 0.0],
+        vec![0.0, 2.0],
+        vec![2.0, 2.0],
+    ];
+    let doubled: Vec<Vec<f32>> = real
+        .iter()
+        .map(|r| r.iter().map(|x| 2.0 * x).collect())
+        .collect();
+    assert!(close(eval::fid(&real, &doubled).unwrap(), 2.0 + 8.0 / 3.0));
+    assert!(eval::fid(&real, &real).unwrap().abs() < 1e-9);
+    // three samples in five dimensions: singular covariances, still finite and ≥ 0
+    let a: Vec<Vec<f32>> = (0..3)
+        .map(|i| (0..5).map(|j| ((i * 5 + j) as f32 * 0.7).sin()).collect())
+        .collect();
+    let b: Vec<Vec<f32>> = (0..3)
+        .map(|i| (0..5).map(|j| ((i * 5 + j) as f32 * 1.3).cos()).collect())
+        .collect();
+    let f = eval::fid(&a, &b).unwrap();
+    assert!(f.is_finite() && f > 0.0, "{f}");
+    // √ of the zero eigenvalues' rounding (~1e-17) leaves a few 1e-9
+    assert!(eval::fid(&a, &a).unwrap().abs() < 1e-6);
+    assert!(eval::fid(&a[..1], &b).is_err());
+}
+
+/// A clip of `frames` rest poses whose joint 5 moves along x as `scale · t³`.
+fn cubic(frames: usize, scale: f32) -> Vec<motion::Pose> {
+    (0..frames)
+        .map(|t| {
+            let mut p = [[0.0f32; 3]; 22];
+            p[5][0] = scale * (t as f32).powi(3);
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn jerk_is_the_third_difference_peak_and_area_against_the_reference() {
+    // the third difference of t³ is 6 on every frame
+    let curve = eval::jerk_curve(&cubic(10, 0.001));
+    assert_eq!(curve.len(), 7);
+    assert!(curve.iter().all(|&j| close(j, 0.006)), "{curve:?}");
+    assert!(eval::jerk_curve(&cubic(10, 0.0)).iter().all(|&j| j == 0.0));
+    let (moving, still) = (cubic(10, 0.001), cubic(10, 0.0));
+    let t = eval::transition_jerk(&[&moving, &still], 0.001).unwrap();
+    assert!(close(t.pj, 0.003));
+    assert!(close(t.auj, 7.0 * 0.002), "{t:?}");
+    assert!(eval::transition_jerk(&[], 0.0).is_err());
+    assert!(eval::transition_jerk(&[&moving, &moving[..9]], 0.0).is_err());
+}
