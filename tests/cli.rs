@@ -298,29 +298,23 @@ fn synth_prepare_train_vae_train_mld_sample() {
     let cfg = config.to_str().unwrap();
     let vae = dir.path().join("runs/vae");
     let vae_s = vae.to_str().unwrap();
+    let train_vae = |extra: &[&str]| {
+        let mut a = vec![
+            "train-vae",
+            "--config",
+            cfg,
+            "--data",
+            root_s,
+            "--run",
+            vae_s,
+        ];
+        a.extend_from_slice(extra);
+        s2a(&a)
+    };
     // interrupted after 100 steps, then resumed to the end
-    assert_ok(&s2a(&[
-        "train-vae",
-        "--config",
-        cfg,
-        "--data",
-        root_s,
-        "--run",
-        vae_s,
-        "--stop-after",
-        "100",
-    ]));
+    assert_ok(&train_vae(&["--stop-after", "100"]));
     assert!(!vae.join("test_metrics.json").exists());
-    let out = s2a(&[
-        "train-vae",
-        "--config",
-        cfg,
-        "--data",
-        root_s,
-        "--run",
-        vae_s,
-        "--resume",
-    ]);
+    let out = train_vae(&["--resume"]);
     assert_ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -552,15 +546,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
         ),
     )
     .unwrap();
-    let out = s2a(&[
-        "train-vae",
-        "--config",
-        cfg,
-        "--data",
-        root_s,
-        "--run",
-        vae_s,
-    ]);
+    let out = train_vae(&[]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

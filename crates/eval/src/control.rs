@@ -3,15 +3,7 @@
 //! OmniControl failure rates at 20 and 50 cm (humanml3d spec §5).
 
 use crate::error::{MetricError, Result, same_len};
-
-/// Euclidean distance of two points of `C` coordinates.
-fn distance<const C: usize>(a: &[f32; C], b: &[f32; C]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
-        .sum::<f64>()
-        .sqrt()
-}
+use crate::retrieval::distance;
 
 /// MPJPE of a set of frames.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,8 +5,8 @@
 
 use crate::error::{MetricError, Result, same_len};
 
-/// `|a − b|` with f64 accumulation.
-fn distance(a: &[f32], b: &[f32]) -> f64 {
+/// `|a − b|` with f64 accumulation (also the control metrics' point distance).
+pub(crate) fn distance(a: &[f32], b: &[f32]) -> f64 {
     a.iter()
         .zip(b)
         .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
