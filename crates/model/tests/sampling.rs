@@ -27,6 +27,15 @@ fn generator(device: &Device) -> ControlledDenoiser {
     g
 }
 
+/// The default sampler over `steps` DDIM steps.
+fn ddim(steps: usize) -> model::Ddim {
+    DiffusionConfig {
+        sample_steps: steps,
+        ..DiffusionConfig::default()
+    }
+    .ddim()
+}
+
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
     a.iter()
         .zip(b)
@@ -124,11 +133,7 @@ impl StepHook for Recorder {
 #[test]
 fn inversion_undoes_denoising_over_any_range() {
     let (device, _serial) = seeded(8);
-    let ddim = DiffusionConfig {
-        sample_steps: 10,
-        ..DiffusionConfig::default()
-    }
-    .ddim();
+    let ddim = ddim(10);
     let z_t = randn([2, 1, 16], &device);
     let mut eps = Constant(randn([2, 1, 16], &device));
     for steps in [0..10, 3..7] {
@@ -179,11 +184,7 @@ fn inversion_undoes_denoising_over_any_range() {
 #[test]
 fn the_hook_corrects_eps_and_sees_every_clean_estimate() {
     let (device, _serial) = seeded(9);
-    let ddim = DiffusionConfig {
-        sample_steps: 6,
-        ..DiffusionConfig::default()
-    }
-    .ddim();
+    let ddim = ddim(6);
     let z_t = randn([1, 1, 16], &device);
     let mut eps = Constant(randn([1, 1, 16], &device));
     let mut rec = Recorder::default();
@@ -232,11 +233,7 @@ impl StepHook for Nudge {
 #[test]
 fn the_hook_can_move_the_latent_before_the_network_sees_it() {
     let (device, _serial) = seeded(11);
-    let ddim = DiffusionConfig {
-        sample_steps: 4,
-        ..DiffusionConfig::default()
-    }
-    .ddim();
+    let ddim = ddim(4);
     let z_t = randn([1, 1, 16], &device);
     let mut eps = Constant(randn([1, 1, 16], &device));
     let plain = run(
