@@ -29,6 +29,16 @@ pub enum MetricError {
         /// The set's size.
         len: usize,
     },
+    /// More distinct draws asked of a set than it holds (sampling without replacement).
+    #[error("{what}: {wanted} distinct draws asked of only {available} entries")]
+    TooFew {
+        /// The draw.
+        what: &'static str,
+        /// Draws asked for.
+        wanted: usize,
+        /// Entries to draw from.
+        available: usize,
+    },
 }
 
 /// `Result` with [`MetricError`].

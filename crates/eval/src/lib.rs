@@ -18,5 +18,7 @@ pub use control::{Mpjpe, TrajectoryErrors, mpjpe, trajectory_errors};
 pub use error::MetricError;
 pub use fid::fid;
 pub use jerk::{HUMANML3D_JERK, TransitionJerk, jerk_curve, transition_jerk};
-pub use retrieval::{Matching, Replicated, diversity, matching, multimodality, replicated};
+pub use retrieval::{
+    Matching, Replicated, diversity, draw_pairs, matching, multimodality, replicated,
+};
 pub use skating::foot_skating_ratio;

@@ -1,7 +1,12 @@
 //! Text–motion matching on embeddings (the T2M protocol, humanml3d spec §4): the matching
 //! score (MM-Dist) and R-precision top-1/2/3 over consecutive groups, Diversity and
-//! MultiModality from explicit index pairs, and the mean with its 95 % CI over replications.
+//! MultiModality from explicit index pairs (drawn by [`draw_pairs`]), and the mean with its
+//! 95 % CI over replications.
 //! Distances are computed directly (`|t − m|`), so identical vectors give 0, never NaN.
+
+use rand::SeedableRng;
+use rand::seq::index;
+use rand_chacha::ChaCha8Rng;
 
 use crate::error::{MetricError, Result, same_len};
 
@@ -88,6 +93,28 @@ fn mean_pair_distance(
         sum += distance(rows[i], rows[j]);
     }
     Ok(sum / pairs.len() as f64)
+}
+
+/// The index pairs of [`diversity`] and [`multimodality`]: `times` pairs `(idx1[i], idx2[i])`
+/// where `idx1` and `idx2` `[times]` are each `times` distinct indices of `0..n` in random
+/// order, drawn independently (the protocol's `np.random.choice(n, times, replace=False)`
+/// twice), from a `ChaCha8Rng` seeded with `seed`: the same seed gives the same pairs.
+/// A pair may repeat an index (`idx1[i] == idx2[i]`), as in the protocol.
+/// Diversity draws 300 pairs of the `N` embeddings (T2M also asserts `N > 300`), MultiModality
+/// 10 pairs of the 30 repeats.
+/// Asking for more than `n` is [`MetricError::TooFew`].
+pub fn draw_pairs(n: usize, times: usize, seed: u64) -> Result<Vec<(usize, usize)>> {
+    if times > n {
+        return Err(MetricError::TooFew {
+            what: "index pairs",
+            wanted: times,
+            available: n,
+        });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let first = index::sample(&mut rng, n, times);
+    let second = index::sample(&mut rng, n, times);
+    Ok(first.into_iter().zip(second).collect())
 }
 
 /// Diversity: the mean `|a_i − a_j|` over `pairs` of rows of `features` (the protocol draws

@@ -1,6 +1,9 @@
 //! The metrics on small inputs computed by hand.
 
-use eval::{MetricError, diversity, matching, mpjpe, multimodality, replicated, trajectory_errors};
+use eval::{
+    MetricError, diversity, draw_pairs, matching, mpjpe, multimodality, replicated,
+    trajectory_errors,
+};
 
 /// Equal to f32 input precision.
 fn close(a: f64, b: f64) -> bool {
@@ -115,6 +118,44 @@ fn diversity_and_multimodality_average_the_given_pairs() {
         multimodality(&a, &[(0, 1), (1, 2)]).unwrap(),
         (1.5 + 2.0) / 2.0
     ));
+}
+
+#[test]
+fn pairs_are_drawn_without_replacement_and_repeat_per_seed() {
+    let pairs = draw_pairs(50, 20, 7).unwrap();
+    assert_eq!(pairs.len(), 20);
+    assert_eq!(pairs, draw_pairs(50, 20, 7).unwrap());
+    assert_ne!(pairs, draw_pairs(50, 20, 8).unwrap());
+    for side in [0, 1] {
+        let mut idx: Vec<usize> = pairs
+            .iter()
+            .map(|p| if side == 0 { p.0 } else { p.1 })
+            .collect();
+        assert!(idx.iter().all(|&i| i < 50), "{idx:?}");
+        idx.sort_unstable();
+        idx.dedup();
+        assert_eq!(idx.len(), 20, "side {side} repeats an index");
+    }
+    // the two sides are drawn independently, not the same permutation
+    assert!(pairs.iter().any(|(i, j)| i != j));
+    // all of a set: each side is a permutation of it
+    let all = draw_pairs(30, 30, 1).unwrap();
+    let mut first: Vec<usize> = all.iter().map(|p| p.0).collect();
+    first.sort_unstable();
+    assert_eq!(first, (0..30).collect::<Vec<_>>());
+    assert_eq!(draw_pairs(0, 0, 1).unwrap(), vec![]);
+    assert_eq!(
+        draw_pairs(30, 31, 1).unwrap_err(),
+        MetricError::TooFew {
+            what: "index pairs",
+            wanted: 31,
+            available: 30
+        }
+    );
+    assert_eq!(
+        draw_pairs(30, 31, 1).unwrap_err().to_string(),
+        "index pairs: 31 distinct draws asked of only 30 entries"
+    );
 }
 
 #[test]

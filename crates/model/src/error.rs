@@ -21,6 +21,9 @@ pub enum ModelError {
         /// Timesteps of the sampler.
         len: usize,
     },
+    /// Weights that could not be read; the message names the file and the tensors.
+    #[error("{0}")]
+    Weights(String),
     /// The backend named is not in this build.
     #[error(transparent)]
     Backend(#[from] UnknownBackend),

@@ -11,6 +11,7 @@
 //! - [`generator_loss`]: the 3D-conditioned generator's `L_recon + λ_tr L_tr + λ_key L_key`;
 //! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
 //! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants;
+//! - [`t2m`]: the T2M evaluator (Guo et al.) and its official weights;
 //! - [`error`]: the crate's error type.
 
 pub mod control;
@@ -24,6 +25,7 @@ pub mod losses;
 pub mod recover;
 pub mod sampling;
 pub mod skip;
+pub mod t2m;
 pub mod vae;
 
 pub use control::{
@@ -42,4 +44,5 @@ pub use losses::{
 pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use sampling::{ConditionGuidance, Guidance, GuidedEps};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
+pub use t2m::{T2mEvaluator, T2mShape};
 pub use vae::{LatentDistribution, MotionVae, MotionVaeConfig};
