@@ -9,7 +9,8 @@
 //! - [`conditions`]: windows, 3D keyposes and trajectories, masks, the 2D view;
 //! - [`augment`]: cameras, joint noise, body-proportion perturbation;
 //! - [`protocol`]: the Average and Cross evaluation protocols;
-//! - [`batcher`]: the Burn dataset, batcher and data loader.
+//! - [`batcher`]: the Burn dataset, batcher and data loader;
+//! - [`word_vectors`]: the T2M evaluator's text input (GloVe or a vocabulary table).
 
 pub mod augment;
 pub mod batcher;
@@ -22,6 +23,7 @@ pub mod layout;
 pub mod protocol;
 pub mod reader;
 pub mod stats;
+pub mod word_vectors;
 
 pub use batcher::{ConditionBatch, ConditionBatcher, ConditionDataset, EpochCounter, dataloader};
 pub use conditions::{ConditionConfig, ConditionItem, ConditionMode, TRAJECTORY_JOINTS};
@@ -31,3 +33,4 @@ pub use keypose::{KEYPOSE_FILE, KeyposeTable};
 pub use protocol::Protocol;
 pub use reader::{MotionDataset, ReaderConfig};
 pub use stats::{ConditionStats, FeatureStats, PositionStats};
+pub use word_vectors::{TextInput, WordVectors};
