@@ -39,6 +39,9 @@ enum Command {
     /// Train the trajectory ControlNet, keypose adapter and 3D encoders on a frozen MLD
     /// (--mld RUN).
     TrainControl(TrainControlArgs),
+    /// Train the T2M evaluator (movement autoencoder, then text and motion encoders) on the
+    /// dataset.
+    TrainEvaluator(StageArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
@@ -63,6 +66,7 @@ fn main() -> Result<()> {
         Command::TrainVae(args) => experiments::train_vae::run(&args),
         Command::TrainMld(args) => experiments::train_mld::run(&args),
         Command::TrainControl(args) => experiments::train_control::run(&args),
+        Command::TrainEvaluator(args) => experiments::train_evaluator::run(&args),
         Command::Sample(args) => args.run(),
         Command::Evaluate(args) => args.run(),
         Command::Tables(args) => args.run(),

@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use data::{ConditionConfig, ReaderConfig};
 use model::{
     ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig, MotionVaeConfig,
-    TransformerShape, VaeLossConfig,
+    TransformerShape, VaeLossConfig, t2m::T2mShape,
 };
 use serde::{Deserialize, Serialize};
 
@@ -180,6 +180,41 @@ fn inherit(table: &mut toml::Table) {
     }
 }
 
+/// The T2M evaluator trained on the dataset by `train-evaluator` (`[evaluator]`), with the
+/// official recipe: the movement autoencoder first, then the text and motion encoders with the
+/// margin loss over the frozen movement encoder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluatorConfig {
+    /// Network sizes (the official ones by default).
+    pub shape: T2mShape,
+    /// The first steps of `[train_evaluator]`, which pretrain the movement autoencoder.
+    pub movement_steps: usize,
+    /// Margin of the contrastive loss (10).
+    pub margin: f64,
+    /// Weight of the movement codes' magnitude in pretraining (0.001).
+    pub sparsity: f64,
+    /// Weight of the movement codes' change between steps in pretraining (0.001).
+    pub smoothness: f64,
+    /// A folder of GloVe files (`our_vab_*`); without it, a seeded vector table of the
+    /// training split's words, `shape.d_word` wide.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub glove: Option<PathBuf>,
+}
+
+impl Default for EvaluatorConfig {
+    fn default() -> Self {
+        Self {
+            shape: T2mShape::official(),
+            movement_steps: 500,
+            margin: 10.0,
+            sparsity: 0.001,
+            smoothness: 0.001,
+            glove: None,
+        }
+    }
+}
+
 /// The training stages that read a configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StageKind {
@@ -189,6 +224,8 @@ pub enum StageKind {
     Mld,
     /// `train-control`.
     Control,
+    /// `train-evaluator`.
+    Evaluator,
 }
 
 /// The whole run configuration.
@@ -223,6 +260,10 @@ pub struct ExperimentConfig {
     pub control_loss: ControlLossConfig,
     /// Control training.
     pub train_control: TrainConfig,
+    /// The T2M evaluator.
+    pub evaluator: EvaluatorConfig,
+    /// Evaluator training (movement pretraining, then matching).
+    pub train_evaluator: TrainConfig,
 }
 
 impl Default for ExperimentConfig {
@@ -243,6 +284,14 @@ impl Default for ExperimentConfig {
             control_loss: ControlLossConfig::default(),
             train_control: TrainConfig {
                 lr: 1e-5,
+                ..TrainConfig::default()
+            },
+            evaluator: EvaluatorConfig::default(),
+            train_evaluator: TrainConfig {
+                steps: 2000,
+                batch_size: 32,
+                warmup_steps: 0,
+                clip_norm: 0.0,
                 ..TrainConfig::default()
             },
         }
@@ -278,6 +327,18 @@ impl ExperimentConfig {
         self.train_vae.validate("train_vae")?;
         self.train_mld.validate("train_mld")?;
         self.train_control.validate("train_control")?;
+        self.train_evaluator.validate("train_evaluator")?;
+        let e = &self.evaluator;
+        if e.movement_steps >= self.train_evaluator.steps {
+            bail!(
+                "evaluator.movement_steps {} must be below train_evaluator.steps {}",
+                e.movement_steps,
+                self.train_evaluator.steps
+            );
+        }
+        if self.data.crop_min_frames < 8 || self.data.crop_unit % model::t2m::UNIT_LENGTH != 0 {
+            bail!("data: the evaluator needs crops of ≥ 8 frames in units of 4 (crop_min_frames, crop_unit)");
+        }
         let d = &self.data;
         if d.crop_unit == 0 || d.crop_min_frames == 0 || d.crop_min_frames > d.crop_max_frames {
             bail!("data: expected 0 < crop_min_frames ≤ crop_max_frames and crop_unit > 0");
@@ -359,8 +420,12 @@ impl ExperimentConfig {
     pub fn relevant_to(&self, stage: StageKind) -> Self {
         let mut c = self.clone();
         let d = Self::default();
+        if stage != StageKind::Evaluator {
+            c.evaluator = d.evaluator.clone();
+            c.train_evaluator = d.train_evaluator.clone();
+        }
         match stage {
-            StageKind::Vae | StageKind::Mld => {
+            StageKind::Vae | StageKind::Mld | StageKind::Evaluator => {
                 c.control = d.control.clone();
                 c.control_loss = d.control_loss.clone();
                 c.train_control = d.train_control.clone();
@@ -384,6 +449,17 @@ impl ExperimentConfig {
                 c.vae_loss = d.vae_loss;
                 c.train_vae = d.train_vae;
                 c.train_mld = d.train_mld;
+            }
+            // the evaluator reads the data alone
+            StageKind::Evaluator => {
+                return Self {
+                    seed: c.seed,
+                    data: c.data,
+                    reader: c.reader,
+                    evaluator: c.evaluator,
+                    train_evaluator: c.train_evaluator,
+                    ..d
+                };
             }
         }
         c

@@ -8,15 +8,17 @@
 //! - [`texts`]: action-word embeddings through the text cache;
 //! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
 //! - [`stage`]: run setup shared by the training stages;
-//! - [`recognition`]: the nearest-neighbour action recogniser for generated motions.
+//! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
+//! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings.
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`],
-//! [`sample`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
+//! [`train_evaluator`], [`sample`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
 pub mod artifacts;
 pub mod bench;
 pub mod config;
 pub mod evaluate;
+pub mod evaluator;
 pub mod generation;
 pub mod motions;
 pub mod recognition;
@@ -26,5 +28,6 @@ pub mod tables;
 pub mod texts;
 pub mod train;
 pub mod train_control;
+pub mod train_evaluator;
 pub mod train_mld;
 pub mod train_vae;

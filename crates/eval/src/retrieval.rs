@@ -19,6 +19,9 @@ pub(crate) fn distance(a: &[f32], b: &[f32]) -> f64 {
         .sqrt()
 }
 
+/// Rows per group of the T2M protocol's matching score and R-precision.
+pub const GROUP: usize = 32;
+
 /// Matching score and R-precision of a set of pairs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Matching {

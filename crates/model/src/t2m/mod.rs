@@ -26,8 +26,10 @@ use crate::error::{ModelError, Result};
 /// Frames per movement code (the two stride-2 convolutions).
 pub const UNIT_LENGTH: usize = 4;
 
-/// Sizes of the evaluator; [`T2mShape::official`] is the released one.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Sizes of the evaluator (`[evaluator.shape]`); [`T2mShape::official`] (the default) is the
+/// released one.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct T2mShape {
     /// Motion features read (263 − 4 foot contacts).
     pub d_pose: usize,
@@ -47,6 +49,12 @@ pub struct T2mShape {
     pub dropout: f64,
 }
 
+impl Default for T2mShape {
+    fn default() -> Self {
+        Self::official()
+    }
+}
+
 impl T2mShape {
     /// The released evaluator: 259, 512, 1024, 300, 15, 512, 512, dropout 0.2.
     pub fn official() -> Self {
@@ -59,6 +67,67 @@ impl T2mShape {
             text_hidden: 512,
             embedding: 512,
             dropout: 0.2,
+        }
+    }
+}
+
+/// What `train-evaluator` trains: the evaluator and the movement decoder its movement encoder
+/// is pretrained with.
+#[derive(Module, Debug)]
+pub struct T2mTraining {
+    /// The evaluator.
+    pub evaluator: T2mEvaluator,
+    /// The movement decoder (pretraining only).
+    pub decoder: MovementDecoder,
+}
+
+/// The pretraining terms of the movement autoencoder on features `[B, T, D]` with a frame
+/// mask `[B, T]` (T a multiple of 4): masked mean |x̂ − x|, mean |code|, and the mean
+/// |code_{s+1} − code_s| over the valid codes (the official recipe's L1, sparsity and
+/// smoothness terms).
+pub struct MovementTerms {
+    /// Reconstruction L1.
+    pub reconstruction: Tensor<1>,
+    /// Code magnitude.
+    pub sparsity: Tensor<1>,
+    /// Code change between neighbouring steps.
+    pub smoothness: Tensor<1>,
+}
+
+impl T2mTraining {
+    /// A randomly initialised evaluator of `shape` and its decoder.
+    pub fn init(shape: T2mShape, device: &Device) -> Self {
+        Self {
+            evaluator: T2mEvaluator::init(shape, device),
+            decoder: MovementDecoder::init(shape.movement, shape.movement, shape.d_pose, device),
+        }
+    }
+
+    /// The [`MovementTerms`] of `features` `[B, T, D]` with `mask` `[B, T]` (T a multiple
+    /// of 4, at least 8).
+    pub fn movement_terms(&self, features: Tensor<3>, mask: Tensor<2>) -> MovementTerms {
+        let [b, t, d] = features.dims();
+        let codes = self.evaluator.movement.forward(features.clone());
+        let rec = self.decoder.forward(codes.clone());
+        let m3: Tensor<3> = mask.clone().unsqueeze_dim(2);
+        let frames = mask.clone().sum().clamp_min(1.0);
+        let reconstruction = ((rec - features).abs() * m3).sum() / (frames.clone() * d as f64);
+        // a code is valid where all four of its frames are
+        let steps = t / UNIT_LENGTH;
+        let code_mask: Tensor<3> = mask
+            .reshape([b, steps, UNIT_LENGTH])
+            .min_dim(2);
+        let width = codes.dims()[2] as f64;
+        let n_codes = code_mask.clone().sum().clamp_min(1.0);
+        let sparsity = (codes.clone().abs() * code_mask.clone()).sum() / (n_codes * width);
+        let pair_mask = code_mask.clone().slice(s![.., 1.., ..]) * code_mask.slice(s![.., ..steps - 1, ..]);
+        let change = (codes.clone().slice(s![.., 1.., ..]) - codes.slice(s![.., ..steps - 1, ..])).abs();
+        let n_pairs = pair_mask.clone().sum().clamp_min(1.0);
+        let smoothness = (change * pair_mask).sum() / (n_pairs * width);
+        MovementTerms {
+            reconstruction,
+            sparsity,
+            smoothness,
         }
     }
 }
