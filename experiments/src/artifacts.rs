@@ -7,6 +7,7 @@
 //! naming the run it builds on ([`VAE_LINK`], [`MLD_LINK`]), and for a control run
 //! [`CONDITION_STATS`]; evaluation writes [`EvaluationReport`]s beside them.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -19,6 +20,7 @@ use model::{
 use motion::Pose;
 use serde::{Deserialize, Serialize};
 
+use crate::columns::Stat;
 use crate::config::ExperimentConfig;
 use crate::texts::TextTable;
 
@@ -263,16 +265,45 @@ impl ControlRun {
     }
 }
 
-/// Condition errors of one evaluated generator.
+/// Condition errors of one evaluated generator (means over the replications).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ConditionErrors {
     /// Samples scored.
     pub samples: usize,
-    /// Keypose MPJPE-3D, root-relative, metres.
+    /// Keypose MPJPE-3D, root-relative, over keypose frames, metres.
     pub keypose_mpjpe_3d_m: f64,
-    /// Trajectory Avg.Err-3D, metres.
+    /// Trajectory Avg.Err-3D, over each sequence's controlled joint-frames, then over
+    /// sequences, metres.
     pub trajectory_error_3d_m: f64,
 }
+
+impl ConditionErrors {
+    /// The errors in a row of [`EvaluationReport::columns`] of `samples` cases.
+    pub fn of(row: &BTreeMap<String, Stat>, samples: usize) -> Self {
+        let mean = |k: &str| row.get(k).map_or(f64::NAN, |s| s.mean);
+        Self {
+            samples,
+            keypose_mpjpe_3d_m: mean("mpjpe_3d"),
+            trajectory_error_3d_m: mean("avg_err_3d"),
+        }
+    }
+}
+
+/// The columns of the paper's Tables 1 and 2, in their order, with their headings.
+pub const TABLE_COLUMNS: [(&str, &str); 12] = [
+    ("fid", "FID ↓"),
+    ("foot_skating", "Foot skating ↓"),
+    ("mpjpe_3d", "MPJPE-3D ↓"),
+    ("avg_err_3d", "Avg.Err-3D ↓"),
+    ("traj_fail_50cm", "Traj.Err (50 cm) ↓"),
+    ("kps_fail_50cm", "Loc.Err (50 cm) ↓"),
+    ("matching_score", "MM-Dist ↓"),
+    ("r_precision_top1", "R@1 ↑"),
+    ("r_precision_top2", "R@2 ↑"),
+    ("r_precision_top3", "R@3 ↑"),
+    ("diversity", "Diversity →"),
+    ("traj_fail_20cm", "Traj.Err (20 cm) ↓"),
+];
 
 /// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>….json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -294,9 +325,47 @@ pub struct EvaluationReport {
     /// The ground-truth window through the frozen VAE (posterior mean): the floor no
     /// generator decoding through it can beat.
     pub vae_reconstruction: ConditionErrors,
+    /// Replications behind every mean and CI.
+    #[serde(default)]
+    pub replications: usize,
+    /// The evaluator of the embedding columns, if one was given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evaluator: Option<PathBuf>,
+    /// Every column per row (the variant, "MLD without control", "VAE reconstruction",
+    /// "Real motion"): mean and 95 % CI over the replications.
+    #[serde(default)]
+    pub columns: BTreeMap<String, BTreeMap<String, Stat>>,
 }
 
 impl EvaluationReport {
+    /// The rows and columns as a Markdown table (`mean ± ci95`; "–" where a row has no value).
+    pub fn markdown(&self) -> String {
+        let present: Vec<_> = TABLE_COLUMNS
+            .iter()
+            .filter(|(k, _)| self.columns.values().any(|row| row.contains_key(*k)))
+            .collect();
+        let mut out = format!(
+            "| row | {} |\n|---|{}\n",
+            present
+                .iter()
+                .map(|(_, h)| *h)
+                .collect::<Vec<_>>()
+                .join(" | "),
+            "---|".repeat(present.len())
+        );
+        for (name, row) in &self.columns {
+            let cells: Vec<String> = present
+                .iter()
+                .map(|(k, _)| {
+                    row.get(*k)
+                        .map_or("–".into(), |s| format!("{:.4} ± {:.4}", s.mean, s.ci95))
+                })
+                .collect();
+            out.push_str(&format!("| {name} | {} |\n", cells.join(" | ")));
+        }
+        out
+    }
+
     /// Reads a report `s2a evaluate` wrote.
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path)

@@ -215,6 +215,21 @@ impl Default for EvaluatorConfig {
     }
 }
 
+/// How `s2a evaluate` scores (`[evaluation]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// Replications of generation, shuffles and pairs; every column reports its mean and
+    /// 95 % CI over them (T2M: 20; MotionLCM's control configs: 1).
+    pub replications: usize,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self { replications: 20 }
+    }
+}
+
 /// The training stages that read a configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StageKind {
@@ -260,6 +275,8 @@ pub struct ExperimentConfig {
     pub control_loss: ControlLossConfig,
     /// Control training.
     pub train_control: TrainConfig,
+    /// Scoring.
+    pub evaluation: EvaluationConfig,
     /// The T2M evaluator.
     pub evaluator: EvaluatorConfig,
     /// Evaluator training (movement pretraining, then matching).
@@ -286,6 +303,7 @@ impl Default for ExperimentConfig {
                 lr: 1e-5,
                 ..TrainConfig::default()
             },
+            evaluation: EvaluationConfig::default(),
             evaluator: EvaluatorConfig::default(),
             train_evaluator: TrainConfig {
                 steps: 2000,
@@ -337,7 +355,9 @@ impl ExperimentConfig {
             );
         }
         if self.data.crop_min_frames < 8 || self.data.crop_unit % model::t2m::UNIT_LENGTH != 0 {
-            bail!("data: the evaluator needs crops of ≥ 8 frames in units of 4 (crop_min_frames, crop_unit)");
+            bail!(
+                "data: the evaluator needs crops of ≥ 8 frames in units of 4 (crop_min_frames, crop_unit)"
+            );
         }
         let d = &self.data;
         if d.crop_unit == 0 || d.crop_min_frames == 0 || d.crop_min_frames > d.crop_max_frames {
@@ -420,6 +440,8 @@ impl ExperimentConfig {
     pub fn relevant_to(&self, stage: StageKind) -> Self {
         let mut c = self.clone();
         let d = Self::default();
+        // a scoring setting: no stage trains with it
+        c.evaluation = d.evaluation.clone();
         if stage != StageKind::Evaluator {
             c.evaluator = d.evaluator.clone();
             c.train_evaluator = d.train_evaluator.clone();

@@ -11,9 +11,12 @@ use data::{ConditionBatch, Protocol};
 use model::ConditionGuidance;
 
 use crate::artifacts::{ConditionErrors, ControlRun, EvaluationReport, write_json};
+use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
+use crate::evaluator::Evaluator;
 use crate::generation::{Row, conditioned_motion};
 use crate::stage::poses;
 use crate::texts::action_words;
+use motion::FeatureRow;
 
 /// Draws one row per sample of `batch`: the trajectory condition (the ground truth on its
 /// mask) over the controlled motion, over the MLD without control (`motions` in that order)
@@ -62,60 +65,90 @@ fn overlay(
     render::trajectory_overlay(&rows, 5, path)
 }
 
-/// Running sums behind [`ConditionErrors`].
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ErrorSums {
-    /// Samples added.
-    pub samples: usize,
-    /// Σ keypose joint errors (root-relative), metres.
-    pub keypose_error: f64,
-    /// Keypose joints counted.
-    pub keypose_joints: f64,
-    /// Σ trajectory errors over controlled joint-frames, metres.
-    pub trajectory_error: f64,
-    /// Controlled joint-frames counted.
-    pub trajectory_entries: f64,
+/// Host copies of a batch's generated (or reconstructed) motions: joints and
+/// de-normalised features of each item's valid frames.
+fn host_motions(
+    norm: &model::FeatureNorm,
+    features: Tensor<3>,
+    lengths: &[usize],
+) -> Result<(Vec<Vec<motion::Pose>>, Vec<Vec<FeatureRow>>)> {
+    let joints = norm.joints(features.clone());
+    let raw = norm.denormalize(features);
+    let [_, t, d] = raw.dims();
+    let values = raw
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("features: {e:?}"))?;
+    let mut poses_out = Vec::new();
+    let mut rows_out = Vec::new();
+    for (i, &n) in lengths.iter().enumerate() {
+        poses_out.push(poses(&joints, i, n)?);
+        rows_out.push(
+            (0..n)
+                .map(|f| std::array::from_fn(|c| values[(i * t + f) * d + c]))
+                .collect(),
+        );
+    }
+    Ok((poses_out, rows_out))
 }
 
-impl ErrorSums {
-    /// The sums of `joints` `[B, N, 22, 3]` against `batch` (its ground truth and masks).
-    pub fn of(joints: &Tensor<4>, batch: &ConditionBatch) -> Self {
-        let gt = batch.joints.clone();
-        let rel = |j: Tensor<4>| j.clone() - j.slice(s![.., .., 0..1, ..]);
-        let dist = |a: Tensor<4>, b: Tensor<4>| {
-            (a - b).powi_scalar(2).sum_dim(3).sqrt().squeeze_dim::<3>(3)
+/// What each case asks for, on the host.
+fn truths(batch: &ConditionBatch) -> Result<Vec<CaseTruth>> {
+    let [_, n, j] = batch.trajectory_mask.dims();
+    let mask: Vec<f32> = batch
+        .trajectory_mask
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("trajectory mask: {e:?}"))?;
+    (0..batch.lengths.len())
+        .map(|i| {
+            let len = batch.lengths[i].min(n);
+            Ok(CaseTruth {
+                joints: poses(&batch.joints, i, len)?,
+                keypose_frame: batch.keypose_frames[i],
+                trajectory_mask: (0..len)
+                    .map(|f| (0..j).map(|k| mask[(i * n + f) * j + k] > 0.5).collect())
+                    .collect(),
+            })
+        })
+        .collect()
+}
+
+/// Motions of one row over all cases: joints and features (embedded later).
+#[derive(Default)]
+struct Collected {
+    joints: Vec<Vec<motion::Pose>>,
+    features: Vec<Vec<FeatureRow>>,
+}
+
+impl Collected {
+    fn extend(&mut self, (j, f): (Vec<Vec<motion::Pose>>, Vec<Vec<FeatureRow>>)) {
+        self.joints.extend(j);
+        self.features.extend(f);
+    }
+
+    /// The [`MotionSet`] of these motions, embedded by `evaluator` where given.
+    fn embed(self, evaluator: Option<&Evaluator>) -> Result<MotionSet> {
+        let embeddings = match evaluator {
+            Some(e) => {
+                let refs: Vec<&[FeatureRow]> = self.features.iter().map(Vec::as_slice).collect();
+                e.embed_motions(&refs, EMBED_BATCH)?
+            }
+            None => Vec::new(),
         };
-        let key = dist(rel(joints.clone()), rel(gt.clone())) * batch.keypose_mask.clone();
-        let traj = dist(joints.clone(), gt) * batch.trajectory_mask.clone();
-        let v = |t: Tensor<3>| t.sum().into_scalar::<f32>() as f64;
-        Self {
-            samples: batch.lengths.len(),
-            keypose_error: v(key),
-            keypose_joints: v(batch.keypose_mask.clone()),
-            trajectory_error: v(traj),
-            trajectory_entries: v(batch.trajectory_mask.clone()),
-        }
-    }
-
-    /// Adds the errors of `joints` for `batch`.
-    pub fn add(&mut self, joints: &Tensor<4>, batch: &ConditionBatch) {
-        let o = Self::of(joints, batch);
-        self.keypose_error += o.keypose_error;
-        self.keypose_joints += o.keypose_joints;
-        self.trajectory_error += o.trajectory_error;
-        self.trajectory_entries += o.trajectory_entries;
-        self.samples += o.samples;
-    }
-
-    /// The mean errors so far.
-    pub fn errors(&self) -> ConditionErrors {
-        ConditionErrors {
-            samples: self.samples,
-            keypose_mpjpe_3d_m: self.keypose_error / self.keypose_joints.max(1.0),
-            trajectory_error_3d_m: self.trajectory_error / self.trajectory_entries.max(1.0),
-        }
+        Ok(MotionSet {
+            joints: self.joints,
+            embeddings,
+        })
     }
 }
+
+/// Motions per evaluator batch.
+const EMBED_BATCH: usize = 64;
+
+/// Replications are seeded this far apart.
+const REPLICATION_STRIDE: u64 = 1_000_003;
 
 /// `s2a evaluate` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -158,6 +191,18 @@ pub struct EvaluateArgs {
     /// ground truth); 0 draws none.
     #[arg(long, default_value_t = 4)]
     pub pictures: usize,
+    /// The T2M evaluator for FID, matching score, R-precision and Diversity: a
+    /// `train-evaluator` run or the official folder (`text_mot_match/model/finest.tar`,
+    /// `Comp_v6_KLD01/meta`); without it those columns are left out.
+    #[arg(long)]
+    pub evaluator: Option<std::path::PathBuf>,
+    /// GloVe folder (`our_vab_*`) for the official evaluator, or to replace a run's table.
+    #[arg(long)]
+    pub glove: Option<std::path::PathBuf>,
+    /// Replications (generation noise, shuffles and pairs reseeded), overriding the run's
+    /// `[evaluation] replications`; every column reports its mean and 95 % CI.
+    #[arg(long)]
+    pub replications: Option<usize>,
 }
 
 /// An evaluation: the control run (with the flags' sampler settings), its cases and batcher.
@@ -165,6 +210,8 @@ struct Evaluation {
     run: ControlRun,
     cases: data::ConditionDataset,
     batcher: data::ConditionBatcher,
+    /// The evaluator of the realism and matching columns, if given.
+    evaluator: Option<Evaluator>,
 }
 
 impl Evaluation {
@@ -177,24 +224,89 @@ impl Evaluation {
         Ok(self.batcher.batch(items, &self.run.mld.device))
     }
 
-    /// Error sums of `rows` and of the VAE floor over the first `n` cases, in batches of
-    /// `size` whose noise is seeded by the run seed plus the batch index.
-    fn score(&self, rows: &[Row; 2], n: usize, size: usize) -> Result<([ErrorSums; 2], ErrorSums)> {
-        let mld = &self.run.mld;
-        let mut sums = [ErrorSums::default(), ErrorSums::default()];
-        let mut floor = ErrorSums::default();
+    /// The "Real motion" row of replication `r`: for each of the first `n` cases, a random
+    /// window of the same length from the same test segment (a second draw, seeded by `r`),
+    /// scored against the cases' own windows `real` (FID) and the texts.
+    fn real_columns(
+        &self,
+        real: &MotionSet,
+        texts: &[Vec<f32>],
+        lengths: &[usize],
+        seed: u64,
+        r: usize,
+    ) -> Result<Columns> {
+        use rand::Rng;
+        let data = self.cases.data();
+        let mut second = Collected::default();
+        for (i, case) in self.cases.cases()[..lengths.len()].iter().enumerate() {
+            let seg = &data.segments[case.sample];
+            let frames = lengths[i].min(seg.frames());
+            let mut rng = data::batcher::item_rng(self.run.config.seed ^ REDRAW, r as u64, i);
+            let start = seg.start + rng.random_range(0..=seg.frames() - frames);
+            let rows = data.motions[seg.motion].features[start..start + frames].to_vec();
+            second.joints.push(motion::recover::recover_from_ric(&rows));
+            second.features.push(rows);
+        }
+        let second = second.embed(self.evaluator.as_ref())?;
+        columns(&second, None, &real.embeddings, texts, seed)
+    }
+
+    /// The generated motions of `rows` (replication seed `seed`, batch `k` seeded `seed + k`)
+    /// over the first `n` cases, in batches of `size`.
+    fn generate(
+        &self,
+        rows: &[Row; 2],
+        n: usize,
+        size: usize,
+        seed: u64,
+    ) -> Result<[Collected; 2]> {
+        let norm = &self.run.mld.norm;
+        let mut out = [Collected::default(), Collected::default()];
         let idx: Vec<usize> = (0..n).collect();
         for (k, chunk) in idx.chunks(size).enumerate() {
             let batch = self.batch(chunk)?;
-            let seed = self.run.config.seed.wrapping_add(k as u64);
-            let mask = batch.frame_mask.clone();
-            let z = mld.vae.encode(batch.motion.clone(), mask.clone()).mean;
-            floor.add(&mld.norm.joints(mld.vae.decode(z, mask)), &batch);
-            for (row, acc) in rows.iter().zip(sums.iter_mut()) {
-                acc.add(&conditioned_motion(&self.run, *row, &batch, seed)?, &batch);
+            let seed = seed.wrapping_add(k as u64);
+            for (row, acc) in rows.iter().zip(out.iter_mut()) {
+                let features = conditioned_motion(&self.run, *row, &batch, seed)?;
+                acc.extend(host_motions(norm, features, &batch.lengths)?);
             }
         }
-        Ok((sums, floor))
+        Ok(out)
+    }
+
+    /// The ground truth of the first `n` cases (its motions as a set, what they ask for, their
+    /// texts) and their VAE reconstructions from the posterior mean.
+    fn truth(
+        &self,
+        n: usize,
+        size: usize,
+    ) -> Result<(Collected, Vec<CaseTruth>, Vec<String>, Collected)> {
+        let mld = &self.run.mld;
+        let (mut real, mut truth, mut words, mut floor) = (
+            Collected::default(),
+            Vec::new(),
+            Vec::new(),
+            Collected::default(),
+        );
+        let idx: Vec<usize> = (0..n).collect();
+        for chunk in idx.chunks(size) {
+            let batch = self.batch(chunk)?;
+            let mask = batch.frame_mask.clone();
+            let z = mld.vae.encode(batch.motion.clone(), mask.clone()).mean;
+            floor.extend(host_motions(
+                &mld.norm,
+                mld.vae.decode(z, mask),
+                &batch.lengths,
+            )?);
+            real.extend(host_motions(
+                &mld.norm,
+                batch.motion.clone(),
+                &batch.lengths,
+            )?);
+            truth.extend(truths(&batch)?);
+            words.extend(batch.action_words.iter().cloned());
+        }
+        Ok((real, truth, words, floor))
     }
 
     /// Draws `pictures` of the first `n` cases (spread over the samples, each one joint
@@ -216,7 +328,10 @@ impl Evaluation {
         let seed = self.run.config.seed;
         let motions = rows
             .iter()
-            .map(|row| conditioned_motion(&self.run, *row, &batch, seed))
+            .map(|row| {
+                let features = conditioned_motion(&self.run, *row, &batch, seed)?;
+                Ok(self.run.mld.norm.joints(features))
+            })
             .collect::<Result<Vec<_>>>()?;
         overlay(variant, &motions, &batch, path)?;
         Ok(k)
@@ -277,11 +392,28 @@ impl EvaluateArgs {
             config.seed,
         )?;
         let batcher = data::ConditionBatcher::new(run.stats.clone());
+        let evaluator = match &self.evaluator {
+            Some(dir) => Some(Evaluator::load(
+                dir,
+                self.glove.as_deref(),
+                &run.mld.device,
+            )?),
+            None => None,
+        };
         Ok(Evaluation {
             run,
             cases,
             batcher,
+            evaluator,
         })
+    }
+
+    /// The replications asked for: the flag, else the run's `[evaluation] replications`.
+    fn replications(&self, configured: usize) -> Result<usize> {
+        match self.replications.unwrap_or(configured) {
+            0 => anyhow::bail!("--replications: at least 1 expected"),
+            r => Ok(r),
+        }
     }
 
     /// Runs `s2a evaluate`.
@@ -293,19 +425,67 @@ impl EvaluateArgs {
             0 => available,
             m => m.min(available),
         };
+        let size = self.batch_size.max(1);
         let w = eval.run.mld.diffusion.guidance;
         let wiring = self.wiring(w, config.control.condition_guidance);
         let rows = [Row::Controlled(wiring), Row::Mld];
-        let (sums, floor) = eval.score(&rows, n, self.batch_size.max(1))?;
+        let replications = self.replications(config.evaluation.replications)?;
+        let evaluator = eval.evaluator.as_ref();
+        let (real, truth, words, floor) = eval.truth(n, size)?;
+        let lengths: Vec<usize> = truth.iter().map(|t| t.joints.len()).collect();
+        let real = real.embed(evaluator)?;
+        let floor = floor.embed(evaluator)?;
+        let texts = match evaluator {
+            Some(e) => e.embed_texts(
+                &words.iter().map(|w| person_tokens(w)).collect::<Vec<_>>(),
+                EMBED_BATCH,
+            )?,
+            None => Vec::new(),
+        };
+        let variant = format!("{:?}", config.control.variant);
+        let names = [variant.clone(), MLD_ROW.to_string()];
+        let mut per_row: Vec<Vec<Columns>> = vec![Vec::new(); 4];
+        let bar = indicatif::ProgressBar::new(replications as u64);
+        for r in 0..replications {
+            let seed = config.seed.wrapping_add(r as u64 * REPLICATION_STRIDE);
+            let generated = eval.generate(&rows, n, size, seed)?;
+            for (k, set) in generated.into_iter().enumerate() {
+                let set = set.embed(evaluator)?;
+                per_row[k].push(columns(&set, Some(&truth), &real.embeddings, &texts, seed)?);
+            }
+            per_row[2].push(columns(
+                &floor,
+                Some(&truth),
+                &real.embeddings,
+                &texts,
+                seed,
+            )?);
+            per_row[3].push(eval.real_columns(&real, &texts, &lengths, seed, r)?);
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        let mut table = std::collections::BTreeMap::new();
+        for (name, reps) in names
+            .iter()
+            .map(String::as_str)
+            .chain([VAE_ROW, REAL_ROW])
+            .zip(&per_row)
+        {
+            table.insert(name.to_string(), replicate(reps)?);
+        }
+        let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {
             protocol: self.protocol,
             split: self.split.clone(),
-            variant: format!("{:?}", config.control.variant),
+            variant: variant.clone(),
             text_guidance: w,
             guidance: wiring,
-            controlled: sums[0].errors(),
-            mld_without_control: sums[1].errors(),
-            vae_reconstruction: floor.errors(),
+            controlled: errors(&variant),
+            mld_without_control: errors(MLD_ROW),
+            vae_reconstruction: errors(VAE_ROW),
+            replications,
+            evaluator: self.evaluator.clone(),
+            columns: table,
         };
         let suffix = self.suffix();
         let name = format!("{}_{}{suffix}", self.protocol.name(), self.split);
@@ -317,17 +497,26 @@ impl EvaluateArgs {
             println!("overlay of {drawn} cases → {}", picture.display());
         }
         println!(
-            "evaluate ({} cases, {}): keypose MPJPE-3D {:.4} m (MLD without control {:.4}, VAE floor {:.4}), trajectory Avg.Err-3D {:.4} m ({:.4}, {:.4}) → {}",
-            report.controlled.samples,
-            report.variant,
-            report.controlled.keypose_mpjpe_3d_m,
-            report.mld_without_control.keypose_mpjpe_3d_m,
-            report.vae_reconstruction.keypose_mpjpe_3d_m,
-            report.controlled.trajectory_error_3d_m,
-            report.mld_without_control.trajectory_error_3d_m,
-            report.vae_reconstruction.trajectory_error_3d_m,
+            "evaluate ({n} cases, {replications} replications, {variant}) → {}",
             out.display()
         );
+        print!("{}", report.markdown());
         Ok(())
     }
+}
+
+/// Row names of the report besides the variant's.
+pub const MLD_ROW: &str = "MLD without control";
+/// The VAE floor's row.
+pub const VAE_ROW: &str = "VAE reconstruction";
+/// The real-motion row.
+pub const REAL_ROW: &str = "Real motion";
+/// Seed offset of the real row's second draw.
+const REDRAW: u64 = 0x5EC0_D0;
+
+/// The paper's matching text "a person [action word]" as evaluator tokens.
+pub fn person_tokens(word: &str) -> Vec<(String, String)> {
+    [("a", "DET"), ("person", "NOUN"), (word, "VERB")]
+        .map(|(w, p)| (w.to_string(), p.to_string()))
+        .to_vec()
 }

@@ -19,8 +19,8 @@ use data::{FeatureStats, TextInput, WordVectors};
 use model::T2mEvaluator;
 use model::t2m::T2mTraining;
 use model::t2m::UNIT_LENGTH;
-use motion::FeatureRow;
 use motion::FEATURE_DIM;
+use motion::FeatureRow;
 
 use crate::artifacts::{model_file, read_config};
 
@@ -45,7 +45,10 @@ pub struct Evaluator {
 
 /// Reads `dir/mean.npy` and `dir/std.npy`.
 fn read_meta(dir: &Path) -> Result<FeatureStats> {
-    Ok(FeatureStats::read(&dir.join("mean.npy"), &dir.join("std.npy"))?)
+    Ok(FeatureStats::read(
+        &dir.join("mean.npy"),
+        &dir.join("std.npy"),
+    )?)
 }
 
 /// Writes the evaluator statistics of a run of ours.
@@ -65,7 +68,10 @@ impl Evaluator {
         let official = dir.join("text_mot_match/model/finest.tar");
         let (net, stats, words) = if official.is_file() {
             let Some(glove) = glove else {
-                bail!("{}: the official evaluator needs --glove DIR (our_vab_*)", dir.display());
+                bail!(
+                    "{}: the official evaluator needs --glove DIR (our_vab_*)",
+                    dir.display()
+                );
             };
             let net = T2mEvaluator::load_official(&official, device)?;
             let stats = read_meta(&dir.join("Comp_v6_KLD01/meta"))?;
@@ -79,11 +85,16 @@ impl Evaluator {
                 .try_load_file(&file)
                 .with_context(|| format!("{}: cannot load the evaluator", file.display()))?
                 .evaluator;
-            let words = WordVectors::load_glove(&glove.map_or_else(|| dir.join(GLOVE), PathBuf::from))?;
+            let words =
+                WordVectors::load_glove(&glove.map_or_else(|| dir.join(GLOVE), PathBuf::from))?;
             (net, read_meta(&dir.join(META))?, words)
         };
         if words.dim() != net.text.pos_emb.as_ref().map_or(0, |p| p.weight.dims()[1]) {
-            bail!("{}: word vectors of width {} do not fit the evaluator", dir.display(), words.dim());
+            bail!(
+                "{}: word vectors of width {} do not fit the evaluator",
+                dir.display(),
+                words.dim()
+            );
         }
         Ok(Self {
             net: net.valid(),
@@ -106,9 +117,15 @@ impl Evaluator {
 
     /// The evaluator input `[B, T, 259]` of `motions` and their lengths (cut to whole units).
     fn motion_input(&self, motions: &[&[FeatureRow]]) -> Result<(Tensor<3>, Vec<usize>)> {
-        let lengths: Vec<usize> = motions.iter().map(|m| m.len() / UNIT_LENGTH * UNIT_LENGTH).collect();
+        let lengths: Vec<usize> = motions
+            .iter()
+            .map(|m| m.len() / UNIT_LENGTH * UNIT_LENGTH)
+            .collect();
         if let Some(i) = lengths.iter().position(|&n| n == 0) {
-            bail!("motion {i}: {} frames; the evaluator needs at least {UNIT_LENGTH}", motions[i].len());
+            bail!(
+                "motion {i}: {} frames; the evaluator needs at least {UNIT_LENGTH}",
+                motions[i].len()
+            );
         }
         let t = lengths.iter().copied().max().unwrap_or(0);
         let d = FEATURE_DIM - CONTACTS;
@@ -124,7 +141,11 @@ impl Evaluator {
     }
 
     /// Embeddings `[N][512]` of captions given as `(word, POS)` tokens, in batches of `batch`.
-    pub fn embed_texts(&self, captions: &[Vec<(String, String)>], batch: usize) -> Result<Vec<Vec<f32>>> {
+    pub fn embed_texts(
+        &self,
+        captions: &[Vec<(String, String)>],
+        batch: usize,
+    ) -> Result<Vec<Vec<f32>>> {
         let mut out = Vec::with_capacity(captions.len());
         for chunk in captions.chunks(batch.max(1)) {
             let inputs: Vec<TextInput> = chunk.iter().map(|c| self.words.encode(c)).collect();
@@ -136,14 +157,24 @@ impl Evaluator {
 }
 
 /// Word vectors `[B, 22, dim]`, one-hots `[B, 22, 15]` and lengths of `inputs`.
-pub fn text_tensors(inputs: &[TextInput], dim: usize, device: &Device) -> (Tensor<3>, Tensor<3>, Vec<usize>) {
+pub fn text_tensors(
+    inputs: &[TextInput],
+    dim: usize,
+    device: &Device,
+) -> (Tensor<3>, Tensor<3>, Vec<usize>) {
     use data::word_vectors::{MAX_TEXT_ROWS, POS_CLASSES};
     let b = inputs.len();
-    let words: Vec<f32> = inputs.iter().flat_map(|t| t.words.iter().copied()).collect();
+    let words: Vec<f32> = inputs
+        .iter()
+        .flat_map(|t| t.words.iter().copied())
+        .collect();
     let pos: Vec<f32> = inputs.iter().flat_map(|t| t.pos.iter().copied()).collect();
     (
         Tensor::from_data(TensorData::new(words, [b, MAX_TEXT_ROWS, dim]), device),
-        Tensor::from_data(TensorData::new(pos, [b, MAX_TEXT_ROWS, POS_CLASSES]), device),
+        Tensor::from_data(
+            TensorData::new(pos, [b, MAX_TEXT_ROWS, POS_CLASSES]),
+            device,
+        ),
         inputs.iter().map(|t| t.length).collect(),
     )
 }
@@ -151,6 +182,9 @@ pub fn text_tensors(inputs: &[TextInput], dim: usize, device: &Device) -> (Tenso
 /// The rows of `[N, D]`.
 pub fn rows(t: Tensor<2>) -> Result<Vec<Vec<f32>>> {
     let [_, d] = t.dims();
-    let v = t.into_data().try_to_vec::<f32>().map_err(|e| anyhow::anyhow!("embeddings: {e:?}"))?;
+    let v = t
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("embeddings: {e:?}"))?;
     Ok(v.chunks(d.max(1)).map(<[f32]>::to_vec).collect())
 }

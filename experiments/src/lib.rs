@@ -9,13 +9,15 @@
 //! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
 //! - [`stage`]: run setup shared by the training stages;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
-//! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings.
+//! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings;
+//! - [`columns`]: the columns of the paper's tables for a set of motions, and replications.
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`],
 //! [`train_evaluator`], [`sample`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
 pub mod artifacts;
 pub mod bench;
+pub mod columns;
 pub mod config;
 pub mod evaluate;
 pub mod evaluator;

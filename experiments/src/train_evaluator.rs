@@ -52,7 +52,12 @@ fn evaluator_input(batch: &MotionBatch) -> Tensor<3> {
 
 impl EvaluatorObjective {
     /// Text inputs of `crops` (their captions' tokens) from `sampler`'s split.
-    fn texts(&self, sampler: &MotionSampler, crops: &[Crop], device: &Device) -> (Tensor<3>, Tensor<3>, Vec<usize>) {
+    fn texts(
+        &self,
+        sampler: &MotionSampler,
+        crops: &[Crop],
+        device: &Device,
+    ) -> (Tensor<3>, Tensor<3>, Vec<usize>) {
         let inputs: Vec<_> = crops
             .iter()
             .map(|c| {
@@ -85,7 +90,13 @@ impl Objective for EvaluatorObjective {
     type Model = T2mTraining;
 
     fn term_names(&self) -> Vec<&'static str> {
-        vec!["reconstruction", "sparsity", "smoothness", "positive", "negative"]
+        vec![
+            "reconstruction",
+            "sparsity",
+            "smoothness",
+            "positive",
+            "negative",
+        ]
     }
 
     fn validation_names(&self) -> Vec<&'static str> {
@@ -169,13 +180,19 @@ pub fn run(args: &StageArgs) -> Result<()> {
         Some(dir) => WordVectors::load_glove(dir)?,
         None => {
             let vocabulary = train.segments.iter().flat_map(|s| {
-                s.captions.iter().flat_map(|cap| cap.line.tokens.iter().map(|(w, _)| w.clone()))
+                s.captions
+                    .iter()
+                    .flat_map(|cap| cap.line.tokens.iter().map(|(w, _)| w.clone()))
             });
             WordVectors::random(vocabulary, c.evaluator.shape.d_word, c.seed)
         }
     };
     if words.dim() != c.evaluator.shape.d_word {
-        anyhow::bail!("evaluator.shape.d_word {} differs from the word vectors' {}", c.evaluator.shape.d_word, words.dim());
+        anyhow::bail!(
+            "evaluator.shape.d_word {} differs from the word vectors' {}",
+            c.evaluator.shape.d_word,
+            words.dim()
+        );
     }
     words.save_glove(&stage.run.path.join(GLOVE))?;
     save_meta(&stage.run.path, &train.stats)?;
@@ -212,7 +229,13 @@ pub fn run(args: &StageArgs) -> Result<()> {
     let trained = trained.valid();
     let (mut texts, mut motions) = (Vec::new(), Vec::new());
     for (crops, batch) in &objective.val {
-        let (t, m) = objective.embeddings(&trained, &objective.val_sampler, crops, batch, &stage.device)?;
+        let (t, m) = objective.embeddings(
+            &trained,
+            &objective.val_sampler,
+            crops,
+            batch,
+            &stage.device,
+        )?;
         texts.extend(rows(t)?);
         motions.extend(rows(m)?);
     }
@@ -228,7 +251,12 @@ pub fn run(args: &StageArgs) -> Result<()> {
     write_json(&out, &report)?;
     println!(
         "train-evaluator: validation R-precision top-1/2/3 {:.3}/{:.3}/{:.3} (chance {:.3}), matching score {:.3} → {}",
-        m.r_precision[0], m.r_precision[1], m.r_precision[2], report.chance_top3, m.matching_score, out.display()
+        m.r_precision[0],
+        m.r_precision[1],
+        m.r_precision[2],
+        report.chance_top3,
+        m.matching_score,
+        out.display()
     );
     Ok(())
 }

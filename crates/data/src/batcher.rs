@@ -129,6 +129,11 @@ impl ConditionDataset {
         })
     }
 
+    /// The split the cases come from.
+    pub fn data(&self) -> &MotionDataset {
+        &self.data
+    }
+
     /// The handle that selects the epoch of training draws.
     pub fn epoch(&self) -> EpochCounter {
         self.epoch.clone()

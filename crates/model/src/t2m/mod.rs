@@ -114,14 +114,14 @@ impl T2mTraining {
         let reconstruction = ((rec - features).abs() * m3).sum() / (frames.clone() * d as f64);
         // a code is valid where all four of its frames are
         let steps = t / UNIT_LENGTH;
-        let code_mask: Tensor<3> = mask
-            .reshape([b, steps, UNIT_LENGTH])
-            .min_dim(2);
+        let code_mask: Tensor<3> = mask.reshape([b, steps, UNIT_LENGTH]).min_dim(2);
         let width = codes.dims()[2] as f64;
         let n_codes = code_mask.clone().sum().clamp_min(1.0);
         let sparsity = (codes.clone().abs() * code_mask.clone()).sum() / (n_codes * width);
-        let pair_mask = code_mask.clone().slice(s![.., 1.., ..]) * code_mask.slice(s![.., ..steps - 1, ..]);
-        let change = (codes.clone().slice(s![.., 1.., ..]) - codes.slice(s![.., ..steps - 1, ..])).abs();
+        let pair_mask =
+            code_mask.clone().slice(s![.., 1.., ..]) * code_mask.slice(s![.., ..steps - 1, ..]);
+        let change =
+            (codes.clone().slice(s![.., 1.., ..]) - codes.slice(s![.., ..steps - 1, ..])).abs();
         let n_pairs = pair_mask.clone().sum().clamp_min(1.0);
         let smoothness = (change * pair_mask).sum() / (n_pairs * width);
         MovementTerms {

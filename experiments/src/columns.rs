@@ -1,0 +1,157 @@
+//! The columns of the paper's Tables 1 and 2 for one set of motions, through `crates/eval`:
+//! FID, foot skating, MPJPE-3D, Avg.Err-3D with the 20/50 cm failure rates, matching score,
+//! R-precision top-1/2/3 and Diversity; and their mean and 95 % CI over replications.
+//!
+//! Protocol (humanml3d spec §4–5, MotionLCM's `TM2TMetrics` for the control tables): the
+//! embeddings are shuffled once per replication (seeded) and matched in groups of 32 against
+//! "a person [action word]"; FID is against the embeddings of a draw of real test motions;
+//! Diversity uses up to 300 seeded pairs; skating and the trajectory errors are averaged over
+//! sequences; MPJPE-3D is averaged over keypose frames.
+
+use std::collections::BTreeMap;
+
+use anyhow::Result;
+use motion::Pose;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Pairs Diversity draws (the protocol's 300, fewer when the set is smaller).
+pub const DIVERSITY_TIMES: usize = 300;
+
+/// What one case asks for: its ground-truth window and conditions.
+#[derive(Debug, Clone)]
+pub struct CaseTruth {
+    /// Ground-truth joints of the window, valid frames only.
+    pub joints: Vec<Pose>,
+    /// The keypose frame (in the window).
+    pub keypose_frame: usize,
+    /// Controlled joints per frame `[T][22]` (the trajectory mask).
+    pub trajectory_mask: Vec<Vec<bool>>,
+}
+
+/// One set of motions for the cases: joints and evaluator embeddings, in case order.
+#[derive(Debug, Clone)]
+pub struct MotionSet {
+    /// Joints per case, valid frames only.
+    pub joints: Vec<Vec<Pose>>,
+    /// Evaluator embeddings of the motions (empty without an evaluator).
+    pub embeddings: Vec<Vec<f32>>,
+}
+
+/// The scores of one set in one replication, by column name.
+pub type Columns = BTreeMap<String, f64>;
+
+/// Control columns of `set` against `truth` (case by case).
+fn control_columns(set: &MotionSet, truth: &[CaseTruth], out: &mut Columns) -> Result<()> {
+    if set.joints.len() != truth.len() {
+        anyhow::bail!("{} motions for {} cases", set.joints.len(), truth.len());
+    }
+    let flat = |p: &Pose| p.to_vec();
+    let (mut gt_key, mut pred_key) = (Vec::new(), Vec::new());
+    let mut sums = [0.0f64; 5];
+    for (motion, case) in set.joints.iter().zip(truth) {
+        let f = case.keypose_frame;
+        gt_key.push(flat(&case.joints[f]));
+        pred_key.push(flat(&motion[f]));
+        let gt: Vec<_> = case.joints.iter().map(flat).collect();
+        let pred: Vec<_> = motion.iter().map(flat).collect();
+        let e = eval::trajectory_errors(&pred, &gt, &case.trajectory_mask)?;
+        for (s, v) in sums.iter_mut().zip([
+            e.avg_err,
+            e.traj_fail_20cm,
+            e.traj_fail_50cm,
+            e.kps_fail_20cm,
+            e.kps_fail_50cm,
+        ]) {
+            *s += v;
+        }
+    }
+    let n = set.joints.len().max(1) as f64;
+    out.insert("mpjpe_3d".into(), eval::mpjpe(&gt_key, &pred_key)?.mean);
+    for (name, s) in [
+        "avg_err_3d",
+        "traj_fail_20cm",
+        "traj_fail_50cm",
+        "kps_fail_20cm",
+        "kps_fail_50cm",
+    ]
+    .into_iter()
+    .zip(sums)
+    {
+        out.insert(name.into(), s / n);
+    }
+    Ok(())
+}
+
+/// The columns of `set`: foot skating always; the control columns against `truth` where
+/// given; FID against `real`, matching against `texts` and Diversity where embeddings exist.
+/// `seed` draws the shuffle and the pairs.
+pub fn columns(
+    set: &MotionSet,
+    truth: Option<&[CaseTruth]>,
+    real: &[Vec<f32>],
+    texts: &[Vec<f32>],
+    seed: u64,
+) -> Result<Columns> {
+    let mut out = Columns::new();
+    let skating: f64 = set
+        .joints
+        .iter()
+        .map(|j| f64::from(eval::foot_skating_ratio(j)))
+        .sum();
+    out.insert(
+        "foot_skating".into(),
+        skating / set.joints.len().max(1) as f64,
+    );
+    if let Some(truth) = truth {
+        control_columns(set, truth, &mut out)?;
+    }
+    if set.embeddings.is_empty() {
+        return Ok(out);
+    }
+    let e = &set.embeddings;
+    out.insert("fid".into(), eval::fid(real, e)?);
+    let mut order: Vec<usize> = (0..e.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let pick = |v: &[Vec<f32>]| order.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();
+    let m = eval::matching(&pick(texts), &pick(e), eval::retrieval::GROUP)?;
+    out.insert("matching_score".into(), m.matching_score);
+    for (k, r) in m.r_precision.iter().enumerate() {
+        out.insert(format!("r_precision_top{}", k + 1), *r);
+    }
+    let pairs = eval::draw_pairs(e.len(), DIVERSITY_TIMES.min(e.len()), seed ^ 0xD1)?;
+    out.insert("diversity".into(), eval::diversity(e, &pairs)?);
+    Ok(out)
+}
+
+/// A column over replications: mean and 95 % CI half-width.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Stat {
+    /// Mean over the replications.
+    pub mean: f64,
+    /// `1.96 · std / √R` (std with ddof 0).
+    pub ci95: f64,
+}
+
+/// Mean and CI of every column of `replications` (each with the same columns).
+pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
+    let Some(first) = replications.first() else {
+        anyhow::bail!("no replication to report");
+    };
+    first
+        .keys()
+        .map(|name| {
+            let values: Vec<f64> = replications.iter().map(|r| r[name]).collect();
+            let r = eval::replicated(&values)?;
+            Ok((
+                name.clone(),
+                Stat {
+                    mean: r.mean,
+                    ci95: r.ci95,
+                },
+            ))
+        })
+        .collect()
+}
