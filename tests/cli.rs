@@ -72,18 +72,34 @@ fn json_number(path: &std::path::Path, key: &str) -> f64 {
         .1
 }
 
-/// Outputs recorded before the sampler and artifacts refactor (issue 14, with the code of
-/// 0be98f5 on this project's 2-core AVX-512 machine); the refactor must reproduce them byte
-/// for byte. Flex picks its SIMD kernels at run time, so a CPU with other vector units may
+/// Outputs recorded on this project's 2-core AVX-512 machine: the samples before the sampler
+/// and artifacts refactor (issue 14, the code of 0be98f5), which the refactor reproduced byte
+/// for byte; the evaluation reports when `evaluate` gained every column of the tables and
+/// per-sequence trajectory errors (issue 15). Flex picks its SIMD kernels at run time, so a CPU with other vector units may
 /// round differently: re-record there from a commit known to be right, never from a change
 /// under test. `S2A_BLESS=1` rewrites them (only for a deliberate change of numbers, said in
 /// the commit).
 const FIXTURES: &str = "tests/fixtures/micro";
 
-/// Asserts that `file` holds the same bytes as the fixture `name`.
+/// The bytes of `file`; for an evaluation report, without the line naming the evaluator's
+/// folder (a temporary path in these tests).
+fn fixture_bytes(file: &std::path::Path) -> Vec<u8> {
+    let bytes = std::fs::read(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    if file.extension().is_some_and(|e| e == "json") {
+        let text = String::from_utf8(bytes).unwrap();
+        let kept: Vec<&str> = text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("\"evaluator\":"))
+            .collect();
+        return kept.join("\n").into_bytes();
+    }
+    bytes
+}
+
+/// Asserts that `file` holds the same bytes as the fixture `name` (see [`fixture_bytes`]).
 fn assert_fixture(file: &std::path::Path, name: &str) {
     let fixture = repo().join(FIXTURES).join(name);
-    let got = std::fs::read(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let got = fixture_bytes(file);
     if std::env::var_os("S2A_BLESS").is_some() {
         std::fs::create_dir_all(fixture.parent().unwrap()).unwrap();
         std::fs::write(&fixture, &got).unwrap();
@@ -430,12 +446,38 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && control.join("checkpoint/model.bpk").is_file()
     );
 
+    let evaluator = dir.path().join("runs/evaluator");
+    let out = s2a(&[
+        "train-evaluator",
+        "--config",
+        cfg,
+        "--data",
+        root_s,
+        "--run",
+        evaluator.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    for file in [
+        "glove/our_vab_idx.pkl",
+        "meta/std.npy",
+        "validation_metrics.json",
+    ] {
+        assert!(evaluator.join(file).is_file(), "{file}");
+    }
+    let csv = std::fs::read_to_string(evaluator.join("metrics.csv")).unwrap();
+    assert!(
+        csv.starts_with("step,lr,loss,reconstruction,sparsity,smoothness,positive,negative"),
+        "{csv}"
+    );
+
     let out = s2a(&[
         "evaluate",
         "--run",
         control.to_str().unwrap(),
         "--max-cases",
         "64",
+        "--evaluator",
+        evaluator.to_str().unwrap(),
     ]);
     assert_ok(&out);
     let eval = control.join("eval_average_test.json");
@@ -448,6 +490,18 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && report.contains("\"separate\""),
         "{report}"
     );
+    // every column for the generators, the realism and matching ones for real motion
+    for (row, column) in [
+        ("Full", "fid"),
+        ("Full", "avg_err_3d"),
+        ("MLD without control", "r_precision_top3"),
+        ("Real motion", "diversity"),
+        ("Real motion", "matching_score"),
+        ("VAE reconstruction", "kps_fail_50cm"),
+    ] {
+        let key = format!(".columns.{row}.{column}.ci95");
+        assert!(json_number(&eval, &key) >= 0.0, "{key}");
+    }
     assert!(report.contains("\"samples\": 64"), "{report}");
     assert_finite(&eval);
     // η reaches the sampler: 0 reproduces the fixture, 0.5 draws step noise
@@ -462,6 +516,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
             "0",
             "--eta",
             eta,
+            "--evaluator",
+            evaluator.to_str().unwrap(),
         ]);
         assert_ok(&out);
     }
