@@ -23,4 +23,5 @@ cargo build --release --locked -p s2a
 ./target/release/s2a train-mld --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-mld" --vae "$RUNS/tiny-vae" --resume
 ./target/release/s2a sample --run "$RUNS/tiny-mld" --frames 40 --count 2 --out "$RUNS/tiny-samples" kick jump walk sit
 ./target/release/s2a train-control --config configs/tiny.toml --data "$OUT" --mld "$RUNS/tiny-mld" --run "$RUNS/tiny-control-full" --resume
-./target/release/s2a evaluate --run "$RUNS/tiny-control-full"
+./target/release/s2a train-evaluator --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-evaluator" --resume
+./target/release/s2a evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"

@@ -354,7 +354,9 @@ impl ExperimentConfig {
                 self.train_evaluator.steps
             );
         }
-        if self.data.crop_min_frames < 8 || self.data.crop_unit % model::t2m::UNIT_LENGTH != 0 {
+        if self.data.crop_min_frames < 8
+            || !self.data.crop_unit.is_multiple_of(model::t2m::UNIT_LENGTH)
+        {
             bail!(
                 "data: the evaluator needs crops of ≥ 8 frames in units of 4 (crop_min_frames, crop_unit)"
             );

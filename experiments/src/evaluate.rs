@@ -71,7 +71,7 @@ fn host_motions(
     norm: &model::FeatureNorm,
     features: Tensor<3>,
     lengths: &[usize],
-) -> Result<(Vec<Vec<motion::Pose>>, Vec<Vec<FeatureRow>>)> {
+) -> Result<Collected> {
     let joints = norm.joints(features.clone());
     let raw = norm.denormalize(features);
     let [_, t, d] = raw.dims();
@@ -79,17 +79,16 @@ fn host_motions(
         .into_data()
         .try_to_vec::<f32>()
         .map_err(|e| anyhow::anyhow!("features: {e:?}"))?;
-    let mut poses_out = Vec::new();
-    let mut rows_out = Vec::new();
+    let mut out = Collected::default();
     for (i, &n) in lengths.iter().enumerate() {
-        poses_out.push(poses(&joints, i, n)?);
-        rows_out.push(
+        out.joints.push(poses(&joints, i, n)?);
+        out.features.push(
             (0..n)
                 .map(|f| std::array::from_fn(|c| values[(i * t + f) * d + c]))
                 .collect(),
         );
     }
-    Ok((poses_out, rows_out))
+    Ok(out)
 }
 
 /// What each case asks for, on the host.
@@ -123,9 +122,9 @@ struct Collected {
 }
 
 impl Collected {
-    fn extend(&mut self, (j, f): (Vec<Vec<motion::Pose>>, Vec<Vec<FeatureRow>>)) {
-        self.joints.extend(j);
-        self.features.extend(f);
+    fn extend(&mut self, more: Collected) {
+        self.joints.extend(more.joints);
+        self.features.extend(more.features);
     }
 
     /// The [`MotionSet`] of these motions, embedded by `evaluator` where given.
@@ -512,7 +511,7 @@ pub const VAE_ROW: &str = "VAE reconstruction";
 /// The real-motion row.
 pub const REAL_ROW: &str = "Real motion";
 /// Seed offset of the real row's second draw.
-const REDRAW: u64 = 0x5EC0_D0;
+const REDRAW: u64 = 0x005E_C0D0;
 
 /// The paper's matching text "a person [action word]" as evaluator tokens.
 pub fn person_tokens(word: &str) -> Vec<(String, String)> {
