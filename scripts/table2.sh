@@ -1,26 +1,52 @@
 #!/usr/bin/env bash
-# The paper's Table 2 shape on the embedded dataset with configs/tiny.toml: trains the full
+# The paper's Tables 2 and A1 on the embedded dataset with configs/tiny.toml: trains the full
 # generator, its three variants and the full generator without condition losses on the frozen
-# tiny MLD of scripts/main.sh, evaluates each on the test split (Average and Cross protocols)
-# against the MLD without control under three guidance settings (the config's condition scale
-# w_c = 2.5, the official sampler's w_c = w = 7.5, and the control in both halves), and writes
-# docs/table2_tiny.md. Resumable: finished runs are kept.
+# tiny MLD of scripts/main.sh, evaluates each on the test split (Average and Cross protocols,
+# every column, with the tiny evaluator of scripts/main.sh) against the MLD without control,
+# and writes docs/table2_tiny.md. Resumable: finished runs are kept.
 #   scripts/table2.sh [DATA_DIR] [RUNS_DIR]
+# Environment:
+#   S2A=PATH            the binary (default: a release build of this tree)
+#   CONTROL_STEPS=N     train-control steps instead of tiny's 4,000 (the ControlNet-first phase
+#                       is scaled with it); the runs then go to RUNS/table2-N/
+#   SAMPLERS=all        also evaluate under the official sampler (w_c = w = 7.5) and with the
+#                       control in both halves of guidance (default: the config's sampler only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA="${1:-data/mini-humanml3d}"
 RUNS="${2:-runs}"
-S2A=./target/release/s2a
-cargo build --release --locked -p s2a
+if [[ -z "${S2A:-}" ]]; then
+  cargo build --release --locked -p s2a
+  S2A=./target/release/s2a
+fi
+CONFIG=configs/tiny.toml
+OUT="$RUNS"
+if [[ -n "${CONTROL_STEPS:-}" ]]; then
+  OUT="$RUNS/table2-$CONTROL_STEPS"
+  mkdir -p "$OUT"
+  CONFIG="$OUT/tiny.toml"
+  # the [train_control] steps and the ControlNet-first half, scaled
+  awk -v n="$CONTROL_STEPS" '
+    /^\[/ { section = $0 }
+    section == "[train_control]" && /^steps = / { print "steps = " n; next }
+    section == "[control]" && /^controlnet_first_steps = / { print "controlnet_first_steps = " int(n / 2); next }
+    { print }' configs/tiny.toml > "$CONFIG"
+fi
 NAMES=(full single double global no-losses)
+evaluate() { # RUN PROTOCOL ARGS...
+  local run="$1" protocol="$2"; shift 2
+  $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" "$@"
+}
 train() { # NAME ARGS...
   local name="$1"; shift
-  $S2A train-control --config configs/tiny.toml --data "$DATA" --mld "$RUNS/tiny-mld" \
-    --run "$RUNS/tiny-control-$name" --resume "$@"
+  local run="$OUT/tiny-control-$name"
+  $S2A train-control --config "$CONFIG" --data "$DATA" --mld "$RUNS/tiny-mld" --run "$run" --resume "$@"
   for protocol in average cross; do
-    $S2A evaluate --run "$RUNS/tiny-control-$name" --protocol $protocol
-    $S2A evaluate --run "$RUNS/tiny-control-$name" --protocol $protocol --condition-guidance 7.5 --pictures 0
-    $S2A evaluate --run "$RUNS/tiny-control-$name" --protocol $protocol --control-in-uncond --pictures 0
+    evaluate "$run" $protocol
+    if [[ "${SAMPLERS:-}" == all ]]; then
+      evaluate "$run" $protocol --condition-guidance 7.5 --pictures 0
+      evaluate "$run" $protocol --control-in-uncond --pictures 0
+    fi
   done
 }
 train full
@@ -28,23 +54,25 @@ train single --variant single_controlnet
 train double --variant double_controlnet
 train global --variant global_keypose
 train no-losses --without-condition-losses
-RUNLIST=("${NAMES[@]/#/$RUNS/tiny-control-}")
+RUNLIST=("${NAMES[@]/#/$OUT/tiny-control-}")
 {
   for protocol in average cross; do
     echo "## ${protocol^} protocol"
     echo
-    echo "### Text guided by w = 7.5, conditions by w_c = 2.5 (configs/tiny.toml)"
+    echo "### Text guided by w = 7.5, conditions by w_c = 2.5 ($CONFIG)"
     echo
-    $S2A tables --out "$RUNS/table2_${protocol}.md" --report "eval_${protocol}_test.json" "${RUNLIST[@]}"
+    $S2A tables --out "$OUT/table2_${protocol}.md" --report "eval_${protocol}_test.json" "${RUNLIST[@]}"
     echo
-    echo "### The official sampler: w_c = w = 7.5 (\`s2a evaluate --condition-guidance 7.5\`)"
-    echo
-    $S2A tables --out "$RUNS/table2_${protocol}_official.md" --report "eval_${protocol}_test_c7.5.json" "${RUNLIST[@]}"
-    echo
-    echo "### Control in both halves of guidance (\`s2a evaluate --control-in-uncond\`)"
-    echo
-    $S2A tables --out "$RUNS/table2_${protocol}_both.md" --report "eval_${protocol}_test_both.json" "${RUNLIST[@]}"
-    echo
+    if [[ "${SAMPLERS:-}" == all ]]; then
+      echo "### The official sampler: w_c = w = 7.5 (\`s2a evaluate --condition-guidance 7.5\`)"
+      echo
+      $S2A tables --out "$OUT/table2_${protocol}_official.md" --report "eval_${protocol}_test_c7.5.json" "${RUNLIST[@]}"
+      echo
+      echo "### Control in both halves of guidance (\`s2a evaluate --control-in-uncond\`)"
+      echo
+      $S2A tables --out "$OUT/table2_${protocol}_both.md" --report "eval_${protocol}_test_both.json" "${RUNLIST[@]}"
+      echo
+    fi
   done
-} > docs/table2_tiny.md
-cat docs/table2_tiny.md
+} > "$OUT/table2.md"
+cat "$OUT/table2.md"

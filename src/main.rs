@@ -47,6 +47,9 @@ enum Command {
     Sample(SampleArgs),
     /// Keypose and trajectory errors of a train-control run against the MLD without control.
     Evaluate(EvaluateArgs),
+    /// Any metric of the paper's tables on .npy files (one JSON object), and evaluator
+    /// embeddings.
+    Metrics(experiments::metrics::MetricsArgs),
     /// The Table 2 shape (Markdown) from evaluated train-control runs.
     Tables(TablesArgs),
     /// Run benchmarks; prints one JSON object per line.
@@ -70,6 +73,7 @@ fn main() -> Result<()> {
         Command::Sample(args) => args.run(),
         Command::Evaluate(args) => args.run(),
         Command::Tables(args) => args.run(),
+        Command::Metrics(args) => args.run(),
         Command::Bench { name } => {
             for m in experiments::bench::run(name)? {
                 println!("{}", serde_json::to_string(&m)?);

@@ -8,8 +8,8 @@
 //!
 //! Motions come in as unnormalised feature rows (a generator's output de-normalised with its
 //! own statistics, so this is the official `renorm4t2m`); they are normalised with the
-//! evaluator's statistics, the 4 foot contacts dropped, cut to whole units of 4 frames and
-//! zero-padded.
+//! evaluator's statistics, the 4 foot contacts dropped and zero-padded to whole units of 4
+//! frames; the motion encoder reads the first `⌊len/4⌋` codes.
 
 use std::path::{Path, PathBuf};
 
@@ -115,23 +115,23 @@ impl Evaluator {
         Ok(out)
     }
 
-    /// The evaluator input `[B, T, 259]` of `motions` and their lengths (cut to whole units).
+    /// The evaluator input `[B, T, 259]` of `motions` (every frame kept, zero-padded to a
+    /// multiple of 4 frames) and their lengths; the motion encoder reads `⌊len/4⌋` codes, as
+    /// the official wrapper does.
     fn motion_input(&self, motions: &[&[FeatureRow]]) -> Result<(Tensor<3>, Vec<usize>)> {
-        let lengths: Vec<usize> = motions
-            .iter()
-            .map(|m| m.len() / UNIT_LENGTH * UNIT_LENGTH)
-            .collect();
-        if let Some(i) = lengths.iter().position(|&n| n == 0) {
+        let lengths: Vec<usize> = motions.iter().map(|m| m.len()).collect();
+        if let Some(i) = lengths.iter().position(|&n| n < UNIT_LENGTH) {
             bail!(
                 "motion {i}: {} frames; the evaluator needs at least {UNIT_LENGTH}",
-                motions[i].len()
+                lengths[i]
             );
         }
-        let t = lengths.iter().copied().max().unwrap_or(0);
+        let longest = lengths.iter().copied().max().unwrap_or(0);
+        let t = longest.div_ceil(UNIT_LENGTH) * UNIT_LENGTH;
         let d = FEATURE_DIM - CONTACTS;
         let mut x = vec![0.0f32; motions.len() * t * d];
-        for (i, (m, &n)) in motions.iter().zip(&lengths).enumerate() {
-            for (f, row) in m[..n].iter().enumerate() {
+        for (i, m) in motions.iter().enumerate() {
+            for (f, row) in m.iter().enumerate() {
                 let z = self.stats.normalize(row);
                 x[(i * t + f) * d..(i * t + f + 1) * d].copy_from_slice(&z[..d]);
             }

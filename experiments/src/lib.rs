@@ -10,11 +10,13 @@
 //! - [`stage`]: run setup shared by the training stages;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
 //! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings;
-//! - [`columns`]: the columns of the paper's tables for a set of motions, and replications.
+//! - [`columns`]: the columns of the paper's tables for a set of motions, and replications;
+//! - [`arrays`]: validated `.npy` inputs.
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`],
-//! [`train_evaluator`], [`sample`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
+//! [`train_evaluator`], [`sample`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
+pub mod arrays;
 pub mod artifacts;
 pub mod bench;
 pub mod columns;
@@ -22,6 +24,7 @@ pub mod config;
 pub mod evaluate;
 pub mod evaluator;
 pub mod generation;
+pub mod metrics;
 pub mod motions;
 pub mod recognition;
 pub mod sample;

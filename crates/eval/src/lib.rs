@@ -21,4 +21,4 @@ pub use jerk::{HUMANML3D_JERK, TransitionJerk, jerk_curve, transition_jerk};
 pub use retrieval::{
     Matching, Replicated, diversity, draw_pairs, matching, multimodality, replicated,
 };
-pub use skating::foot_skating_ratio;
+pub use skating::{foot_skating_ratio, foot_skating_ratio_at};

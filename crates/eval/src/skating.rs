@@ -28,8 +28,13 @@ fn box5(v: &[f32]) -> Vec<f32> {
 
 /// Fraction of the `T − 1` steps in which either foot skates: both frames below 5 cm, the
 /// step's horizontal speed above 0.5 m/s and so is its 5-tap box-filtered speed.
-/// Clips with fewer than 2 frames give 0.
+/// Clips with fewer than 2 frames give 0. At HumanML3D's 20 fps; see [`foot_skating_ratio_at`].
 pub fn foot_skating_ratio(joints: &[Pose]) -> f32 {
+    foot_skating_ratio_at(joints, FPS)
+}
+
+/// [`foot_skating_ratio`] of a clip sampled at `fps` frames per second.
+pub fn foot_skating_ratio_at(joints: &[Pose], fps: f32) -> f32 {
     if joints.len() < 2 {
         return 0.0;
     }
@@ -39,7 +44,7 @@ pub fn foot_skating_ratio(joints: &[Pose]) -> f32 {
         let speed: Vec<f32> = (0..steps)
             .map(|t| {
                 let (a, b) = (joints[t][foot], joints[t + 1][foot]);
-                ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt() * FPS
+                ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt() * fps
             })
             .collect();
         let smooth = box5(&speed);
