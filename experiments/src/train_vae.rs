@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use burn::prelude::*;
-use model::{FeatureNorm, MotionVae, VaeLossConfig, masked_mean, root_aligned_mpjpe};
+use model::{FeatureNorm, MotionVae, VaeLossConfig};
 use render::FilmstripRow;
 use serde::Serialize;
 
@@ -68,12 +68,10 @@ impl Objective for VaeObjective {
     }
 
     fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
-        let mut sums = [0.0f64; 5];
+        let mut sums = [0.0f64; 4];
         for batch in &self.val {
             let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
             let rec = model.decode(dist.mean.clone(), batch.frame_mask.clone());
-            let joints = self.norm.joints(rec.clone());
-            let target = self.norm.joints(batch.motion.clone());
             let l = self.loss.loss(
                 rec,
                 batch.motion.clone(),
@@ -81,16 +79,15 @@ impl Objective for VaeObjective {
                 &dist,
                 &self.norm,
             );
-            let mpjpe = root_aligned_mpjpe(joints, target, &batch.frame_mask);
-            for (s, t) in sums
-                .iter_mut()
-                .zip([l.total, l.features, l.joints, l.kl, mpjpe])
-            {
+            for (s, t) in sums.iter_mut().zip([l.total, l.features, l.joints, l.kl]) {
                 *s += t.into_scalar::<f32>() as f64;
             }
         }
         let n = self.val.len().max(1) as f64;
-        Ok(sums.iter().map(|s| s / n).collect())
+        let (rec, target) = reconstructed_frames(model, &self.val, &self.norm)?;
+        let mut out: Vec<f64> = sums.iter().map(|s| s / n).collect();
+        out.push(eval::mpjpe(&target, &rec)?.mean);
+        Ok(out)
     }
 
     fn samples_per_step(&self) -> usize {
@@ -112,59 +109,84 @@ pub struct VaeReport {
     pub global_mpjpe_m: f64,
 }
 
-/// Mean root-relative pose of `batches`, `[1, 1, 22, 3]`.
-fn mean_pose(batches: &[MotionBatch], norm: &FeatureNorm) -> Tensor<4> {
-    let mut sum: Option<Tensor<4>> = None;
-    let mut count = 0.0;
-    for b in batches {
-        let j = norm.joints(b.motion.clone());
-        let rel = j.clone() - j.slice(s![.., .., 0..1, ..]);
-        let m: Tensor<4> = b.frame_mask.clone().unsqueeze_dim::<3>(2).unsqueeze_dim(3);
-        let s = (rel * m).sum_dim(0).sum_dim(1); // [1, 1, 22, 3]
-        count += b.frame_mask.clone().sum().into_scalar::<f32>() as f64;
-        sum = Some(match sum {
-            Some(t) => t + s,
-            None => s,
-        });
+/// Joints `[F][22][3]` of the real frames of `joints` `[B, T, 22, 3]`, item after item.
+fn frames(joints: &Tensor<4>, lengths: &[usize]) -> Result<Vec<Vec<[f32; 3]>>> {
+    let mut out = Vec::new();
+    for (b, &n) in lengths.iter().enumerate() {
+        out.extend(poses(joints, b, n)?.iter().map(|p| p.to_vec()));
     }
-    sum.expect("at least one batch").div_scalar(count.max(1.0))
+    Ok(out)
 }
 
-/// Scores `vae` on `test` batches; the baseline's mean pose comes from `train` batches.
+/// Root-aligned MPJPE (`eval::mpjpe`) of the reconstructions of `batches` from the latent
+/// mean, over every real frame: `(reconstruction frames, target frames)`.
+fn reconstructed_frames(
+    vae: &MotionVae,
+    batches: &[MotionBatch],
+    norm: &FeatureNorm,
+) -> Result<(Vec<Vec<[f32; 3]>>, Vec<Vec<[f32; 3]>>)> {
+    let (mut rec, mut target) = (Vec::new(), Vec::new());
+    for b in batches {
+        let (_, joints, truth) = reconstruct_mean(vae, b, norm);
+        rec.extend(frames(&joints, &b.lengths)?);
+        target.extend(frames(&truth, &b.lengths)?);
+    }
+    Ok((rec, target))
+}
+
+/// The training frames' mean root-relative pose `[22][3]`.
+fn mean_pose(batches: &[MotionBatch], norm: &FeatureNorm) -> Result<Vec<[f32; 3]>> {
+    let mut sum = vec![[0.0f64; 3]; 22];
+    let mut count = 0.0;
+    for b in batches {
+        for f in frames(&norm.joints(b.motion.clone()), &b.lengths)? {
+            for (s, p) in sum.iter_mut().zip(&f) {
+                for c in 0..3 {
+                    s[c] += (p[c] - f[0][c]) as f64;
+                }
+            }
+            count += 1.0;
+        }
+    }
+    Ok(sum
+        .iter()
+        .map(|s| std::array::from_fn(|c| (s[c] / f64::max(count, 1.0)) as f32))
+        .collect())
+}
+
+/// Mean global joint distance of `a` and `b` over all frames and joints.
+fn global_error(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {
+    let d = |p: &[f32; 3], q: &[f32; 3]| {
+        (0..3)
+            .map(|c| ((p[c] - q[c]) as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let n = a.iter().map(Vec::len).sum::<usize>().max(1) as f64;
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| d(p, q)))
+        .sum::<f64>()
+        / n
+}
+
+/// Scores `vae` on `test` batches; the baseline's mean pose comes from `train` batches. Every
+/// MPJPE is `eval::mpjpe` over all real frames.
 pub fn evaluate(
     vae: &MotionVae,
     test: &[MotionBatch],
     train: &[MotionBatch],
     norm: &FeatureNorm,
-) -> VaeReport {
-    let mean = mean_pose(train, norm);
-    let (mut rec_sum, mut base_sum, mut global_sum, mut frames, mut crops) =
-        (0.0, 0.0, 0.0, 0.0, 0);
-    for b in test {
-        let (_, joints, target) = reconstruct_mean(vae, b, norm);
-        let global = (joints.clone() - target.clone())
-            .powi_scalar(2)
-            .sum_dim(3)
-            .sqrt();
-        let global = masked_mean(global, &b.frame_mask).into_scalar::<f32>() as f64;
-        let n = b.frame_mask.clone().sum().into_scalar::<f32>() as f64;
-        let rec =
-            root_aligned_mpjpe(joints, target.clone(), &b.frame_mask).into_scalar::<f32>() as f64;
-        let [bs, t, _, _] = target.dims();
-        let base = root_aligned_mpjpe(mean.clone().expand([bs, t, 22, 3]), target, &b.frame_mask)
-            .into_scalar::<f32>() as f64;
-        rec_sum += rec * n;
-        global_sum += global * n;
-        base_sum += base * n;
-        frames += n;
-        crops += bs;
-    }
-    VaeReport {
-        crops,
-        mpjpe_m: rec_sum / frames.max(1.0),
-        mean_pose_mpjpe_m: base_sum / frames.max(1.0),
-        global_mpjpe_m: global_sum / frames.max(1.0),
-    }
+) -> Result<VaeReport> {
+    let (rec, target) = reconstructed_frames(vae, test, norm)?;
+    let mean = mean_pose(train, norm)?;
+    let baseline = vec![mean; target.len()];
+    Ok(VaeReport {
+        crops: test.iter().map(|b| b.lengths.len()).sum(),
+        mpjpe_m: eval::mpjpe(&target, &rec)?.mean,
+        mean_pose_mpjpe_m: eval::mpjpe(&target, &baseline)?.mean,
+        global_mpjpe_m: global_error(&rec, &target),
+    })
 }
 
 /// `s2a train-vae`.
@@ -207,7 +229,7 @@ pub fn run(args: &StageArgs) -> Result<()> {
     let test_sampler = MotionSampler::new(test, &c.data, c.seed);
     let test_batches = test_sampler.fixed_batches(test_sampler.len(), bs, &stage.device);
     let train_batches = sampler.fixed_batches(sampler.len().min(1024), bs, &stage.device);
-    let report = evaluate(&vae, &test_batches, &train_batches, &norm);
+    let report = evaluate(&vae, &test_batches, &train_batches, &norm)?;
     write_json(&stage.run.path.join("test_metrics.json"), &report)?;
     println!(
         "train-vae: test MPJPE {:.4} m over {} crops (mean-pose baseline {:.4} m)",

@@ -39,7 +39,7 @@ pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
 pub use losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
-    masked_mean, masked_pose_loss, masked_position_loss, root_aligned_mpjpe,
+    masked_mean, masked_pose_loss, masked_position_loss,
 };
 pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use sampling::{ConditionGuidance, Guidance, GuidedEps};

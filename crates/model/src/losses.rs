@@ -137,17 +137,6 @@ impl VaeLossConfig {
     }
 }
 
-/// Mean per-joint position error after subtracting each frame's root joint, over the real
-/// frames of `frame_mask` `[B, T]`; `pred`, `target`: `[B, T, 22, 3]` metres → `[1]`.
-pub fn root_aligned_mpjpe(pred: Tensor<4>, target: Tensor<4>, frame_mask: &Tensor<2>) -> Tensor<1> {
-    let rel = |j: Tensor<4>| {
-        let root = j.clone().slice(s![.., .., 0..1, ..]);
-        j - root
-    };
-    let d = (rel(pred) - rel(target)).powi_scalar(2).sum_dim(3).sqrt(); // [B, T, 22, 1]
-    masked_mean(d, frame_mask)
-}
-
 /// Per-joint position statistics on the device, `[1, 1, 22, 3]` each (condition
 /// normalisation).
 #[derive(Debug, Clone)]
