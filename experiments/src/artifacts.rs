@@ -290,7 +290,7 @@ impl ConditionErrors {
 }
 
 /// The columns of the paper's Tables 1 and 2, in their order, with their headings.
-pub const TABLE_COLUMNS: [(&str, &str); 12] = [
+pub const TABLE_COLUMNS: [(&str, &str); 13] = [
     ("fid", "FID ↓"),
     ("foot_skating", "Foot skating ↓"),
     ("mpjpe_3d", "MPJPE-3D ↓"),
@@ -303,7 +303,35 @@ pub const TABLE_COLUMNS: [(&str, &str); 12] = [
     ("r_precision_top3", "R@3 ↑"),
     ("diversity", "Diversity →"),
     ("traj_fail_20cm", "Traj.Err (20 cm) ↓"),
+    ("joint_speed", "Joint speed (m/s)"),
 ];
+
+/// A Markdown table of named rows of [`Stat`]s, in [`TABLE_COLUMNS`] order, showing the
+/// columns some row has.
+pub fn stat_table<'a>(rows: impl Iterator<Item = (String, &'a BTreeMap<String, Stat>)>) -> String {
+    let rows: Vec<_> = rows.collect();
+    let present: Vec<_> = TABLE_COLUMNS
+        .iter()
+        .filter(|(k, _)| rows.iter().any(|(_, row)| row.contains_key(*k)))
+        .collect();
+    let heads: Vec<&str> = present.iter().map(|(_, h)| *h).collect();
+    let mut out = format!(
+        "| row | {} |\n|---|{}\n",
+        heads.join(" | "),
+        "---|".repeat(present.len())
+    );
+    for (name, row) in rows {
+        let cells: Vec<String> = present
+            .iter()
+            .map(|(k, _)| {
+                row.get(*k)
+                    .map_or("–".into(), |s| format!("{:.4} ± {:.4}", s.mean, s.ci95))
+            })
+            .collect();
+        out.push_str(&format!("| {name} | {} |\n", cells.join(" | ")));
+    }
+    out
+}
 
 /// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>….json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -335,33 +363,22 @@ pub struct EvaluationReport {
     /// "Real motion"): mean and 95 % CI over the replications.
     #[serde(default)]
     pub columns: BTreeMap<String, BTreeMap<String, Stat>>,
+    /// Per action word, the MLD without control and the real motions of that word's cases
+    /// in every column but the matching ones (one text per word: nothing to rank).
+    #[serde(default)]
+    pub per_word: BTreeMap<String, BTreeMap<String, BTreeMap<String, Stat>>>,
 }
 
 impl EvaluationReport {
-    /// The rows and columns as a Markdown table (`mean ± ci95`; "–" where a row has no value).
+    /// The rows and columns as Markdown tables (`mean ± ci95`; "–" where a row has no
+    /// value): the report's rows, then the per-word rows.
     pub fn markdown(&self) -> String {
-        let present: Vec<_> = TABLE_COLUMNS
-            .iter()
-            .filter(|(k, _)| self.columns.values().any(|row| row.contains_key(*k)))
-            .collect();
-        let mut out = format!(
-            "| row | {} |\n|---|{}\n",
-            present
-                .iter()
-                .map(|(_, h)| *h)
-                .collect::<Vec<_>>()
-                .join(" | "),
-            "---|".repeat(present.len())
-        );
-        for (name, row) in &self.columns {
-            let cells: Vec<String> = present
-                .iter()
-                .map(|(k, _)| {
-                    row.get(*k)
-                        .map_or("–".into(), |s| format!("{:.4} ± {:.4}", s.mean, s.ci95))
-                })
-                .collect();
-            out.push_str(&format!("| {name} | {} |\n", cells.join(" | ")));
+        let mut out = stat_table(self.columns.iter().map(|(k, v)| (k.clone(), v)));
+        if !self.per_word.is_empty() {
+            out.push_str("\nPer action word:\n\n");
+            out.push_str(&stat_table(self.per_word.iter().flat_map(|(w, rows)| {
+                rows.iter().map(move |(r, v)| (format!("{w}: {r}"), v))
+            })));
         }
         out
     }

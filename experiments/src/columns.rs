@@ -6,7 +6,8 @@
 //! embeddings are shuffled once per replication (seeded) and matched in groups of 32 against
 //! "a person [action word]"; FID is against the embeddings of a draw of real test motions;
 //! Diversity uses up to 300 seeded pairs; skating and the trajectory errors are averaged over
-//! sequences; MPJPE-3D is averaged over keypose frames.
+//! sequences; MPJPE-3D is averaged over keypose frames. Beside the paper's columns, the
+//! root-relative joint speed (`eval::root_relative_speed`) says how much the motions move.
 
 use std::collections::BTreeMap;
 
@@ -39,6 +40,23 @@ pub struct MotionSet {
     /// Evaluator embeddings of the motions (empty without an evaluator).
     pub embeddings: Vec<Vec<f32>>,
 }
+
+impl MotionSet {
+    /// The motions `idx`, in that order.
+    pub fn subset(&self, idx: &[usize]) -> Self {
+        Self {
+            joints: idx.iter().map(|&i| self.joints[i].clone()).collect(),
+            embeddings: if self.embeddings.is_empty() {
+                Vec::new()
+            } else {
+                idx.iter().map(|&i| self.embeddings[i].clone()).collect()
+            },
+        }
+    }
+}
+
+/// Frames per second of every motion scored.
+const FPS: f64 = 20.0;
 
 /// The scores of one set in one replication, by column name.
 pub type Columns = BTreeMap<String, f64>;
@@ -85,9 +103,10 @@ fn control_columns(set: &MotionSet, truth: &[CaseTruth], out: &mut Columns) -> R
     Ok(())
 }
 
-/// The columns of `set`: foot skating always; the control columns against `truth` where
-/// given; FID against `real`, matching against `texts` and Diversity where embeddings exist.
-/// `seed` draws the shuffle and the pairs.
+/// The columns of `set`: foot skating and root-relative joint speed always; the control
+/// columns against `truth` where given; FID against `real` and Diversity where embeddings
+/// exist, and matching against `texts` where those are given too. `seed` draws the shuffle
+/// and the pairs.
 pub fn columns(
     set: &MotionSet,
     truth: Option<&[CaseTruth]>,
@@ -101,10 +120,14 @@ pub fn columns(
         .iter()
         .map(|j| f64::from(eval::foot_skating_ratio(j)))
         .sum();
-    out.insert(
-        "foot_skating".into(),
-        skating / set.joints.len().max(1) as f64,
-    );
+    let n = set.joints.len().max(1) as f64;
+    out.insert("foot_skating".into(), skating / n);
+    let speed: f64 = set
+        .joints
+        .iter()
+        .map(|j| eval::root_relative_speed(j, FPS))
+        .sum();
+    out.insert("joint_speed".into(), speed / n);
     if let Some(truth) = truth {
         control_columns(set, truth, &mut out)?;
     }
@@ -113,13 +136,15 @@ pub fn columns(
     }
     let e = &set.embeddings;
     out.insert("fid".into(), eval::fid(real, e)?);
-    let mut order: Vec<usize> = (0..e.len()).collect();
-    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let pick = |v: &[Vec<f32>]| order.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();
-    let m = eval::matching(&pick(texts), &pick(e), eval::retrieval::GROUP)?;
-    out.insert("matching_score".into(), m.matching_score);
-    for (k, r) in m.r_precision.iter().enumerate() {
-        out.insert(format!("r_precision_top{}", k + 1), *r);
+    if !texts.is_empty() {
+        let mut order: Vec<usize> = (0..e.len()).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+        let pick = |v: &[Vec<f32>]| order.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();
+        let m = eval::matching(&pick(texts), &pick(e), eval::retrieval::GROUP)?;
+        out.insert("matching_score".into(), m.matching_score);
+        for (k, r) in m.r_precision.iter().enumerate() {
+            out.insert(format!("r_precision_top{}", k + 1), *r);
+        }
     }
     let pairs = eval::draw_pairs(e.len(), DIVERSITY_TIMES.min(e.len()), seed ^ 0xD1)?;
     out.insert("diversity".into(), eval::diversity(e, &pairs)?);

@@ -223,17 +223,9 @@ impl Evaluation {
         Ok(self.batcher.batch(items, &self.run.mld.device))
     }
 
-    /// The "Real motion" row of replication `r`: for each of the first `n` cases, a random
-    /// window of the same length from the same test segment (a second draw, seeded by `r`),
-    /// scored against the cases' own windows `real` (FID) and the texts.
-    fn real_columns(
-        &self,
-        real: &MotionSet,
-        texts: &[Vec<f32>],
-        lengths: &[usize],
-        seed: u64,
-        r: usize,
-    ) -> Result<Columns> {
+    /// The "Real motion" row's motions in replication `r`: for each case, a random window of
+    /// the same length (`lengths`) from the same test segment (a second draw, seeded by `r`).
+    fn second_draw(&self, lengths: &[usize], r: usize) -> Result<MotionSet> {
         use rand::Rng;
         let data = self.cases.data();
         let mut second = Collected::default();
@@ -246,8 +238,7 @@ impl Evaluation {
             second.joints.push(motion::recover::recover_from_ric(&rows));
             second.features.push(rows);
         }
-        let second = second.embed(self.evaluator.as_ref())?;
-        columns(&second, None, &real.embeddings, texts, seed)
+        second.embed(self.evaluator.as_ref())
     }
 
     /// The generated motions of `rows` (replication seed `seed`, batch `k` seeded `seed + k`)
@@ -442,35 +433,50 @@ impl EvaluateArgs {
             None => Vec::new(),
         };
         let variant = format!("{:?}", config.control.variant);
-        let names = [variant.clone(), MLD_ROW.to_string()];
-        let mut per_row: Vec<Vec<Columns>> = vec![Vec::new(); 4];
+        let names = [variant.as_str(), MLD_ROW, VAE_ROW, REAL_ROW];
+        let by_word = word_groups(&words);
+        let mut per_row: Vec<Vec<Columns>> = vec![Vec::new(); names.len()];
+        let mut per_word: Vec<Vec<[Columns; 2]>> = vec![Vec::new(); by_word.len()];
         let bar = indicatif::ProgressBar::new(replications as u64);
         for r in 0..replications {
             let seed = config.seed.wrapping_add(r as u64 * REPLICATION_STRIDE);
             let generated = eval.generate(&rows, n, size, seed)?;
-            for (k, set) in generated.into_iter().enumerate() {
-                let set = set.embed(evaluator)?;
-                per_row[k].push(columns(&set, Some(&truth), &real.embeddings, &texts, seed)?);
+            let [controlled, mld] = generated.map(|set| set.embed(evaluator));
+            let (controlled, mld) = (controlled?, mld?);
+            let second = eval.second_draw(&lengths, r)?;
+            let sets = [
+                (&controlled, true),
+                (&mld, true),
+                (&floor, true),
+                (&second, false),
+            ];
+            for ((set, controlled_row), acc) in sets.into_iter().zip(per_row.iter_mut()) {
+                let truth = controlled_row.then_some(&truth[..]);
+                acc.push(columns(set, truth, &real.embeddings, &texts, seed)?);
             }
-            per_row[2].push(columns(
-                &floor,
-                Some(&truth),
-                &real.embeddings,
-                &texts,
-                seed,
-            )?);
-            per_row[3].push(eval.real_columns(&real, &texts, &lengths, seed, r)?);
+            for ((_, idx), acc) in by_word.iter().zip(per_word.iter_mut()) {
+                let real_w = real.subset(idx).embeddings;
+                let truth_w: Vec<CaseTruth> = idx.iter().map(|&i| truth[i].clone()).collect();
+                acc.push([
+                    columns(&mld.subset(idx), Some(&truth_w), &real_w, &[], seed)?,
+                    columns(&second.subset(idx), None, &real_w, &[], seed)?,
+                ]);
+            }
             bar.inc(1);
         }
         bar.finish_and_clear();
         let mut table = std::collections::BTreeMap::new();
-        for (name, reps) in names
-            .iter()
-            .map(String::as_str)
-            .chain([VAE_ROW, REAL_ROW])
-            .zip(&per_row)
-        {
+        for (name, reps) in names.iter().zip(&per_row) {
             table.insert(name.to_string(), replicate(reps)?);
+        }
+        let mut words_table = std::collections::BTreeMap::new();
+        for ((word, _), reps) in by_word.iter().zip(&per_word) {
+            let mut rows_w = std::collections::BTreeMap::new();
+            for (k, name) in [MLD_ROW, REAL_ROW].into_iter().enumerate() {
+                let series: Vec<Columns> = reps.iter().map(|r| r[k].clone()).collect();
+                rows_w.insert(name.to_string(), replicate(&series)?);
+            }
+            words_table.insert(word.clone(), rows_w);
         }
         let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {
@@ -485,6 +491,7 @@ impl EvaluateArgs {
             replications,
             evaluator: self.evaluator.clone(),
             columns: table,
+            per_word: words_table,
         };
         let suffix = self.suffix();
         let name = format!("{}_{}{suffix}", self.protocol.name(), self.split);
@@ -512,6 +519,18 @@ pub const VAE_ROW: &str = "VAE reconstruction";
 pub const REAL_ROW: &str = "Real motion";
 /// Seed offset of the real row's second draw.
 const REDRAW: u64 = 0x005E_C0D0;
+
+/// The case indices of each action word, words in sorted order.
+fn word_groups(words: &[String]) -> Vec<(String, Vec<usize>)> {
+    let mut groups: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
+    for (i, w) in words.iter().enumerate() {
+        groups.entry(w).or_default().push(i);
+    }
+    groups
+        .into_iter()
+        .map(|(w, idx)| (w.to_string(), idx))
+        .collect()
+}
 
 /// The paper's matching text "a person [action word]" as evaluator tokens.
 pub fn person_tokens(word: &str) -> Vec<(String, String)> {

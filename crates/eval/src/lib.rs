@@ -5,6 +5,7 @@
 //! - [`retrieval`]: matching score and R-precision, Diversity, MultiModality, replications;
 //! - [`fid`]: the Fréchet distance of two embedding sets, robust to rank-deficient covariances;
 //! - [`jerk`]: FlowMDM's transition jerk curve, PJ and AUJ;
+//! - [`speed`]: the root-relative joint speed (how much a motion moves);
 //! - [`error`]: why a metric cannot be computed (an empty mask is an error, never a 0).
 
 pub mod control;
@@ -13,6 +14,7 @@ pub mod fid;
 pub mod jerk;
 pub mod retrieval;
 pub mod skating;
+pub mod speed;
 
 pub use control::{Mpjpe, TrajectoryErrors, mpjpe, trajectory_errors};
 pub use error::MetricError;
@@ -22,3 +24,4 @@ pub use retrieval::{
     Matching, Replicated, diversity, draw_pairs, matching, multimodality, replicated,
 };
 pub use skating::{foot_skating_ratio, foot_skating_ratio_at};
+pub use speed::root_relative_speed;

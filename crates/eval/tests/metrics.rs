@@ -226,3 +226,19 @@ fn jerk_is_the_third_difference_peak_and_area_against_the_reference() {
     assert!(eval::transition_jerk(&[], 0.0).is_err());
     assert!(eval::transition_jerk(&[&moving, &moving[..9]], 0.0).is_err());
 }
+
+#[test]
+fn root_relative_speed_ignores_the_root_and_averages_joints_and_steps() {
+    // joint 1 moves 0.1 m per frame relative to the root, the others ride with the root, which
+    // itself glides 1 m per frame
+    let clip: Vec<motion::Pose> = (0..3)
+        .map(|t| {
+            let mut p = [[t as f32, 0.0, 0.0]; 22];
+            p[1][1] = 0.1 * t as f32;
+            p
+        })
+        .collect();
+    let v = eval::root_relative_speed(&clip, 20.0);
+    assert!(close(v, 20.0 * 0.1 / 21.0), "{v}");
+    assert_eq!(eval::root_relative_speed(&clip[..1], 20.0), 0.0);
+}

@@ -1,0 +1,26 @@
+//! How much a motion moves: the root-relative joint speed, the measure behind "the samples
+//! move too little" (issue 16).
+//!
+//! For a clip `[T][22][3]` at `fps`: the mean over steps `t` in `0..T−1` and joints `j` in
+//! `1..22` of `fps · |(p_j − p_0)(t+1) − (p_j − p_0)(t)|`, in m/s. The root's own motion is
+//! excluded: a clip that only glides scores 0.
+
+use motion::skeleton::Pose;
+
+/// The mean root-relative joint speed of `joints` at `fps` (0 for fewer than 2 frames).
+pub fn root_relative_speed(joints: &[Pose], fps: f64) -> f64 {
+    if joints.len() < 2 {
+        return 0.0;
+    }
+    let rel = |p: &Pose, j: usize, c: usize| (p[j][c] - p[0][c]) as f64;
+    let mut sum = 0.0;
+    for w in joints.windows(2) {
+        for j in 1..w[0].len() {
+            let d2: f64 = (0..3)
+                .map(|c| (rel(&w[1], j, c) - rel(&w[0], j, c)).powi(2))
+                .sum();
+            sum += d2.sqrt();
+        }
+    }
+    fps * sum / ((joints.len() - 1) * (joints[0].len() - 1)) as f64
+}
