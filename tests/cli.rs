@@ -587,9 +587,14 @@ fn synth_prepare_train_vae_train_mld_sample() {
     assert_ok(&out);
     let md = std::fs::read_to_string(&table).unwrap();
     assert!(
-        md.contains("| MLD without control |")
+        md.contains("Table 2")
+            && md.contains("Table A1")
+            && md.contains("| MLD without control |")
             && md.contains("| Ours (trajectory ControlNet + keypose adapter) |")
-            && md.contains("| ground truth through the VAE (floor) |"),
+            && md.contains("| VAE reconstruction |")
+            && md.contains(
+                "| FID ↓ | Foot skating ↓ | MPJPE-3D ↓ | Avg.Err-3D ↓ | MM-Dist ↓ | R@3 ↑ |"
+            ),
         "{md}"
     );
 

@@ -289,6 +289,13 @@ impl ConditionErrors {
     }
 }
 
+/// Row of an [`EvaluationReport`]: the frozen MLD without control.
+pub const MLD_ROW: &str = "MLD without control";
+/// Row of an [`EvaluationReport`]: the ground truth through the frozen VAE (the floor).
+pub const VAE_ROW: &str = "VAE reconstruction";
+/// Row of an [`EvaluationReport`]: a second draw of real test motions.
+pub const REAL_ROW: &str = "Real motion";
+
 /// The columns of the paper's Tables 1 and 2, in their order, with their headings.
 pub const TABLE_COLUMNS: [(&str, &str); 13] = [
     ("fid", "FID ↓"),
@@ -306,13 +313,19 @@ pub const TABLE_COLUMNS: [(&str, &str); 13] = [
     ("joint_speed", "Joint speed (m/s)"),
 ];
 
-/// A Markdown table of named rows of [`Stat`]s, in [`TABLE_COLUMNS`] order, showing the
-/// columns some row has.
-pub fn stat_table<'a>(rows: impl Iterator<Item = (String, &'a BTreeMap<String, Stat>)>) -> String {
+/// A Markdown table of named rows of [`Stat`]s, in [`TABLE_COLUMNS`] order: the columns of
+/// `only` (all of them when empty), or else those some row has.
+pub fn stat_table<'a>(
+    rows: impl Iterator<Item = (String, &'a BTreeMap<String, Stat>)>,
+    only: &[&str],
+) -> String {
     let rows: Vec<_> = rows.collect();
     let present: Vec<_> = TABLE_COLUMNS
         .iter()
-        .filter(|(k, _)| rows.iter().any(|(_, row)| row.contains_key(*k)))
+        .filter(|(k, _)| match only {
+            [] => rows.iter().any(|(_, row)| row.contains_key(*k)),
+            _ => only.contains(k),
+        })
         .collect();
     let heads: Vec<&str> = present.iter().map(|(_, h)| *h).collect();
     let mut out = format!(
@@ -373,12 +386,14 @@ impl EvaluationReport {
     /// The rows and columns as Markdown tables (`mean ± ci95`; "–" where a row has no
     /// value): the report's rows, then the per-word rows.
     pub fn markdown(&self) -> String {
-        let mut out = stat_table(self.columns.iter().map(|(k, v)| (k.clone(), v)));
+        let mut out = stat_table(self.columns.iter().map(|(k, v)| (k.clone(), v)), &[]);
         if !self.per_word.is_empty() {
             out.push_str("\nPer action word:\n\n");
-            out.push_str(&stat_table(self.per_word.iter().flat_map(|(w, rows)| {
-                rows.iter().map(move |(r, v)| (format!("{w}: {r}"), v))
-            })));
+            let rows = self
+                .per_word
+                .iter()
+                .flat_map(|(w, rows)| rows.iter().map(move |(r, v)| (format!("{w}: {r}"), v)));
+            out.push_str(&stat_table(rows, &[]));
         }
         out
     }

@@ -10,7 +10,9 @@ use burn::prelude::*;
 use data::{ConditionBatch, Protocol};
 use model::ConditionGuidance;
 
-use crate::artifacts::{ConditionErrors, ControlRun, EvaluationReport, write_json};
+use crate::artifacts::{
+    ConditionErrors, ControlRun, EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, write_json,
+};
 use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
 use crate::evaluator::Evaluator;
 use crate::generation::{Row, conditioned_motion};
@@ -511,12 +513,6 @@ impl EvaluateArgs {
     }
 }
 
-/// Row names of the report besides the variant's.
-pub const MLD_ROW: &str = "MLD without control";
-/// The VAE floor's row.
-pub const VAE_ROW: &str = "VAE reconstruction";
-/// The real-motion row.
-pub const REAL_ROW: &str = "Real motion";
 /// Seed offset of the real row's second draw.
 const REDRAW: u64 = 0x005E_C0D0;
 

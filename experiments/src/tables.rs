@@ -1,11 +1,28 @@
-//! `s2a tables`: the paper's Table 2 shape from `s2a evaluate` reports: one row per control
-//! run plus the MLD without control, keypose MPJPE-3D and trajectory Avg.Err-3D in metres.
+//! `s2a tables`: the paper's Table 2 (the generator variants) and Table A1 (the full method
+//! with and without the condition losses) from `s2a evaluate` reports, in the six columns of
+//! both tables: FID, foot skating, MPJPE-3D, Avg.Err-3D, MM-Dist and R-precision top-3, each
+//! `mean ± 95 % CI`. The MLD without control, the VAE floor and real motion come from the
+//! first report.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Result;
 
-use crate::artifacts::{ConditionErrors, EvaluationReport, read_config, write_file};
+use crate::artifacts::{
+    EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, read_config, stat_table, write_file,
+};
+use crate::columns::Stat;
+
+/// The columns of Tables 2 and A1.
+pub const SIX_COLUMNS: [&str; 6] = [
+    "fid",
+    "foot_skating",
+    "mpjpe_3d",
+    "avg_err_3d",
+    "matching_score",
+    "r_precision_top3",
+];
 
 /// `s2a tables` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -21,92 +38,137 @@ pub struct TablesArgs {
     pub runs: Vec<PathBuf>,
 }
 
-/// Row name of a run: its variant, and "w/o L_key & L_tr" when both weights are 0.
-fn row_name(run: &std::path::Path) -> Result<String> {
+/// A run's row: its name and whether it trained without the condition losses (Table A1).
+fn row_name(run: &std::path::Path) -> Result<(String, bool)> {
     let c = read_config(run, "train-control")?;
-    let mut name = match c.control.variant {
+    let name = match c.control.variant {
         model::ControlVariant::Full => "Ours (trajectory ControlNet + keypose adapter)",
         model::ControlVariant::SingleControlNet => "Single ControlNet",
         model::ControlVariant::DoubleControlNet => "Double ControlNet",
         model::ControlVariant::GlobalKeypose => "Global keypose",
-    }
-    .to_string();
-    if c.control_loss.trajectory == 0.0 && c.control_loss.keypose == 0.0 {
-        name.push_str(", w/o L_key & L_tr");
-    }
-    Ok(name)
+    };
+    let without = c.control_loss.trajectory == 0.0 && c.control_loss.keypose == 0.0;
+    Ok(match without {
+        true => (format!("{name}, w/o L_key & L_tr"), true),
+        false => (name.to_string(), false),
+    })
+}
+
+/// One table row: its name and its columns.
+type Row = (String, BTreeMap<String, Stat>);
+
+/// Tables 2 and A1 as Markdown from the rows of each run (`(name, without losses, columns)`)
+/// and the reference rows of the first report.
+pub fn markdown(
+    runs: &[(String, bool, BTreeMap<String, Stat>)],
+    references: &[Row],
+    report: &str,
+) -> String {
+    let show =
+        |rows: Vec<&Row>| stat_table(rows.into_iter().map(|(n, c)| (n.clone(), c)), &SIX_COLUMNS);
+    let named: Vec<Row> = runs
+        .iter()
+        .map(|(n, _, c)| (n.clone(), c.clone()))
+        .collect();
+    let table2: Vec<&Row> = named
+        .iter()
+        .zip(runs)
+        .filter(|(_, r)| !r.1)
+        .map(|(row, _)| row)
+        .chain(references)
+        .collect();
+    let ours = named
+        .iter()
+        .zip(runs)
+        .filter(|(_, r)| r.0.starts_with("Ours"))
+        .map(|(row, _)| row);
+    let table_a1: Vec<&Row> = ours.collect();
+    format!(
+        "### Table 2: generator variants ({report})\n\n{}\n### Table A1: the condition losses ({report})\n\n{}",
+        show(table2),
+        show(table_a1)
+    )
 }
 
 impl TablesArgs {
     /// Runs `s2a tables`.
     pub fn run(&self) -> Result<()> {
-        let mut rows = Vec::new();
-        let mut baseline = None;
+        let mut runs = Vec::new();
+        let mut references: Vec<Row> = Vec::new();
         for run in &self.runs {
             let r = EvaluationReport::read(&run.join(&self.report))?;
-            let errors = |e: &ConditionErrors| [e.keypose_mpjpe_3d_m, e.trajectory_error_3d_m];
-            baseline.get_or_insert((
-                errors(&r.mld_without_control),
-                errors(&r.vae_reconstruction),
-                r.controlled.samples as u64,
-            ));
-            rows.push((row_name(run)?, errors(&r.controlled)));
+            let (name, without) = row_name(run)?;
+            let columns = r.columns.get(&r.variant).cloned().unwrap_or_default();
+            if references.is_empty() {
+                for reference in [MLD_ROW, REAL_ROW, VAE_ROW] {
+                    let c = r.columns.get(reference).cloned().unwrap_or_default();
+                    references.push((reference.to_string(), c));
+                }
+            }
+            runs.push((name, without, columns));
         }
-        let (base, floor, n) = baseline.unwrap_or(([f64::NAN; 2], [f64::NAN; 2], 0));
-        let md = md_table(&rows, base, floor, n, &self.report);
+        let md = markdown(&runs, &references, &self.report);
         write_file(&self.out, md.as_bytes())?;
         print!("{md}");
         Ok(())
     }
 }
 
-/// The Markdown table of `rows` (name, `[keypose, trajectory]` errors) against the MLD without
-/// control `base` and the VAE floor `floor`, for `n` cases of `report`.
-fn md_table(
-    rows: &[(String, [f64; 2])],
-    base: [f64; 2],
-    floor: [f64; 2],
-    n: u64,
-    report: &str,
-) -> String {
-    let cell = |v: [f64; 2], i: usize| {
-        let closed = 100.0 * (base[i] - v[i]) / (base[i] - floor[i]);
-        format!(
-            "{:.4} ({:+.0}%, {closed:.0}%)",
-            v[i],
-            100.0 * (v[i] / base[i] - 1.0)
-        )
-    };
-    let mut md = format!(
-        "| method | keypose MPJPE-3D (m) ↓ | trajectory Avg.Err-3D (m) ↓ |\n|---|---|---|\n| MLD without control | {:.4} | {:.4} |\n",
-        base[0], base[1]
-    );
-    for (name, v) in rows {
-        md.push_str(&format!("| {name} | {} | {} |\n", cell(*v, 0), cell(*v, 1)));
-    }
-    md.push_str(&format!(
-        "| ground truth through the VAE (floor) | {:.4} | {:.4} |\n",
-        floor[0], floor[1]
-    ));
-    md.push_str(&format!(
-        "\n{n} evaluation cases per row ({report}). In brackets: the change against the MLD without control, and the share of the gap between it and the floor that the row closes.\n"
-    ));
-    md
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn columns(fid: f64) -> BTreeMap<String, Stat> {
+        [
+            (
+                "fid".to_string(),
+                Stat {
+                    mean: fid,
+                    ci95: 0.01,
+                },
+            ),
+            (
+                "diversity".into(),
+                Stat {
+                    mean: 9.0,
+                    ci95: 0.0,
+                },
+            ),
+        ]
+        .into_iter()
+        .collect()
+    }
+
     #[test]
-    fn rows_show_the_change_and_the_share_of_the_gap_to_the_floor() {
-        let rows = vec![("Ours".to_string(), [0.075, 0.25])];
-        let md = md_table(&rows, [0.1, 0.4], [0.05, 0.1], 7, "r.json");
+    fn variants_go_to_table_2_and_the_loss_ablation_to_table_a1() {
+        let runs = vec![
+            ("Ours (full)".to_string(), false, columns(0.5)),
+            ("Single ControlNet".to_string(), false, columns(0.7)),
+            (
+                "Ours (full), w/o L_key & L_tr".to_string(),
+                true,
+                columns(0.3),
+            ),
+        ];
+        let refs = vec![("Real motion".to_string(), columns(0.002))];
+        let md = markdown(&runs, &refs, "r.json");
+        let (t2, a1) = md.split_once("Table A1").unwrap();
         assert!(
-            md.contains("| Ours | 0.0750 (-25%, 50%) | 0.2500 (-38%, 50%) |"),
+            t2.contains("| Single ControlNet | 0.7000 ± 0.0100 |")
+                && t2.contains("| Real motion |"),
             "{md}"
         );
-        assert!(md.contains("| ground truth through the VAE (floor) | 0.0500 | 0.1000 |"));
-        assert!(md.contains("7 evaluation cases per row (r.json)"));
+        assert!(!t2.contains("w/o"), "{md}");
+        assert!(
+            a1.contains("| Ours (full), w/o L_key & L_tr | 0.3000 ± 0.0100 |")
+                && a1.contains("| Ours (full) |"),
+            "{md}"
+        );
+        assert!(!a1.contains("Single"), "{md}");
+        // the six columns only: diversity is not one of them, absent ones show "–"
+        assert!(
+            !md.contains("Diversity") && md.contains("MM-Dist") && md.contains("–"),
+            "{md}"
+        );
     }
 }
