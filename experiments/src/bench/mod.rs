@@ -3,6 +3,7 @@
 //! name → function registry ([`run`]).
 
 pub mod control;
+pub mod eval;
 pub mod mld;
 pub mod pipeline;
 pub mod timer;
@@ -31,6 +32,8 @@ pub enum BenchName {
     Mld,
     /// Paper-sized control step and 3D-conditioned samples.
     Control,
+    /// T2M evaluator embeddings (196-frame motions, captions) and FID on 4,096 × 512.
+    Eval,
 }
 
 impl BenchName {
@@ -45,6 +48,7 @@ impl BenchName {
             BenchName::Text => pipeline::bench_text,
             BenchName::Mld => mld::bench_mld,
             BenchName::Control => control::bench_control,
+            BenchName::Eval => eval::bench_eval,
         }
     }
 }
