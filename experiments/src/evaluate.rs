@@ -14,7 +14,7 @@ use crate::artifacts::{
     ConditionErrors, ControlRun, EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, write_json,
 };
 use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
-use crate::evaluator::Evaluator;
+use crate::evaluator::{Evaluator, person_tokens};
 use crate::generation::{Row, conditioned_motion};
 use crate::stage::poses;
 use crate::texts::action_words;
@@ -526,11 +526,4 @@ fn word_groups(words: &[String]) -> Vec<(String, Vec<usize>)> {
         .into_iter()
         .map(|(w, idx)| (w.to_string(), idx))
         .collect()
-}
-
-/// The paper's matching text "a person [action word]" as evaluator tokens.
-pub fn person_tokens(word: &str) -> Vec<(String, String)> {
-    [("a", "DET"), ("person", "NOUN"), (word, "VERB")]
-        .map(|(w, p)| (w.to_string(), p.to_string()))
-        .to_vec()
 }

@@ -156,6 +156,13 @@ impl Evaluator {
     }
 }
 
+/// The paper's matching text "a person [action word]" as evaluator tokens.
+pub fn person_tokens(word: &str) -> Vec<(String, String)> {
+    [("a", "DET"), ("person", "NOUN"), (word, "VERB")]
+        .map(|(w, p)| (w.to_string(), p.to_string()))
+        .to_vec()
+}
+
 /// Word vectors `[B, 22, dim]`, one-hots `[B, 22, 15]` and lengths of `inputs`.
 pub fn text_tensors(
     inputs: &[TextInput],

@@ -23,6 +23,7 @@ pub mod columns;
 pub mod config;
 pub mod evaluate;
 pub mod evaluator;
+pub mod evaluator_checks;
 pub mod generation;
 pub mod metrics;
 pub mod motions;

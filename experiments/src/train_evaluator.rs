@@ -14,7 +14,8 @@ use serde::Serialize;
 
 use crate::artifacts::write_json;
 use crate::config::{EvaluatorConfig, StageKind};
-use crate::evaluator::{GLOVE, rows, save_meta, text_tensors};
+use crate::evaluator::{Evaluator, GLOVE, rows, save_meta, text_tensors};
+use crate::evaluator_checks;
 use crate::motions::{Crop, MotionBatch, MotionSampler};
 use crate::stage::{Stage, StageArgs};
 use crate::train::{Objective, StepLoss, step_rng};
@@ -257,6 +258,37 @@ pub fn run(args: &StageArgs) -> Result<()> {
         report.chance_top3,
         m.matching_score,
         out.display()
+    );
+    let test = stage.split(&c.data.test_split)?;
+    let evaluator = Evaluator::load(&stage.run.path, None, &stage.device)?;
+    let sanity = evaluator_checks::check(
+        &evaluator,
+        &test,
+        &c.data,
+        c.seed,
+        c.evaluation.replications,
+    )?;
+    write_json(&stage.run.path.join("test_metrics.json"), &sanity)?;
+    evaluator_checks::plot(&sanity, &stage.run.path.join("evaluator_sanity.png"))?;
+    println!(
+        "train-evaluator: test real-vs-real FID {:.4} ± {:.4}; R@3 {:.3} ± {:.3} against the captions, {:.3} against \"a person [word]\" (chance {:.3}); FID against noise {} ({})",
+        sanity.real_vs_real_fid.mean,
+        sanity.real_vs_real_fid.ci95,
+        sanity.r_precision[2].mean,
+        sanity.r_precision[2].ci95,
+        sanity.r_precision_simplified[2].mean,
+        sanity.chance[2],
+        sanity
+            .fid_against_noise
+            .iter()
+            .map(|(s, f)| format!("σ {s}: {:.3}", f.mean))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if sanity.monotonic {
+            "rising"
+        } else {
+            "NOT monotonic"
+        }
     );
     Ok(())
 }
