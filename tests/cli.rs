@@ -461,6 +461,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "glove/our_vab_idx.pkl",
         "meta/std.npy",
         "validation_metrics.json",
+        "test_metrics.json",
+        "evaluator_sanity.png",
     ] {
         assert!(evaluator.join(file).is_file(), "{file}");
     }
