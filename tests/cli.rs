@@ -471,6 +471,29 @@ fn synth_prepare_train_vae_train_mld_sample() {
         csv.starts_with("step,lr,loss,reconstruction,sparsity,smoothness,positive,negative"),
         "{csv}"
     );
+    // our run serves `metrics embed` as the official folder does
+    let captions = dir.path().join("captions.txt");
+    std::fs::write(
+        &captions,
+        "a/DET person/NOUN kick/VERB\na/DET person/NOUN jump/VERB\n",
+    )
+    .unwrap();
+    let embedded = dir.path().join("captions.npy");
+    let out = s2a(&[
+        "metrics",
+        "embed",
+        "--evaluator",
+        evaluator.to_str().unwrap(),
+        "--texts",
+        captions.to_str().unwrap(),
+        "--out",
+        embedded.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    assert_eq!(
+        motion::io::read_npy_f32(&embedded).unwrap().shape,
+        vec![2, 16]
+    );
 
     let out = s2a(&[
         "evaluate",

@@ -29,22 +29,17 @@ fn overlay(
     batch: &ConditionBatch,
     path: &std::path::Path,
 ) -> anyhow::Result<()> {
-    let [_, n, j] = batch.trajectory_mask.dims();
-    let mask: Vec<f32> = batch
-        .trajectory_mask
-        .clone()
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| anyhow::anyhow!("trajectory mask: {e:?}"))?;
     let mut rows = Vec::new();
-    for (i, word) in batch.action_words.iter().enumerate() {
-        let len = batch.lengths[i].min(n);
-        let truth = poses(&batch.joints, i, len)?;
-        let condition: Vec<(usize, usize, [f32; 3])> = (0..len)
-            .flat_map(|f| (0..j).map(move |k| (f, k)))
-            .filter(|&(f, k)| mask[(i * n + f) * j + k] > 0.5)
-            .map(|(f, k)| (k, f, truth[f][k]))
+    for (i, (word, case)) in batch.action_words.iter().zip(truths(batch)?).enumerate() {
+        let len = case.joints.len();
+        let condition: Vec<(usize, usize, [f32; 3])> = case
+            .trajectory_mask
+            .iter()
+            .enumerate()
+            .flat_map(|(f, on)| (0..on.len()).filter(|&k| on[k]).map(move |k| (k, f)))
+            .map(|(k, f)| (k, f, case.joints[f][k]))
             .collect();
+        let truth = case.joints;
         let panels = [
             (format!("{word}: {variant}"), poses(&motions[0], i, len)?),
             (
