@@ -4,6 +4,8 @@
 //! (root-relative, on the keypose frame) and the trajectory Avg.Err-3D (on the controlled
 //! joints and frames), in metres, against the ground truth of the window.
 
+use std::collections::BTreeMap;
+
 use anyhow::Result;
 use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
@@ -13,7 +15,7 @@ use model::ConditionGuidance;
 use crate::artifacts::{
     ConditionErrors, ControlRun, EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, write_json,
 };
-use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
+use crate::columns::{CaseTruth, Columns, MotionSet, Stat, columns, replicate};
 use crate::evaluator::{Evaluator, person_tokens};
 use crate::generation::{Row, conditioned_motion};
 use crate::stage::poses;
@@ -138,6 +140,33 @@ impl Collected {
             embeddings,
         })
     }
+}
+
+/// The cases' references of one evaluation.
+struct Reference {
+    /// Ground-truth windows (joints, embeddings).
+    real: MotionSet,
+    /// Their VAE reconstructions.
+    floor: MotionSet,
+    /// What each case asks for.
+    truth: Vec<CaseTruth>,
+    /// Action word per case.
+    words: Vec<String>,
+    /// Embeddings of "a person [word]" per case (empty without an evaluator).
+    texts: Vec<Vec<f32>>,
+    /// Frames per case.
+    lengths: Vec<usize>,
+}
+
+/// A row's columns over replications, by row name.
+type RowTable = BTreeMap<String, BTreeMap<String, Stat>>;
+
+/// The scores of an evaluation.
+struct Scores {
+    /// Every column of every row.
+    table: RowTable,
+    /// Per action word, [`MLD_ROW`] and [`REAL_ROW`].
+    per_word: BTreeMap<String, RowTable>,
 }
 
 /// Motions per evaluator batch.
@@ -296,6 +325,96 @@ impl Evaluation {
         Ok((real, truth, words, floor))
     }
 
+    /// What the generated rows are scored against: the cases' ground truth (embedded), their
+    /// VAE reconstructions, texts and lengths.
+    fn reference(&self, n: usize, size: usize) -> Result<Reference> {
+        let evaluator = self.evaluator.as_ref();
+        let (real, truth, words, floor) = self.truth(n, size)?;
+        let texts = match evaluator {
+            Some(e) => {
+                let tokens: Vec<_> = words.iter().map(|w| person_tokens(w)).collect();
+                e.embed_texts(&tokens, EMBED_BATCH)?
+            }
+            None => Vec::new(),
+        };
+        Ok(Reference {
+            lengths: truth.iter().map(|t| t.joints.len()).collect(),
+            real: real.embed(evaluator)?,
+            floor: floor.embed(evaluator)?,
+            truth,
+            words,
+            texts,
+        })
+    }
+
+    /// Every column of the rows (`rows`' generators, named `variant` and [`MLD_ROW`], then
+    /// [`VAE_ROW`] and [`REAL_ROW`]) over the first `n` cases and `replications`, and per word.
+    fn score(
+        &self,
+        rows: &[Row; 2],
+        variant: &str,
+        n: usize,
+        size: usize,
+        replications: usize,
+    ) -> Result<Scores> {
+        let reference = self.reference(n, size)?;
+        let (truth, real, texts) = (&reference.truth, &reference.real, &reference.texts);
+        let names = [variant, MLD_ROW, VAE_ROW, REAL_ROW];
+        let by_word = word_groups(&reference.words);
+        let mut per_row: Vec<Vec<Columns>> = vec![Vec::new(); names.len()];
+        let mut per_word: Vec<Vec<[Columns; 2]>> = vec![Vec::new(); by_word.len()];
+        let bar = indicatif::ProgressBar::new(replications as u64);
+        for r in 0..replications {
+            let seed = self
+                .run
+                .config
+                .seed
+                .wrapping_add(r as u64 * REPLICATION_STRIDE);
+            let [controlled, mld] = self
+                .generate(rows, n, size, seed)?
+                .map(|set| set.embed(self.evaluator.as_ref()));
+            let (controlled, mld) = (controlled?, mld?);
+            let second = self.second_draw(&reference.lengths, r)?;
+            let sets = [
+                (&controlled, true),
+                (&mld, true),
+                (&reference.floor, true),
+                (&second, false),
+            ];
+            for ((set, controlled_row), acc) in sets.into_iter().zip(per_row.iter_mut()) {
+                let truth = controlled_row.then_some(&truth[..]);
+                acc.push(columns(set, truth, &real.embeddings, texts, seed)?);
+            }
+            for ((_, idx), acc) in by_word.iter().zip(per_word.iter_mut()) {
+                let real_w = real.subset(idx).embeddings;
+                let truth_w: Vec<CaseTruth> = idx.iter().map(|&i| truth[i].clone()).collect();
+                acc.push([
+                    columns(&mld.subset(idx), Some(&truth_w), &real_w, &[], seed)?,
+                    columns(&second.subset(idx), None, &real_w, &[], seed)?,
+                ]);
+            }
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        let mut table = BTreeMap::new();
+        for (name, reps) in names.iter().zip(&per_row) {
+            table.insert(name.to_string(), replicate(reps)?);
+        }
+        let mut words = BTreeMap::new();
+        for ((word, _), reps) in by_word.iter().zip(&per_word) {
+            let mut rows_w = BTreeMap::new();
+            for (k, name) in [MLD_ROW, REAL_ROW].into_iter().enumerate() {
+                let series: Vec<Columns> = reps.iter().map(|r| r[k].clone()).collect();
+                rows_w.insert(name.to_string(), replicate(&series)?);
+            }
+            words.insert(word.clone(), rows_w);
+        }
+        Ok(Scores {
+            table,
+            per_word: words,
+        })
+    }
+
     /// Draws `pictures` of the first `n` cases (spread over the samples, each one joint
     /// further along) generated by `rows` into `path`; returns how many.
     fn picture(
@@ -417,64 +536,8 @@ impl EvaluateArgs {
         let wiring = self.wiring(w, config.control.condition_guidance);
         let rows = [Row::Controlled(wiring), Row::Mld];
         let replications = self.replications(config.evaluation.replications)?;
-        let evaluator = eval.evaluator.as_ref();
-        let (real, truth, words, floor) = eval.truth(n, size)?;
-        let lengths: Vec<usize> = truth.iter().map(|t| t.joints.len()).collect();
-        let real = real.embed(evaluator)?;
-        let floor = floor.embed(evaluator)?;
-        let texts = match evaluator {
-            Some(e) => e.embed_texts(
-                &words.iter().map(|w| person_tokens(w)).collect::<Vec<_>>(),
-                EMBED_BATCH,
-            )?,
-            None => Vec::new(),
-        };
         let variant = format!("{:?}", config.control.variant);
-        let names = [variant.as_str(), MLD_ROW, VAE_ROW, REAL_ROW];
-        let by_word = word_groups(&words);
-        let mut per_row: Vec<Vec<Columns>> = vec![Vec::new(); names.len()];
-        let mut per_word: Vec<Vec<[Columns; 2]>> = vec![Vec::new(); by_word.len()];
-        let bar = indicatif::ProgressBar::new(replications as u64);
-        for r in 0..replications {
-            let seed = config.seed.wrapping_add(r as u64 * REPLICATION_STRIDE);
-            let generated = eval.generate(&rows, n, size, seed)?;
-            let [controlled, mld] = generated.map(|set| set.embed(evaluator));
-            let (controlled, mld) = (controlled?, mld?);
-            let second = eval.second_draw(&lengths, r)?;
-            let sets = [
-                (&controlled, true),
-                (&mld, true),
-                (&floor, true),
-                (&second, false),
-            ];
-            for ((set, controlled_row), acc) in sets.into_iter().zip(per_row.iter_mut()) {
-                let truth = controlled_row.then_some(&truth[..]);
-                acc.push(columns(set, truth, &real.embeddings, &texts, seed)?);
-            }
-            for ((_, idx), acc) in by_word.iter().zip(per_word.iter_mut()) {
-                let real_w = real.subset(idx).embeddings;
-                let truth_w: Vec<CaseTruth> = idx.iter().map(|&i| truth[i].clone()).collect();
-                acc.push([
-                    columns(&mld.subset(idx), Some(&truth_w), &real_w, &[], seed)?,
-                    columns(&second.subset(idx), None, &real_w, &[], seed)?,
-                ]);
-            }
-            bar.inc(1);
-        }
-        bar.finish_and_clear();
-        let mut table = std::collections::BTreeMap::new();
-        for (name, reps) in names.iter().zip(&per_row) {
-            table.insert(name.to_string(), replicate(reps)?);
-        }
-        let mut words_table = std::collections::BTreeMap::new();
-        for ((word, _), reps) in by_word.iter().zip(&per_word) {
-            let mut rows_w = std::collections::BTreeMap::new();
-            for (k, name) in [MLD_ROW, REAL_ROW].into_iter().enumerate() {
-                let series: Vec<Columns> = reps.iter().map(|r| r[k].clone()).collect();
-                rows_w.insert(name.to_string(), replicate(&series)?);
-            }
-            words_table.insert(word.clone(), rows_w);
-        }
+        let Scores { table, per_word } = eval.score(&rows, &variant, n, size, replications)?;
         let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {
             protocol: self.protocol,
@@ -488,7 +551,7 @@ impl EvaluateArgs {
             replications,
             evaluator: self.evaluator.clone(),
             columns: table,
-            per_word: words_table,
+            per_word,
         };
         let suffix = self.suffix();
         let name = format!("{}_{}{suffix}", self.protocol.name(), self.split);
