@@ -180,3 +180,58 @@ pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A still pose at height 1 m, `frames` long, moved by `dx` along x.
+    fn clip(frames: usize, dx: f32) -> Vec<Pose> {
+        vec![std::array::from_fn(|j| [dx + 0.01 * j as f32, 1.0, 0.0]); frames]
+    }
+
+    #[test]
+    fn control_columns_score_each_case_against_its_truth() {
+        let truth: Vec<CaseTruth> = (0..2)
+            .map(|_| CaseTruth {
+                joints: clip(5, 0.0),
+                keypose_frame: 2,
+                trajectory_mask: (0..5)
+                    .map(|f| (0..22).map(|j| j == 0 && f < 3).collect())
+                    .collect(),
+            })
+            .collect();
+        // case 0 exact, case 1 shifted by 0.3 m: its root error is 0.3 on 3 frames, its
+        // root-aligned pose error 0
+        let set = MotionSet {
+            joints: vec![clip(5, 0.0), clip(5, 0.3)],
+            embeddings: Vec::new(),
+        };
+        let c = columns(&set, Some(&truth), &[], &[], 1).unwrap();
+        let near = |k: &str, v: f64| assert!((c[k] - v).abs() < 1e-6, "{k}: {} against {v}", c[k]);
+        near("avg_err_3d", 0.15);
+        near("traj_fail_20cm", 0.5);
+        near("traj_fail_50cm", 0.0);
+        near("kps_fail_20cm", 0.5);
+        near("mpjpe_3d", 0.0);
+        near("foot_skating", 0.0);
+        near("joint_speed", 0.0);
+        assert!(!c.contains_key("fid"), "no embeddings, no FID");
+        // a mask with nothing controlled is an error, not a zero
+        let mut empty = truth.clone();
+        empty[1].trajectory_mask = vec![vec![false; 22]; 5];
+        assert!(columns(&set, Some(&empty), &[], &[], 1).is_err());
+    }
+
+    #[test]
+    fn replications_give_a_mean_and_ci_per_column() {
+        let reps: Vec<Columns> = [1.0, 3.0]
+            .iter()
+            .map(|&v| [("fid".to_string(), v)].into_iter().collect())
+            .collect();
+        let r = replicate(&reps).unwrap();
+        assert_eq!(r["fid"].mean, 2.0);
+        assert!((r["fid"].ci95 - 1.96 / 2f64.sqrt()).abs() < 1e-12);
+        assert!(replicate(&[]).is_err());
+    }
+}
