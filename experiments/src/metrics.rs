@@ -169,8 +169,11 @@ fn matrix(path: &Path, like: Option<(&Path, usize, Option<usize>)>) -> Result<Ve
     Ok(a.data.chunks(a.shape[1]).map(<[f32]>::to_vec).collect())
 }
 
+/// Rows of an `(N, D)` array.
+type Rows = Vec<Vec<f32>>;
+
 /// Rows of `first`, and of `second` with the same width (and the same count if `paired`).
-fn matrices(first: &Path, second: &Path, paired: bool) -> Result<(Vec<Vec<f32>>, Vec<Vec<f32>>)> {
+fn matrices(first: &Path, second: &Path, paired: bool) -> Result<(Rows, Rows)> {
     let a = matrix(first, None)?;
     let rows = paired.then_some(a.len());
     let b = matrix(second, Some((first, a[0].len(), rows)))?;

@@ -109,8 +109,11 @@ pub struct VaeReport {
     pub global_mpjpe_m: f64,
 }
 
+/// Frames of joints `[F][22][3]`.
+type Frames = Vec<Vec<[f32; 3]>>;
+
 /// Joints `[F][22][3]` of the real frames of `joints` `[B, T, 22, 3]`, item after item.
-fn frames(joints: &Tensor<4>, lengths: &[usize]) -> Result<Vec<Vec<[f32; 3]>>> {
+fn frames(joints: &Tensor<4>, lengths: &[usize]) -> Result<Frames> {
     let mut out = Vec::new();
     for (b, &n) in lengths.iter().enumerate() {
         out.extend(poses(joints, b, n)?.iter().map(|p| p.to_vec()));
@@ -124,7 +127,7 @@ fn reconstructed_frames(
     vae: &MotionVae,
     batches: &[MotionBatch],
     norm: &FeatureNorm,
-) -> Result<(Vec<Vec<[f32; 3]>>, Vec<Vec<[f32; 3]>>)> {
+) -> Result<(Frames, Frames)> {
     let (mut rec, mut target) = (Vec::new(), Vec::new());
     for b in batches {
         let (_, joints, truth) = reconstruct_mean(vae, b, norm);
@@ -155,7 +158,7 @@ fn mean_pose(batches: &[MotionBatch], norm: &FeatureNorm) -> Result<Vec<[f32; 3]
 }
 
 /// Mean global joint distance of `a` and `b` over all frames and joints.
-fn global_error(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {
+fn global_error(a: &Frames, b: &Frames) -> f64 {
     let d = |p: &[f32; 3], q: &[f32; 3]| {
         (0..3)
             .map(|c| ((p[c] - q[c]) as f64).powi(2))
