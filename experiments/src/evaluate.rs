@@ -1,8 +1,10 @@
-//! `s2a evaluate`: 3D-conditioned generation with a control run and its condition errors:
-//! guided DDIM with the controlled generator (the text and the conditions guided, by default
-//! both at the MLD's scale) and with its frozen MLD alone, then the keypose MPJPE-3D
-//! (root-relative, on the keypose frame) and the trajectory Avg.Err-3D (on the controlled
-//! joints and frames), in metres, against the ground truth of the window.
+//! `s2a evaluate`: 3D-conditioned generation with a control run, scored in every column of the
+//! paper's tables ([`crate::columns`]): guided DDIM with the controlled generator (the text
+//! and the conditions guided, by default both at the MLD's scale) and with its frozen MLD
+//! alone, beside the VAE floor (the ground truth through the frozen VAE) and real motion (a
+//! second window of each test segment). With an evaluator (`--evaluator`) the realism and
+//! matching columns join the control ones; every column is a mean and 95 % CI over the
+//! replications, overall and per action word.
 
 use std::collections::BTreeMap;
 
