@@ -3,7 +3,7 @@
 # generator, its three variants and the full generator without condition losses on the frozen
 # tiny MLD of scripts/main.sh, evaluates each on the test split (Average and Cross protocols,
 # every column, with the tiny evaluator of scripts/main.sh) against the MLD without control,
-# and writes docs/table2_tiny.md. Resumable: finished runs are kept.
+# and writes docs/table2_columns_tiny.md (or $DOC). Resumable: finished runs are kept.
 #   scripts/table2.sh [DATA_DIR] [RUNS_DIR]
 # Environment:
 #   S2A=PATH            the binary (default: a release build of this tree)
@@ -55,24 +55,24 @@ train double --variant double_controlnet
 train global --variant global_keypose
 train no-losses --without-condition-losses
 RUNLIST=("${NAMES[@]/#/$OUT/tiny-control-}")
+DOC="${DOC:-docs/table2_columns_tiny.md}"
 {
+  echo "# Tables 2 and A1 on the embedded data, every column"
+  echo
+  echo "Written by \`scripts/table2.sh\` (CONTROL_STEPS=${CONTROL_STEPS:-the tiny default}): the five generators trained alike on the frozen tiny MLD of \`scripts/main.sh\`, scored with \`$RUNS/tiny-evaluator\` on the test split (mean ± 95 % CI over the config's replications), text guided by w = 7.5 and conditions by w_c = 2.5. The MLD without control, real motion and the VAE floor come from the full method's report."
   for protocol in average cross; do
+    echo
     echo "## ${protocol^} protocol"
     echo
-    echo "### Text guided by w = 7.5, conditions by w_c = 2.5 ($CONFIG)"
-    echo
-    $S2A tables --out "$OUT/table2_${protocol}.md" --report "eval_${protocol}_test.json" "${RUNLIST[@]}"
-    echo
+    $S2A tables --out "$OUT/table2_${protocol}.md" --report "eval_${protocol}_test.json" "${RUNLIST[@]}" | sed 's/^### /#### /'
     if [[ "${SAMPLERS:-}" == all ]]; then
-      echo "### The official sampler: w_c = w = 7.5 (\`s2a evaluate --condition-guidance 7.5\`)"
-      echo
-      $S2A tables --out "$OUT/table2_${protocol}_official.md" --report "eval_${protocol}_test_c7.5.json" "${RUNLIST[@]}"
-      echo
-      echo "### Control in both halves of guidance (\`s2a evaluate --control-in-uncond\`)"
-      echo
-      $S2A tables --out "$OUT/table2_${protocol}_both.md" --report "eval_${protocol}_test_both.json" "${RUNLIST[@]}"
-      echo
+      for variant in c7.5 both; do
+        echo
+        echo "### Sampler variant \`$variant\`"
+        echo
+        $S2A tables --out "$OUT/table2_${protocol}_$variant.md" --report "eval_${protocol}_test_$variant.json" "${RUNLIST[@]}" | sed 's/^### /#### /'
+      done
     fi
   done
-} > "$OUT/table2.md"
-cat "$OUT/table2.md"
+} > "$DOC"
+cat "$DOC"
