@@ -89,7 +89,7 @@ fn open(path: &Path) -> Result<(Vec<u8>, Vec<usize>, DType)> {
     Ok((bytes, shape, dtype))
 }
 
-/// The elements of `path` as i64, from int32 or int64 (`what` says what for the message).
+/// The elements of `path` (its bytes and dtype already read) as i64, from int32 or int64.
 fn read_ints(path: &Path, bytes: &[u8], dtype: &DType) -> Result<Vec<i64>> {
     let file = NpyFile::new(bytes)?;
     let err = |e: std::io::Error| anyhow::anyhow!("{}: {e}", path.display());

@@ -289,6 +289,9 @@ impl ConditionErrors {
     }
 }
 
+/// Rows of an [`EvaluationReport`]: each row's columns, mean and 95 % CI over replications.
+pub type RowTable = BTreeMap<String, BTreeMap<String, Stat>>;
+
 /// Row of an [`EvaluationReport`]: the frozen MLD without control.
 pub const MLD_ROW: &str = "MLD without control";
 /// Row of an [`EvaluationReport`]: the ground truth through the frozen VAE (the floor).
@@ -375,11 +378,11 @@ pub struct EvaluationReport {
     /// Every column per row (the variant, "MLD without control", "VAE reconstruction",
     /// "Real motion"): mean and 95 % CI over the replications.
     #[serde(default)]
-    pub columns: BTreeMap<String, BTreeMap<String, Stat>>,
+    pub columns: RowTable,
     /// Per action word, the MLD without control and the real motions of that word's cases
     /// in every column but the matching ones (one text per word: nothing to rank).
     #[serde(default)]
-    pub per_word: BTreeMap<String, BTreeMap<String, BTreeMap<String, Stat>>>,
+    pub per_word: BTreeMap<String, RowTable>,
 }
 
 impl EvaluationReport {

@@ -137,10 +137,7 @@ pub fn columns(
     let e = &set.embeddings;
     out.insert("fid".into(), eval::fid(real, e)?);
     if !texts.is_empty() {
-        let mut order: Vec<usize> = (0..e.len()).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-        let pick = |v: &[Vec<f32>]| order.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();
-        let m = eval::matching(&pick(texts), &pick(e), eval::retrieval::GROUP)?;
+        let m = shuffled_matching(texts, e, seed)?;
         out.insert("matching_score".into(), m.matching_score);
         for (k, r) in m.r_precision.iter().enumerate() {
             out.insert(format!("r_precision_top{}", k + 1), *r);
@@ -149,6 +146,23 @@ pub fn columns(
     let pairs = eval::draw_pairs(e.len(), DIVERSITY_TIMES.min(e.len()), seed ^ 0xD1)?;
     out.insert("diversity".into(), eval::diversity(e, &pairs)?);
     Ok(out)
+}
+
+/// Matching score and R@1..3 of `texts[i]` against `motions[i]` under MotionLCM's protocol:
+/// the pairs shuffled once (seeded by `seed`), then consecutive groups of 32.
+pub fn shuffled_matching(
+    texts: &[Vec<f32>],
+    motions: &[Vec<f32>],
+    seed: u64,
+) -> Result<eval::Matching> {
+    let mut order: Vec<usize> = (0..texts.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let pick = |v: &[Vec<f32>]| order.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();
+    Ok(eval::matching(
+        &pick(texts),
+        &pick(motions),
+        eval::retrieval::GROUP,
+    )?)
 }
 
 /// A column over replications: mean and 95 % CI half-width.
@@ -160,6 +174,17 @@ pub struct Stat {
     pub ci95: f64,
 }
 
+impl Stat {
+    /// The mean and CI of one value per replication.
+    pub fn of(values: &[f64]) -> Result<Self> {
+        let r = eval::replicated(values)?;
+        Ok(Self {
+            mean: r.mean,
+            ci95: r.ci95,
+        })
+    }
+}
+
 /// Mean and CI of every column of `replications` (each with the same columns).
 pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
     let Some(first) = replications.first() else {
@@ -169,14 +194,7 @@ pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
         .keys()
         .map(|name| {
             let values: Vec<f64> = replications.iter().map(|r| r[name]).collect();
-            let r = eval::replicated(&values)?;
-            Ok((
-                name.clone(),
-                Stat {
-                    mean: r.mean,
-                    ci95: r.ci95,
-                },
-            ))
+            Ok((name.clone(), Stat::of(&values)?))
         })
         .collect()
 }

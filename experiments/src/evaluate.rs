@@ -15,10 +15,10 @@ use data::{ConditionBatch, Protocol};
 use model::ConditionGuidance;
 
 use crate::artifacts::{
-    ConditionErrors, ControlRun, EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, write_json,
+    ConditionErrors, ControlRun, EvaluationReport, MLD_ROW, REAL_ROW, RowTable, VAE_ROW, write_json,
 };
-use crate::columns::{CaseTruth, Columns, MotionSet, Stat, columns, replicate};
-use crate::evaluator::{Evaluator, person_tokens};
+use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
+use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::generation::{Row, conditioned_motion};
 use crate::stage::poses;
 use crate::texts::action_words;
@@ -66,6 +66,29 @@ fn overlay(
     render::trajectory_overlay(&rows, 5, path)
 }
 
+/// De-normalised features `[B][len][263]` of each item's valid frames of `features`.
+fn host_features(
+    norm: &model::FeatureNorm,
+    features: Tensor<3>,
+    lengths: &[usize],
+) -> Result<Vec<Vec<FeatureRow>>> {
+    let raw = norm.denormalize(features);
+    let [_, t, d] = raw.dims();
+    let values = raw
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("features: {e:?}"))?;
+    Ok(lengths
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| {
+            (0..n)
+                .map(|f| std::array::from_fn(|c| values[(i * t + f) * d + c]))
+                .collect()
+        })
+        .collect())
+}
+
 /// Host copies of a batch's generated (or reconstructed) motions: joints and
 /// de-normalised features of each item's valid frames.
 fn host_motions(
@@ -73,23 +96,14 @@ fn host_motions(
     features: Tensor<3>,
     lengths: &[usize],
 ) -> Result<Collected> {
-    let joints = norm.joints(features.clone());
-    let raw = norm.denormalize(features);
-    let [_, t, d] = raw.dims();
-    let values = raw
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| anyhow::anyhow!("features: {e:?}"))?;
-    let mut out = Collected::default();
-    for (i, &n) in lengths.iter().enumerate() {
-        out.joints.push(poses(&joints, i, n)?);
-        out.features.push(
-            (0..n)
-                .map(|f| std::array::from_fn(|c| values[(i * t + f) * d + c]))
-                .collect(),
-        );
-    }
-    Ok(out)
+    let all = norm.joints(features.clone());
+    let joints = (0..lengths.len())
+        .map(|i| poses(&all, i, lengths[i]))
+        .collect::<Result<_>>()?;
+    Ok(Collected {
+        joints,
+        features: host_features(norm, features, lengths)?,
+    })
 }
 
 /// What each case asks for, on the host.
@@ -156,12 +170,7 @@ struct Reference {
     words: Vec<String>,
     /// Embeddings of "a person [word]" per case (empty without an evaluator).
     texts: Vec<Vec<f32>>,
-    /// Frames per case.
-    lengths: Vec<usize>,
 }
-
-/// A row's columns over replications, by row name.
-type RowTable = BTreeMap<String, BTreeMap<String, Stat>>;
 
 /// The scores of an evaluation.
 struct Scores {
@@ -170,9 +179,6 @@ struct Scores {
     /// Per action word, [`MLD_ROW`] and [`REAL_ROW`].
     per_word: BTreeMap<String, RowTable>,
 }
-
-/// Motions per evaluator batch.
-const EMBED_BATCH: usize = 64;
 
 /// Replications are seeded this far apart.
 const REPLICATION_STRIDE: u64 = 1_000_003;
@@ -252,14 +258,15 @@ impl Evaluation {
     }
 
     /// The "Real motion" row's motions in replication `r`: for each case, a random window of
-    /// the same length (`lengths`) from the same test segment (a second draw, seeded by `r`).
-    fn second_draw(&self, lengths: &[usize], r: usize) -> Result<MotionSet> {
+    /// the same length as its window in `truth` from the same test segment (a second draw,
+    /// seeded by `r`).
+    fn second_draw(&self, truth: &[CaseTruth], r: usize) -> Result<MotionSet> {
         use rand::Rng;
         let data = self.cases.data();
         let mut second = Collected::default();
-        for (i, case) in self.cases.cases()[..lengths.len()].iter().enumerate() {
+        for (i, (case, t)) in self.cases.cases().iter().zip(truth).enumerate() {
             let seg = &data.segments[case.sample];
-            let frames = lengths[i].min(seg.frames());
+            let frames = t.joints.len().min(seg.frames());
             let mut rng = data::batcher::item_rng(self.run.config.seed ^ REDRAW, r as u64, i);
             let start = seg.start + rng.random_range(0..=seg.frames() - frames);
             let rows = data.motions[seg.motion].features[start..start + frames].to_vec();
@@ -292,46 +299,28 @@ impl Evaluation {
         Ok(out)
     }
 
-    /// The ground truth of the first `n` cases (its motions as a set, what they ask for, their
-    /// texts) and their VAE reconstructions from the posterior mean.
-    fn truth(
-        &self,
-        n: usize,
-        size: usize,
-    ) -> Result<(Collected, Vec<CaseTruth>, Vec<String>, Collected)> {
-        let mld = &self.run.mld;
-        let (mut real, mut truth, mut words, mut floor) = (
-            Collected::default(),
-            Vec::new(),
-            Vec::new(),
-            Collected::default(),
-        );
+    /// What the generated rows are scored against: the cases' ground truth (embedded), their
+    /// VAE reconstructions, texts and lengths.
+    fn reference(&self, n: usize, size: usize) -> Result<Reference> {
+        let (mld, evaluator) = (&self.run.mld, self.evaluator.as_ref());
+        let (mut real, mut floor) = (Collected::default(), Collected::default());
+        let (mut truth, mut words) = (Vec::new(), Vec::new());
         let idx: Vec<usize> = (0..n).collect();
         for chunk in idx.chunks(size) {
             let batch = self.batch(chunk)?;
             let mask = batch.frame_mask.clone();
             let z = mld.vae.encode(batch.motion.clone(), mask.clone()).mean;
-            floor.extend(host_motions(
-                &mld.norm,
-                mld.vae.decode(z, mask),
-                &batch.lengths,
-            )?);
-            real.extend(host_motions(
-                &mld.norm,
-                batch.motion.clone(),
-                &batch.lengths,
-            )?);
-            truth.extend(truths(&batch)?);
+            let decoded = mld.vae.decode(z, mask);
+            floor.extend(host_motions(&mld.norm, decoded, &batch.lengths)?);
+            // the ground truth's joints are the cases' own; only its features are new here
+            let cases = truths(&batch)?;
+            real.extend(Collected {
+                joints: cases.iter().map(|c| c.joints.clone()).collect(),
+                features: host_features(&mld.norm, batch.motion.clone(), &batch.lengths)?,
+            });
+            truth.extend(cases);
             words.extend(batch.action_words.iter().cloned());
         }
-        Ok((real, truth, words, floor))
-    }
-
-    /// What the generated rows are scored against: the cases' ground truth (embedded), their
-    /// VAE reconstructions, texts and lengths.
-    fn reference(&self, n: usize, size: usize) -> Result<Reference> {
-        let evaluator = self.evaluator.as_ref();
-        let (real, truth, words, floor) = self.truth(n, size)?;
         let texts = match evaluator {
             Some(e) => {
                 let tokens: Vec<_> = words.iter().map(|w| person_tokens(w)).collect();
@@ -340,7 +329,6 @@ impl Evaluation {
             None => Vec::new(),
         };
         Ok(Reference {
-            lengths: truth.iter().map(|t| t.joints.len()).collect(),
             real: real.embed(evaluator)?,
             floor: floor.embed(evaluator)?,
             truth,
@@ -376,7 +364,7 @@ impl Evaluation {
                 .generate(rows, n, size, seed)?
                 .map(|set| set.embed(self.evaluator.as_ref()));
             let (controlled, mld) = (controlled?, mld?);
-            let second = self.second_draw(&reference.lengths, r)?;
+            let second = self.second_draw(truth, r)?;
             let sets = [
                 (&controlled, true),
                 (&mld, true),

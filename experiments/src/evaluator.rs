@@ -29,7 +29,9 @@ pub const META: &str = "meta";
 /// The word-vector folder in a run of ours.
 pub const GLOVE: &str = "glove";
 /// Foot-contact channels dropped from the evaluator's input.
-const CONTACTS: usize = 4;
+pub const CONTACTS: usize = 4;
+/// Motions or captions per evaluator call.
+pub const EMBED_BATCH: usize = 64;
 
 /// A loaded evaluator: networks, input statistics and word vectors.
 pub struct Evaluator {

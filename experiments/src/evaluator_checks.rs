@@ -16,14 +16,13 @@ use std::sync::Arc;
 use anyhow::Result;
 use data::MotionDataset;
 use motion::FeatureRow;
-use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::columns::Stat;
+use crate::columns::{Stat, shuffled_matching};
 use crate::config::DataSection;
-use crate::evaluator::{Evaluator, person_tokens};
+use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::motions::MotionSampler;
 
 /// Noise levels of the FID curve, in units of each feature's standard deviation.
@@ -32,8 +31,6 @@ pub const NOISE: [f64; 7] = [0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0];
 const WINDOWS_PER_SEGMENT: usize = 4;
 /// The most windows a draw holds.
 const MAX_WINDOWS: usize = 1024;
-/// Embeddings per evaluator call.
-const BATCH: usize = 64;
 
 /// The checks' results.
 #[derive(Debug, Clone, Serialize)]
@@ -87,19 +84,7 @@ fn draw(test: &Arc<MotionDataset>, data: &DataSection, seed: u64) -> Draw {
 
 fn embed(e: &Evaluator, features: &[Vec<FeatureRow>]) -> Result<Vec<Vec<f32>>> {
     let refs: Vec<&[FeatureRow]> = features.iter().map(Vec::as_slice).collect();
-    e.embed_motions(&refs, BATCH)
-}
-
-/// R@1..3 and the matching score of `texts` against `motions`, shuffled once by `seed`.
-fn matching(texts: &[Vec<f32>], motions: &[Vec<f32>], seed: u64) -> Result<eval::Matching> {
-    let mut order: Vec<usize> = (0..texts.len()).collect();
-    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let pick = |v: &[Vec<f32>]| order.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();
-    Ok(eval::matching(
-        &pick(texts),
-        &pick(motions),
-        eval::retrieval::GROUP,
-    )?)
+    e.embed_motions(&refs, EMBED_BATCH)
 }
 
 /// `features` with uniform noise of standard deviation `sigma · std` per channel.
@@ -118,14 +103,6 @@ fn noisy(features: &[Vec<FeatureRow>], std: &[f32], sigma: f64, seed: u64) -> Ve
                 .collect()
         })
         .collect()
-}
-
-fn stat(values: &[f64]) -> Result<Stat> {
-    let r = eval::replicated(values)?;
-    Ok(Stat {
-        mean: r.mean,
-        ci95: r.ci95,
-    })
 }
 
 /// The checks of `evaluator` on `test` windows cropped as `data` says, over `replications`
@@ -152,8 +129,16 @@ pub fn check(
             embed(evaluator, &b.features)?,
         );
         fid.push(eval::fid(&ea, &eb)?);
-        let own = matching(&evaluator.embed_texts(&a.captions, BATCH)?, &ea, seed ^ r)?;
-        let simple = matching(&evaluator.embed_texts(&a.simplified, BATCH)?, &ea, seed ^ r)?;
+        let own = shuffled_matching(
+            &evaluator.embed_texts(&a.captions, EMBED_BATCH)?,
+            &ea,
+            seed ^ r,
+        )?;
+        let simple = shuffled_matching(
+            &evaluator.embed_texts(&a.simplified, EMBED_BATCH)?,
+            &ea,
+            seed ^ r,
+        )?;
         score.push(own.matching_score);
         for k in 0..3 {
             rp[k].push(own.r_precision[k]);
@@ -164,12 +149,13 @@ pub fn check(
             acc.push(eval::fid(&ea, &embed(evaluator, &shaken)?)?);
         }
     }
-    let three =
-        |v: &[Vec<f64>]| -> Result<[Stat; 3]> { Ok([stat(&v[0])?, stat(&v[1])?, stat(&v[2])?]) };
+    let three = |v: &[Vec<f64>]| -> Result<[Stat; 3]> {
+        Ok([Stat::of(&v[0])?, Stat::of(&v[1])?, Stat::of(&v[2])?])
+    };
     let fid_against_noise = NOISE
         .iter()
         .zip(&curve)
-        .map(|(s, v)| Ok((*s, stat(v)?)))
+        .map(|(s, v)| Ok((*s, Stat::of(v)?)))
         .collect::<Result<Vec<_>>>()?;
     let monotonic = fid_against_noise
         .windows(2)
@@ -178,9 +164,9 @@ pub fn check(
     Ok(SanityReport {
         windows,
         replications,
-        real_vs_real_fid: stat(&fid)?,
+        real_vs_real_fid: Stat::of(&fid)?,
         r_precision: three(&rp)?,
-        matching_score: stat(&score)?,
+        matching_score: Stat::of(&score)?,
         r_precision_simplified: three(&rp_simple)?,
         chance: [1.0 / g, 2.0 / g, 3.0 / g],
         fid_against_noise,

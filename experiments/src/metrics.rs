@@ -143,7 +143,7 @@ pub struct EmbedArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Rows per evaluator batch.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = crate::evaluator::EMBED_BATCH)]
     pub batch: usize,
 }
 

@@ -38,55 +38,62 @@ pub struct TablesArgs {
     pub runs: Vec<PathBuf>,
 }
 
-/// A run's row: its name and whether it trained without the condition losses (Table A1).
-fn row_name(run: &std::path::Path) -> Result<(String, bool)> {
-    let c = read_config(run, "train-control")?;
-    let name = match c.control.variant {
-        model::ControlVariant::Full => "Ours (trajectory ControlNet + keypose adapter)",
-        model::ControlVariant::SingleControlNet => "Single ControlNet",
-        model::ControlVariant::DoubleControlNet => "Double ControlNet",
-        model::ControlVariant::GlobalKeypose => "Global keypose",
-    };
-    let without = c.control_loss.trajectory == 0.0 && c.control_loss.keypose == 0.0;
-    Ok(match without {
-        true => (format!("{name}, w/o L_key & L_tr"), true),
-        false => (name.to_string(), false),
-    })
+/// One evaluated run: its row name, the tables it belongs to and its columns.
+pub struct RunRow {
+    /// Row name (the variant, with "w/o L_key & L_tr" when both weights are 0).
+    pub name: String,
+    /// Trained without the condition losses (Table A1 only).
+    pub without_losses: bool,
+    /// The full method's variant (Table A1's rows).
+    pub full: bool,
+    /// Its columns.
+    pub columns: BTreeMap<String, Stat>,
 }
 
-/// One table row: its name and its columns.
-type Row = (String, BTreeMap<String, Stat>);
+impl RunRow {
+    /// The row of `run`, whose report has `columns`.
+    fn of(run: &std::path::Path, columns: BTreeMap<String, Stat>) -> Result<Self> {
+        let c = read_config(run, "train-control")?;
+        let variant = c.control.variant;
+        let base = match variant {
+            model::ControlVariant::Full => "Ours (trajectory ControlNet + keypose adapter)",
+            model::ControlVariant::SingleControlNet => "Single ControlNet",
+            model::ControlVariant::DoubleControlNet => "Double ControlNet",
+            model::ControlVariant::GlobalKeypose => "Global keypose",
+        };
+        let without_losses = c.control_loss.trajectory == 0.0 && c.control_loss.keypose == 0.0;
+        Ok(Self {
+            name: match without_losses {
+                true => format!("{base}, w/o L_key & L_tr"),
+                false => base.to_string(),
+            },
+            without_losses,
+            full: variant == model::ControlVariant::Full,
+            columns,
+        })
+    }
+}
 
-/// Tables 2 and A1 as Markdown from the rows of each run (`(name, without losses, columns)`)
-/// and the reference rows of the first report.
+/// Tables 2 and A1 as Markdown: Table 2 holds the runs trained with the condition losses and
+/// then the `references` (name, columns) of the first report; Table A1 the full method's runs.
 pub fn markdown(
-    runs: &[(String, bool, BTreeMap<String, Stat>)],
-    references: &[Row],
+    runs: &[RunRow],
+    references: &[(String, BTreeMap<String, Stat>)],
     report: &str,
 ) -> String {
-    let show =
-        |rows: Vec<&Row>| stat_table(rows.into_iter().map(|(n, c)| (n.clone(), c)), &SIX_COLUMNS);
-    let named: Vec<Row> = runs
+    let table2 = runs
         .iter()
-        .map(|(n, _, c)| (n.clone(), c.clone()))
-        .collect();
-    let table2: Vec<&Row> = named
+        .filter(|r| !r.without_losses)
+        .map(|r| (r.name.clone(), &r.columns))
+        .chain(references.iter().map(|(n, c)| (n.clone(), c)));
+    let table_a1 = runs
         .iter()
-        .zip(runs)
-        .filter(|(_, r)| !r.1)
-        .map(|(row, _)| row)
-        .chain(references)
-        .collect();
-    let ours = named
-        .iter()
-        .zip(runs)
-        .filter(|(_, r)| r.0.starts_with("Ours"))
-        .map(|(row, _)| row);
-    let table_a1: Vec<&Row> = ours.collect();
+        .filter(|r| r.full)
+        .map(|r| (r.name.clone(), &r.columns));
     format!(
         "### Table 2: generator variants ({report})\n\n{}\n### Table A1: the condition losses ({report})\n\n{}",
-        show(table2),
-        show(table_a1)
+        stat_table(table2, &SIX_COLUMNS),
+        stat_table(table_a1, &SIX_COLUMNS)
     )
 }
 
@@ -94,18 +101,16 @@ impl TablesArgs {
     /// Runs `s2a tables`.
     pub fn run(&self) -> Result<()> {
         let mut runs = Vec::new();
-        let mut references: Vec<Row> = Vec::new();
+        let mut references = Vec::new();
         for run in &self.runs {
             let r = EvaluationReport::read(&run.join(&self.report))?;
-            let (name, without) = row_name(run)?;
-            let columns = r.columns.get(&r.variant).cloned().unwrap_or_default();
+            let row = |name: &str| r.columns.get(name).cloned().unwrap_or_default();
             if references.is_empty() {
-                for reference in [MLD_ROW, REAL_ROW, VAE_ROW] {
-                    let c = r.columns.get(reference).cloned().unwrap_or_default();
-                    references.push((reference.to_string(), c));
-                }
+                references = [MLD_ROW, REAL_ROW, VAE_ROW]
+                    .map(|name| (name.to_string(), row(name)))
+                    .to_vec();
             }
-            runs.push((name, without, columns));
+            runs.push(RunRow::of(run, row(&r.variant))?);
         }
         let md = markdown(&runs, &references, &self.report);
         write_file(&self.out, md.as_bytes())?;
@@ -141,14 +146,16 @@ mod tests {
 
     #[test]
     fn variants_go_to_table_2_and_the_loss_ablation_to_table_a1() {
+        let row = |name: &str, without_losses, full, fid| RunRow {
+            name: name.to_string(),
+            without_losses,
+            full,
+            columns: columns(fid),
+        };
         let runs = vec![
-            ("Ours (full)".to_string(), false, columns(0.5)),
-            ("Single ControlNet".to_string(), false, columns(0.7)),
-            (
-                "Ours (full), w/o L_key & L_tr".to_string(),
-                true,
-                columns(0.3),
-            ),
+            row("Ours (full)", false, true, 0.5),
+            row("Single ControlNet", false, false, 0.7),
+            row("Ours (full), w/o L_key & L_tr", true, true, 0.3),
         ];
         let refs = vec![("Real motion".to_string(), columns(0.002))];
         let md = markdown(&runs, &refs, "r.json");

@@ -14,14 +14,11 @@ use serde::Serialize;
 
 use crate::artifacts::write_json;
 use crate::config::{EvaluatorConfig, StageKind};
-use crate::evaluator::{Evaluator, GLOVE, rows, save_meta, text_tensors};
+use crate::evaluator::{CONTACTS, Evaluator, GLOVE, rows, save_meta, text_tensors};
 use crate::evaluator_checks;
 use crate::motions::{Crop, MotionBatch, MotionSampler};
 use crate::stage::{Stage, StageArgs};
 use crate::train::{Objective, StepLoss, step_rng};
-
-/// Foot-contact channels the evaluator does not read.
-const CONTACTS: usize = 4;
 
 /// The evaluator objective over crops of the training split.
 pub struct EvaluatorObjective {

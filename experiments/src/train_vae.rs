@@ -157,22 +157,6 @@ fn mean_pose(batches: &[MotionBatch], norm: &FeatureNorm) -> Result<Vec<[f32; 3]
         .collect())
 }
 
-/// Mean global joint distance of `a` and `b` over all frames and joints.
-fn global_error(a: &Frames, b: &Frames) -> f64 {
-    let d = |p: &[f32; 3], q: &[f32; 3]| {
-        (0..3)
-            .map(|c| ((p[c] - q[c]) as f64).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    };
-    let n = a.iter().map(Vec::len).sum::<usize>().max(1) as f64;
-    a.iter()
-        .zip(b)
-        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| d(p, q)))
-        .sum::<f64>()
-        / n
-}
-
 /// Scores `vae` on `test` batches; the baseline's mean pose comes from `train` batches. Every
 /// MPJPE is `eval::mpjpe` over all real frames.
 pub fn evaluate(
@@ -188,7 +172,9 @@ pub fn evaluate(
         crops: test.iter().map(|b| b.lengths.len()).sum(),
         mpjpe_m: eval::mpjpe(&target, &rec)?.mean,
         mean_pose_mpjpe_m: eval::mpjpe(&target, &baseline)?.mean,
-        global_mpjpe_m: global_error(&rec, &target),
+        // the mean distance over every joint of every frame: Avg.Err with nothing masked out
+        global_mpjpe_m: eval::trajectory_errors(&rec, &target, &vec![vec![true; 22]; rec.len()])?
+            .avg_err,
     })
 }
 
