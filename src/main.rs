@@ -45,6 +45,10 @@ enum Command {
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
+    /// Where a train-mld run's motion goes: joint speed, realism and recognition of the real
+    /// windows, the VAE's reconstructions, one-step x0 and DDIM samples over guidance scales
+    /// and step counts (JSON, Markdown, two PNGs in the run).
+    Diagnose(experiments::diagnose::DiagnoseArgs),
     /// Keypose and trajectory errors of a train-control run against the MLD without control.
     Evaluate(EvaluateArgs),
     /// Any metric of the paper's tables on .npy files (one JSON object), and evaluator
@@ -71,6 +75,7 @@ fn main() -> Result<()> {
         Command::TrainControl(args) => experiments::train_control::run(&args),
         Command::TrainEvaluator(args) => experiments::train_evaluator::run(&args),
         Command::Sample(args) => args.run(),
+        Command::Diagnose(args) => args.run(),
         Command::Evaluate(args) => args.run(),
         Command::Tables(args) => args.run(),
         Command::Metrics(args) => args.run(),

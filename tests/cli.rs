@@ -495,6 +495,54 @@ fn synth_prepare_train_vae_train_mld_sample() {
         vec![2, 16]
     );
 
+    // the motion budget of the MLD run: every stage scored against the real windows
+    let out = s2a(&[
+        "diagnose",
+        "--run",
+        mld_s,
+        "--split",
+        "test",
+        "--evaluator",
+        evaluator.to_str().unwrap(),
+        "--guidance",
+        "1,3",
+        "--steps",
+        "4",
+        "--timesteps",
+        "100,900",
+        "--per-word",
+        "2",
+        "--frames",
+        "16",
+        "--stride",
+        "8",
+    ]);
+    assert_ok(&out);
+    let diagnosis = mld.join("diagnose_test.json");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&diagnosis).unwrap()).unwrap();
+    let stages = report["stages"].as_array().unwrap();
+    let stage = |name: &str| {
+        stages
+            .iter()
+            .find(|s| s["stage"] == name)
+            .unwrap_or_else(|| panic!("no stage {name}: {report}"))
+    };
+    let column = |name: &str, c: &str| stage(name)["columns"][c].as_f64().unwrap();
+    // real windows, VAE twice, x̂₀ at 2 timesteps × 2 scales, the still pose, 2 scales + 1
+    // step count of samples
+    assert_eq!(stages.len(), 3 + 4 + 1 + 3, "{report}");
+    // each real window is its own nearest neighbour; the still pose does not move
+    assert_eq!(column("real windows", "recognition"), 1.0);
+    assert!(column("real windows", "fid").abs() < 1e-6);
+    assert_eq!(column("mean pose, still", "joint_speed"), 0.0);
+    assert!(column("real windows", "joint_speed") > 0.05);
+    assert!(column("VAE, posterior mean", "joint_speed") > 0.0);
+    assert!(column("sample w=3 steps=4", "r_precision_top3") >= 0.0);
+    for png in ["diagnose_test_guidance.png", "diagnose_test_x0.png"] {
+        assert!(mld.join(png).is_file(), "{png}");
+    }
+
     let out = s2a(&[
         "evaluate",
         "--run",

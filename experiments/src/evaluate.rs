@@ -91,7 +91,7 @@ fn host_features(
 
 /// Host copies of a batch's generated (or reconstructed) motions: joints and
 /// de-normalised features of each item's valid frames.
-fn host_motions(
+pub(crate) fn host_motions(
     norm: &model::FeatureNorm,
     features: Tensor<3>,
     lengths: &[usize],
@@ -131,19 +131,22 @@ fn truths(batch: &ConditionBatch) -> Result<Vec<CaseTruth>> {
 
 /// Motions of one row over all cases: joints and features (embedded later).
 #[derive(Default)]
-struct Collected {
-    joints: Vec<Vec<motion::Pose>>,
-    features: Vec<Vec<FeatureRow>>,
+pub(crate) struct Collected {
+    /// Joints per motion, valid frames only.
+    pub joints: Vec<Vec<motion::Pose>>,
+    /// De-normalised features per motion, valid frames only.
+    pub features: Vec<Vec<FeatureRow>>,
 }
 
 impl Collected {
-    fn extend(&mut self, more: Collected) {
+    /// Appends `more`.
+    pub fn extend(&mut self, more: Collected) {
         self.joints.extend(more.joints);
         self.features.extend(more.features);
     }
 
     /// The [`MotionSet`] of these motions, embedded by `evaluator` where given.
-    fn embed(self, evaluator: Option<&Evaluator>) -> Result<MotionSet> {
+    pub fn embed(self, evaluator: Option<&Evaluator>) -> Result<MotionSet> {
         let embeddings = match evaluator {
             Some(e) => {
                 let refs: Vec<&[FeatureRow]> = self.features.iter().map(Vec::as_slice).collect();

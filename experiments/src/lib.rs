@@ -14,13 +14,14 @@
 //! - [`arrays`]: validated `.npy` inputs.
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`],
-//! [`train_evaluator`], [`sample`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
+//! [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
 pub mod arrays;
 pub mod artifacts;
 pub mod bench;
 pub mod columns;
 pub mod config;
+pub mod diagnose;
 pub mod evaluate;
 pub mod evaluator;
 pub mod evaluator_checks;

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use model::diffusion::NoiseSchedule;
+use model::diffusion::{NoiseSchedule, TrainLatent};
 use model::{Denoiser, FeatureNorm, MotionVae};
 use rand::Rng;
 
@@ -58,6 +58,8 @@ pub struct MldObjective {
     pub schedule: NoiseSchedule,
     /// Probability of the empty prompt.
     pub text_dropout: f64,
+    /// Which latent of a crop is `z₀`.
+    pub latent: TrainLatent,
     /// Samples per step.
     pub batch_size: usize,
     /// Run seed.
@@ -86,9 +88,10 @@ impl MldObjective {
     }
 
     /// Fixed validation inputs for `batches`: timesteps spread over the schedule, noise and
-    /// VAE latents from a generator seeded by the run seed.
+    /// VAE latents (`latent` of each posterior) from a generator seeded by the run seed.
     pub fn validation_set(
         vae: &MotionVae,
+        latent: TrainLatent,
         batches: Vec<MotionBatch>,
         steps: usize,
         seed: u64,
@@ -101,9 +104,7 @@ impl MldObjective {
             .map(|(k, batch)| {
                 let n = batch.lengths.len();
                 let timesteps = model::diffusion::spread_timesteps(k * n, n, steps);
-                let z0 = vae
-                    .encode(batch.motion.clone(), batch.frame_mask.clone())
-                    .rsample();
+                let z0 = latent.of(vae.encode(batch.motion.clone(), batch.frame_mask.clone()));
                 let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), device);
                 ValidationBatch {
                     batch,
@@ -132,9 +133,8 @@ impl Objective for MldObjective {
         let crops = self.train.train_crops(step, self.batch_size);
         let batch = self.train.batch(&crops, &self.device);
         let z0 = self
-            .vae
-            .encode(batch.motion, batch.frame_mask)
-            .rsample()
+            .latent
+            .of(self.vae.encode(batch.motion, batch.frame_mask))
             .autodiff();
         let b = crops.len();
         let t: Vec<usize> = (0..b)
@@ -202,6 +202,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     let objective = MldObjective {
         val: MldObjective::validation_set(
             &vae,
+            c.diffusion.train_latent,
             val_batches,
             c.diffusion.train_steps,
             c.seed,
@@ -212,6 +213,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         texts: texts.clone(),
         schedule: c.diffusion.schedule(),
         text_dropout: c.diffusion.text_dropout,
+        latent: c.diffusion.train_latent,
         batch_size: bs,
         seed: c.seed,
         device: stage.device.clone(),

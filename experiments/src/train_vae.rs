@@ -3,6 +3,7 @@
 
 use anyhow::Result;
 use burn::prelude::*;
+use model::losses::FPS;
 use model::{FeatureNorm, MotionVae, VaeLossConfig};
 use render::FilmstripRow;
 use serde::Serialize;
@@ -46,11 +47,19 @@ impl Objective for VaeObjective {
     type Model = MotionVae;
 
     fn term_names(&self) -> Vec<&'static str> {
-        vec!["features", "joints", "kl"]
+        vec!["features", "joints", "kl", "velocity"]
     }
 
     fn validation_names(&self) -> Vec<&'static str> {
-        vec!["loss", "features", "joints", "kl", "mpjpe_m"]
+        vec![
+            "loss",
+            "features",
+            "joints",
+            "kl",
+            "velocity",
+            "mpjpe_m",
+            "speed_ratio",
+        ]
     }
 
     fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
@@ -63,12 +72,17 @@ impl Objective for VaeObjective {
             .loss(rec, batch.motion, &batch.frame_mask, &dist, &self.norm);
         Ok(StepLoss {
             total: l.total,
-            terms: vec![("features", l.features), ("joints", l.joints), ("kl", l.kl)],
+            terms: vec![
+                ("features", l.features),
+                ("joints", l.joints),
+                ("kl", l.kl),
+                ("velocity", l.velocity),
+            ],
         })
     }
 
     fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
-        let mut sums = [0.0f64; 4];
+        let mut sums = [0.0f64; 5];
         for batch in &self.val {
             let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
             let rec = model.decode(dist.mean.clone(), batch.frame_mask.clone());
@@ -79,7 +93,10 @@ impl Objective for VaeObjective {
                 &dist,
                 &self.norm,
             );
-            for (s, t) in sums.iter_mut().zip([l.total, l.features, l.joints, l.kl]) {
+            for (s, t) in sums
+                .iter_mut()
+                .zip([l.total, l.features, l.joints, l.kl, l.velocity])
+            {
                 *s += t.into_scalar::<f32>() as f64;
             }
         }
@@ -87,12 +104,27 @@ impl Objective for VaeObjective {
         let (rec, target) = reconstructed_frames(model, &self.val, &self.norm)?;
         let mut out: Vec<f64> = sums.iter().map(|s| s / n).collect();
         out.push(eval::mpjpe(&target, &rec)?.mean);
+        out.push(speed_ratio(model, &self.val, &self.norm)?);
         Ok(out)
     }
 
     fn samples_per_step(&self) -> usize {
         self.batch_size
     }
+}
+
+/// The reconstructions' root-relative joint speed over the crops' own, summed over the
+/// crops of `batches` (1: the reconstructions move as much as the data).
+fn speed_ratio(vae: &MotionVae, batches: &[MotionBatch], norm: &FeatureNorm) -> Result<f64> {
+    let (mut rec, mut data) = (0.0, 0.0);
+    for b in batches {
+        let (_, joints, truth) = reconstruct_mean(vae, b, norm);
+        for (i, &n) in b.lengths.iter().enumerate() {
+            rec += eval::root_relative_speed(&poses(&joints, i, n)?, FPS);
+            data += eval::root_relative_speed(&poses(&truth, i, n)?, FPS);
+        }
+    }
+    Ok(rec / f64::max(data, f64::MIN_POSITIVE))
 }
 
 /// Test-split scores of a VAE (`test_metrics.json`).

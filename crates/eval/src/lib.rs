@@ -24,4 +24,4 @@ pub use retrieval::{
     Matching, Replicated, diversity, draw_pairs, matching, multimodality, replicated,
 };
 pub use skating::{foot_skating_ratio, foot_skating_ratio_at};
-pub use speed::root_relative_speed;
+pub use speed::{root_relative_speed, root_speed};

@@ -24,3 +24,39 @@ pub fn root_relative_speed(joints: &[Pose], fps: f64) -> f64 {
     }
     fps * sum / ((joints.len() - 1) * (joints[0].len() - 1)) as f64
 }
+
+/// The mean ground-plane speed of the root (joint 0, x and z) of `joints` at `fps`, in m/s
+/// (0 for fewer than 2 frames): how fast a motion travels, apart from how much it moves.
+pub fn root_speed(joints: &[Pose], fps: f64) -> f64 {
+    if joints.len() < 2 {
+        return 0.0;
+    }
+    let sum: f64 = joints
+        .windows(2)
+        .map(|w| {
+            let (dx, dz) = (w[1][0][0] - w[0][0][0], w[1][0][2] - w[0][0][2]);
+            f64::from(dx * dx + dz * dz).sqrt()
+        })
+        .sum();
+    fps * sum / (joints.len() - 1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn root_speed_counts_the_ground_plane_only() {
+        // the root moves 3 cm along x and 4 cm along z per frame, and 1 m up (ignored)
+        let clip: Vec<Pose> = (0..5)
+            .map(|f| {
+                let f = f as f32;
+                let mut p = [[0.0; 3]; 22];
+                p[0] = [0.03 * f, f, 0.04 * f];
+                p
+            })
+            .collect();
+        assert!((root_speed(&clip, 20.0) - 1.0).abs() < 1e-6);
+        assert_eq!(root_speed(&clip[..1], 20.0), 0.0);
+    }
+}

@@ -26,6 +26,29 @@ pub struct DiffusionConfig {
     pub text_dropout: f64,
     /// Offset added to the DDIM timesteps (diffusers' `steps_offset`).
     pub steps_offset: usize,
+    /// Which latent of a training motion the denoiser learns to generate.
+    pub train_latent: TrainLatent,
+}
+
+/// The latent `z₀` a training motion gives the denoiser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainLatent {
+    /// A draw from the VAE posterior (the official code's `rsample()`).
+    #[default]
+    Sample,
+    /// The posterior mean, the latent the VAE's reconstructions decode.
+    Mean,
+}
+
+impl TrainLatent {
+    /// This latent of `dist`, `[B, k, d]` (a draw uses the device's generator).
+    pub fn of(self, dist: crate::vae::LatentDistribution) -> Tensor<3> {
+        match self {
+            TrainLatent::Sample => dist.rsample(),
+            TrainLatent::Mean => dist.mean,
+        }
+    }
 }
 
 impl Default for DiffusionConfig {
@@ -39,6 +62,7 @@ impl Default for DiffusionConfig {
             guidance: 7.5,
             text_dropout: 0.1,
             steps_offset: 1,
+            train_latent: TrainLatent::Sample,
         }
     }
 }

@@ -5,7 +5,7 @@
 use burn::prelude::*;
 
 use crate::control::{Conditions, ControlledDenoiser};
-use crate::diffusion::NoiseSchedule;
+use crate::diffusion::{NoiseSchedule, TrainLatent};
 use crate::losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, masked_pose_loss,
     masked_position_loss,
@@ -65,6 +65,8 @@ pub struct GeneratorLoss {
     pub vae: MotionVae,
     /// DDPM schedule.
     pub schedule: NoiseSchedule,
+    /// Which latent of a motion is `z₀` (the MLD's).
+    pub latent: TrainLatent,
     /// Loss weights and space.
     pub config: ControlLossConfig,
     /// Feature statistics.
@@ -86,9 +88,8 @@ impl GeneratorLoss {
         } = batch;
         let device = noise.device();
         let z0 = self
-            .vae
-            .encode(motion, frame_mask.clone())
-            .rsample()
+            .latent
+            .of(self.vae.encode(motion, frame_mask.clone()))
             .to_device(&device);
         let z_t = self.schedule.add_noise(z0, noise.clone(), &t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();

@@ -34,7 +34,7 @@ pub use control::{
 };
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
-pub use diffusion::{Ddim, DdimStep, DiffusionConfig, NoiseSchedule};
+pub use diffusion::{Ddim, DdimStep, DiffusionConfig, NoiseSchedule, TrainLatent};
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
 pub use losses::{
@@ -45,4 +45,4 @@ pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use sampling::{ConditionGuidance, Guidance, GuidedEps};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 pub use t2m::{T2mEvaluator, T2mShape};
-pub use vae::{LatentDistribution, MotionVae, MotionVaeConfig};
+pub use vae::{LatentDistribution, LogVarHead, MotionVae, MotionVaeConfig};

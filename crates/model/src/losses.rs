@@ -74,6 +74,9 @@ pub struct VaeLossConfig {
     pub joints: f64,
     /// Weight of the KL term.
     pub kl: f64,
+    /// Weight of SmoothL1 on root-relative joint velocities (m/s at [`FPS`]); 0 in the paper
+    /// and the official code.
+    pub velocity: f64,
     /// Average over real frames only (true), or over the whole padded batch as the official
     /// code does (false).
     pub mask_padding: bool,
@@ -85,6 +88,7 @@ impl Default for VaeLossConfig {
             features: 1.0,
             joints: 1.0,
             kl: 1e-4,
+            velocity: 0.0,
             mask_padding: true,
         }
     }
@@ -101,6 +105,33 @@ pub struct VaeLoss {
     pub joints: Tensor<1>,
     /// KL divergence.
     pub kl: Tensor<1>,
+    /// Joint-velocity SmoothL1.
+    pub velocity: Tensor<1>,
+}
+
+/// Frames per second of HumanML3D motions.
+pub const FPS: f64 = 20.0;
+
+/// Root-relative velocities `[B, T−1, 21, 3]` (m/s) of joints `[B, T, 22, 3]` at [`FPS`].
+pub fn relative_velocity(joints: Tensor<4>) -> Tensor<4> {
+    let [_, t, j, _] = joints.dims();
+    let rel = joints.clone().slice(s![.., .., 1..j, ..]) - joints.slice(s![.., .., 0..1, ..]);
+    (rel.clone().slice(s![.., 1..t, .., ..]) - rel.slice(s![.., 0..t - 1, .., ..])).mul_scalar(FPS)
+}
+
+/// SmoothL1 between the root-relative joint velocities of `pred` and `target` (joints
+/// `[B, T, 22, 3]`) over the steps between two frames where `mask` `[B, T]` is 1; `[1]` (0
+/// for fewer than 2 frames).
+fn velocity_loss(pred: Tensor<4>, target: Tensor<4>, mask: &Tensor<2>) -> Tensor<1> {
+    let t = mask.dims()[1];
+    if t < 2 {
+        return Tensor::zeros([1], &mask.device());
+    }
+    let pairs = mask.clone().slice(s![.., 1..t]) * mask.clone().slice(s![.., 0..t - 1]);
+    masked_mean(
+        smooth_l1(relative_velocity(pred), relative_velocity(target)),
+        &pairs,
+    )
 }
 
 impl VaeLossConfig {
@@ -119,20 +150,21 @@ impl VaeLossConfig {
             frame_mask.ones_like()
         };
         let target_joints = norm.joints(target.clone()).detach();
-        let joints = masked_mean(
-            smooth_l1(norm.joints(reconstruction.clone()), target_joints),
-            &mask,
-        );
+        let rec_joints = norm.joints(reconstruction.clone());
+        let velocity = velocity_loss(rec_joints.clone(), target_joints.clone(), &mask);
+        let joints = masked_mean(smooth_l1(rec_joints, target_joints), &mask);
         let features = masked_mean(smooth_l1(reconstruction, target), &mask);
         let kl = dist.kl();
         let total = features.clone().mul_scalar(self.features)
             + joints.clone().mul_scalar(self.joints)
-            + kl.clone().mul_scalar(self.kl);
+            + kl.clone().mul_scalar(self.kl)
+            + velocity.clone().mul_scalar(self.velocity);
         VaeLoss {
             total,
             features,
             joints,
             kl,
+            velocity,
         }
     }
 }

@@ -26,6 +26,22 @@ pub struct MotionVaeConfig {
     pub position_init: PositionInit,
     /// Encoder and decoder stacks.
     pub transformer: TransformerShape,
+    /// How the log-variance tokens leave the encoder.
+    pub log_var: LogVarHead,
+}
+
+/// Where the posterior's log-variance comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LogVarHead {
+    /// The log-variance tokens' outputs of the encoder's final LayerNorm, whose gain and bias
+    /// they share with the mean tokens (the official code): a narrow posterior needs a
+    /// negative bias that shifts the means as well.
+    #[default]
+    SharedNorm,
+    /// A `Linear(d → d)` after that norm, on the log-variance tokens only, so that their
+    /// scale and offset are their own.
+    Linear,
 }
 
 impl Default for MotionVaeConfig {
@@ -36,6 +52,7 @@ impl Default for MotionVaeConfig {
             max_positions: 500,
             position_init: PositionInit::Uniform,
             transformer: TransformerShape::paper(),
+            log_var: LogVarHead::SharedNorm,
         }
     }
 }
@@ -87,6 +104,14 @@ impl MotionVaeConfig {
             head: LinearConfig::new(d, self.features)
                 .with_initializer(xavier())
                 .init(device),
+            log_var_head: match self.log_var {
+                LogVarHead::SharedNorm => None,
+                LogVarHead::Linear => Some(
+                    LinearConfig::new(d, d)
+                        .with_initializer(xavier())
+                        .init(device),
+                ),
+            },
             latent_tokens: k,
         }
     }
@@ -145,6 +170,8 @@ pub struct MotionVae {
     pub decoder: SkipTransformer,
     /// `Linear(d → 263)` per frame.
     pub head: Linear,
+    /// The log-variance tokens' own `Linear(d → d)` ([`LogVarHead::Linear`]).
+    pub log_var_head: Option<Linear>,
     /// `k`.
     pub latent_tokens: usize,
 }
@@ -177,9 +204,13 @@ impl MotionVae {
         let mask = padding(&valid);
         let h = self.encoder.forward(x, Some(&mask), None, None).hidden;
         let k = self.latent_tokens;
+        let log_var = h.clone().slice(s![.., k..k2, ..]);
         LatentDistribution {
-            mean: h.clone().slice(s![.., 0..k, ..]),
-            log_var: h.slice(s![.., k..k2, ..]),
+            mean: h.slice(s![.., 0..k, ..]),
+            log_var: match &self.log_var_head {
+                Some(head) => head.forward(log_var),
+                None => log_var,
+            },
         }
     }
 

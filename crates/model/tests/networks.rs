@@ -5,7 +5,10 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Tolerance;
 use model::losses::FeatureNorm;
-use model::{DenoiserConfig, MotionVaeConfig, SkipTransformerConfig, TextToken, VaeLossConfig};
+use model::{
+    DenoiserConfig, LogVarHead, MotionVaeConfig, SkipTransformerConfig, TextToken, TrainLatent,
+    VaeLossConfig,
+};
 
 mod common;
 
@@ -125,6 +128,56 @@ fn vae_shapes_and_zero_padding() {
     assert_eq!(padded, 0.0);
 }
 
+#[test]
+fn a_linear_log_variance_head_sets_the_posterior_width_apart_from_the_means() {
+    let (dev, _serial) = device();
+    let config = MotionVaeConfig {
+        log_var: LogVarHead::Linear,
+        ..vae_config()
+    };
+    let mut vae = config.init(&dev).valid();
+    let x = randn([2, 10, 263], &dev);
+    let mask = Tensor::<2>::ones([2, 10], &dev);
+    let before = vae.encode(x.clone(), mask.clone());
+    // a zero weight and a bias of −4: every log-variance is −4, and the means do not move
+    let head = vae.log_var_head.take().expect("a linear head");
+    vae.log_var_head = Some(burn::nn::Linear {
+        weight: burn::module::Param::from_tensor(head.weight.val().zeros_like()),
+        bias: Some(burn::module::Param::from_tensor(Tensor::<1>::full(
+            [16],
+            -4.0,
+            &dev,
+        ))),
+    });
+    let after = vae.encode(x, mask);
+    after
+        .mean
+        .into_data()
+        .assert_approx_eq::<f32>(&before.mean.into_data(), Tolerance::absolute(1e-6));
+    let lv = after.log_var.into_data().to_vec::<f32>().unwrap();
+    assert!(lv.iter().all(|&v| v == -4.0), "{lv:?}");
+    // the official wiring has no head: the log-variances are LayerNorm outputs
+    assert!(vae_config().init(&dev).log_var_head.is_none());
+}
+
+#[test]
+fn the_denoiser_learns_the_posterior_mean_or_a_draw_of_the_posterior() {
+    let (dev, _serial) = device();
+    let dist = model::LatentDistribution {
+        mean: randn([2, 1, 16], &dev),
+        log_var: Tensor::<3>::full([2, 1, 16], -2.0, &dev),
+    };
+    let mean = TrainLatent::Mean.of(dist.clone());
+    mean.into_data()
+        .assert_eq(&dist.mean.clone().into_data(), true);
+    // a draw scatters around the mean with sd e^(−1)
+    let spread = (TrainLatent::Sample.of(dist.clone()) - dist.mean)
+        .powi_scalar(2)
+        .mean()
+        .sqrt()
+        .into_scalar::<f32>();
+    assert!((0.15..0.6).contains(&spread), "{spread}");
+}
 #[test]
 fn padding_frames_do_not_change_the_vae_loss() {
     let (dev, _serial) = device();
@@ -276,4 +329,29 @@ fn the_text_token_variants_have_their_token_counts() {
     let a = den.forward(z.clone(), t.clone(), randn([2, 12], &dev), None);
     let b = den.forward(z, t, randn([2, 12], &dev), None);
     assert!((a - b).abs().max().into_scalar::<f32>() > 1e-4);
+}
+
+#[test]
+fn relative_velocities_are_root_relative_and_in_metres_per_second() {
+    let (dev, _serial) = device();
+    // joint 1 moves 1 cm per frame along x; every joint, the root included, glides 5 cm along z
+    let data: Vec<f32> = (0..4)
+        .flat_map(|f| {
+            (0..22).flat_map(move |j| {
+                let x = if j == 1 { 0.01 * f as f32 } else { 0.0 };
+                [x, 1.0, 0.05 * f as f32]
+            })
+        })
+        .collect();
+    let joints = Tensor::<4>::from_data(TensorData::new(data, [1, 4, 22, 3]), &dev);
+    let v = model::losses::relative_velocity(joints)
+        .into_data()
+        .to_vec::<f32>()
+        .unwrap();
+    assert_eq!(v.len(), 3 * 21 * 3);
+    for (k, &value) in v.iter().enumerate() {
+        let (joint, axis) = (k / 3 % 21 + 1, k % 3);
+        let want = if joint == 1 && axis == 0 { 0.2 } else { 0.0 };
+        assert!((value - want).abs() < 1e-5, "{k}: {value}");
+    }
 }
