@@ -5,7 +5,8 @@
 # text-embedding cache with the default encoder (all-MiniLM-L6-v2, fetched once), then train
 # the motion VAE and the MLD denoiser with configs/tiny.toml and sample a few action words,
 # then train the 3D-conditioned generator (trajectory ControlNet + keypose adapter) on the frozen
-# MLD and score it on the test split (Average protocol) with its trajectory-overlay picture.
+# MLD, train the T2M evaluator, diagnose where the MLD's motion goes (s2a diagnose, test split),
+# and score the generator on the test split (Average protocol) with its trajectory-overlay picture.
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,4 +25,5 @@ cargo build --release --locked -p s2a
 ./target/release/s2a sample --run "$RUNS/tiny-mld" --frames 40 --count 2 --out "$RUNS/tiny-samples" kick jump walk sit
 ./target/release/s2a train-control --config configs/tiny.toml --data "$OUT" --mld "$RUNS/tiny-mld" --run "$RUNS/tiny-control-full" --resume
 ./target/release/s2a train-evaluator --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-evaluator" --resume
+./target/release/s2a diagnose --run "$RUNS/tiny-mld" --split test --evaluator "$RUNS/tiny-evaluator"
 ./target/release/s2a evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"

@@ -151,12 +151,9 @@ fn still_mean_pose(windows: &Collected) -> Collected {
     }
     // root yaw velocity and ground velocity (0..3), local joint velocities (193..259): still;
     // foot contacts (259..263): on the ground
-    for c in (0..3).chain(193..259) {
-        mean[c] = 0.0;
-    }
-    for c in 259..FEATURE_DIM {
-        mean[c] = 1.0;
-    }
+    mean[0..3].fill(0.0);
+    mean[193..259].fill(0.0);
+    mean[259..].fill(1.0);
     let frames = windows.features.first().map_or(0, Vec::len);
     let clip = vec![mean; frames];
     let joints = motion::recover::recover_from_ric(&clip);

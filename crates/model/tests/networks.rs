@@ -154,7 +154,7 @@ fn a_linear_log_variance_head_sets_the_posterior_width_apart_from_the_means() {
         .mean
         .into_data()
         .assert_approx_eq::<f32>(&before.mean.into_data(), Tolerance::absolute(1e-6));
-    let lv = after.log_var.into_data().to_vec::<f32>().unwrap();
+    let lv = after.log_var.into_data().try_to_vec::<f32>().unwrap();
     assert!(lv.iter().all(|&v| v == -4.0), "{lv:?}");
     // the official wiring has no head: the log-variances are LayerNorm outputs
     assert!(vae_config().init(&dev).log_var_head.is_none());
@@ -346,7 +346,7 @@ fn relative_velocities_are_root_relative_and_in_metres_per_second() {
     let joints = Tensor::<4>::from_data(TensorData::new(data, [1, 4, 22, 3]), &dev);
     let v = model::losses::relative_velocity(joints)
         .into_data()
-        .to_vec::<f32>()
+        .try_to_vec::<f32>()
         .unwrap();
     assert_eq!(v.len(), 3 * 21 * 3);
     for (k, &value) in v.iter().enumerate() {
