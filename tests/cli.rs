@@ -529,8 +529,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
             .unwrap_or_else(|| panic!("no stage {name}: {report}"))
     };
     let column = |name: &str, c: &str| stage(name)["columns"][c].as_f64().unwrap();
-    // real windows, VAE twice, x̂₀ at 2 timesteps × 2 scales, the still pose, 2 scales + 1
-    // step count of samples
+    // real windows, VAE twice, x̂₀ at 2 timesteps × 2 scales, the still pose, 2 scales at
+    // micro's 10 steps + 4 steps at its w
     assert_eq!(stages.len(), 3 + 4 + 1 + 3, "{report}");
     // each real window is its own nearest neighbour; the still pose does not move
     assert_eq!(column("real windows", "recognition"), 1.0);
@@ -538,7 +538,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     assert_eq!(column("mean pose, still", "joint_speed"), 0.0);
     assert!(column("real windows", "joint_speed") > 0.05);
     assert!(column("VAE, posterior mean", "joint_speed") > 0.0);
-    assert!(column("sample w=3 steps=4", "r_precision_top3") >= 0.0);
+    assert!(column("sample w=3 steps=10", "r_precision_top3") >= 0.0);
     for png in ["diagnose_test_guidance.png", "diagnose_test_x0.png"] {
         assert!(mld.join(png).is_file(), "{png}");
     }
