@@ -99,6 +99,9 @@ pub struct DiagnoseReport {
     pub run_guidance: f64,
     /// The run's DDIM steps.
     pub run_steps: usize,
+    /// RMS of the windows' posterior means: `diffusion.latent_scale` ≈ its inverse gives the
+    /// diffusion unit-scale latents.
+    pub latent_rms: f64,
     /// Every stage, in the order of the module docs.
     pub stages: Vec<StageScores>,
 }
@@ -227,6 +230,7 @@ impl DiagnoseArgs {
             evaluator: self.evaluator.clone(),
             run_guidance: run.diffusion.guidance,
             run_steps: run.diffusion.sample_steps,
+            latent_rms: latent_rms(&run, &batches)?,
             stages: scored,
         };
         let out = report_path(&self.run, &self.split);
@@ -260,6 +264,7 @@ impl DiagnoseArgs {
             .collect();
         run.device.seed(self.seed);
         let schedule = run.diffusion.schedule();
+        let latents = run.diffusion.latents();
         for batch in batches {
             let mask = batch.frame_mask.clone();
             let dist = run.vae.encode(batch.motion.clone(), mask.clone());
@@ -278,7 +283,9 @@ impl DiagnoseArgs {
                     &run.device,
                 );
                 let ts = vec![t; b];
-                let z_t = schedule.add_noise(dist.mean.clone(), noise, &ts);
+                // from the posterior means, whatever the run trained on
+                let z0 = dist.mean.clone().mul_scalar(latents.scale);
+                let z_t = schedule.add_noise(z0, noise, &ts);
                 for w in [1.0, run.diffusion.guidance] {
                     let guidance = Guidance::Text {
                         denoiser: &run.denoiser,
@@ -287,7 +294,7 @@ impl DiagnoseArgs {
                     let eps =
                         GuidedEps::new(guidance, text.clone(), empty.clone()).eps(z_t.clone(), t);
                     let x0 = schedule.predicted_origin(z_t.clone(), eps, &ts);
-                    decoded.push(run.vae.decode(x0, mask.clone()));
+                    decoded.push(run.vae.decode(latents.to_vae(x0), mask.clone()));
                 }
             }
             for (stage, features) in out.iter_mut().zip(decoded) {
@@ -468,6 +475,17 @@ impl DiagnoseArgs {
     }
 }
 
+/// RMS of the posterior means of `batches` under the run's VAE.
+fn latent_rms(run: &MldRun, batches: &[MotionBatch]) -> Result<f64> {
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for b in batches {
+        let mean = run.vae.encode(b.motion.clone(), b.frame_mask.clone()).mean;
+        count += mean.dims().iter().product::<usize>();
+        sum += f64::from(mean.powi_scalar(2).sum().into_scalar::<f32>());
+    }
+    Ok((sum / count.max(1) as f64).sqrt())
+}
+
 /// The mean of `v` (0 when empty).
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
@@ -500,10 +518,11 @@ impl DiagnoseReport {
             ("recognition", "NN recognition"),
         ];
         let mut s = format!(
-            "Diagnosis of {} on {} windows of the {} split\n\n| stage | motions |",
+            "Diagnosis of {} on {} windows of the {} split (posterior means' RMS {:.3})\n\n| stage | motions |",
             self.run.display(),
             self.stages.first().map_or(0, |s| s.motions),
-            self.split
+            self.split,
+            self.latent_rms
         );
         for (_, h) in cols {
             s.push_str(&format!(" {h} |"));

@@ -6,32 +6,32 @@ use anyhow::Result;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use data::ConditionBatch;
+use model::Conditions;
 use model::sampling::{ConditionGuidance, Guidance, denoise};
-use model::{Conditions, Ddim, MotionVae};
 
 use crate::artifacts::{ControlRun, MldRun};
 use crate::recognition::Labelled;
 use crate::stage::poses;
 
 /// Seeds the device generator with `seed`, draws `z_T` `[B, k, d]` (the VAE's latent shape),
-/// denoises it under `guidance` with `text` `[B, D]` and `empty` (`[B, D]` or `[1, D]`), and
-/// decodes it over `frame_mask` `[B, T]` → normalised features `[B, T, 263]`.
+/// denoises it with the sampler of `mld` under `guidance` with `text` `[B, D]` and `empty`
+/// (`[B, D]` or `[1, D]`), and decodes it over `frame_mask` `[B, T]` → normalised features
+/// `[B, T, 263]`.
 pub fn generate(
-    vae: &MotionVae,
-    ddim: &Ddim,
+    mld: &MldRun,
     guidance: Guidance,
     text: Tensor<2>,
     empty: Tensor<2>,
     frame_mask: Tensor<2>,
     seed: u64,
 ) -> Tensor<3> {
-    let device = frame_mask.device();
+    let (vae, device) = (&mld.vae, frame_mask.device());
     let b = frame_mask.dims()[0];
     let shape = [b, vae.latent_tokens, vae.distribution_tokens.dims()[1]];
     device.seed(seed);
     let z = Tensor::<3>::random(shape, Distribution::Normal(0.0, 1.0), &device);
-    let z0 = denoise(ddim, guidance, z, text, empty);
-    vae.decode(z0, frame_mask)
+    let z0 = denoise(&mld.diffusion.ddim(), guidance, z, text, empty);
+    vae.decode(mld.diffusion.latents().to_vae(z0), frame_mask)
 }
 
 /// Motions for `words` (one each) of `frames` frames from noise seeded by `seed`, guided by
@@ -50,8 +50,7 @@ pub fn text_to_motion(
     };
     let mask = Tensor::<2>::ones([b, frames], &run.device);
     let empty = run.texts.empty(&run.device);
-    let ddim = run.diffusion.ddim();
-    let features = generate(&run.vae, &ddim, guidance, text, empty, mask, seed);
+    let features = generate(run, guidance, text, empty, mask, seed);
     let joints = run.norm.joints(features.clone());
     Ok((features, joints))
 }
@@ -127,7 +126,6 @@ pub fn conditioned_motion(
             w,
         },
     };
-    let ddim = mld.diffusion.ddim();
     let mask = batch.frame_mask.clone();
-    Ok(generate(&mld.vae, &ddim, guidance, text, empty, mask, seed))
+    Ok(generate(mld, guidance, text, empty, mask, seed))
 }

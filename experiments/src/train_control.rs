@@ -247,7 +247,7 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         loss: GeneratorLoss {
             vae,
             schedule: mld_config.diffusion.schedule(),
-            latent: mld_config.diffusion.train_latent,
+            latent: mld_config.diffusion.latents(),
             config: c.control_loss.clone(),
             norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
             cond_norm: condition_norm(&stats, &stage.device),

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use model::diffusion::{NoiseSchedule, TrainLatent};
+use model::diffusion::{LatentMap, NoiseSchedule};
 use model::{Denoiser, FeatureNorm, MotionVae};
 use rand::Rng;
 
@@ -58,8 +58,8 @@ pub struct MldObjective {
     pub schedule: NoiseSchedule,
     /// Probability of the empty prompt.
     pub text_dropout: f64,
-    /// Which latent of a crop is `z₀`.
-    pub latent: TrainLatent,
+    /// How a crop's latent becomes `z₀`.
+    pub latent: LatentMap,
     /// Samples per step.
     pub batch_size: usize,
     /// Run seed.
@@ -88,10 +88,10 @@ impl MldObjective {
     }
 
     /// Fixed validation inputs for `batches`: timesteps spread over the schedule, noise and
-    /// VAE latents (`latent` of each posterior) from a generator seeded by the run seed.
+    /// VAE latents (`latent` of each posterior, as `z₀`) from a generator seeded by the run seed.
     pub fn validation_set(
         vae: &MotionVae,
-        latent: TrainLatent,
+        latent: LatentMap,
         batches: Vec<MotionBatch>,
         steps: usize,
         seed: u64,
@@ -104,7 +104,8 @@ impl MldObjective {
             .map(|(k, batch)| {
                 let n = batch.lengths.len();
                 let timesteps = model::diffusion::spread_timesteps(k * n, n, steps);
-                let z0 = latent.of(vae.encode(batch.motion.clone(), batch.frame_mask.clone()));
+                let z0 =
+                    latent.to_diffusion(vae.encode(batch.motion.clone(), batch.frame_mask.clone()));
                 let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), device);
                 ValidationBatch {
                     batch,
@@ -134,7 +135,7 @@ impl Objective for MldObjective {
         let batch = self.train.batch(&crops, &self.device);
         let z0 = self
             .latent
-            .of(self.vae.encode(batch.motion, batch.frame_mask))
+            .to_diffusion(self.vae.encode(batch.motion, batch.frame_mask))
             .autodiff();
         let b = crops.len();
         let t: Vec<usize> = (0..b)
@@ -202,7 +203,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     let objective = MldObjective {
         val: MldObjective::validation_set(
             &vae,
-            c.diffusion.train_latent,
+            c.diffusion.latents(),
             val_batches,
             c.diffusion.train_steps,
             c.seed,
@@ -213,7 +214,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         texts: texts.clone(),
         schedule: c.diffusion.schedule(),
         text_dropout: c.diffusion.text_dropout,
-        latent: c.diffusion.train_latent,
+        latent: c.diffusion.latents(),
         batch_size: bs,
         seed: c.seed,
         device: stage.device.clone(),

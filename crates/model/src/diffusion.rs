@@ -28,6 +28,9 @@ pub struct DiffusionConfig {
     pub steps_offset: usize,
     /// Which latent of a training motion the denoiser learns to generate.
     pub train_latent: TrainLatent,
+    /// The diffusion runs on `latent_scale · z` of the VAE's latents `z` (Stable Diffusion's
+    /// scale factor; 1 in MLD), so that a value near `1 / RMS(z)` gives them unit scale.
+    pub latent_scale: f64,
 }
 
 /// The latent `z₀` a training motion gives the denoiser.
@@ -51,6 +54,27 @@ impl TrainLatent {
     }
 }
 
+/// How the VAE's latents and the diffusion's `z₀` map onto each other.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LatentMap {
+    /// Which latent of a posterior is `z₀`.
+    pub draw: TrainLatent,
+    /// `z₀ = scale · z`.
+    pub scale: f64,
+}
+
+impl LatentMap {
+    /// The diffusion's `z₀` `[B, k, d]` of a VAE posterior.
+    pub fn to_diffusion(self, dist: crate::vae::LatentDistribution) -> Tensor<3> {
+        self.draw.of(dist).mul_scalar(self.scale)
+    }
+
+    /// The VAE latent `[B, k, d]` of a diffusion latent `z₀`.
+    pub fn to_vae(self, z0: Tensor<3>) -> Tensor<3> {
+        z0.div_scalar(self.scale)
+    }
+}
+
 impl Default for DiffusionConfig {
     fn default() -> Self {
         Self {
@@ -63,6 +87,7 @@ impl Default for DiffusionConfig {
             text_dropout: 0.1,
             steps_offset: 1,
             train_latent: TrainLatent::Sample,
+            latent_scale: 1.0,
         }
     }
 }
@@ -91,10 +116,24 @@ impl DiffusionConfig {
                 "diffusion.text_dropout must be in [0, 1]".into(),
             ));
         }
+        if !(self.latent_scale.is_finite() && self.latent_scale > 0.0) {
+            return Err(ModelError::Config(format!(
+                "diffusion.latent_scale {} must be positive",
+                self.latent_scale
+            )));
+        }
         if self.eta < 0.0 {
             return Err(ModelError::Config("diffusion.eta must be ≥ 0".into()));
         }
         Ok(())
+    }
+
+    /// How VAE latents become `z₀` and back.
+    pub fn latents(&self) -> LatentMap {
+        LatentMap {
+            draw: self.train_latent,
+            scale: self.latent_scale,
+        }
     }
 
     /// The noise schedule.

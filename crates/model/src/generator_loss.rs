@@ -5,7 +5,7 @@
 use burn::prelude::*;
 
 use crate::control::{Conditions, ControlledDenoiser};
-use crate::diffusion::{NoiseSchedule, TrainLatent};
+use crate::diffusion::{LatentMap, NoiseSchedule};
 use crate::losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, masked_pose_loss,
     masked_position_loss,
@@ -65,8 +65,8 @@ pub struct GeneratorLoss {
     pub vae: MotionVae,
     /// DDPM schedule.
     pub schedule: NoiseSchedule,
-    /// Which latent of a motion is `z₀` (the MLD's).
-    pub latent: TrainLatent,
+    /// How a motion's latent becomes `z₀` and back (the MLD's).
+    pub latent: LatentMap,
     /// Loss weights and space.
     pub config: ControlLossConfig,
     /// Feature statistics.
@@ -89,7 +89,7 @@ impl GeneratorLoss {
         let device = noise.device();
         let z0 = self
             .latent
-            .of(self.vae.encode(motion, frame_mask.clone()))
+            .to_diffusion(self.vae.encode(motion, frame_mask.clone()))
             .to_device(&device);
         let z_t = self.schedule.add_noise(z0, noise.clone(), &t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
@@ -98,7 +98,9 @@ impl GeneratorLoss {
         let recon = (eps.clone() - noise).powi_scalar(2).mean();
         let x0 = self.schedule.predicted_origin(z_t, eps, &t);
         let mask = frame_mask.to_device(&device);
-        let joints = self.norm.joints(self.vae.decode(x0, mask));
+        let joints = self
+            .norm
+            .joints(self.vae.decode(self.latent.to_vae(x0), mask));
         let (l_tr, l_key) = self.condition_losses(joints, c, &t);
         let total = recon.clone()
             + l_tr.clone().mul_scalar(self.config.trajectory)

@@ -34,7 +34,7 @@ pub use control::{
 };
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
-pub use diffusion::{Ddim, DdimStep, DiffusionConfig, NoiseSchedule, TrainLatent};
+pub use diffusion::{Ddim, DdimStep, DiffusionConfig, LatentMap, NoiseSchedule, TrainLatent};
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
 pub use losses::{

@@ -177,6 +177,19 @@ fn the_denoiser_learns_the_posterior_mean_or_a_draw_of_the_posterior() {
         .sqrt()
         .into_scalar::<f32>();
     assert!((0.15..0.6).contains(&spread), "{spread}");
+    // the scale maps the mean onto z₀ and back
+    let map = model::LatentMap {
+        draw: TrainLatent::Mean,
+        scale: 0.5,
+    };
+    let z0 = map.to_diffusion(dist.clone());
+    z0.clone().into_data().assert_approx_eq::<f32>(
+        &(dist.mean.clone() * 0.5).into_data(),
+        Tolerance::absolute(1e-6),
+    );
+    map.to_vae(z0)
+        .into_data()
+        .assert_approx_eq::<f32>(&dist.mean.into_data(), Tolerance::absolute(1e-6));
 }
 #[test]
 fn padding_frames_do_not_change_the_vae_loss() {

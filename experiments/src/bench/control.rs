@@ -52,7 +52,7 @@ fn loss(dev: &Device) -> GeneratorLoss {
     GeneratorLoss {
         vae: MotionVaeConfig::default().init(dev),
         schedule: DiffusionConfig::default().schedule(),
-        latent: DiffusionConfig::default().train_latent,
+        latent: DiffusionConfig::default().latents(),
         config: ControlLossConfig::default(),
         norm: FeatureNorm::new(&unit(0.0, 263), &unit(1.0, 263), dev),
         cond_norm: ConditionNorm {
