@@ -510,8 +510,6 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "4",
         "--timesteps",
         "100,900",
-        "--per-word",
-        "2",
         "--frames",
         "16",
         "--stride",

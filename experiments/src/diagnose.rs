@@ -6,8 +6,8 @@
 //! - the VAE's reconstructions from the posterior mean and from a posterior draw;
 //! - the denoiser's one-step `x̂₀` from the windows' latents noised to each of `timesteps`,
 //!   with the text alone (w = 1) and guided at the run's scale;
-//! - DDIM samples of every word at each guidance scale (the run's steps), and at each number
-//!   of steps (the run's scale);
+//! - DDIM samples with the real windows' words (one per window by default) at each guidance
+//!   scale (the run's steps), and at each number of steps (the run's scale);
 //! - the windows' mean pose held still (root at the origin), the FID a generator must beat.
 
 use std::collections::BTreeMap;
@@ -54,9 +54,10 @@ pub struct DiagnoseArgs {
     /// Timesteps of the one-step `x̂₀` stage.
     #[arg(long, value_delimiter = ',', default_values_t = [100, 300, 500, 700, 900])]
     pub timesteps: Vec<usize>,
-    /// Samples per action word in each sampling stage.
-    #[arg(long, default_value_t = 16)]
-    pub per_word: usize,
+    /// Samples per real window in each sampling stage, each with that window's action word
+    /// (so that the samples' words follow the real windows' and FID compares like with like).
+    #[arg(long, default_value_t = 1)]
+    pub per_window: usize,
     /// Frames per window and per sample (20 fps).
     #[arg(long, default_value_t = 40)]
     pub frames: usize,
@@ -105,6 +106,9 @@ pub struct DiagnoseReport {
     /// Every stage, in the order of the module docs.
     pub stages: Vec<StageScores>,
 }
+
+/// Windows and samples per batch.
+const BATCH: usize = 64;
 
 /// Motions of one stage, labelled by action word, ready to score.
 struct StageMotions {
@@ -169,8 +173,8 @@ fn still_mean_pose(windows: &Collected) -> Collected {
 impl DiagnoseArgs {
     /// Runs `s2a diagnose`.
     pub fn run(&self) -> Result<()> {
-        if self.per_word == 0 || self.frames < 4 {
-            bail!("--per-word must be ≥ 1 and --frames ≥ 4");
+        if self.per_window == 0 || self.frames < 4 {
+            bail!("--per-window must be ≥ 1 and --frames ≥ 4");
         }
         let config = read_config(&self.run, "train-mld")?;
         let mut reader = config.reader.clone();
@@ -206,7 +210,7 @@ impl DiagnoseArgs {
             None => None,
         };
         let batches: Vec<MotionBatch> = crops
-            .chunks(64)
+            .chunks(BATCH)
             .map(|c| sampler.batch(c, &run.device))
             .collect();
         let mut stages = self.reconstruction_stages(&run, &batches)?;
@@ -216,7 +220,12 @@ impl DiagnoseArgs {
             words: stages[0].words.clone(),
             motions: still_mean_pose(&stages[0].motions),
         });
-        stages.extend(self.sampling_stages(&mut run, &words)?);
+        let sample_words: Vec<String> = stages[0]
+            .words
+            .iter()
+            .flat_map(|w| std::iter::repeat_n(w.clone(), self.per_window))
+            .collect();
+        stages.extend(self.sampling_stages(&mut run, &sample_words)?);
         let bar = indicatif::ProgressBar::new(stages.len() as u64);
         let mut scored = Vec::new();
         for s in stages {
@@ -307,7 +316,7 @@ impl DiagnoseArgs {
         Ok(out)
     }
 
-    /// DDIM samples of every word, `per_word` each, at each guidance scale and step count.
+    /// DDIM samples, one per entry of `words`, at each guidance scale and step count.
     fn sampling_stages(&self, run: &mut MldRun, words: &[String]) -> Result<Vec<StageMotions>> {
         let (w0, s0) = (run.diffusion.guidance, run.diffusion.sample_steps);
         let mut settings: Vec<(f64, usize)> = self.guidance.iter().map(|&w| (w, s0)).collect();
@@ -319,18 +328,16 @@ impl DiagnoseArgs {
             run.diffusion.validate()?;
             let mut stage = StageMotions {
                 name: format!("sample w={w} steps={steps}"),
-                words: Vec::new(),
+                words: words.to_vec(),
                 motions: Collected::default(),
             };
-            for (i, word) in words.iter().enumerate() {
-                let batch = vec![word.clone(); self.per_word];
+            for (i, batch) in words.chunks(BATCH).enumerate() {
                 let seed = self.seed.wrapping_add(i as u64);
-                let (features, _) = text_to_motion(run, &batch, self.frames, seed)?;
-                let lengths = vec![self.frames; self.per_word];
+                let (features, _) = text_to_motion(run, batch, self.frames, seed)?;
+                let lengths = vec![self.frames; batch.len()];
                 stage
                     .motions
                     .extend(host_motions(&run.norm, features, &lengths)?);
-                stage.words.extend(batch);
             }
             out.push(stage);
         }
