@@ -151,7 +151,12 @@ impl VaeLossConfig {
         };
         let target_joints = norm.joints(target.clone()).detach();
         let rec_joints = norm.joints(reconstruction.clone());
-        let velocity = velocity_loss(rec_joints.clone(), target_joints.clone(), &mask);
+        // unweighted, the term is only logged: no gradient path, the same graph as without it
+        let tracked = match self.velocity {
+            0.0 => rec_joints.clone().detach(),
+            _ => rec_joints.clone(),
+        };
+        let velocity = velocity_loss(tracked, target_joints.clone(), &mask);
         let joints = masked_mean(smooth_l1(rec_joints, target_joints), &mask);
         let features = masked_mean(smooth_l1(reconstruction, target), &mask);
         let kl = dist.kl();

@@ -171,7 +171,7 @@ fn the_denoiser_learns_the_posterior_mean_or_a_draw_of_the_posterior() {
     mean.into_data()
         .assert_eq(&dist.mean.clone().into_data(), true);
     // a draw scatters around the mean with sd e^(−1)
-    let spread = (TrainLatent::Sample.of(dist.clone()) - dist.mean)
+    let spread = (TrainLatent::Sample.of(dist.clone()) - dist.mean.clone())
         .powi_scalar(2)
         .mean()
         .sqrt()
