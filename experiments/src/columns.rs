@@ -56,7 +56,7 @@ impl MotionSet {
 }
 
 /// Frames per second of every motion scored.
-const FPS: f64 = 20.0;
+const FPS: f64 = motion::FPS as f64;
 
 /// The scores of one set in one replication, by column name.
 pub type Columns = BTreeMap<String, f64>;

@@ -11,15 +11,16 @@
 //! - the windows' mean pose held still (root at the origin), the FID a generator must beat.
 
 use std::collections::BTreeMap;
+use std::fmt;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use model::losses::FPS;
 use model::sampling::{Guidance, GuidedEps, NoisePredictor};
+use motion::features::{FOOT_CONTACT, LOCAL_VEL, ROOT_LIN_VEL, ROOT_ROT_VEL};
 use motion::{FEATURE_DIM, FeatureRow};
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 
 use crate::artifacts::{MldRun, read_config, write_json};
 use crate::columns::{Columns, MotionSet, columns};
@@ -69,11 +70,58 @@ pub struct DiagnoseArgs {
     pub seed: u64,
 }
 
+/// A stage of the diagnosis (see the module docs); it prints, and serialises, as its name,
+/// e.g. `"sample w=7.5 steps=50"`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stage {
+    /// The real windows.
+    Real,
+    /// The VAE's reconstructions from the posterior mean.
+    VaeMean,
+    /// The VAE's reconstructions from a posterior draw.
+    VaeDraw,
+    /// The one-step `x̂₀` from latents noised to timestep `t`, guided by `w`.
+    OneStep {
+        /// Timestep.
+        t: usize,
+        /// Guidance scale.
+        w: f64,
+    },
+    /// The windows' mean pose held still.
+    StillPose,
+    /// DDIM samples.
+    Sample {
+        /// Guidance scale.
+        w: f64,
+        /// DDIM steps.
+        steps: usize,
+    },
+}
+
+impl fmt::Display for Stage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Stage::Real => write!(f, "real windows"),
+            Stage::VaeMean => write!(f, "VAE, posterior mean"),
+            Stage::VaeDraw => write!(f, "VAE, posterior draw"),
+            Stage::OneStep { t, w } => write!(f, "x0 at t={t}, w={w}"),
+            Stage::StillPose => write!(f, "mean pose, still"),
+            Stage::Sample { w, steps } => write!(f, "sample w={w} steps={steps}"),
+        }
+    }
+}
+
+impl Serialize for Stage {
+    fn serialize<S: Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
+    }
+}
+
 /// One stage's scores.
 #[derive(Debug, Clone, Serialize)]
 pub struct StageScores {
-    /// What the stage is, e.g. `"sample w=7.5 steps=50"`.
-    pub stage: String,
+    /// The stage.
+    pub stage: Stage,
     /// Motions scored.
     pub motions: usize,
     /// The columns of `evaluate` (joint speed, skating, and with an evaluator FID, matching,
@@ -112,7 +160,7 @@ const BATCH: usize = 64;
 
 /// Motions of one stage, labelled by action word, ready to score.
 struct StageMotions {
-    name: String,
+    stage: Stage,
     words: Vec<String>,
     motions: Collected,
 }
@@ -156,11 +204,10 @@ fn still_mean_pose(windows: &Collected) -> Collected {
             *m += v / n;
         }
     }
-    // root yaw velocity and ground velocity (0..3), local joint velocities (193..259): still;
-    // foot contacts (259..263): on the ground
-    mean[0..3].fill(0.0);
-    mean[193..259].fill(0.0);
-    mean[259..].fill(1.0);
+    for still in [ROOT_ROT_VEL, ROOT_LIN_VEL, LOCAL_VEL] {
+        mean[still].fill(0.0);
+    }
+    mean[FOOT_CONTACT].fill(1.0);
     let frames = windows.features.first().map_or(0, Vec::len);
     let clip = vec![mean; frames];
     let joints = motion::recover::recover_from_ric(&clip);
@@ -184,7 +231,7 @@ impl DiagnoseArgs {
         let data = std::sync::Arc::new(data);
         let words = action_words(&[&data]);
         let mut run = MldRun::load(&self.run, &words)?;
-        let max = run.vae.positions.dims()[0] - 2 * run.vae.latent_tokens;
+        let max = run.vae.max_frames();
         if self.frames > max {
             bail!("--frames {} exceeds the VAE's {max} positions", self.frames);
         }
@@ -213,23 +260,24 @@ impl DiagnoseArgs {
             .chunks(BATCH)
             .map(|c| sampler.batch(c, &run.device))
             .collect();
-        let mut stages = self.reconstruction_stages(&run, &batches)?;
-        let reals = self.reals(&stages[0], evaluator.as_ref())?;
+        let (real, mut stages, latent_rms) = self.reconstruction_stages(&run, &batches)?;
         stages.push(StageMotions {
-            name: "mean pose, still".into(),
-            words: stages[0].words.clone(),
-            motions: still_mean_pose(&stages[0].motions),
+            stage: Stage::StillPose,
+            words: real.words.clone(),
+            motions: still_mean_pose(&real.motions),
         });
-        let sample_words: Vec<String> = stages[0]
+        let sample_words: Vec<String> = real
             .words
             .iter()
             .flat_map(|w| std::iter::repeat_n(w.clone(), self.per_window))
             .collect();
         stages.extend(self.sampling_stages(&mut run, &sample_words)?);
-        let bar = indicatif::ProgressBar::new(stages.len() as u64);
-        let mut scored = Vec::new();
+        let reals = self.reals(real, evaluator.as_ref())?;
+        let bar = indicatif::ProgressBar::new(stages.len() as u64 + 1);
+        let mut scored = vec![self.score(Stage::Real, reals.set.clone(), &reals.words, &reals)?];
         for s in stages {
-            scored.push(self.score(s, &reals, evaluator.as_ref())?);
+            let set = s.motions.embed(evaluator.as_ref())?;
+            scored.push(self.score(s.stage, set, &s.words, &reals)?);
             bar.inc(1);
         }
         bar.finish_and_clear();
@@ -239,7 +287,7 @@ impl DiagnoseArgs {
             evaluator: self.evaluator.clone(),
             run_guidance: run.diffusion.guidance,
             run_steps: run.diffusion.sample_steps,
-            latent_rms: latent_rms(&run, &batches)?,
+            latent_rms,
             stages: scored,
         };
         let out = report_path(&self.run, &self.split);
@@ -250,33 +298,39 @@ impl DiagnoseArgs {
         Ok(())
     }
 
-    /// Real windows, VAE reconstructions (mean, draw) and one-step `x̂₀` at each timestep
-    /// (text alone, then guided at the run's scale).
+    /// The real windows; then VAE reconstructions (mean, draw) and one-step `x̂₀` at each
+    /// timestep (text alone, then guided at the run's scale); and the RMS of the windows'
+    /// posterior means.
     fn reconstruction_stages(
         &self,
         run: &MldRun,
         batches: &[MotionBatch],
-    ) -> Result<Vec<StageMotions>> {
-        let mut names = vec!["real windows".to_string(), "VAE, posterior mean".into()];
-        names.push("VAE, posterior draw".into());
+    ) -> Result<(StageMotions, Vec<StageMotions>, f64)> {
+        let mut kinds = vec![Stage::Real, Stage::VaeMean, Stage::VaeDraw];
         for &t in &self.timesteps {
-            names.push(format!("x0 at t={t}, w=1"));
-            names.push(format!("x0 at t={t}, w={}", run.diffusion.guidance));
+            kinds.push(Stage::OneStep { t, w: 1.0 });
+            kinds.push(Stage::OneStep {
+                t,
+                w: run.diffusion.guidance,
+            });
         }
-        let mut out: Vec<StageMotions> = names
+        let mut out: Vec<StageMotions> = kinds
             .into_iter()
-            .map(|name| StageMotions {
-                name,
+            .map(|stage| StageMotions {
+                stage,
                 words: Vec::new(),
                 motions: Collected::default(),
             })
             .collect();
+        let (mut squares, mut count) = (0.0f64, 0usize);
         run.device.seed(self.seed);
         let schedule = run.diffusion.schedule();
         let latents = run.diffusion.latents();
         for batch in batches {
             let mask = batch.frame_mask.clone();
             let dist = run.vae.encode(batch.motion.clone(), mask.clone());
+            count += dist.mean.dims().iter().product::<usize>();
+            squares += f64::from(dist.mean.clone().powi_scalar(2).sum().into_scalar::<f32>());
             let mut decoded = vec![batch.motion.clone()];
             decoded.push(run.vae.decode(dist.mean.clone(), mask.clone()));
             decoded.push(run.vae.decode(dist.rsample(), mask.clone()));
@@ -313,7 +367,8 @@ impl DiagnoseArgs {
                 stage.words.extend(batch.action_words.iter().cloned());
             }
         }
-        Ok(out)
+        let real = out.remove(0);
+        Ok((real, out, (squares / count.max(1) as f64).sqrt()))
     }
 
     /// DDIM samples, one per entry of `words`, at each guidance scale and step count.
@@ -327,7 +382,7 @@ impl DiagnoseArgs {
             run.diffusion.sample_steps = steps;
             run.diffusion.validate()?;
             let mut stage = StageMotions {
-                name: format!("sample w={w} steps={steps}"),
+                stage: Stage::Sample { w, steps },
                 words: words.to_vec(),
                 motions: Collected::default(),
             };
@@ -346,13 +401,9 @@ impl DiagnoseArgs {
         Ok(out)
     }
 
-    /// The real windows as the reference of every stage.
-    fn reals(&self, windows: &StageMotions, evaluator: Option<&Evaluator>) -> Result<Reals> {
-        let set = Collected {
-            joints: windows.motions.joints.clone(),
-            features: windows.motions.features.clone(),
-        }
-        .embed(evaluator)?;
+    /// The real windows, embedded, as the reference of every stage.
+    fn reals(&self, windows: StageMotions, evaluator: Option<&Evaluator>) -> Result<Reals> {
+        let set = windows.motions.embed(evaluator)?;
         let mut texts = BTreeMap::new();
         if let Some(e) = evaluator {
             let distinct: std::collections::BTreeSet<&String> = windows.words.iter().collect();
@@ -366,17 +417,19 @@ impl DiagnoseArgs {
         }
         Ok(Reals {
             set,
-            words: windows.words.clone(),
+            words: windows.words,
             texts,
         })
     }
 
-    /// Every column of one stage.
+    /// Every column of `stage`'s motions `set` (embedded where the reals are), labelled by
+    /// `words`.
     fn score(
         &self,
-        stage: StageMotions,
+        stage: Stage,
+        set: MotionSet,
+        words: &[String],
         reals: &Reals,
-        evaluator: Option<&Evaluator>,
     ) -> Result<StageScores> {
         let labelled = |joints: &[Vec<motion::Pose>], words: &[String]| -> Vec<Labelled> {
             joints
@@ -388,32 +441,33 @@ impl DiagnoseArgs {
                 })
                 .collect()
         };
-        let queries = labelled(&stage.motions.joints, &stage.words);
+        let queries = labelled(&set.joints, words);
         let recognition = recognise(&queries, &labelled(&reals.set.joints, &reals.words));
-        let set = stage.motions.embed(evaluator)?;
-        let texts: Vec<Vec<f32>> = match evaluator {
-            Some(_) => stage.words.iter().map(|w| reals.texts[w].clone()).collect(),
-            None => Vec::new(),
+        // "a person [word]" for each motion, where there is an evaluator
+        let texts: Vec<Vec<f32>> = if reals.texts.is_empty() {
+            Vec::new()
+        } else {
+            words.iter().map(|w| reals.texts[w].clone()).collect()
         };
         let mut cols = columns(&set, None, &reals.set.embeddings, &texts, self.seed)?;
         let root: Vec<f64> = set
             .joints
             .iter()
-            .map(|j| eval::root_speed(j, FPS))
+            .map(|j| eval::root_speed(j, f64::from(motion::FPS)))
             .collect();
         cols.insert("root_speed".into(), mean(&root));
         cols.insert("recognition".into(), recognition.accuracy);
         let joint: Vec<f64> = set
             .joints
             .iter()
-            .map(|j| eval::root_relative_speed(j, FPS))
+            .map(|j| eval::root_relative_speed(j, f64::from(motion::FPS)))
             .collect();
         Ok(StageScores {
-            stage: stage.name,
+            stage,
             motions: set.joints.len(),
             columns: cols,
-            joint_speed_per_word: per_word(&joint, &stage.words),
-            root_speed_per_word: per_word(&root, &stage.words),
+            joint_speed_per_word: per_word(&joint, words),
+            root_speed_per_word: per_word(&root, words),
             recognition_per_word: recognition.per_word,
         })
     }
@@ -423,74 +477,64 @@ impl DiagnoseArgs {
     /// speeds as flat lines.
     fn plot(&self, report: &DiagnoseReport) -> Result<()> {
         let speed = |s: &StageScores| s.columns["joint_speed"];
-        let flat = |name: &str, x: &[f64]| -> Vec<render::Series> {
-            report
+        // the stages `x` picks (by its x value), as one curve
+        let curve = |name: String, x: &dyn Fn(Stage) -> Option<f64>| render::Series {
+            name,
+            points: report
                 .stages
                 .iter()
-                .filter(|s| s.stage == name)
+                .filter_map(|s| Some((x(s.stage)?, speed(s))))
+                .collect(),
+        };
+        // a stage's speed as a flat line over `xs`
+        let flat = |stage: Stage, xs: &[f64]| -> Vec<render::Series> {
+            report
+                .stage(stage)
                 .map(|s| render::Series {
-                    name: name.to_string(),
-                    points: x.iter().map(|&x| (x, speed(s))).collect(),
+                    name: stage.to_string(),
+                    points: xs.iter().map(|&x| (x, speed(s))).collect(),
                 })
+                .into_iter()
                 .collect()
         };
-        let pick =
-            |prefix: &str, suffix: &str, parse: &dyn Fn(&str) -> Option<f64>| render::Series {
-                name: format!("{prefix}…{suffix}"),
-                points: report
-                    .stages
-                    .iter()
-                    .filter(|s| s.stage.starts_with(prefix) && s.stage.ends_with(suffix))
-                    .filter_map(|s| Some((parse(&s.stage)?, speed(s))))
-                    .collect(),
-            };
-        let between = |s: &str, a: &str, b: &str| -> Option<f64> {
-            let rest = &s[s.find(a)? + a.len()..];
-            rest[..rest.find(b).unwrap_or(rest.len())].parse().ok()
-        };
-        let ws = &self.guidance;
-        let mut g = vec![pick(
-            "sample w=",
-            &format!(" steps={}", report.run_steps),
-            &|s| between(s, "w=", " "),
+        let run_steps = report.run_steps;
+        let mut g = vec![curve(
+            format!("samples, {run_steps} DDIM steps"),
+            &|k| match k {
+                Stage::Sample { w, steps } if steps == run_steps => Some(w),
+                _ => None,
+            },
         )];
-        g.extend(flat("real windows", ws));
-        g.extend(flat("VAE, posterior mean", ws));
-        let dir = &self.run;
+        for stage in [Stage::Real, Stage::VaeMean] {
+            g.extend(flat(stage, &self.guidance));
+        }
         let split = &self.split;
         render::curves(
             &g,
             "root-relative joint speed of samples (m/s)",
             "guidance scale w",
-            &dir.join(format!("diagnose_{split}_guidance.png")),
+            &self.run.join(format!("diagnose_{split}_guidance.png")),
         )?;
         let ts: Vec<f64> = self.timesteps.iter().map(|&t| t as f64).collect();
-        let mut x = vec![
-            pick("x0 at t=", ", w=1", &|s| between(s, "t=", ",")),
-            pick("x0 at t=", &format!(", w={}", report.run_guidance), &|s| {
-                between(s, "t=", ",")
-            }),
-        ];
-        x.extend(flat("real windows", &ts));
-        x.extend(flat("VAE, posterior mean", &ts));
+        let mut x: Vec<render::Series> = [1.0, report.run_guidance]
+            .into_iter()
+            .map(|guidance| {
+                curve(format!("x0, w={guidance}"), &|k| match k {
+                    Stage::OneStep { t, w } if w == guidance => Some(t as f64),
+                    _ => None,
+                })
+            })
+            .collect();
+        for stage in [Stage::Real, Stage::VaeMean] {
+            x.extend(flat(stage, &ts));
+        }
         render::curves(
             &x,
             "root-relative joint speed of one-step x0 (m/s)",
             "timestep t",
-            &dir.join(format!("diagnose_{split}_x0.png")),
+            &self.run.join(format!("diagnose_{split}_x0.png")),
         )
     }
-}
-
-/// RMS of the posterior means of `batches` under the run's VAE.
-fn latent_rms(run: &MldRun, batches: &[MotionBatch]) -> Result<f64> {
-    let (mut sum, mut count) = (0.0f64, 0usize);
-    for b in batches {
-        let mean = run.vae.encode(b.motion.clone(), b.frame_mask.clone()).mean;
-        count += mean.dims().iter().product::<usize>();
-        sum += f64::from(mean.powi_scalar(2).sum().into_scalar::<f32>());
-    }
-    Ok((sum / count.max(1) as f64).sqrt())
 }
 
 /// The mean of `v` (0 when empty).
@@ -545,8 +589,11 @@ impl DiagnoseReport {
             }
             s.push('\n');
         }
-        let own = format!("sample w={} steps={}", self.run_guidance, self.run_steps);
-        if let (Some(real), Some(run)) = (self.stage("real windows"), self.stage(&own)) {
+        let own = Stage::Sample {
+            w: self.run_guidance,
+            steps: self.run_steps,
+        };
+        if let (Some(real), Some(run)) = (self.stage(Stage::Real), self.stage(own)) {
             s.push_str(&format!(
                 "\nPer word, {own} against the real windows\n\n| word | joint speed | real | ratio | root speed | real | recognised |\n|---|---|---|---|---|---|---|\n"
             ));
@@ -570,13 +617,13 @@ impl DiagnoseReport {
         s
     }
 
-    /// The stage named `name`.
-    pub fn stage(&self, name: &str) -> Option<&StageScores> {
-        self.stages.iter().find(|s| s.stage == name)
+    /// The scores of `stage`.
+    pub fn stage(&self, stage: Stage) -> Option<&StageScores> {
+        self.stages.iter().find(|s| s.stage == stage)
     }
 }
 
 /// Where `s2a diagnose` writes the report of `run` on `split`.
-pub fn report_path(run: &Path, split: &str) -> PathBuf {
+fn report_path(run: &Path, split: &str) -> PathBuf {
     run.join(format!("diagnose_{split}.json"))
 }

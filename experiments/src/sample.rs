@@ -51,7 +51,7 @@ impl SampleArgs {
             bail!("--count must be at least 1");
         }
         let mut g = MldRun::load(&self.run, &self.words)?;
-        let max = g.vae.positions.dims()[0] - 2 * g.vae.latent_tokens;
+        let max = g.vae.max_frames();
         if self.frames == 0 || self.frames > max {
             bail!(
                 "--frames {} must be in 1..={max} (the VAE's positions)",

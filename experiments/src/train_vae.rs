@@ -3,8 +3,8 @@
 
 use anyhow::Result;
 use burn::prelude::*;
-use model::losses::FPS;
 use model::{FeatureNorm, MotionVae, VaeLossConfig};
+use motion::Pose;
 use render::FilmstripRow;
 use serde::Serialize;
 
@@ -101,10 +101,10 @@ impl Objective for VaeObjective {
             }
         }
         let n = self.val.len().max(1) as f64;
-        let (rec, target) = reconstructed_frames(model, &self.val, &self.norm)?;
+        let (rec, target) = reconstructed_clips(model, &self.val, &self.norm)?;
         let mut out: Vec<f64> = sums.iter().map(|s| s / n).collect();
-        out.push(eval::mpjpe(&target, &rec)?.mean);
-        out.push(speed_ratio(model, &self.val, &self.norm)?);
+        out.push(eval::mpjpe(&flatten(&target), &flatten(&rec))?.mean);
+        out.push(speed_ratio(&rec, &target));
         Ok(out)
     }
 
@@ -113,18 +113,16 @@ impl Objective for VaeObjective {
     }
 }
 
-/// The reconstructions' root-relative joint speed over the crops' own, summed over the
-/// crops of `batches` (1: the reconstructions move as much as the data).
-fn speed_ratio(vae: &MotionVae, batches: &[MotionBatch], norm: &FeatureNorm) -> Result<f64> {
-    let (mut rec, mut data) = (0.0, 0.0);
-    for b in batches {
-        let (_, joints, truth) = reconstruct_mean(vae, b, norm);
-        for (i, &n) in b.lengths.iter().enumerate() {
-            rec += eval::root_relative_speed(&poses(&joints, i, n)?, FPS);
-            data += eval::root_relative_speed(&poses(&truth, i, n)?, FPS);
-        }
-    }
-    Ok(rec / f64::max(data, f64::MIN_POSITIVE))
+/// The reconstructions' root-relative joint speed over the crops' own, each summed over the
+/// crops (1: the reconstructions move as much as the data).
+fn speed_ratio(rec: &[Vec<Pose>], target: &[Vec<Pose>]) -> f64 {
+    let total = |clips: &[Vec<Pose>]| -> f64 {
+        clips
+            .iter()
+            .map(|c| eval::root_relative_speed(c, f64::from(motion::FPS)))
+            .sum()
+    };
+    total(rec) / f64::max(total(target), f64::MIN_POSITIVE)
 }
 
 /// Test-split scores of a VAE (`test_metrics.json`).
@@ -144,6 +142,9 @@ pub struct VaeReport {
 /// Frames of joints `[F][22][3]`.
 type Frames = Vec<Vec<[f32; 3]>>;
 
+/// Joints of one clip per crop.
+type Clips = Vec<Vec<Pose>>;
+
 /// Joints `[F][22][3]` of the real frames of `joints` `[B, T, 22, 3]`, item after item.
 fn frames(joints: &Tensor<4>, lengths: &[usize]) -> Result<Frames> {
     let mut out = Vec::new();
@@ -153,20 +154,27 @@ fn frames(joints: &Tensor<4>, lengths: &[usize]) -> Result<Frames> {
     Ok(out)
 }
 
-/// Root-aligned MPJPE (`eval::mpjpe`) of the reconstructions of `batches` from the latent
-/// mean, over every real frame: `(reconstruction frames, target frames)`.
-fn reconstructed_frames(
+/// The reconstructions of the crops of `batches` from the latent mean, and the crops, as
+/// joints of their real frames: `(reconstructions, targets)`, one clip per crop.
+fn reconstructed_clips(
     vae: &MotionVae,
     batches: &[MotionBatch],
     norm: &FeatureNorm,
-) -> Result<(Frames, Frames)> {
+) -> Result<(Clips, Clips)> {
     let (mut rec, mut target) = (Vec::new(), Vec::new());
     for b in batches {
         let (_, joints, truth) = reconstruct_mean(vae, b, norm);
-        rec.extend(frames(&joints, &b.lengths)?);
-        target.extend(frames(&truth, &b.lengths)?);
+        for (i, &n) in b.lengths.iter().enumerate() {
+            rec.push(poses(&joints, i, n)?);
+            target.push(poses(&truth, i, n)?);
+        }
     }
     Ok((rec, target))
+}
+
+/// Every frame of `clips`, clip after clip, as `[F][22][3]` (what `eval::mpjpe` reads).
+fn flatten(clips: &[Vec<Pose>]) -> Frames {
+    clips.iter().flatten().map(|p| p.to_vec()).collect()
 }
 
 /// The training frames' mean root-relative pose `[22][3]`.
@@ -197,7 +205,8 @@ pub fn evaluate(
     train: &[MotionBatch],
     norm: &FeatureNorm,
 ) -> Result<VaeReport> {
-    let (rec, target) = reconstructed_frames(vae, test, norm)?;
+    let (rec, target) = reconstructed_clips(vae, test, norm)?;
+    let (rec, target) = (flatten(&rec), flatten(&target));
     let mean = mean_pose(train, norm)?;
     let baseline = vec![mean; target.len()];
     Ok(VaeReport {

@@ -10,7 +10,7 @@ use std::path::Path;
 use crate::error::DataError;
 
 /// Frames per second of HumanML3D; the `start`/`end` tags are seconds at this rate.
-pub const FPS: f32 = 20.0;
+pub use motion::FPS;
 
 /// One parsed caption line.
 #[derive(Debug, Clone, PartialEq)]

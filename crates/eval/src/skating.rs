@@ -10,7 +10,7 @@ pub const CONTACT_HEIGHT: f32 = 0.05;
 /// Horizontal speed (m/s) above which a grounded foot skates (the code's "20 cm/s" comment is wrong).
 pub const SKATE_SPEED: f32 = 0.5;
 /// Frames per second.
-pub const FPS: f32 = 20.0;
+pub use motion::FPS;
 
 /// `uniform_filter1d(v, size=5, mode='constant')`: a centred 5-tap mean with zero padding.
 fn box5(v: &[f32]) -> Vec<f32> {

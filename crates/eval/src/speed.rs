@@ -1,5 +1,6 @@
 //! How much a motion moves: the root-relative joint speed, the measure behind "the samples
-//! move too little" (issue 16).
+//! move too little" (issue 16), and apart from it how fast the root travels
+//! ([`root_speed`]).
 //!
 //! For a clip `[T][22][3]` at `fps`: the mean over steps `t` in `0..T−1` and joints `j` in
 //! `1..22` of `fps · |(p_j − p_0)(t+1) − (p_j − p_0)(t)|`, in m/s. The root's own motion is

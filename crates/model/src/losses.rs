@@ -74,7 +74,7 @@ pub struct VaeLossConfig {
     pub joints: f64,
     /// Weight of the KL term.
     pub kl: f64,
-    /// Weight of SmoothL1 on root-relative joint velocities (m/s at [`FPS`]); 0 in the paper
+    /// Weight of SmoothL1 on root-relative joint velocities (m/s at [`motion::FPS`]); 0 in the paper
     /// and the official code.
     pub velocity: f64,
     /// Average over real frames only (true), or over the whole padded batch as the official
@@ -109,14 +109,13 @@ pub struct VaeLoss {
     pub velocity: Tensor<1>,
 }
 
-/// Frames per second of HumanML3D motions.
-pub const FPS: f64 = 20.0;
-
-/// Root-relative velocities `[B, T−1, 21, 3]` (m/s) of joints `[B, T, 22, 3]` at [`FPS`].
+/// Root-relative velocities `[B, T−1, 21, 3]` (m/s) of joints `[B, T, 22, 3]` at
+/// [`motion::FPS`].
 pub fn relative_velocity(joints: Tensor<4>) -> Tensor<4> {
     let [_, t, j, _] = joints.dims();
     let rel = joints.clone().slice(s![.., .., 1..j, ..]) - joints.slice(s![.., .., 0..1, ..]);
-    (rel.clone().slice(s![.., 1..t, .., ..]) - rel.slice(s![.., 0..t - 1, .., ..])).mul_scalar(FPS)
+    (rel.clone().slice(s![.., 1..t, .., ..]) - rel.slice(s![.., 0..t - 1, .., ..]))
+        .mul_scalar(motion::FPS)
 }
 
 /// SmoothL1 between the root-relative joint velocities of `pred` and `target` (joints

@@ -182,6 +182,11 @@ pub fn padding(frame_mask: &Tensor<2>) -> Tensor<2, Bool> {
 }
 
 impl MotionVae {
+    /// The longest motion the learned positions cover (tokens take `2k` of them).
+    pub fn max_frames(&self) -> usize {
+        self.positions.dims()[0].saturating_sub(2 * self.latent_tokens)
+    }
+
     /// The latent distribution of `motion` `[B, T, 263]` with `frame_mask` `[B, T]`.
     pub fn encode(&self, motion: Tensor<3>, frame_mask: Tensor<2>) -> LatentDistribution {
         let [b, t, _] = motion.dims();

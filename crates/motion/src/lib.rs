@@ -24,6 +24,9 @@ pub mod recover;
 pub mod skeleton;
 pub mod stats;
 
+/// Frames per second of HumanML3D motions (and of everything derived from them here).
+pub const FPS: f32 = 20.0;
+
 pub use camera::OrthoCamera;
 pub use error::{MotionError, Result};
 pub use features::{FEATURE_DIM, FEET_THRESHOLD, FeatureRow, process_file, uniform_skeleton};

@@ -11,8 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use super::feet::{FootTrack, Gait, Plant, STANCE_WIDTH, plan_steps, stance_position};
 use super::rig::{ArmPose, Body, FootSpec, FrameSpec, roll};
 
-/// Frames per second of HumanML3D.
-pub const FPS: f32 = 20.0;
+pub use motion::FPS;
 
 /// Where a segment starts or ends: a standing body.
 #[derive(Debug, Clone, Copy, PartialEq)]
