@@ -352,10 +352,10 @@ impl DiagnoseArgs {
                 for w in [1.0, run.diffusion.guidance] {
                     let guidance = Guidance::Text {
                         denoiser: &run.denoiser,
-                        w,
+                        w: w.into(),
                     };
-                    let eps =
-                        GuidedEps::new(guidance, text.clone(), empty.clone()).eps(z_t.clone(), t);
+                    let eps = GuidedEps::new(guidance, &schedule, text.clone(), empty.clone())
+                        .eps(z_t.clone(), t);
                     let x0 = schedule.predicted_origin(z_t.clone(), eps, &ts);
                     decoded.push(run.vae.decode(latents.to_vae(x0), mask.clone()));
                 }

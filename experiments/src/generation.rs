@@ -46,7 +46,7 @@ pub fn text_to_motion(
     let text = run.texts.batch(words, &vec![false; b], &run.device)?;
     let guidance = Guidance::Text {
         denoiser: &run.denoiser,
-        w: run.diffusion.guidance,
+        w: run.diffusion.text_scale(),
     };
     let mask = Tensor::<2>::ones([b, frames], &run.device);
     let empty = run.texts.empty(&run.device);
@@ -113,7 +113,7 @@ pub fn conditioned_motion(
         .batch(&batch.action_words, &vec![false; b], &mld.device)?;
     let empty = run.texts.empty(&mld.device).expand([b, run.texts.dim]);
     let c = conditions(batch, &mld.device);
-    let w = mld.diffusion.guidance;
+    let w = mld.diffusion.text_scale();
     let guidance = match row {
         Row::Controlled(wiring) => Guidance::Controlled {
             model: &run.model,

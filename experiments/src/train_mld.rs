@@ -71,7 +71,9 @@ pub struct MldObjective {
 }
 
 impl MldObjective {
-    fn eps_loss(
+    /// The MSE `[1]` of the denoiser's output at `z0` `[B, k, d]` noised by `noise` at `t`
+    /// against its target (ε, or `z0` under `prediction = "sample"`).
+    fn prediction_loss(
         &self,
         model: &Denoiser,
         z0: Tensor<3>,
@@ -80,11 +82,13 @@ impl MldObjective {
         text: Tensor<2>,
     ) -> Tensor<1> {
         let device = noise.device();
-        let z_t = self.schedule.add_noise(z0, noise.clone(), t);
+        let z_t = self.schedule.add_noise(z0.clone(), noise.clone(), t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
         let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
-        let eps = model.forward(z_t, ts, text, None);
-        (eps - noise).powi_scalar(2).mean()
+        let out = model.forward(z_t, ts, text, None);
+        (out - self.schedule.target(z0, noise))
+            .powi_scalar(2)
+            .mean()
     }
 
     /// Fixed validation inputs for `batches`: timesteps spread over the schedule, noise and
@@ -126,7 +130,7 @@ impl Objective for MldObjective {
     }
 
     fn validation_names(&self) -> Vec<&'static str> {
-        vec!["eps_mse"]
+        vec![self.schedule.prediction.mse_name()]
     }
 
     fn loss(&self, model: &Denoiser, step: usize) -> Result<StepLoss> {
@@ -145,7 +149,7 @@ impl Objective for MldObjective {
         let ad = z0.device();
         let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), &ad);
         let text = self.texts.batch(&batch.action_words, &dropped, &ad)?;
-        let loss = self.eps_loss(model, z0, noise, &t, text);
+        let loss = self.prediction_loss(model, z0, noise, &t, text);
         let frac = dropped.iter().filter(|&&d| d).count() as f32 / b as f32;
         Ok(StepLoss {
             total: loss,
@@ -161,7 +165,7 @@ impl Objective for MldObjective {
             let text = self
                 .texts
                 .batch(&v.batch.action_words, &none, &self.device)?;
-            let l = self.eps_loss(model, v.z0.clone(), v.noise.clone(), t, text);
+            let l = self.prediction_loss(model, v.z0.clone(), v.noise.clone(), t, text);
             sum += l.into_scalar::<f32>() as f64;
         }
         Ok(vec![sum / self.val.len().max(1) as f64])

@@ -22,12 +22,17 @@ pub struct DiffusionConfig {
     pub eta: f64,
     /// Classifier-free guidance scale `w` (1: no guidance).
     pub guidance: f64,
+    /// Timesteps `[lo, hi]` (inclusive) where `w` applies; the sampler uses 1 elsewhere
+    /// (guidance in a limited interval). Absent: every step, as in MLD.
+    pub guidance_interval: Option<[usize; 2]>,
     /// Probability of replacing the text by the empty prompt in training.
     pub text_dropout: f64,
     /// Offset added to the DDIM timesteps (diffusers' `steps_offset`).
     pub steps_offset: usize,
     /// Which latent of a training motion the denoiser learns to generate.
     pub train_latent: TrainLatent,
+    /// What the denoiser outputs.
+    pub prediction: Prediction,
     /// The diffusion runs on `latent_scale · z` of the VAE's latents `z` (Stable Diffusion's
     /// scale factor; 1 in MLD), so that a value near `1 / RMS(z)` gives them unit scale.
     pub latent_scale: f64,
@@ -50,6 +55,29 @@ impl TrainLatent {
         match self {
             TrainLatent::Sample => dist.rsample(),
             TrainLatent::Mean => dist.mean,
+        }
+    }
+}
+
+/// What the denoiser predicts from `z_t`: the noise (MLD, Stable Diffusion) or the clean
+/// latent (MDM's parameterisation). The sampler turns either into ε; the losses compare the
+/// output with its own target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// ε.
+    #[default]
+    Epsilon,
+    /// `z₀` itself.
+    Sample,
+}
+
+impl Prediction {
+    /// The name of the validation column of its MSE.
+    pub fn mse_name(self) -> &'static str {
+        match self {
+            Prediction::Epsilon => "eps_mse",
+            Prediction::Sample => "x0_mse",
         }
     }
 }
@@ -84,9 +112,11 @@ impl Default for DiffusionConfig {
             sample_steps: 50,
             eta: 0.0,
             guidance: 7.5,
+            guidance_interval: None,
             text_dropout: 0.1,
             steps_offset: 1,
             train_latent: TrainLatent::Sample,
+            prediction: Prediction::Epsilon,
             latent_scale: 1.0,
         }
     }
@@ -122,10 +152,26 @@ impl DiffusionConfig {
                 self.latent_scale
             )));
         }
+        if let Some([lo, hi]) = self.guidance_interval
+            && (lo > hi || hi >= self.train_steps)
+        {
+            return Err(ModelError::Config(format!(
+                "diffusion.guidance_interval [{lo}, {hi}]: expected lo ≤ hi < train_steps {}",
+                self.train_steps
+            )));
+        }
         if self.eta < 0.0 {
             return Err(ModelError::Config("diffusion.eta must be ≥ 0".into()));
         }
         Ok(())
+    }
+
+    /// The text scale of the sampler: `guidance` inside `guidance_interval`.
+    pub fn text_scale(&self) -> crate::sampling::TextScale {
+        crate::sampling::TextScale {
+            w: self.guidance,
+            interval: self.guidance_interval,
+        }
     }
 
     /// How VAE latents become `z₀` and back.
@@ -136,9 +182,12 @@ impl DiffusionConfig {
         }
     }
 
-    /// The noise schedule.
+    /// The noise schedule, with the denoiser's parameterisation.
     pub fn schedule(&self) -> NoiseSchedule {
-        NoiseSchedule::scaled_linear(self.train_steps, self.beta_start, self.beta_end)
+        NoiseSchedule {
+            prediction: self.prediction,
+            ..NoiseSchedule::scaled_linear(self.train_steps, self.beta_start, self.beta_end)
+        }
     }
 
     /// The DDIM sampler of this config.
@@ -152,13 +201,15 @@ impl DiffusionConfig {
     }
 }
 
-/// β_t and ᾱ_t = ∏_{s ≤ t} (1 − β_s) for t = 0..T.
+/// β_t and ᾱ_t = ∏_{s ≤ t} (1 − β_s) for t = 0..T, and what the denoiser under it predicts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NoiseSchedule {
     /// β per step.
     pub betas: Vec<f64>,
     /// ᾱ per step.
     pub alphas_cumprod: Vec<f64>,
+    /// The denoiser's output.
+    pub prediction: Prediction,
 }
 
 /// A per-sample coefficient as `[B, 1, 1]`.
@@ -168,7 +219,7 @@ fn per_sample(values: Vec<f32>, device: &Device) -> Tensor<3> {
 }
 
 impl NoiseSchedule {
-    /// `β_i = (linspace(√β₀, √β₁, T)_i)²`.
+    /// `β_i = (linspace(√β₀, √β₁, T)_i)²`, for an ε-predicting denoiser.
     pub fn scaled_linear(steps: usize, beta_start: f64, beta_end: f64) -> Self {
         let (a, b) = (beta_start.sqrt(), beta_end.sqrt());
         let betas: Vec<f64> = (0..steps)
@@ -188,6 +239,7 @@ impl NoiseSchedule {
         Self {
             betas,
             alphas_cumprod,
+            prediction: Prediction::Epsilon,
         }
     }
 
@@ -223,6 +275,35 @@ impl NoiseSchedule {
         let device = z_t.device();
         (z_t - eps * self.coefficient(t, |a| (1.0 - a).sqrt(), &device))
             / self.coefficient(t, f64::sqrt, &device)
+    }
+
+    /// What the denoiser should output for `z₀` noised with `noise` (both `[B, k, d]`).
+    pub fn target(&self, z0: Tensor<3>, noise: Tensor<3>) -> Tensor<3> {
+        match self.prediction {
+            Prediction::Epsilon => noise,
+            Prediction::Sample => z0,
+        }
+    }
+
+    /// The noise prediction ε̂ `[B, k, d]` of a denoiser `output` at `z_t` (`t`: B timesteps):
+    /// the output itself, or `(z_t − √ᾱ_t x̂₀) / √(1 − ᾱ_t)`.
+    pub fn eps_of(&self, output: Tensor<3>, z_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        match self.prediction {
+            Prediction::Epsilon => output,
+            Prediction::Sample => {
+                let device = z_t.device();
+                (z_t - output * self.coefficient(t, f64::sqrt, &device))
+                    / self.coefficient(t, |a| (1.0 - a).sqrt(), &device)
+            }
+        }
+    }
+
+    /// The clean estimate x̂₀ `[B, k, d]` of a denoiser `output` at `z_t`.
+    pub fn origin_of(&self, output: Tensor<3>, z_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        match self.prediction {
+            Prediction::Epsilon => self.predicted_origin(z_t, output, t),
+            Prediction::Sample => output,
+        }
     }
 
     /// Mean of the DDPM posterior q(z_{t−1} | z_t, x₀):

@@ -26,7 +26,7 @@ pub struct ConditionNorm {
 pub struct GeneratorTerms {
     /// `L_recon + λ_tr L_tr + λ_key L_key`.
     pub total: Tensor<1>,
-    /// `L_recon`: ε-MSE.
+    /// `L_recon`: the MSE of the denoiser's output (ε, or x̂₀ under `prediction = "sample"`).
     pub recon: Tensor<1>,
     /// `L_tr`.
     pub trajectory: Tensor<1>,
@@ -91,12 +91,13 @@ impl GeneratorLoss {
             .latent
             .to_diffusion(self.vae.encode(motion, frame_mask.clone()))
             .to_device(&device);
-        let z_t = self.schedule.add_noise(z0, noise.clone(), &t);
+        let z_t = self.schedule.add_noise(z0.clone(), noise.clone(), &t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
         let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
-        let eps = model.forward(z_t.clone(), ts, text, &c);
-        let recon = (eps.clone() - noise).powi_scalar(2).mean();
-        let x0 = self.schedule.predicted_origin(z_t, eps, &t);
+        let out = model.forward(z_t.clone(), ts, text, &c);
+        let target = self.schedule.target(z0, noise);
+        let recon = (out.clone() - target).powi_scalar(2).mean();
+        let x0 = self.schedule.origin_of(out, z_t, &t);
         let mask = frame_mask.to_device(&device);
         let joints = self
             .norm

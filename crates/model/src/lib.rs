@@ -34,7 +34,9 @@ pub use control::{
 };
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
-pub use diffusion::{Ddim, DdimStep, DiffusionConfig, LatentMap, NoiseSchedule, TrainLatent};
+pub use diffusion::{
+    Ddim, DdimStep, DiffusionConfig, LatentMap, NoiseSchedule, Prediction, TrainLatent,
+};
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
 pub use losses::{
@@ -42,7 +44,7 @@ pub use losses::{
     masked_mean, masked_pose_loss, masked_position_loss,
 };
 pub use recover::{recover_from_ric, recover_root_rot_pos};
-pub use sampling::{ConditionGuidance, Guidance, GuidedEps};
+pub use sampling::{ConditionGuidance, Guidance, GuidedEps, TextScale};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 pub use t2m::{T2mEvaluator, T2mShape};
 pub use vae::{LatentDistribution, LogVarHead, MotionVae, MotionVaeConfig};

@@ -16,12 +16,40 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{ConditionTokens, Conditions, ControlledDenoiser};
 use crate::denoiser::Denoiser;
-use crate::diffusion::{Ddim, DdimStep};
+use crate::diffusion::{Ddim, DdimStep, NoiseSchedule};
 use crate::error::{ModelError, Result};
 
 /// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`, all `[B, k, d]`.
 pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
     eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)
+}
+
+/// The text scale of classifier-free guidance at each timestep: `w` inside `interval`
+/// (inclusive timesteps `[lo, hi]`, everywhere when `None`) and 1 outside it, which is guidance
+/// in a limited interval (Kynkäänniemi et al., NeurIPS 2024).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TextScale {
+    /// `w` (1: no guidance).
+    pub w: f64,
+    /// Timesteps `[lo, hi]` where `w` applies.
+    pub interval: Option<[usize; 2]>,
+}
+
+impl TextScale {
+    /// The scale at timestep `t`.
+    pub fn at(&self, t: usize) -> f64 {
+        match self.interval {
+            Some([lo, hi]) if t < lo || t > hi => 1.0,
+            _ => self.w,
+        }
+    }
+}
+
+impl From<f64> for TextScale {
+    /// `w` at every timestep.
+    fn from(w: f64) -> Self {
+        Self { w, interval: None }
+    }
 }
 
 /// How guidance treats the controlled generator's conditions `c`.
@@ -50,7 +78,7 @@ pub enum Guidance<'a> {
         /// The denoiser.
         denoiser: &'a Denoiser,
         /// Text scale `w`.
-        w: f64,
+        w: TextScale,
     },
     /// The controlled generator under `conditions`, text scale `w`.
     Controlled {
@@ -59,7 +87,7 @@ pub enum Guidance<'a> {
         /// The 3D conditions, `[B, N, 22, 3]` and masks.
         conditions: &'a Conditions,
         /// Text scale `w`.
-        w: f64,
+        w: TextScale,
         /// How the conditions are guided.
         wiring: ConditionGuidance,
     },
@@ -71,19 +99,27 @@ pub trait NoisePredictor {
     fn eps(&mut self, z_t: Tensor<3>, t: usize) -> Tensor<3>;
 }
 
-/// [`Guidance`] with its texts: the guided ε of every step. Under the in-place text update
-/// the embeddings carry the keypose term from one step to the next.
+/// [`Guidance`] with its texts: the guided ε of every step (guidance combines the network's
+/// outputs, then the schedule's parameterisation turns them into ε). Under the in-place text
+/// update the embeddings carry the keypose term from one step to the next.
 pub struct GuidedEps<'a> {
     guidance: Guidance<'a>,
+    schedule: &'a NoiseSchedule,
     tokens: Option<ConditionTokens>,
     text: Tensor<2>,
     empty: Tensor<2>,
 }
 
 impl<'a> GuidedEps<'a> {
-    /// `text`: `[B, D]` action embeddings; `empty`: `[B, D]` or `[1, D]` the empty prompt. The
-    /// controlled generator's conditions are encoded here, once.
-    pub fn new(guidance: Guidance<'a>, text: Tensor<2>, empty: Tensor<2>) -> Self {
+    /// `schedule`: the one the network was trained under; `text`: `[B, D]` action embeddings;
+    /// `empty`: `[B, D]` or `[1, D]` the empty prompt. The controlled generator's conditions
+    /// are encoded here, once.
+    pub fn new(
+        guidance: Guidance<'a>,
+        schedule: &'a NoiseSchedule,
+        text: Tensor<2>,
+        empty: Tensor<2>,
+    ) -> Self {
         let tokens = match guidance {
             Guidance::Controlled {
                 model, conditions, ..
@@ -93,13 +129,14 @@ impl<'a> GuidedEps<'a> {
         let [b, d] = text.dims();
         Self {
             guidance,
+            schedule,
             tokens,
             text,
             empty: empty.expand([b, d]),
         }
     }
 
-    /// The text pair's guided ε with the denoiser alone.
+    /// The text pair's guided output with the denoiser alone.
     fn text_only(&self, denoiser: &Denoiser, z: Tensor<3>, t: usize, w: f64) -> Tensor<3> {
         let b = z.dims()[0];
         let device = z.device();
@@ -118,14 +155,23 @@ impl<'a> GuidedEps<'a> {
 
 impl NoisePredictor for GuidedEps<'_> {
     fn eps(&mut self, z: Tensor<3>, t: usize) -> Tensor<3> {
+        let b = z.dims()[0];
+        let output = self.guided_output(z.clone(), t);
+        self.schedule.eps_of(output, z, &vec![t; b])
+    }
+}
+
+impl GuidedEps<'_> {
+    /// The guided combination of the network's outputs at `(z_t, t)`.
+    fn guided_output(&mut self, z: Tensor<3>, t: usize) -> Tensor<3> {
         let (model, conditions, w, wiring) = match self.guidance {
-            Guidance::Text { denoiser, w } => return self.text_only(denoiser, z, t, w),
+            Guidance::Text { denoiser, w } => return self.text_only(denoiser, z, t, w.at(t)),
             Guidance::Controlled {
                 model,
                 conditions,
                 w,
                 wiring,
-            } => (model, conditions, w, wiring),
+            } => (model, conditions, w.at(t), wiring),
         };
         let b = z.dims()[0];
         let ts = Tensor::<1>::full([b], t as f32, &z.device());
@@ -262,7 +308,7 @@ pub fn denoise(
     text: Tensor<2>,
     empty: Tensor<2>,
 ) -> Tensor<3> {
-    let mut eps = GuidedEps::new(guidance, text, empty);
+    let mut eps = GuidedEps::new(guidance, &ddim.schedule, text, empty);
     let steps = 0..ddim.timesteps.len();
     run(ddim, &mut eps, z, steps, Direction::Denoise, &mut NoHook)
         .expect("the full range is inside the timesteps")

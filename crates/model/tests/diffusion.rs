@@ -2,9 +2,9 @@
 
 use burn::prelude::*;
 use burn::tensor::Tolerance;
-use model::DiffusionConfig;
 use model::diffusion::{Ddim, NoiseSchedule, spread_timesteps};
 use model::sampling::guide;
+use model::{DiffusionConfig, Prediction, TextScale};
 
 #[test]
 fn scaled_linear_schedule_matches_its_definition() {
@@ -172,4 +172,60 @@ fn validation_timesteps_cover_the_whole_range() {
     }
     // a batch continues the sequence where the previous one ended
     assert_eq!(spread_timesteps(32, 32, 1000), t[32..].to_vec());
+}
+
+#[test]
+fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
+    let dev = Device::flex();
+    let config = DiffusionConfig {
+        prediction: Prediction::Sample,
+        ..DiffusionConfig::default()
+    };
+    let s = config.schedule();
+    let z0 = Tensor::<3>::from_floats([[[0.3, -1.0]], [[2.0, 0.5]]], &dev);
+    let eps = Tensor::<3>::from_floats([[[1.0, 0.2]], [[-0.7, 0.1]]], &dev);
+    let t = [10, 900];
+    let zt = s.add_noise(z0.clone(), eps.clone(), &t);
+    // the target is z₀; its exact prediction implies the noise drawn and the same z₀
+    s.target(z0.clone(), eps.clone())
+        .into_data()
+        .assert_approx_eq::<f32>(&z0.clone().into_data(), Tolerance::absolute(0.0));
+    s.eps_of(z0.clone(), zt.clone(), &t)
+        .into_data()
+        .assert_approx_eq::<f32>(&eps.clone().into_data(), Tolerance::absolute(1e-4));
+    s.origin_of(z0.clone(), zt.clone(), &t)
+        .into_data()
+        .assert_approx_eq::<f32>(&z0.clone().into_data(), Tolerance::absolute(0.0));
+    // the ε parameterisation is the identity on ε and recovers z₀ from it
+    let e = DiffusionConfig::default().schedule();
+    e.eps_of(eps.clone(), zt.clone(), &t)
+        .into_data()
+        .assert_approx_eq::<f32>(&eps.clone().into_data(), Tolerance::absolute(0.0));
+    e.origin_of(eps, zt, &t)
+        .into_data()
+        .assert_approx_eq::<f32>(&z0.into_data(), Tolerance::absolute(1e-4));
+}
+
+#[test]
+fn guidance_in_an_interval_is_one_outside_it() {
+    let everywhere = TextScale::from(7.5);
+    assert_eq!((everywhere.at(0), everywhere.at(999)), (7.5, 7.5));
+    let config = DiffusionConfig {
+        guidance_interval: Some([200, 800]),
+        ..DiffusionConfig::default()
+    };
+    config.validate().unwrap();
+    let scale = config.text_scale();
+    let at: Vec<f64> = [0, 199, 200, 500, 800, 801, 999]
+        .map(|t| scale.at(t))
+        .to_vec();
+    assert_eq!(at, [1.0, 1.0, 7.5, 7.5, 7.5, 1.0, 1.0]);
+    for bad in [[800, 200], [0, 1000]] {
+        let c = DiffusionConfig {
+            guidance_interval: Some(bad),
+            ..DiffusionConfig::default()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("diffusion.guidance_interval"), "{e}");
+    }
 }

@@ -6,10 +6,13 @@ mod common;
 use burn::nn::LinearConfig;
 use burn::prelude::*;
 use model::sampling::{
-    ConditionGuidance, Direction, Guidance, NoHook, NoisePredictor, StepHook, StepInfo, denoise,
-    run,
+    ConditionGuidance, Direction, Guidance, GuidedEps, NoHook, NoisePredictor, StepHook, StepInfo,
+    TextScale, denoise, run,
 };
-use model::{ControlVariant, ControlledDenoiser, DdimStep, DiffusionConfig, ModelError};
+use model::{
+    ControlVariant, ControlledDenoiser, DdimStep, DiffusionConfig, ModelError, NoiseSchedule,
+    Prediction,
+};
 
 use common::{TEXT_DIM, conditions, control_config, denoiser_config, randn, seeded};
 
@@ -74,12 +77,12 @@ fn condition_scale_separates_text_and_conditions() {
     let separate = |w_c| Guidance::Controlled {
         model: &g,
         conditions: &c,
-        w,
+        w: w.into(),
         wiring: ConditionGuidance::Separate { conditions: w_c },
     };
     let uncontrolled = sample(Guidance::Text {
         denoiser: &g.base,
-        w,
+        w: w.into(),
     });
     let official = sample(separate(w));
     // the conditions matter: the official sampler moves away from the MLD's latent
@@ -96,7 +99,7 @@ fn condition_scale_separates_text_and_conditions() {
     let both = sample(Guidance::Controlled {
         model: &g,
         conditions: &c,
-        w,
+        w: w.into(),
         wiring: ConditionGuidance::Both,
     });
     assert!(max_diff(&both, &official) > 1e-4 && max_diff(&both, &uncontrolled) > 1e-4);
@@ -294,4 +297,57 @@ fn eta_draws_seeded_step_noise() {
     assert!(max_diff(&noisy, &deterministic) > 1e-3, "η = 0.5 ignored");
     assert_eq!(sample(0.5, 1), noisy, "the step noise is seeded");
     assert_ne!(sample(0.5, 2), noisy);
+}
+
+/// The guided ε at `(z, t)` of the denoiser `g.base` under `schedule`, text scale `w`.
+fn guided(
+    g: &ControlledDenoiser,
+    schedule: &NoiseSchedule,
+    w: TextScale,
+    z: &Tensor<3>,
+    t: usize,
+    text: &Tensor<2>,
+    empty: &Tensor<2>,
+) -> Tensor<3> {
+    let guidance = Guidance::Text {
+        denoiser: &g.base,
+        w,
+    };
+    GuidedEps::new(guidance, schedule, text.clone(), empty.clone()).eps(z.clone(), t)
+}
+
+#[test]
+fn a_clean_latent_denoiser_is_guided_then_read_as_noise() {
+    let (device, _serial) = seeded(12);
+    let g = generator(&device);
+    let (z, text, empty) = (
+        randn([2, 1, 16], &device),
+        randn([2, TEXT_DIM], &device),
+        randn([2, TEXT_DIM], &device),
+    );
+    let sample = DiffusionConfig {
+        prediction: Prediction::Sample,
+        ..DiffusionConfig::default()
+    }
+    .schedule();
+    let t = 600;
+    let ts = Tensor::<1>::full([2], t as f32, &device);
+    let x0_c = g.base.forward(z.clone(), ts.clone(), text.clone(), None);
+    let x0_u = g.base.forward(z.clone(), ts, empty.clone(), None);
+    // guidance combines the clean estimates, and the step reads the result as ε
+    let x0 = x0_u.clone() + (x0_c.clone() - x0_u).mul_scalar(3.0);
+    let expect = values(sample.eps_of(x0, z.clone(), &[t, t]));
+    let got = values(guided(&g, &sample, 3.0.into(), &z, t, &text, &empty));
+    assert!(max_diff(&got, &expect) < 1e-4, "{got:?} {expect:?}");
+    // unguided, the ε parameterisation passes the network's output through
+    let eps = DiffusionConfig::default().schedule();
+    let plain = values(guided(&g, &eps, 1.0.into(), &z, t, &text, &empty));
+    assert!(max_diff(&plain, &values(x0_c)) < 1e-6);
+    // outside its interval the text scale is 1
+    let outside = TextScale {
+        w: 3.0,
+        interval: Some([0, 500]),
+    };
+    let got = values(guided(&g, &eps, outside, &z, t, &text, &empty));
+    assert!(max_diff(&got, &plain) < 1e-6);
 }

@@ -114,7 +114,7 @@ fn sample(model: &ControlledDenoiser, vae: &MotionVae, wiring: ConditionGuidance
         let guidance = Guidance::Controlled {
             model,
             conditions: &c,
-            w: diffusion.guidance,
+            w: diffusion.text_scale(),
             wiring,
         };
         let z0 = denoise(

@@ -135,7 +135,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
     let sample = seconds(5, || {
         let guidance = Guidance::Text {
             denoiser: &den,
-            w: diffusion.guidance,
+            w: diffusion.text_scale(),
         };
         let z = randn([1, 1, 256], &dev);
         let z0 = denoise(&ddim, guidance, z, text.clone(), empty.clone());
