@@ -47,7 +47,7 @@ impl Objective for VaeObjective {
     type Model = MotionVae;
 
     fn term_names(&self) -> Vec<&'static str> {
-        vec!["features", "joints", "kl", "velocity"]
+        vec!["features", "joints", "kl", "velocity", "foot_contact"]
     }
 
     fn validation_names(&self) -> Vec<&'static str> {
@@ -57,6 +57,7 @@ impl Objective for VaeObjective {
             "joints",
             "kl",
             "velocity",
+            "foot_contact",
             "mpjpe_m",
             "speed_ratio",
         ]
@@ -77,12 +78,13 @@ impl Objective for VaeObjective {
                 ("joints", l.joints),
                 ("kl", l.kl),
                 ("velocity", l.velocity),
+                ("foot_contact", l.foot_contact),
             ],
         })
     }
 
     fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
-        let mut sums = [0.0f64; 5];
+        let mut sums = [0.0f64; 6];
         for batch in &self.val {
             let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
             let rec = model.decode(dist.mean.clone(), batch.frame_mask.clone());
@@ -93,10 +95,14 @@ impl Objective for VaeObjective {
                 &dist,
                 &self.norm,
             );
-            for (s, t) in sums
-                .iter_mut()
-                .zip([l.total, l.features, l.joints, l.kl, l.velocity])
-            {
+            for (s, t) in sums.iter_mut().zip([
+                l.total,
+                l.features,
+                l.joints,
+                l.kl,
+                l.velocity,
+                l.foot_contact,
+            ]) {
                 *s += t.into_scalar::<f32>() as f64;
             }
         }

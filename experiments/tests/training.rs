@@ -164,7 +164,7 @@ fn resume_after_n_steps_equals_an_uninterrupted_run_bit_for_bit() {
     }
     let csv = std::fs::read_to_string(split.path.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 9, "{csv}");
-    assert!(csv.starts_with("step,lr,loss,features,joints,kl,velocity,grad_norm"));
+    assert!(csv.starts_with("step,lr,loss,features,joints,kl,velocity,foot_contact,grad_norm"));
 }
 
 #[test]

@@ -77,6 +77,10 @@ pub struct VaeLossConfig {
     /// Weight of SmoothL1 on root-relative joint velocities (m/s at [`motion::FPS`]); 0 in the paper
     /// and the official code.
     pub velocity: f64,
+    /// Weight of SmoothL1 on the global velocities (m/s) of the ankles and feet over the steps
+    /// where the target marks them in contact (MDM's foot-contact loss on HumanML3D's labels);
+    /// 0 in the paper and the official code.
+    pub foot_contact: f64,
     /// Average over real frames only (true), or over the whole padded batch as the official
     /// code does (false).
     pub mask_padding: bool,
@@ -89,6 +93,7 @@ impl Default for VaeLossConfig {
             joints: 1.0,
             kl: 1e-4,
             velocity: 0.0,
+            foot_contact: 0.0,
             mask_padding: true,
         }
     }
@@ -107,6 +112,44 @@ pub struct VaeLoss {
     pub kl: Tensor<1>,
     /// Joint-velocity SmoothL1.
     pub velocity: Tensor<1>,
+    /// SmoothL1 of the grounded feet's velocities.
+    pub foot_contact: Tensor<1>,
+}
+
+/// The joints of the feature layout's four foot-contact labels (left ankle, left foot,
+/// right ankle, right foot).
+const CONTACT_JOINTS: [usize; 4] = [
+    motion::skeleton::FEET_LEFT[0],
+    motion::skeleton::FEET_LEFT[1],
+    motion::skeleton::FEET_RIGHT[0],
+    motion::skeleton::FEET_RIGHT[1],
+];
+
+/// SmoothL1 against zero of the global velocities (m/s) of the contact joints of `joints`
+/// `[B, T, 22, 3]`, over the steps `t → t+1` where `contact` `[B, T, 4]` (0/1 labels of frame
+/// `t`) marks them grounded and `mask` `[B, T]` holds both frames; `[1]` (0 without any).
+pub fn foot_contact_loss(joints: Tensor<4>, contact: Tensor<3>, mask: &Tensor<2>) -> Tensor<1> {
+    let [b, t, _, _] = joints.dims();
+    let device = mask.device();
+    if t < 2 {
+        return Tensor::zeros([1], &device);
+    }
+    let index = Tensor::<1, Int>::from_ints(CONTACT_JOINTS.map(|j| j as i64), &device);
+    let feet = joints.select(2, index);
+    let velocity = (feet.clone().slice(s![.., 1..t, .., ..])
+        - feet.slice(s![.., 0..t - 1, .., ..]))
+    .mul_scalar(motion::FPS);
+    let pairs = mask.clone().slice(s![.., 1..t]) * mask.clone().slice(s![.., 0..t - 1]);
+    let grounded = contact
+        .slice(s![.., 0..t - 1, ..])
+        .greater_elem(0.5)
+        .float()
+        * pairs.reshape([b, t - 1, 1]);
+    let weight = grounded.unsqueeze_dim::<4>(3);
+    let count = weight.clone().sum().mul_scalar(3.0).clamp_min(1.0);
+    (smooth_l1(velocity.clone(), velocity.zeros_like()) * weight)
+        .sum()
+        .div(count)
 }
 
 /// Root-relative velocities `[B, T−1, 21, 3]` (m/s) of joints `[B, T, 22, 3]` at
@@ -150,25 +193,36 @@ impl VaeLossConfig {
         };
         let target_joints = norm.joints(target.clone()).detach();
         let rec_joints = norm.joints(reconstruction.clone());
-        // unweighted, the term is only logged: no gradient path, the same graph as without it
+        // unweighted, a term is only logged: no gradient path, the same graph as without it
         let tracked = match self.velocity {
             0.0 => rec_joints.clone().detach(),
             _ => rec_joints.clone(),
         };
-        let velocity = velocity_loss(tracked, target_joints.clone(), &mask);
+        let velocity = velocity_loss(tracked.clone(), target_joints.clone(), &mask);
+        let grounded = match self.foot_contact {
+            0.0 => tracked.detach(),
+            _ => rec_joints.clone(),
+        };
+        let contact = norm
+            .denormalize(target.clone())
+            .slice(s![.., .., motion::features::FOOT_CONTACT])
+            .detach();
+        let foot_contact = foot_contact_loss(grounded, contact, &mask);
         let joints = masked_mean(smooth_l1(rec_joints, target_joints), &mask);
         let features = masked_mean(smooth_l1(reconstruction, target), &mask);
         let kl = dist.kl();
         let total = features.clone().mul_scalar(self.features)
             + joints.clone().mul_scalar(self.joints)
             + kl.clone().mul_scalar(self.kl)
-            + velocity.clone().mul_scalar(self.velocity);
+            + velocity.clone().mul_scalar(self.velocity)
+            + foot_contact.clone().mul_scalar(self.foot_contact);
         VaeLoss {
             total,
             features,
             joints,
             kl,
             velocity,
+            foot_contact,
         }
     }
 }

@@ -368,3 +368,38 @@ fn relative_velocities_are_root_relative_and_in_metres_per_second() {
         assert!((value - want).abs() < 1e-5, "{k}: {value}");
     }
 }
+
+#[test]
+fn the_foot_contact_loss_penalises_grounded_feet_that_move() {
+    let (dev, _serial) = device();
+    // the left foot (joint 10) slides 5 cm per frame (1 m/s) along x; the rest stands still
+    let data: Vec<f32> = (0..4)
+        .flat_map(|f| {
+            (0..22).flat_map(move |j| {
+                let x = if j == 10 { 0.05 * f as f32 } else { 0.0 };
+                [x, 0.0, 0.0]
+            })
+        })
+        .collect();
+    let joints = Tensor::<4>::from_data(TensorData::new(data, [1, 4, 22, 3]), &dev);
+    // labels (left ankle, left foot, right ankle, right foot) per frame
+    let labels = |rows: [[f32; 4]; 4]| {
+        Tensor::<3>::from_data(TensorData::new(rows.concat(), [1, 4, 4]), &dev)
+    };
+    let loss = |contact: Tensor<3>, mask: &Tensor<2>| {
+        model::losses::foot_contact_loss(joints.clone(), contact, mask).into_scalar::<f32>()
+    };
+    let all = Tensor::<2>::ones([1, 4], &dev);
+    let foot_at_0 = labels([[0.0, 1.0, 0.0, 0.0], [0.0; 4], [0.0; 4], [0.0; 4]]);
+    // one grounded step at 1 m/s along x: SmoothL1 0.5 over its three axes
+    assert!((loss(foot_at_0.clone(), &all) - 0.5 / 3.0).abs() < 1e-6);
+    // grounded joints that stand still cost nothing
+    let still = labels([[1.0, 0.0, 1.0, 1.0]; 4]);
+    assert!(loss(still, &all).abs() < 1e-7);
+    // a step into a padded frame does not count
+    let first = Tensor::<2>::from_floats([[1.0, 0.0, 0.0, 0.0]], &dev);
+    assert!(loss(foot_at_0, &first).abs() < 1e-7);
+    // and a foot grounded in every step slides in all three
+    let always = labels([[0.0, 1.0, 0.0, 0.0]; 4]);
+    assert!((loss(always, &all) - 0.5 / 3.0).abs() < 1e-6);
+}
