@@ -4,6 +4,7 @@
 mod common;
 
 use burn::nn::LinearConfig;
+use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use model::sampling::{
     ConditionGuidance, Direction, Guidance, GuidedEps, NoHook, NoisePredictor, StepHook, StepInfo,
@@ -350,4 +351,52 @@ fn a_clean_latent_denoiser_is_guided_then_read_as_noise() {
     };
     let got = values(guided(&g, &eps, outside, &z, t, &text, &empty));
     assert!(max_diff(&got, &plain) < 1e-6);
+}
+
+#[test]
+fn a_clean_latent_denoiser_trained_on_one_latent_samples_it() {
+    let (device, _serial) = seeded(13);
+    let ad = device.clone().autodiff();
+    let config = DiffusionConfig {
+        prediction: Prediction::Sample,
+        sample_steps: 10,
+        ..DiffusionConfig::default()
+    };
+    let schedule = config.schedule();
+    let target = randn([1, 1, 16], &device);
+    let text = randn([1, TEXT_DIM], &device);
+    let mut den = denoiser_config(2).init(TEXT_DIM, &ad);
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let ts: Vec<usize> = (0..16).map(|i| i * 62 + 7).collect();
+    let batch = |x: &Tensor<3>| x.clone().expand([16, 1, 16]).to_device(&ad);
+    for _ in 0..150 {
+        let noise = randn([16, 1, 16], &ad);
+        let z0 = batch(&target);
+        let z_t = schedule.add_noise(z0.clone(), noise.clone(), &ts);
+        let t = Tensor::<1>::from_floats(
+            ts.iter().map(|&t| t as f32).collect::<Vec<_>>().as_slice(),
+            &ad,
+        );
+        let text = text.clone().expand([16, TEXT_DIM]).to_device(&ad);
+        let out = den.forward(z_t, t, text, None);
+        let loss = (out - schedule.target(z0, noise)).powi_scalar(2).mean();
+        let grads = GradientsParams::from_grads(loss.backward(), &den);
+        den = optim.step(2e-3, den, grads);
+    }
+    let den = den.valid();
+    let guidance = Guidance::Text {
+        denoiser: &den,
+        w: 1.0.into(),
+    };
+    let start = randn([1, 1, 16], &device).mul_scalar(1.0);
+    let z0 = denoise(&config.ddim(), guidance, start, text.clone(), text);
+    let err = (z0 - target.clone()).abs().max().into_scalar::<f32>();
+    let spread = target.abs().max().into_scalar::<f32>();
+    assert!(
+        err < 0.1 * spread,
+        "sample misses the latent by {err} (scale {spread})"
+    );
 }
