@@ -817,3 +817,61 @@ fn resumed_mld_and_control_runs_equal_uninterrupted_ones() {
     };
     assert_resume_is_exact("train-control", &control_args, &runs, "3", evaluate);
 }
+
+#[test]
+fn a_locked_run_refuses_a_second_process_and_a_killed_holder_frees_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = mirrored_dataset(dir.path(), "40", "2");
+    // long enough to be killed mid-run, before its first checkpoint
+    let (config, _) = micro_config(dir.path(), "long.toml", |m| {
+        m.replacen("steps = 200", "steps = 1000000", 1).replacen(
+            "checkpoint_every = 100",
+            "checkpoint_every = 500000",
+            1,
+        )
+    });
+    let run = dir.path().join("runs/vae");
+    let args = |extra: &[&str]| -> Vec<String> {
+        let (config, root, run) = (config.to_str(), root.to_str(), run.to_str());
+        let mut a = vec!["train-vae", "--config", config.unwrap()];
+        a.extend(["--data", root.unwrap(), "--run", run.unwrap()]);
+        a.extend(extra);
+        a.into_iter().map(String::from).collect()
+    };
+    let run_s2a = |a: Vec<String>| s2a(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let mut holder = Command::new(env!("CARGO_BIN_EXE_s2a"))
+        .args(args(&[]))
+        .current_dir(repo())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = holder.id().to_string();
+    let lock = run.join("lock");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::fs::read_to_string(&lock).map_or(true, |s| s.trim() != pid) {
+        assert!(std::time::Instant::now() < deadline, "no lock taken");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // wait until it trains, so that it holds the lock for good
+    while !std::fs::read_to_string(run.join("train.log")).is_ok_and(|s| s.contains("started")) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the holder never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let second = run_s2a(args(&["--resume"]));
+    assert!(!second.status.success());
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        stderr.contains(&format!("in use by process {pid}")),
+        "{stderr}"
+    );
+    holder.kill().unwrap(); // SIGKILL: the lock file stays behind with the dead pid
+    holder.wait().unwrap();
+    assert_eq!(std::fs::read_to_string(&lock).unwrap().trim(), pid);
+    assert_ok(&run_s2a(args(&["--resume", "--stop-after", "2"])));
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+}

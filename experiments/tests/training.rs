@@ -282,3 +282,20 @@ fn schedule_warms_up_then_decays_to_zero_and_clipping_uses_the_global_norm() {
         "{ga} {gb}"
     );
 }
+
+#[test]
+fn a_run_directory_is_locked_while_it_is_open() {
+    let runs = tempfile::tempdir().unwrap();
+    let first = RunDir::create(runs.path()).unwrap();
+    let copy = first.clone();
+    let err = RunDir::create(runs.path()).unwrap_err().to_string();
+    assert!(
+        err.contains(&format!("in use by process {}", std::process::id())),
+        "{err}"
+    );
+    drop(first);
+    // a copy keeps the lock
+    assert!(RunDir::create(runs.path()).is_err());
+    drop(copy);
+    assert!(RunDir::create(runs.path()).is_ok());
+}
