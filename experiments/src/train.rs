@@ -201,6 +201,12 @@ impl RunDir {
         self.path.join("checkpoint")
     }
 
+    /// The checkpoint before the last one, kept so that a torn or corrupt last checkpoint
+    /// costs one interval and not the run.
+    pub fn previous_checkpoint(&self) -> PathBuf {
+        self.path.join("checkpoint.old")
+    }
+
     /// The checkpointed model weights.
     pub fn model_file(&self) -> PathBuf {
         crate::artifacts::model_file(&self.path)
@@ -220,7 +226,7 @@ impl RunDir {
 
     /// Recovers from a crash between the two renames of [`Self::save_checkpoint`].
     fn settle(&self) -> Result<()> {
-        let (ckpt, old) = (self.checkpoint(), self.path.join("checkpoint.old"));
+        let (ckpt, old) = (self.checkpoint(), self.previous_checkpoint());
         if !ckpt.exists() && old.exists() {
             std::fs::rename(&old, &ckpt)
                 .with_context(|| format!("{}: cannot restore", old.display()))?;
@@ -247,7 +253,7 @@ impl RunDir {
             .save(tmp.join("optim.bpk"))
             .with_context(|| format!("{}: cannot save the optimiser", tmp.display()))?;
         std::fs::write(tmp.join("state.json"), serde_json::to_vec_pretty(state)?)?;
-        let (ckpt, old) = (self.checkpoint(), self.path.join("checkpoint.old"));
+        let (ckpt, old) = (self.checkpoint(), self.previous_checkpoint());
         if ckpt.exists() {
             if old.exists() {
                 std::fs::remove_dir_all(&old)?;
@@ -256,18 +262,44 @@ impl RunDir {
         }
         std::fs::rename(&tmp, &ckpt)
             .with_context(|| format!("{}: cannot move the checkpoint in place", ckpt.display()))?;
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
         Ok(())
     }
 
+    /// Whether there is a checkpoint to resume from (the last or the previous one).
+    fn has_checkpoint(&self) -> bool {
+        self.checkpoint().exists() || self.previous_checkpoint().exists()
+    }
+
+    /// Loads the last checkpoint, or the previous one where the last cannot be read (its
+    /// failure logged); fails naming the files when neither can. `fresh` gives a new
+    /// optimiser for each attempt.
+    fn load_latest<M: Module>(
+        &self,
+        model: M,
+        fresh: impl Fn() -> ModuleOptimizer,
+    ) -> Result<(M, ModuleOptimizer, CheckpointState)> {
+        let last = self.load_checkpoint(&self.checkpoint(), model.clone(), fresh());
+        let previous = self.previous_checkpoint();
+        match last {
+            Ok(loaded) => Ok(loaded),
+            Err(e) if previous.join("state.json").exists() => {
+                let note = format!("{e:#}; resuming from {} instead", previous.display());
+                eprintln!("warning: {note}");
+                self.log(&format!("warning: {note}"))?;
+                self.load_checkpoint(&previous, model, fresh())
+                    .with_context(|| format!("after: {e:#}"))
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// Loads the checkpoint in `dir`: its state, model and optimiser.
     fn load_checkpoint<M: Module>(
         &self,
+        dir: &Path,
         model: M,
         optim: ModuleOptimizer,
     ) -> Result<(M, ModuleOptimizer, CheckpointState)> {
-        let dir = self.checkpoint();
         let state_path = dir.join("state.json");
         let state: CheckpointState = serde_json::from_slice(
             &std::fs::read(&state_path)
@@ -418,8 +450,8 @@ impl Trainer {
                 run.path.display()
             );
         }
-        if self.resume && run.checkpoint().join("state.json").exists() {
-            let (m, o, state) = run.load_checkpoint(model, optim)?;
+        if self.resume && run.has_checkpoint() {
+            let (m, o, state) = run.load_latest(model, || self.optimizer())?;
             if state.seed != self.seed {
                 bail!(
                     "{}: checkpoint seed {} differs from the config's {}",

@@ -299,3 +299,60 @@ fn a_run_directory_is_locked_while_it_is_open() {
     drop(copy);
     assert!(RunDir::create(runs.path()).is_ok());
 }
+
+#[test]
+fn a_corrupt_last_checkpoint_resumes_from_the_previous_one() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (_d, train, val) = dataset();
+    let dev = Device::flex();
+    let ad = dev.clone().autodiff();
+    let obj = objective(&train, &val, &dev, &ad);
+    let runs = tempfile::tempdir().unwrap();
+    dev.seed(5);
+    let whole = RunDir::create(&runs.path().join("whole")).unwrap();
+    let full = trainer(8, &ad)
+        .run(&obj, vae_config().init(&ad), &whole, "vae")
+        .unwrap();
+    // checkpoints at steps 3 and 6, then 7 where the run stops: the last two are kept
+    let resume_after = |name: &str, damage: &dyn Fn(&RunDir)| {
+        dev.seed(5);
+        let run = RunDir::create(&runs.path().join(name)).unwrap();
+        let mut first = trainer(8, &ad);
+        first.stop_after = Some(7);
+        first
+            .run(&obj, vae_config().init(&ad), &run, "vae")
+            .unwrap();
+        damage(&run);
+        dev.seed(999);
+        let mut second = trainer(8, &ad);
+        second.resume = true;
+        (second.run(&obj, vae_config().init(&ad), &run, "vae"), run)
+    };
+    let truncate = |run: &RunDir| {
+        let f = run.checkpoint().join("model.bpk");
+        let bytes = std::fs::read(&f).unwrap();
+        std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    };
+    let garble = |run: &RunDir| {
+        std::fs::write(run.checkpoint().join("state.json"), b"{\"step\": 7, \"se").unwrap();
+    };
+    for (name, damage) in [
+        ("torn", &truncate as &dyn Fn(&RunDir)),
+        ("garbled", &garble),
+    ] {
+        let (rest, run) = resume_after(name, damage);
+        let rest = rest.unwrap();
+        assert_eq!(params(&rest.model), params(&full.model), "{name}");
+        assert_eq!(rest.validation.rows, full.validation.rows, "{name}");
+        let log = std::fs::read_to_string(run.path.join("train.log")).unwrap();
+        assert!(log.contains("resumed at step 6"), "{name}: {log}");
+        assert!(log.contains("checkpoint.old instead"), "{name}: {log}");
+    }
+    // with both damaged the run stops, naming the file
+    let (rest, _run) = resume_after("both", &|run: &RunDir| {
+        truncate(run);
+        std::fs::write(run.previous_checkpoint().join("state.json"), b"[]").unwrap();
+    });
+    let err = format!("{:#}", rest.unwrap_err());
+    assert!(err.contains("checkpoint.old/state.json"), "{err}");
+}
