@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use burn::module::{ModuleVisitor, Param};
+use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -128,6 +128,63 @@ struct CheckpointState {
     step: usize,
     /// The run seed.
     seed: u64,
+}
+
+/// Numbers the parameters of a module 0, 1, 2, … in traversal order.
+struct SequentialIds(u64);
+
+impl SequentialIds {
+    fn next(&mut self) -> ParamId {
+        self.0 += 1;
+        ParamId::from(self.0 - 1)
+    }
+}
+
+impl ModuleMapper for SequentialIds {
+    fn map_float<const D: usize>(&mut self, mut param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        param.id = self.next();
+        param
+    }
+
+    fn map_int<const D: usize>(
+        &mut self,
+        mut param: Param<Tensor<D, Int>>,
+    ) -> Param<Tensor<D, Int>> {
+        param.id = self.next();
+        param
+    }
+
+    fn map_bool<const D: usize>(
+        &mut self,
+        mut param: Param<Tensor<D, Bool>>,
+    ) -> Param<Tensor<D, Bool>> {
+        param.id = self.next();
+        param
+    }
+}
+
+/// `module` with its parameters numbered in traversal order instead of Burn's random ids, so
+/// that the same seed writes the same checkpoint bytes (the optimiser's record is keyed and
+/// ordered by these ids).
+pub fn sequential_ids<M: Module>(module: M) -> M {
+    module.map(&mut SequentialIds(0))
+}
+
+/// Writes the optimiser's state to `path` with its tensors in name order (Burn writes them in
+/// the order of a randomly seeded hash map), so that the same state gives the same bytes.
+fn save_optimizer(optim: &ModuleOptimizer, path: &Path) -> Result<()> {
+    let reader = burn_pack::Reader::from_bytes(optim.into_bytes()?)?;
+    let (scalars, metadata) = (reader.scalars().clone(), reader.metadata().clone());
+    let mut tensors = reader.into_tensors()?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (key, value) in &scalars {
+        writer = writer.with_scalar(key, *value);
+    }
+    for (key, value) in &metadata {
+        writer = writer.with_metadata(key, value);
+    }
+    Ok(writer.write_to_file(path)?)
 }
 
 /// The lock file of a run directory.
@@ -249,9 +306,9 @@ impl RunDir {
             .clone()
             .save_file(tmp.join("model.bpk"))
             .with_context(|| format!("{}: cannot save the model", tmp.display()))?;
-        optim
-            .save(tmp.join("optim.bpk"))
-            .with_context(|| format!("{}: cannot save the optimiser", tmp.display()))?;
+        let optim_file = tmp.join("optim.bpk");
+        save_optimizer(optim, &optim_file)
+            .with_context(|| format!("{}: cannot save the optimiser", optim_file.display()))?;
         std::fs::write(tmp.join("state.json"), serde_json::to_vec_pretty(state)?)?;
         let (ckpt, old) = (self.checkpoint(), self.previous_checkpoint());
         if ckpt.exists() {
@@ -440,7 +497,7 @@ impl Trainer {
             run.path.join("validation.csv"),
         );
 
-        let mut model = model;
+        let mut model = sequential_ids(model);
         let mut optim = self.optimizer();
         let mut start = 0;
         run.settle()?;

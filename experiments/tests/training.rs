@@ -356,3 +356,33 @@ fn a_corrupt_last_checkpoint_resumes_from_the_previous_one() {
     let err = format!("{:#}", rest.unwrap_err());
     assert!(err.contains("checkpoint.old/state.json"), "{err}");
 }
+
+#[test]
+fn the_same_seed_writes_the_same_checkpoint_bytes() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (_d, train, val) = dataset();
+    let dev = Device::flex();
+    let ad = dev.clone().autodiff();
+    let obj = objective(&train, &val, &dev, &ad);
+    let runs = tempfile::tempdir().unwrap();
+    let bytes: Vec<Vec<Vec<u8>>> = ["a", "b"]
+        .iter()
+        .map(|name| {
+            dev.seed(5);
+            let run = RunDir::create(&runs.path().join(name)).unwrap();
+            trainer(8, &ad)
+                .run(&obj, vae_config().init(&ad), &run, "vae")
+                .unwrap();
+            ["model.bpk", "optim.bpk", "state.json"]
+                .iter()
+                .map(|f| std::fs::read(run.checkpoint().join(f)).unwrap())
+                .collect()
+        })
+        .collect();
+    for (f, (a, b)) in ["model.bpk", "optim.bpk", "state.json"]
+        .iter()
+        .zip(bytes[0].iter().zip(&bytes[1]))
+    {
+        assert!(a == b, "{f} differs between two runs of one seed");
+    }
+}
