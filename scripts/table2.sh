@@ -56,10 +56,19 @@ train global --variant global_keypose
 train no-losses --without-condition-losses
 RUNLIST=("${NAMES[@]/#/$OUT/tiny-control-}")
 DOC="${DOC:-docs/table2_columns_tiny.md}"
+# the sampler's scales as the config sets them (the paper's w = 7.5 and w_c = w where it does not)
+setting() { # SECTION KEY DEFAULT
+  awk -v section="[$1]" -v key="$2" -v fallback="$3" '
+    /^\[/ { inside = ($0 == section) }
+    inside && $1 == key { value = $3 }
+    END { print (value == "" ? fallback : value) }' "$CONFIG"
+}
+W=$(setting diffusion guidance 7.5)
+W_C=$(setting control condition_guidance "$W")
 {
   echo "# Tables 2 and A1 on the embedded data, every column"
   echo
-  echo "Written by \`scripts/table2.sh\` (CONTROL_STEPS=${CONTROL_STEPS:-the tiny default}): the five generators trained alike on the frozen tiny MLD of \`scripts/main.sh\`, scored with \`$RUNS/tiny-evaluator\` on the test split (mean ± 95 % CI over the config's replications), text guided by w = 7.5 and conditions by w_c = 2.5. The MLD without control, real motion and the VAE floor come from the full method's report."
+  echo "Written by \`scripts/table2.sh\` (CONTROL_STEPS=${CONTROL_STEPS:-the tiny default}): the five generators trained alike on the frozen tiny MLD of \`scripts/main.sh\`, scored with \`$RUNS/tiny-evaluator\` on the test split (mean ± 95 % CI over the config's replications), text guided by w = $W and conditions by w_c = $W_C. The MLD without control, real motion and the VAE floor come from the full method's report."
   for protocol in average cross; do
     echo
     echo "## ${protocol^} protocol"
