@@ -1,5 +1,7 @@
 //! The training loop on a micro VAE over a small procedural dataset: learning happens, resume
-//! is exact, a NaN stops the run and keeps the last good checkpoint.
+//! is exact, a NaN stops the run and keeps the last good checkpoint, a torn or garbled last
+//! checkpoint falls back to the previous one, one seed writes the same checkpoint bytes, and a
+//! run directory is locked while it is open.
 
 use std::sync::Arc;
 
@@ -112,39 +114,70 @@ fn params(m: &MotionVae) -> Vec<f32> {
     out
 }
 
-#[test]
-fn resume_after_n_steps_equals_an_uninterrupted_run_bit_for_bit() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let (_d, train, val) = dataset();
+/// The micro VAE objective on a fresh dataset, its devices and an empty runs folder.
+struct Setup {
+    _data: tempfile::TempDir,
+    dev: Device,
+    ad: Device,
+    obj: VaeObjective,
+    runs: tempfile::TempDir,
+}
+
+fn setup() -> Setup {
+    let (data, train, val) = dataset();
     let dev = Device::flex();
     let ad = dev.clone().autodiff();
     let obj = objective(&train, &val, &dev, &ad);
-    let runs = tempfile::tempdir().unwrap();
+    Setup {
+        _data: data,
+        dev,
+        ad,
+        obj,
+        runs: tempfile::tempdir().unwrap(),
+    }
+}
 
-    dev.seed(5);
-    let whole = RunDir::create(&runs.path().join("whole")).unwrap();
-    let full = trainer(8, &ad)
-        .run(&obj, vae_config().init(&ad), &whole, "vae")
-        .unwrap();
+impl Setup {
+    /// The run `runs/name` of `trainer`, from weights drawn with seed 5.
+    fn train(
+        &self,
+        name: &str,
+        trainer: Trainer,
+    ) -> (Result<experiments::train::TrainOutcome<MotionVae>>, RunDir) {
+        self.dev.seed(5);
+        let run = RunDir::create(&self.runs.path().join(name)).unwrap();
+        let out = trainer.run(&self.obj, vae_config().init(&self.ad), &run, "vae");
+        (out, run)
+    }
+
+    /// `train` resumed by a fresh trainer of `steps` (weights drawn with another seed).
+    fn resume(
+        &self,
+        run: &RunDir,
+        steps: usize,
+    ) -> Result<experiments::train::TrainOutcome<MotionVae>> {
+        self.dev.seed(12345);
+        let mut t = trainer(steps, &self.ad);
+        t.resume = true;
+        t.run(&self.obj, vae_config().init(&self.ad), run, "vae")
+    }
+}
+
+#[test]
+fn resume_after_n_steps_equals_an_uninterrupted_run_bit_for_bit() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let s = setup();
+    let full = s.train("whole", trainer(8, &s.ad)).0.unwrap();
     assert_eq!(full.steps, 8);
     assert_eq!(full.metrics.rows.len(), 8);
 
-    dev.seed(5);
-    let split = RunDir::create(&runs.path().join("split")).unwrap();
-    let mut first = trainer(8, &ad);
+    let mut first = trainer(8, &s.ad);
     first.stop_after = Some(4);
-    let part = first
-        .run(&obj, vae_config().init(&ad), &split, "vae")
-        .unwrap();
-    assert_eq!(part.steps, 4);
+    let (part, split) = s.train("split", first);
+    assert_eq!(part.unwrap().steps, 4);
     assert!(split.model_file().is_file());
     // a fresh process would start from other random weights: resume must load them
-    dev.seed(12345);
-    let mut second = trainer(8, &ad);
-    second.resume = true;
-    let rest = second
-        .run(&obj, vae_config().init(&ad), &split, "vae")
-        .unwrap();
+    let rest = s.resume(&split, 8).unwrap();
     assert_eq!(rest.steps, 8);
 
     let losses = |t: &experiments::train::Table| t.rows.iter().map(|r| r[2]).collect::<Vec<_>>();
@@ -303,30 +336,16 @@ fn a_run_directory_is_locked_while_it_is_open() {
 #[test]
 fn a_corrupt_last_checkpoint_resumes_from_the_previous_one() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let (_d, train, val) = dataset();
-    let dev = Device::flex();
-    let ad = dev.clone().autodiff();
-    let obj = objective(&train, &val, &dev, &ad);
-    let runs = tempfile::tempdir().unwrap();
-    dev.seed(5);
-    let whole = RunDir::create(&runs.path().join("whole")).unwrap();
-    let full = trainer(8, &ad)
-        .run(&obj, vae_config().init(&ad), &whole, "vae")
-        .unwrap();
+    let s = setup();
+    let full = s.train("whole", trainer(8, &s.ad)).0.unwrap();
     // checkpoints at steps 3 and 6, then 7 where the run stops: the last two are kept
     let resume_after = |name: &str, damage: &dyn Fn(&RunDir)| {
-        dev.seed(5);
-        let run = RunDir::create(&runs.path().join(name)).unwrap();
-        let mut first = trainer(8, &ad);
+        let mut first = trainer(8, &s.ad);
         first.stop_after = Some(7);
-        first
-            .run(&obj, vae_config().init(&ad), &run, "vae")
-            .unwrap();
+        let (part, run) = s.train(name, first);
+        part.unwrap();
         damage(&run);
-        dev.seed(999);
-        let mut second = trainer(8, &ad);
-        second.resume = true;
-        (second.run(&obj, vae_config().init(&ad), &run, "vae"), run)
+        (s.resume(&run, 8), run)
     };
     let truncate = |run: &RunDir| {
         let f = run.checkpoint().join("model.bpk");
@@ -360,19 +379,12 @@ fn a_corrupt_last_checkpoint_resumes_from_the_previous_one() {
 #[test]
 fn the_same_seed_writes_the_same_checkpoint_bytes() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let (_d, train, val) = dataset();
-    let dev = Device::flex();
-    let ad = dev.clone().autodiff();
-    let obj = objective(&train, &val, &dev, &ad);
-    let runs = tempfile::tempdir().unwrap();
+    let s = setup();
     let bytes: Vec<Vec<Vec<u8>>> = ["a", "b"]
         .iter()
         .map(|name| {
-            dev.seed(5);
-            let run = RunDir::create(&runs.path().join(name)).unwrap();
-            trainer(8, &ad)
-                .run(&obj, vae_config().init(&ad), &run, "vae")
-                .unwrap();
+            let (out, run) = s.train(name, trainer(8, &s.ad));
+            out.unwrap();
             ["model.bpk", "optim.bpk", "state.json"]
                 .iter()
                 .map(|f| std::fs::read(run.checkpoint().join(f)).unwrap())
