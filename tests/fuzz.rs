@@ -1,0 +1,108 @@
+//! Seeded corruption of every kind of file the workspace parses: `.npy` arrays, HumanML3D
+//! caption files, `keyposes.csv`, TOML configs and Burn weight files. Each parser must return
+//! an error or a value, never panic.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+use burn::module::Module;
+use burn::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Mutated copies of `valid` per seed: a flipped byte, a truncation, inserted noise, a deleted
+/// or a repeated slice.
+fn mutants(valid: &[u8], count: u64) -> Vec<(u64, Vec<u8>)> {
+    (0..count)
+        .map(|seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut b = valid.to_vec();
+            for _ in 0..rng.random_range(1..4) {
+                let at = rng.random_range(0..=b.len());
+                match rng.random_range(0..5) {
+                    0 if !b.is_empty() => {
+                        let i = at.min(b.len() - 1);
+                        b[i] ^= 1 << rng.random_range(0..8);
+                    }
+                    1 => b.truncate(at),
+                    2 => {
+                        let noise: Vec<u8> =
+                            (0..rng.random_range(1..16)).map(|_| rng.random()).collect();
+                        b.splice(at..at, noise);
+                    }
+                    3 => {
+                        let end = (at + rng.random_range(1..64)).min(b.len());
+                        b.drain(at..end);
+                    }
+                    _ => {
+                        let end = (at + rng.random_range(1..64)).min(b.len());
+                        let copy = b[at..end].to_vec();
+                        b.splice(at..at, copy);
+                    }
+                }
+            }
+            (seed, b)
+        })
+        .collect()
+}
+
+/// Writes each mutant of `valid` to `file` and parses it with `parse`; fails listing the seeds
+/// that panicked.
+fn never_panics(file: &Path, valid: &[u8], count: u64, parse: impl Fn(&Path)) {
+    assert!(
+        catch_unwind(AssertUnwindSafe(|| {
+            std::fs::write(file, valid).unwrap();
+            parse(file)
+        }))
+        .is_ok(),
+        "{}: the valid file itself panics",
+        file.display()
+    );
+    let mut panicked = Vec::new();
+    for (seed, bytes) in mutants(valid, count) {
+        std::fs::write(file, &bytes).unwrap();
+        if catch_unwind(AssertUnwindSafe(|| parse(file))).is_err() {
+            panicked.push(seed);
+        }
+    }
+    assert!(
+        panicked.is_empty(),
+        "{}: seeds {panicked:?} panic",
+        file.display()
+    );
+}
+
+#[test]
+fn corrupt_files_give_errors_not_panics() {
+    std::panic::set_hook(Box::new(|_| {})); // the panics are counted, not printed
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let values: Vec<f32> = (0..12).map(|i| i as f32 * 0.5).collect();
+    let npy = motion::io::npy_bytes(&[3, 4], &values).unwrap();
+    never_panics(&d.join("a.npy"), &npy, 1000, |f| {
+        let _ = motion::io::read_npy_f32(f);
+    });
+    let caption = b"a person walks forward.#a/DET person/NOUN walk/VERB forward/ADV#0.0#0.0\n\
+a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
+    never_panics(&d.join("000001.txt"), caption, 1000, |f| {
+        let _ = data::captions::read_caption_file(f);
+    });
+    let keyposes = b"id,caption_index,action_word,frames,window_start,window_end\n\
+000000,0,walk,29,0,59\n000000,1,walk,29 31,0,59\n";
+    never_panics(&d.join("keyposes.csv"), keyposes, 1000, |f| {
+        let _ = data::keypose::KeyposeTable::read(f);
+    });
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let toml = std::fs::read(repo.join("configs/micro.toml")).unwrap();
+    never_panics(&d.join("config.toml"), &toml, 1000, |f| {
+        let _ = experiments::config::ExperimentConfig::read(f);
+    });
+    let device = Device::flex();
+    let linear = burn::nn::LinearConfig::new(4, 3).init(&device);
+    let weights = d.join("valid.bpk");
+    linear.clone().save_file(&weights).unwrap();
+    let bpk = std::fs::read(&weights).unwrap();
+    never_panics(&d.join("model.bpk"), &bpk, 1000, |f| {
+        let _ = linear.clone().try_load_file(f);
+    });
+}
