@@ -49,15 +49,10 @@ fn mutants(valid: &[u8], count: u64) -> Vec<(u64, Vec<u8>)> {
 /// Writes each mutant of `valid` to `file` and parses it with `parse`; fails listing the seeds
 /// that panicked.
 fn never_panics(file: &Path, valid: &[u8], count: u64, parse: impl Fn(&Path)) {
-    assert!(
-        catch_unwind(AssertUnwindSafe(|| {
-            std::fs::write(file, valid).unwrap();
-            parse(file)
-        }))
-        .is_ok(),
-        "{}: the valid file itself panics",
-        file.display()
-    );
+    std::fs::write(file, valid).unwrap();
+    parse(file);
+    // the panics are counted, not printed; the default hook is back for the verdict
+    std::panic::set_hook(Box::new(|_| {}));
     let mut panicked = Vec::new();
     for (seed, bytes) in mutants(valid, count) {
         std::fs::write(file, &bytes).unwrap();
@@ -65,6 +60,7 @@ fn never_panics(file: &Path, valid: &[u8], count: u64, parse: impl Fn(&Path)) {
             panicked.push(seed);
         }
     }
+    let _ = std::panic::take_hook();
     assert!(
         panicked.is_empty(),
         "{}: seeds {panicked:?} panic",
@@ -74,7 +70,6 @@ fn never_panics(file: &Path, valid: &[u8], count: u64, parse: impl Fn(&Path)) {
 
 #[test]
 fn corrupt_files_give_errors_not_panics() {
-    std::panic::set_hook(Box::new(|_| {})); // the panics are counted, not printed
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let values: Vec<f32> = (0..12).map(|i| i as f32 * 0.5).collect();
