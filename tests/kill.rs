@@ -1,0 +1,144 @@
+//! Training under SIGKILL: each stage on `configs/micro.toml` is killed at seeded random moments
+//! and resumed with `--resume` until it finishes; its checkpoint, `metrics.csv` and
+//! `validation.csv` must equal an uninterrupted run's byte for byte. `S2A_KILLS=N` sets the
+//! kill points per stage (default 4; `S2A_KILLS=10` is the longer variant).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn s2a(args: &[String]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_s2a"));
+    c.args(args).current_dir(repo());
+    c
+}
+
+fn ok(args: &[String]) {
+    let out = s2a(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn strings(a: &[&str]) -> Vec<String> {
+    a.iter().map(|s| s.to_string()).collect()
+}
+
+/// The files an uninterrupted run and a killed-and-resumed one must share.
+fn outcome(run: &Path) -> Vec<(String, Vec<u8>)> {
+    [
+        "checkpoint/model.bpk",
+        "checkpoint/optim.bpk",
+        "checkpoint/state.json",
+    ]
+    .into_iter()
+    .chain(["metrics.csv", "validation.csv"])
+    .map(|f| {
+        (
+            f.to_string(),
+            std::fs::read(run.join(f)).unwrap_or_default(),
+        )
+    })
+    .collect()
+}
+
+/// Runs `stage` into `run` uninterrupted, then into `killed` under `kills` seeded SIGKILLs
+/// (each resuming the last), then to the end; compares the two.
+fn killed_equals_uninterrupted(
+    stage: &[String],
+    run: &Path,
+    killed: &Path,
+    kills: usize,
+    seed: u64,
+) {
+    let args = |dir: &Path, resume: bool| {
+        let mut a = stage.to_vec();
+        a.extend(["--run".to_string(), dir.to_str().unwrap().to_string()]);
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    };
+    let start = Instant::now();
+    ok(&args(run, false));
+    let whole = start.elapsed();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut landed = 0;
+    for k in 0..kills {
+        let at = whole.mul_f64(rng.random_range(0.05..1.0));
+        let mut child = s2a(&args(killed, k > 0))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(at);
+        if child.try_wait().unwrap().is_none() {
+            landed += 1;
+        }
+        child.kill().ok(); // SIGKILL
+        child.wait().unwrap();
+    }
+    ok(&args(killed, true));
+    for ((name, want), (_, got)) in outcome(run).into_iter().zip(outcome(killed)) {
+        assert!(
+            !want.is_empty(),
+            "{name} missing from the uninterrupted run"
+        );
+        assert!(
+            want == got,
+            "{}: {name} differs after {landed} kills",
+            stage[0]
+        );
+    }
+    assert!(
+        landed > 0,
+        "{}: no kill landed before the run ended",
+        stage[0]
+    );
+}
+
+#[test]
+fn every_stage_killed_at_random_moments_resumes_to_the_same_bytes() {
+    let kills: usize = std::env::var("S2A_KILLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(4);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let root = d.join("mini");
+    let root_s = root.to_str().unwrap();
+    ok(&strings(&[
+        "synth", "--out", root_s, "--clips", "40", "--seed", "2",
+    ]));
+    ok(&strings(&["prepare", root_s, "--mirror"]));
+    let config = repo().join("configs/micro.toml");
+    let stage = |name: &str, extra: &[&Path]| {
+        let mut a = strings(&[name, "--config", config.to_str().unwrap(), "--data", root_s]);
+        for (flag, dir) in ["--vae", "--mld"].iter().zip(extra) {
+            a.extend([flag.to_string(), dir.to_str().unwrap().to_string()]);
+        }
+        a
+    };
+    let (vae, mld) = (d.join("vae"), d.join("mld"));
+    let runs = [
+        (stage("train-vae", &[]), vae.clone()),
+        (stage("train-mld", &[&vae]), mld.clone()),
+        (stage("train-evaluator", &[]), d.join("evaluator")),
+    ];
+    for (k, (args, run)) in runs.iter().enumerate() {
+        let killed = d.join(format!("killed-{k}"));
+        killed_equals_uninterrupted(args, run, &killed, kills, k as u64);
+    }
+    let mut control = stage("train-control", &[]);
+    control.extend(["--mld".into(), mld.to_str().unwrap().into()]);
+    killed_equals_uninterrupted(&control, &d.join("control"), &d.join("killed-c"), kills, 9);
+}
