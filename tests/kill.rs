@@ -1,7 +1,9 @@
 //! Training under SIGKILL: each stage on `configs/micro.toml` is killed at seeded random moments
 //! and resumed with `--resume` until it finishes; its checkpoint, `metrics.csv` and
 //! `validation.csv` must equal an uninterrupted run's byte for byte. `S2A_KILLS=N` sets the
-//! kill points per stage (default 4; `S2A_KILLS=10` is the longer variant).
+//! kill points per stage (default 4; `S2A_KILLS=10` is the longer variant). Crashes
+//! placed exactly (`S2A_CRASH_AT`) inside a checkpoint write and between its two renames
+//! resume to the same bytes too.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -141,4 +143,48 @@ fn every_stage_killed_at_random_moments_resumes_to_the_same_bytes() {
     let mut control = stage("train-control", &[]);
     control.extend(["--mld".into(), mld.to_str().unwrap().into()]);
     killed_equals_uninterrupted(&control, &d.join("control"), &d.join("killed-c"), kills, 9);
+}
+
+#[test]
+fn crashes_inside_a_checkpoint_write_and_between_its_renames_resume_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let root = d.join("mini");
+    let root_s = root.to_str().unwrap();
+    ok(&strings(&[
+        "synth", "--out", root_s, "--clips", "40", "--seed", "2",
+    ]));
+    ok(&strings(&["prepare", root_s, "--mirror"]));
+    let config = repo().join("configs/micro.toml");
+    let args = |run: &Path, resume: bool| {
+        let mut a = strings(&[
+            "train-vae",
+            "--config",
+            config.to_str().unwrap(),
+            "--data",
+            root_s,
+        ]);
+        a.extend(["--run".to_string(), run.to_str().unwrap().to_string()]);
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    };
+    let whole = d.join("whole");
+    ok(&args(&whole, false));
+    // micro's VAE writes checkpoints at steps 100 and 200
+    for point in ["checkpoint-write", "between-renames"] {
+        for n in 1..=2 {
+            let run = d.join(format!("{point}-{n}"));
+            let crashed = s2a(&args(&run, false))
+                .env("S2A_CRASH_AT", format!("{point}:{n}"))
+                .output()
+                .unwrap();
+            assert!(!crashed.status.success(), "{point}:{n} did not crash");
+            ok(&args(&run, true));
+            for ((name, want), (_, got)) in outcome(&whole).into_iter().zip(outcome(&run)) {
+                assert!(want == got, "{point}:{n}: {name} differs");
+            }
+        }
+    }
 }

@@ -187,6 +187,23 @@ fn save_optimizer(optim: &ModuleOptimizer, path: &Path) -> Result<()> {
     Ok(writer.write_to_file(path)?)
 }
 
+/// Fault injection for the crash tests: `S2A_CRASH_AT=POINT:N` aborts the process, as a
+/// SIGKILL would, the `N`-th time (from 1) it reaches `point`: `checkpoint-write` (a
+/// checkpoint's model written, its optimiser not yet) or `between-renames` (the last
+/// checkpoint moved aside, the new one not yet in place).
+fn crash_point(point: &str) {
+    static PASSES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let Ok(spec) = std::env::var("S2A_CRASH_AT") else {
+        return;
+    };
+    if spec.split_once(':').is_some_and(|(name, n)| {
+        name == point
+            && n.parse() == Ok(PASSES.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1)
+    }) {
+        std::process::abort();
+    }
+}
+
 /// The lock file of a run directory.
 pub const LOCK: &str = "lock";
 
@@ -306,6 +323,7 @@ impl RunDir {
             .clone()
             .save_file(tmp.join("model.bpk"))
             .with_context(|| format!("{}: cannot save the model", tmp.display()))?;
+        crash_point("checkpoint-write");
         let optim_file = tmp.join("optim.bpk");
         save_optimizer(optim, &optim_file)
             .with_context(|| format!("{}: cannot save the optimiser", optim_file.display()))?;
@@ -317,6 +335,7 @@ impl RunDir {
             }
             std::fs::rename(&ckpt, &old)?;
         }
+        crash_point("between-renames");
         std::fs::rename(&tmp, &ckpt)
             .with_context(|| format!("{}: cannot move the checkpoint in place", ckpt.display()))?;
         Ok(())
