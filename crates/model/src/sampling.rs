@@ -151,17 +151,7 @@ impl<'a> GuidedEps<'a> {
         let eps_c = eps.slice(s![b..2 * b, .., ..]);
         guide(eps_u, eps_c, w)
     }
-}
 
-impl NoisePredictor for GuidedEps<'_> {
-    fn eps(&mut self, z: Tensor<3>, t: usize) -> Tensor<3> {
-        let b = z.dims()[0];
-        let output = self.guided_output(z.clone(), t);
-        self.schedule.eps_of(output, z, &vec![t; b])
-    }
-}
-
-impl GuidedEps<'_> {
     /// The guided combination of the network's outputs at `(z_t, t)`.
     fn guided_output(&mut self, z: Tensor<3>, t: usize) -> Tensor<3> {
         let (model, conditions, w, wiring) = match self.guidance {
@@ -203,6 +193,14 @@ impl GuidedEps<'_> {
                 }
             }
         }
+    }
+}
+
+impl NoisePredictor for GuidedEps<'_> {
+    fn eps(&mut self, z: Tensor<3>, t: usize) -> Tensor<3> {
+        let b = z.dims()[0];
+        let output = self.guided_output(z.clone(), t);
+        self.schedule.eps_of(output, z, &vec![t; b])
     }
 }
 
