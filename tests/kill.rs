@@ -1,9 +1,9 @@
 //! Training under SIGKILL: each stage on `configs/micro.toml` is killed at seeded random moments
 //! and resumed with `--resume` until it finishes; its checkpoint, `metrics.csv` and
 //! `validation.csv` must equal an uninterrupted run's byte for byte. `S2A_KILLS=N` sets the
-//! kill points per stage (default 4; `S2A_KILLS=10` is the longer variant). Crashes
-//! placed exactly (`S2A_CRASH_AT`) inside a checkpoint write and between its two renames
-//! resume to the same bytes too.
+//! kill points per stage (default 4; `S2A_KILLS=10` is the longer variant). Crashes and
+//! full disks placed exactly (`S2A_CRASH_AT`, `S2A_DISK_FULL_AT`) inside a checkpoint write and
+//! between its two renames resume to the same bytes too.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -146,7 +146,7 @@ fn every_stage_killed_at_random_moments_resumes_to_the_same_bytes() {
 }
 
 #[test]
-fn crashes_inside_a_checkpoint_write_and_between_its_renames_resume_to_the_same_bytes() {
+fn crashes_and_full_disks_inside_a_checkpoint_write_resume_to_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let root = d.join("mini");
@@ -172,18 +172,34 @@ fn crashes_inside_a_checkpoint_write_and_between_its_renames_resume_to_the_same_
     };
     let whole = d.join("whole");
     ok(&args(&whole, false));
-    // micro's VAE writes checkpoints at steps 100 and 200
-    for point in ["checkpoint-write", "between-renames"] {
-        for n in 1..=2 {
-            let run = d.join(format!("{point}-{n}"));
-            let crashed = s2a(&args(&run, false))
-                .env("S2A_CRASH_AT", format!("{point}:{n}"))
-                .output()
-                .unwrap();
-            assert!(!crashed.status.success(), "{point}:{n} did not crash");
-            ok(&args(&run, true));
-            for ((name, want), (_, got)) in outcome(&whole).into_iter().zip(outcome(&run)) {
-                assert!(want == got, "{point}:{n}: {name} differs");
+    // micro's VAE writes checkpoints at steps 100 and 200; a full disk stops the run with an
+    // error naming the file, and once there is room again it resumes like a crash does
+    for (fault, message) in [
+        ("S2A_CRASH_AT", None),
+        ("S2A_DISK_FULL_AT", Some("no space left")),
+    ] {
+        for (point, file) in [
+            ("checkpoint-write", "optim.bpk"),
+            ("between-renames", "checkpoint"),
+        ] {
+            for n in 1..=2 {
+                let run = d.join(format!("{fault}-{point}-{n}"));
+                let failed = s2a(&args(&run, false))
+                    .env(fault, format!("{point}:{n}"))
+                    .output()
+                    .unwrap();
+                assert!(!failed.status.success(), "{fault}={point}:{n} did not fail");
+                if let Some(message) = message {
+                    let stderr = String::from_utf8_lossy(&failed.stderr);
+                    assert!(
+                        stderr.contains(message) && stderr.contains(file),
+                        "{stderr}"
+                    );
+                }
+                ok(&args(&run, true));
+                for ((name, want), (_, got)) in outcome(&whole).into_iter().zip(outcome(&run)) {
+                    assert!(want == got, "{fault}={point}:{n}: {name} differs");
+                }
             }
         }
     }

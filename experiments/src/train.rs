@@ -187,21 +187,36 @@ fn save_optimizer(optim: &ModuleOptimizer, path: &Path) -> Result<()> {
     Ok(writer.write_to_file(path)?)
 }
 
-/// Fault injection for the crash tests: `S2A_CRASH_AT=POINT:N` aborts the process, as a
-/// SIGKILL would, the `N`-th time (from 1) it reaches `point`: `checkpoint-write` (a
-/// checkpoint's model written, its optimiser not yet) or `between-renames` (the last
-/// checkpoint moved aside, the new one not yet in place).
-fn crash_point(point: &str) {
-    static PASSES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let Ok(spec) = std::env::var("S2A_CRASH_AT") else {
-        return;
+/// Whether `var` (`POINT:N`) names `point` and this is its `N`-th passage (from 1), counted
+/// in `passes`.
+fn hits(var: &str, point: &str, passes: &std::sync::atomic::AtomicUsize) -> bool {
+    let Ok(spec) = std::env::var(var) else {
+        return false;
     };
-    if spec.split_once(':').is_some_and(|(name, n)| {
+    spec.split_once(':').is_some_and(|(name, n)| {
         name == point
-            && n.parse() == Ok(PASSES.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1)
-    }) {
+            && n.parse() == Ok(passes.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1)
+    })
+}
+
+/// Fault injection for the crash tests at `point`: `checkpoint-write` (a checkpoint's model
+/// written, its optimiser not yet) or `between-renames` (the last checkpoint moved aside, the
+/// new one not yet in place). `S2A_CRASH_AT=POINT:N` aborts the process there, as a SIGKILL
+/// would, the `N`-th time; `S2A_DISK_FULL_AT=POINT:N` fails that write as a full disk does.
+fn fault(point: &str) -> std::io::Result<()> {
+    use std::sync::atomic::AtomicUsize;
+    static CRASHES: AtomicUsize = AtomicUsize::new(0);
+    static FULL: AtomicUsize = AtomicUsize::new(0);
+    if hits("S2A_CRASH_AT", point, &CRASHES) {
         std::process::abort();
     }
+    if hits("S2A_DISK_FULL_AT", point, &FULL) {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::StorageFull,
+            "no space left on device (S2A_DISK_FULL_AT)",
+        ));
+    }
+    Ok(())
 }
 
 /// The lock file of a run directory.
@@ -323,9 +338,10 @@ impl RunDir {
             .clone()
             .save_file(tmp.join("model.bpk"))
             .with_context(|| format!("{}: cannot save the model", tmp.display()))?;
-        crash_point("checkpoint-write");
         let optim_file = tmp.join("optim.bpk");
-        save_optimizer(optim, &optim_file)
+        fault("checkpoint-write")
+            .map_err(anyhow::Error::from)
+            .and_then(|()| save_optimizer(optim, &optim_file))
             .with_context(|| format!("{}: cannot save the optimiser", optim_file.display()))?;
         std::fs::write(tmp.join("state.json"), serde_json::to_vec_pretty(state)?)?;
         let (ckpt, old) = (self.checkpoint(), self.previous_checkpoint());
@@ -335,8 +351,8 @@ impl RunDir {
             }
             std::fs::rename(&ckpt, &old)?;
         }
-        crash_point("between-renames");
-        std::fs::rename(&tmp, &ckpt)
+        fault("between-renames")
+            .and_then(|()| std::fs::rename(&tmp, &ckpt))
             .with_context(|| format!("{}: cannot move the checkpoint in place", ckpt.display()))?;
         Ok(())
     }
