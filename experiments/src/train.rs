@@ -253,6 +253,14 @@ impl RunLock {
                     path.display()
                 );
             }
+            // a filesystem without locks (some network mounts) runs unguarded, with a warning
+            Err(std::fs::TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => {
+                eprintln!(
+                    "warning: {}: this filesystem cannot lock ({e}); nothing stops a second \
+                     process on this run directory",
+                    path.display()
+                );
+            }
             Err(std::fs::TryLockError::Error(e)) => {
                 return Err(e).with_context(|| format!("{}: cannot lock", path.display()));
             }
