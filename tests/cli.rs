@@ -1,29 +1,8 @@
 //! End-to-end: the `s2a` binary as a user runs it.
 
-use std::process::Command;
+mod common;
 
-/// Fails the test with the command's stderr unless it succeeded.
-fn assert_ok(out: &std::process::Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-/// Runs `s2a` in the repository root (where `configs/` and `models/` are).
-fn s2a(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_s2a"))
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .expect("run s2a")
-}
-
-/// The repository root.
-fn repo() -> std::path::PathBuf {
-    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use common::{assert_ok, command, mirrored_dataset, repo, s2a};
 
 /// Every number in the JSON file `path`, with its key path; asserts there is at least one.
 fn json_numbers(path: &std::path::Path) -> Vec<(String, f64)> {
@@ -278,18 +257,6 @@ fn embed_writes_rows_in_input_order() {
     ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
-}
-
-/// A procedural dataset of `clips` clips drawn with `seed`, prepared with mirrored copies,
-/// in `dir/mini`.
-fn mirrored_dataset(dir: &std::path::Path, clips: &str, seed: &str) -> std::path::PathBuf {
-    let root = dir.join("mini");
-    let root_s = root.to_str().unwrap();
-    assert_ok(&s2a(&[
-        "synth", "--out", root_s, "--clips", clips, "--seed", seed,
-    ]));
-    assert_ok(&s2a(&["prepare", root_s, "--mirror"]));
-    root
 }
 
 /// `configs/micro.toml` as `edit` changes it, written to `dir/name`: the path and the text.
@@ -838,10 +805,7 @@ fn a_locked_run_refuses_a_second_process_and_a_killed_holder_frees_it() {
         a.extend(extra);
         a.into_iter().map(String::from).collect()
     };
-    let run_s2a = |a: Vec<String>| s2a(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    let mut holder = Command::new(env!("CARGO_BIN_EXE_s2a"))
-        .args(args(&[]))
-        .current_dir(repo())
+    let mut holder = command(&args(&[]))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -861,7 +825,7 @@ fn a_locked_run_refuses_a_second_process_and_a_killed_holder_frees_it() {
         );
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
-    let second = run_s2a(args(&["--resume"]));
+    let second = s2a(&args(&["--resume"]));
     assert!(!second.status.success());
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert!(
@@ -871,7 +835,7 @@ fn a_locked_run_refuses_a_second_process_and_a_killed_holder_frees_it() {
     holder.kill().unwrap(); // SIGKILL: the lock file stays behind with the dead pid
     holder.wait().unwrap();
     assert_eq!(std::fs::read_to_string(&lock).unwrap().trim(), pid);
-    assert_ok(&run_s2a(args(&["--resume", "--stop-after", "2"])));
+    assert_ok(&s2a(&args(&["--resume", "--stop-after", "2"])));
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
 }

@@ -5,34 +5,37 @@
 //! full disks placed exactly (`S2A_CRASH_AT`, `S2A_DISK_FULL_AT`) inside a checkpoint write and
 //! between its two renames resume to the same bytes too.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+mod common;
+
+use std::path::Path;
+use std::process::Stdio;
 use std::time::Instant;
 
+use common::{assert_ok, command, mirrored_dataset, repo, s2a};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+/// `stage` (the command and its flags) on the run `dir`, resumed or not.
+fn on_run(stage: &[String], dir: &Path, resume: bool) -> Vec<String> {
+    let mut a = stage.to_vec();
+    a.extend(["--run".to_string(), dir.to_str().unwrap().to_string()]);
+    if resume {
+        a.push("--resume".into());
+    }
+    a
 }
 
-fn s2a(args: &[String]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_s2a"));
-    c.args(args).current_dir(repo());
-    c
-}
-
-fn ok(args: &[String]) {
-    let out = s2a(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-fn strings(a: &[&str]) -> Vec<String> {
-    a.iter().map(|s| s.to_string()).collect()
+/// `s2a NAME --config micro.toml --data ROOT`, then `extra`.
+fn micro_stage(name: &str, root: &Path, extra: &[(&str, &Path)]) -> Vec<String> {
+    let config = repo().join("configs/micro.toml");
+    let mut a: Vec<String> = [name, "--config", config.to_str().unwrap(), "--data"]
+        .map(String::from)
+        .to_vec();
+    a.push(root.to_str().unwrap().into());
+    for (flag, dir) in extra {
+        a.extend([flag.to_string(), dir.to_str().unwrap().to_string()]);
+    }
+    a
 }
 
 /// The files an uninterrupted run and a killed-and-resumed one must share.
@@ -62,22 +65,14 @@ fn killed_equals_uninterrupted(
     kills: usize,
     seed: u64,
 ) {
-    let args = |dir: &Path, resume: bool| {
-        let mut a = stage.to_vec();
-        a.extend(["--run".to_string(), dir.to_str().unwrap().to_string()]);
-        if resume {
-            a.push("--resume".into());
-        }
-        a
-    };
     let start = Instant::now();
-    ok(&args(run, false));
+    assert_ok(&s2a(&on_run(stage, run, false)));
     let whole = start.elapsed();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut landed = 0;
     for k in 0..kills {
         let at = whole.mul_f64(rng.random_range(0.05..1.0));
-        let mut child = s2a(&args(killed, k > 0))
+        let mut child = command(&on_run(stage, killed, k > 0))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -89,7 +84,7 @@ fn killed_equals_uninterrupted(
         child.kill().ok(); // SIGKILL
         child.wait().unwrap();
     }
-    ok(&args(killed, true));
+    assert_ok(&s2a(&on_run(stage, killed, true)));
     for ((name, want), (_, got)) in outcome(run).into_iter().zip(outcome(killed)) {
         assert!(
             !want.is_empty(),
@@ -116,62 +111,36 @@ fn every_stage_killed_at_random_moments_resumes_to_the_same_bytes() {
         .unwrap_or(4);
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let root = d.join("mini");
-    let root_s = root.to_str().unwrap();
-    ok(&strings(&[
-        "synth", "--out", root_s, "--clips", "40", "--seed", "2",
-    ]));
-    ok(&strings(&["prepare", root_s, "--mirror"]));
-    let config = repo().join("configs/micro.toml");
-    let stage = |name: &str, extra: &[&Path]| {
-        let mut a = strings(&[name, "--config", config.to_str().unwrap(), "--data", root_s]);
-        for (flag, dir) in ["--vae", "--mld"].iter().zip(extra) {
-            a.extend([flag.to_string(), dir.to_str().unwrap().to_string()]);
-        }
-        a
-    };
+    let root = mirrored_dataset(d, "40", "2");
     let (vae, mld) = (d.join("vae"), d.join("mld"));
     let runs = [
-        (stage("train-vae", &[]), vae.clone()),
-        (stage("train-mld", &[&vae]), mld.clone()),
-        (stage("train-evaluator", &[]), d.join("evaluator")),
+        (micro_stage("train-vae", &root, &[]), vae.clone()),
+        (
+            micro_stage("train-mld", &root, &[("--vae", &vae)]),
+            mld.clone(),
+        ),
+        (
+            micro_stage("train-evaluator", &root, &[]),
+            d.join("evaluator"),
+        ),
+        (
+            micro_stage("train-control", &root, &[("--mld", &mld)]),
+            d.join("control"),
+        ),
     ];
-    for (k, (args, run)) in runs.iter().enumerate() {
+    for (k, (stage, run)) in runs.iter().enumerate() {
         let killed = d.join(format!("killed-{k}"));
-        killed_equals_uninterrupted(args, run, &killed, kills, k as u64);
+        killed_equals_uninterrupted(stage, run, &killed, kills, k as u64);
     }
-    let mut control = stage("train-control", &[]);
-    control.extend(["--mld".into(), mld.to_str().unwrap().into()]);
-    killed_equals_uninterrupted(&control, &d.join("control"), &d.join("killed-c"), kills, 9);
 }
 
 #[test]
 fn crashes_and_full_disks_inside_a_checkpoint_write_resume_to_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let root = d.join("mini");
-    let root_s = root.to_str().unwrap();
-    ok(&strings(&[
-        "synth", "--out", root_s, "--clips", "40", "--seed", "2",
-    ]));
-    ok(&strings(&["prepare", root_s, "--mirror"]));
-    let config = repo().join("configs/micro.toml");
-    let args = |run: &Path, resume: bool| {
-        let mut a = strings(&[
-            "train-vae",
-            "--config",
-            config.to_str().unwrap(),
-            "--data",
-            root_s,
-        ]);
-        a.extend(["--run".to_string(), run.to_str().unwrap().to_string()]);
-        if resume {
-            a.push("--resume".into());
-        }
-        a
-    };
+    let vae = micro_stage("train-vae", &mirrored_dataset(d, "40", "2"), &[]);
     let whole = d.join("whole");
-    ok(&args(&whole, false));
+    assert_ok(&s2a(&on_run(&vae, &whole, false)));
     // micro's VAE writes checkpoints at steps 100 and 200; a full disk stops the run with an
     // error naming the file, and once there is room again it resumes like a crash does
     for (fault, message) in [
@@ -184,7 +153,7 @@ fn crashes_and_full_disks_inside_a_checkpoint_write_resume_to_the_same_bytes() {
         ] {
             for n in 1..=2 {
                 let run = d.join(format!("{fault}-{point}-{n}"));
-                let failed = s2a(&args(&run, false))
+                let failed = command(&on_run(&vae, &run, false))
                     .env(fault, format!("{point}:{n}"))
                     .output()
                     .unwrap();
@@ -196,7 +165,7 @@ fn crashes_and_full_disks_inside_a_checkpoint_write_resume_to_the_same_bytes() {
                         "{stderr}"
                     );
                 }
-                ok(&args(&run, true));
+                assert_ok(&s2a(&on_run(&vae, &run, true)));
                 for ((name, want), (_, got)) in outcome(&whole).into_iter().zip(outcome(&run)) {
                     assert!(want == got, "{fault}={point}:{n}: {name} differs");
                 }
