@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId};
+use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId, ParameterValue};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -134,39 +134,35 @@ struct CheckpointState {
 struct SequentialIds(u64);
 
 impl SequentialIds {
-    fn next(&mut self) -> ParamId {
+    /// `param` with the next number as its id.
+    fn renumber<T: ParameterValue>(&mut self, mut param: Param<T>) -> Param<T> {
+        param.id = ParamId::from(self.0);
         self.0 += 1;
-        ParamId::from(self.0 - 1)
+        param
     }
 }
 
 impl ModuleMapper for SequentialIds {
-    fn map_float<const D: usize>(&mut self, mut param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        param.id = self.next();
-        param
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        self.renumber(param)
     }
 
-    fn map_int<const D: usize>(
-        &mut self,
-        mut param: Param<Tensor<D, Int>>,
-    ) -> Param<Tensor<D, Int>> {
-        param.id = self.next();
-        param
+    fn map_int<const D: usize>(&mut self, param: Param<Tensor<D, Int>>) -> Param<Tensor<D, Int>> {
+        self.renumber(param)
     }
 
     fn map_bool<const D: usize>(
         &mut self,
-        mut param: Param<Tensor<D, Bool>>,
+        param: Param<Tensor<D, Bool>>,
     ) -> Param<Tensor<D, Bool>> {
-        param.id = self.next();
-        param
+        self.renumber(param)
     }
 }
 
 /// `module` with its parameters numbered in traversal order instead of Burn's random ids, so
 /// that the same seed writes the same checkpoint bytes (the optimiser's record is keyed and
 /// ordered by these ids).
-pub fn sequential_ids<M: Module>(module: M) -> M {
+fn sequential_ids<M: Module>(module: M) -> M {
     module.map(&mut SequentialIds(0))
 }
 
@@ -247,7 +243,8 @@ impl RunLock {
             Err(std::fs::TryLockError::WouldBlock) => {
                 let holder = std::fs::read_to_string(&path).unwrap_or_default();
                 anyhow::bail!(
-                    "{}: the run directory is in use by process {} (lock {}); wait for it to                      finish or choose another --run",
+                    "{}: the run directory is in use by process {} (lock {}); wait for it to \
+                     finish or choose another --run",
                     dir.display(),
                     holder.trim(),
                     path.display()

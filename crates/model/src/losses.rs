@@ -125,6 +125,20 @@ const CONTACT_JOINTS: [usize; 4] = [
     motion::skeleton::FEET_RIGHT[1],
 ];
 
+/// Velocities `[B, T−1, J, 3]` (m/s at [`motion::FPS`]) between consecutive frames of
+/// positions `[B, T, J, 3]`.
+fn frame_velocity(x: Tensor<4>) -> Tensor<4> {
+    let t = x.dims()[1];
+    (x.clone().slice(s![.., 1..t, .., ..]) - x.slice(s![.., 0..t - 1, .., ..]))
+        .mul_scalar(motion::FPS)
+}
+
+/// `[B, T−1]`: 1 on the steps between two frames where `mask` `[B, T]` is 1.
+fn step_mask(mask: &Tensor<2>) -> Tensor<2> {
+    let t = mask.dims()[1];
+    mask.clone().slice(s![.., 1..t]) * mask.clone().slice(s![.., 0..t - 1])
+}
+
 /// SmoothL1 against zero of the global velocities (m/s) of the contact joints of `joints`
 /// `[B, T, 22, 3]`, over the steps `t → t+1` where `contact` `[B, T, 4]` (0/1 labels of frame
 /// `t`) marks them grounded and `mask` `[B, T]` holds both frames; `[1]` (0 without any).
@@ -135,16 +149,12 @@ pub fn foot_contact_loss(joints: Tensor<4>, contact: Tensor<3>, mask: &Tensor<2>
         return Tensor::zeros([1], &device);
     }
     let index = Tensor::<1, Int>::from_ints(CONTACT_JOINTS.map(|j| j as i64), &device);
-    let feet = joints.select(2, index);
-    let velocity = (feet.clone().slice(s![.., 1..t, .., ..])
-        - feet.slice(s![.., 0..t - 1, .., ..]))
-    .mul_scalar(motion::FPS);
-    let pairs = mask.clone().slice(s![.., 1..t]) * mask.clone().slice(s![.., 0..t - 1]);
+    let velocity = frame_velocity(joints.select(2, index));
     let grounded = contact
         .slice(s![.., 0..t - 1, ..])
         .greater_elem(0.5)
         .float()
-        * pairs.reshape([b, t - 1, 1]);
+        * step_mask(mask).reshape([b, t - 1, 1]);
     let weight = grounded.unsqueeze_dim::<4>(3);
     let count = weight.clone().sum().mul_scalar(3.0).clamp_min(1.0);
     (smooth_l1(velocity.clone(), velocity.zeros_like()) * weight)
@@ -155,24 +165,20 @@ pub fn foot_contact_loss(joints: Tensor<4>, contact: Tensor<3>, mask: &Tensor<2>
 /// Root-relative velocities `[B, T−1, 21, 3]` (m/s) of joints `[B, T, 22, 3]` at
 /// [`motion::FPS`].
 pub fn relative_velocity(joints: Tensor<4>) -> Tensor<4> {
-    let [_, t, j, _] = joints.dims();
-    let rel = joints.clone().slice(s![.., .., 1..j, ..]) - joints.slice(s![.., .., 0..1, ..]);
-    (rel.clone().slice(s![.., 1..t, .., ..]) - rel.slice(s![.., 0..t - 1, .., ..]))
-        .mul_scalar(motion::FPS)
+    let j = joints.dims()[2];
+    frame_velocity(joints.clone().slice(s![.., .., 1..j, ..]) - joints.slice(s![.., .., 0..1, ..]))
 }
 
 /// SmoothL1 between the root-relative joint velocities of `pred` and `target` (joints
 /// `[B, T, 22, 3]`) over the steps between two frames where `mask` `[B, T]` is 1; `[1]` (0
 /// for fewer than 2 frames).
 fn velocity_loss(pred: Tensor<4>, target: Tensor<4>, mask: &Tensor<2>) -> Tensor<1> {
-    let t = mask.dims()[1];
-    if t < 2 {
+    if mask.dims()[1] < 2 {
         return Tensor::zeros([1], &mask.device());
     }
-    let pairs = mask.clone().slice(s![.., 1..t]) * mask.clone().slice(s![.., 0..t - 1]);
     masked_mean(
         smooth_l1(relative_velocity(pred), relative_velocity(target)),
-        &pairs,
+        &step_mask(mask),
     )
 }
 
@@ -194,20 +200,16 @@ impl VaeLossConfig {
         let target_joints = norm.joints(target.clone()).detach();
         let rec_joints = norm.joints(reconstruction.clone());
         // unweighted, a term is only logged: no gradient path, the same graph as without it
-        let tracked = match self.velocity {
+        let tracked = |weight: f64| match weight {
             0.0 => rec_joints.clone().detach(),
             _ => rec_joints.clone(),
         };
-        let velocity = velocity_loss(tracked.clone(), target_joints.clone(), &mask);
-        let grounded = match self.foot_contact {
-            0.0 => tracked.detach(),
-            _ => rec_joints.clone(),
-        };
+        let velocity = velocity_loss(tracked(self.velocity), target_joints.clone(), &mask);
         let contact = norm
             .denormalize(target.clone())
             .slice(s![.., .., motion::features::FOOT_CONTACT])
             .detach();
-        let foot_contact = foot_contact_loss(grounded, contact, &mask);
+        let foot_contact = foot_contact_loss(tracked(self.foot_contact), contact, &mask);
         let joints = masked_mean(smooth_l1(rec_joints, target_joints), &mask);
         let features = masked_mean(smooth_l1(reconstruction, target), &mask);
         let kl = dist.kl();
