@@ -148,6 +148,9 @@ pub struct DiagnoseReport {
     pub run_guidance: f64,
     /// The run's DDIM steps.
     pub run_steps: usize,
+    /// The timesteps where its sampling stages apply `w` (`diffusion.guidance_interval`;
+    /// every step when absent).
+    pub run_guidance_interval: Option<[usize; 2]>,
     /// RMS of the windows' posterior means: `diffusion.latent_scale` ≈ its inverse gives the
     /// diffusion unit-scale latents.
     pub latent_rms: f64,
@@ -287,6 +290,7 @@ impl DiagnoseArgs {
             evaluator: self.evaluator.clone(),
             run_guidance: run.diffusion.guidance,
             run_steps: run.diffusion.sample_steps,
+            run_guidance_interval: run.diffusion.guidance_interval,
             latent_rms,
             stages: scored,
         };
@@ -568,8 +572,12 @@ impl DiagnoseReport {
             ("diversity", "Diversity"),
             ("recognition", "NN recognition"),
         ];
+        let interval = self
+            .run_guidance_interval
+            .map(|[lo, hi]| format!("; samples guided on timesteps {lo}–{hi} only"))
+            .unwrap_or_default();
         let mut s = format!(
-            "Diagnosis of {} on {} windows of the {} split (posterior means' RMS {:.3})\n\n| stage | motions |",
+            "Diagnosis of {} on {} windows of the {} split (posterior means' RMS {:.3}{interval})\n\n| stage | motions |",
             self.run.display(),
             self.stages.first().map_or(0, |s| s.motions),
             self.split,
