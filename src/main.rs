@@ -8,6 +8,7 @@ use experiments::evaluate::EvaluateArgs;
 use experiments::sample::SampleArgs;
 use experiments::stage::StageArgs;
 use experiments::tables::TablesArgs;
+use experiments::train_align::TrainAlignArgs;
 use experiments::train_control::TrainControlArgs;
 use experiments::train_mld::TrainMldArgs;
 
@@ -39,6 +40,9 @@ enum Command {
     /// Train the trajectory ControlNet, keypose adapter and 3D encoders on a frozen MLD
     /// (--mld RUN).
     TrainControl(TrainControlArgs),
+    /// Train the mapper's 2D encoders against a frozen train-control run (--control RUN):
+    /// L_match + L_recon + L_contrast.
+    TrainAlign(TrainAlignArgs),
     /// Train the T2M evaluator (movement autoencoder, then text and motion encoders) on the
     /// dataset.
     TrainEvaluator(StageArgs),
@@ -49,7 +53,8 @@ enum Command {
     /// windows, the VAE's reconstructions, one-step x0 and DDIM samples over guidance scales
     /// and step counts (JSON, Markdown, two PNGs in the run).
     Diagnose(experiments::diagnose::DiagnoseArgs),
-    /// Keypose and trajectory errors of a train-control run against the MLD without control.
+    /// Every column of the paper's tables for a train-control run (3D conditions) or a
+    /// train-align run (2D conditions through its mapper), against the MLD without control.
     Evaluate(EvaluateArgs),
     /// Any metric of the paper's tables on .npy files (one JSON object), and evaluator
     /// embeddings.
@@ -73,6 +78,7 @@ fn main() -> Result<()> {
         Command::TrainVae(args) => experiments::train_vae::run(&args),
         Command::TrainMld(args) => experiments::train_mld::run(&args),
         Command::TrainControl(args) => experiments::train_control::run(&args),
+        Command::TrainAlign(args) => experiments::train_align::run(&args),
         Command::TrainEvaluator(args) => experiments::train_evaluator::run(&args),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),

@@ -542,6 +542,15 @@ fn synth_prepare_train_vae_train_mld_sample() {
     }
     assert!(report.contains("\"samples\": 64"), "{report}");
     assert_finite(&eval);
+    let align = mapper_from_2d(
+        dir.path(),
+        &config,
+        root_s,
+        mld_s,
+        &control,
+        &eval,
+        &evaluator,
+    );
     // η reaches the sampler: 0 reproduces the fixture, 0.5 draws step noise
     for eta in ["0", "0.5"] {
         let out = s2a(&[
@@ -615,6 +624,45 @@ fn synth_prepare_train_vae_train_mld_sample() {
         (3 * 300, 4 * 322),
         "three panels for each of four cases"
     );
+    let table_a2 = dir.path().join("table_a2.md");
+    let mut a2 = vec![
+        "tables",
+        "--table",
+        "a2",
+        "--out",
+        table_a2.to_str().unwrap(),
+    ];
+    let direct = dir.path().join("runs/direct");
+    a2.extend([
+        align.to_str().unwrap(),
+        direct.to_str().unwrap(),
+        control.to_str().unwrap(),
+    ]);
+    for run in [&align, &direct, &control] {
+        let out = s2a(&[
+            "evaluate",
+            "--run",
+            run.to_str().unwrap(),
+            "--protocol",
+            "cross",
+            "--max-cases",
+            "8",
+            "--pictures",
+            "0",
+        ]);
+        assert_ok(&out);
+    }
+    assert_ok(&s2a(&a2));
+    let md = std::fs::read_to_string(&table_a2).unwrap();
+    assert!(
+        md.contains("Table A2")
+            && md.contains("Cross:")
+            && md.contains("| Ours (mapper, full L_align) |")
+            && md.contains("| Direct 2D-to-Motion |")
+            && md.contains("| Generator on 3D conditions (reference) |")
+            && md.contains("| MPJPE-2D ↓ | MPJPE-3D ↓ | Avg.Err-2D ↓ | Avg.Err-3D ↓ |"),
+        "{md}"
+    );
     let table = dir.path().join("table.md");
     let out = s2a(&[
         "tables",
@@ -652,6 +700,173 @@ fn synth_prepare_train_vae_train_mld_sample() {
         err.contains("val_evry") && err.contains("micro.toml"),
         "{err}"
     );
+}
+
+/// The mapper on the micro control run `control` (its 3D report `eval`, written before):
+/// `train-align`, generation from 2D, the 3D path unchanged, the Direct 2D-to-Motion baseline
+/// (`dir/runs/direct`, evaluated on 8 cases), and the align stage's bad inputs. Returns the
+/// align run.
+fn mapper_from_2d(
+    dir: &std::path::Path,
+    config: &std::path::Path,
+    root: &str,
+    mld: &str,
+    control: &std::path::Path,
+    eval: &std::path::Path,
+    evaluator: &std::path::Path,
+) -> std::path::PathBuf {
+    let cfg = config.to_str().unwrap();
+    let weights = std::fs::read(control.join("checkpoint/model.bpk")).unwrap();
+    let report_3d = std::fs::read(eval).unwrap();
+    let align = dir.join("runs/align");
+    let train_align = |run: &std::path::Path, control: &str, config: &str| {
+        s2a(&[
+            "train-align",
+            "--config",
+            config,
+            "--data",
+            root,
+            "--run",
+            run.to_str().unwrap(),
+            "--control",
+            control,
+        ])
+    };
+    assert_ok(&train_align(&align, control.to_str().unwrap(), cfg));
+    let csv = std::fs::read_to_string(align.join("metrics.csv")).unwrap();
+    assert!(
+        csv.starts_with("step,lr,loss,match,recon,contrast,grad_norm"),
+        "{csv}"
+    );
+    let val = std::fs::read_to_string(align.join("validation.csv")).unwrap();
+    assert!(
+        val.starts_with("step,loss,match,recon,contrast,cos_paired_tr"),
+        "{val}"
+    );
+    // the 3D path is untouched: the same weights, the same 3D evaluation, byte for byte
+    assert_eq!(
+        std::fs::read(control.join("checkpoint/model.bpk")).unwrap(),
+        weights
+    );
+    let again = s2a(&[
+        "evaluate",
+        "--run",
+        control.to_str().unwrap(),
+        "--max-cases",
+        "64",
+        "--pictures",
+        "0",
+        "--evaluator",
+        evaluator.to_str().unwrap(),
+    ]);
+    assert_ok(&again);
+    let before = dir.join("eval_before_align.json");
+    std::fs::write(&before, &report_3d).unwrap();
+    assert_eq!(fixture_bytes(eval), fixture_bytes(&before));
+    // generation from 2D through the mapper, scored in 2D and 3D, with the alignment
+    let out = s2a(&[
+        "evaluate",
+        "--run",
+        align.to_str().unwrap(),
+        "--conditions",
+        "2d",
+        "--max-cases",
+        "64",
+        "--evaluator",
+        evaluator.to_str().unwrap(),
+    ]);
+    assert_ok(&out);
+    let report = align.join("eval_average_test.json");
+    assert_finite(&report);
+    for key in [
+        ".columns.Full from 2D (mapper).mpjpe_2d.mean",
+        ".columns.Full from 2D (mapper).avg_err_2d.mean",
+        ".columns.MLD without control.avg_err_2d.mean",
+        ".alignment.after.trajectory.top1",
+        ".alignment.before.keypose.paired_cosine",
+    ] {
+        assert!(json_number(&report, key).is_finite(), "{key}");
+    }
+    assert!(
+        std::fs::read_to_string(&report)
+            .unwrap()
+            .contains("\"conditions\": \"2d\"")
+    );
+    // a 3D-conditioned run cannot be asked for 2D input
+    let out = s2a(&[
+        "evaluate",
+        "--run",
+        control.to_str().unwrap(),
+        "--conditions",
+        "2d",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("train-align"));
+    // the Direct 2D-to-Motion baseline: the same generator trained on the 2D views
+    let direct = dir.join("runs/direct");
+    let out = s2a(&[
+        "train-control",
+        "--config",
+        cfg,
+        "--data",
+        root,
+        "--run",
+        direct.to_str().unwrap(),
+        "--mld",
+        mld,
+        "--conditions",
+        "2d",
+    ]);
+    assert_ok(&out);
+    let out = s2a(&[
+        "evaluate",
+        "--run",
+        direct.to_str().unwrap(),
+        "--max-cases",
+        "8",
+        "--pictures",
+        "0",
+    ]);
+    assert_ok(&out);
+    let direct_report = direct.join("eval_average_test.json");
+    assert!(
+        json_number(
+            &direct_report,
+            ".columns.Direct 2D-to-Motion.avg_err_2d.mean"
+        ) >= 0.0
+    );
+    // bad input: an align run pointed at an MLD run, at the Direct run, or with other widths
+    let err = |out: std::process::Output| {
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = err(train_align(&dir.join("runs/bad1"), mld, cfg));
+    assert!(
+        e.contains("expects a train-control run") && e.contains("train-mld run"),
+        "{e}"
+    );
+    let e = err(train_align(
+        &dir.join("runs/bad2"),
+        direct.to_str().unwrap(),
+        cfg,
+    ));
+    assert!(e.contains("2D conditions"), "{e}");
+    let (wide, _) = micro_config(dir, "wide.toml", |m| {
+        m.replace(
+            "[control.trajectory_encoder]\nmax_positions = 24",
+            "[control.trajectory_encoder]\nmax_positions = 28",
+        )
+    });
+    let e = err(train_align(
+        &dir.join("runs/bad3"),
+        control.to_str().unwrap(),
+        wide.to_str().unwrap(),
+    ));
+    assert!(
+        e.contains("control.trajectory_encoder") && e.contains("differs"),
+        "{e}"
+    );
+    align
 }
 
 /// Runs a training stage of `s2a` with `args`, then the same stage interrupted after `stop`

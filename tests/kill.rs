@@ -112,7 +112,7 @@ fn every_stage_killed_at_random_moments_resumes_to_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let root = mirrored_dataset(d, "40", "2");
-    let (vae, mld) = (d.join("vae"), d.join("mld"));
+    let (vae, mld, control) = (d.join("vae"), d.join("mld"), d.join("control"));
     let runs = [
         (micro_stage("train-vae", &root, &[]), vae.clone()),
         (
@@ -125,7 +125,11 @@ fn every_stage_killed_at_random_moments_resumes_to_the_same_bytes() {
         ),
         (
             micro_stage("train-control", &root, &[("--mld", &mld)]),
-            d.join("control"),
+            control.clone(),
+        ),
+        (
+            micro_stage("train-align", &root, &[("--control", &control)]),
+            d.join("align"),
         ),
     ];
     for (k, (stage, run)) in runs.iter().enumerate() {

@@ -80,6 +80,7 @@ fn panel(title: String, item: &ConditionItem, view: &View2d, clean: bool) -> Pan
             .iter()
             .map(|(j, frames)| (*j, frames.iter().map(|&f| trajectory[f][*j]).collect()))
             .collect(),
+        motion: Vec::new(),
     }
 }
 

@@ -13,9 +13,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use burn::prelude::*;
 use data::{ConditionStats, FeatureStats, PositionStats, Protocol};
+use model::generator_loss::ConditionNorm;
 use model::{
-    Backend, ConditionGuidance, ControlledDenoiser, Denoiser, DenoiserConfig, DiffusionConfig,
-    FeatureNorm, MotionVae,
+    AlignmentScores, Backend, ConditionGuidance, ConditionSource, ControlledDenoiser, Denoiser,
+    DenoiserConfig, DiffusionConfig, FeatureNorm, Mapper, MotionVae, PositionNorm,
 };
 use motion::Pose;
 use serde::{Deserialize, Serialize};
@@ -30,6 +31,8 @@ pub const CONFIG: &str = "config.toml";
 pub const VAE_LINK: &str = "vae_run.txt";
 /// File in a run naming the `train-mld` run it builds on.
 pub const MLD_LINK: &str = "mld_run.txt";
+/// File in a `train-align` run naming the `train-control` run whose generator it feeds.
+pub const CONTROL_LINK: &str = "control_run.txt";
 /// File in a `train-control` run holding the condition statistics it normalised with.
 pub const CONDITION_STATS: &str = "condition_stats.json";
 
@@ -96,6 +99,15 @@ pub fn read_stats(run: &Path) -> Result<FeatureStats> {
 /// Row-major `22 × 3` values of a pose.
 pub fn flat(p: &Pose) -> Vec<f32> {
     p.iter().flatten().copied().collect()
+}
+
+/// The condition statistics of the data crate on the device (the condition losses').
+pub fn condition_norm(stats: &data::ConditionStats, device: &Device) -> ConditionNorm {
+    let (t, k) = (&stats.trajectory, &stats.keypose);
+    ConditionNorm {
+        trajectory: PositionNorm::new(&flat(&t.mean), &flat(&t.std), device),
+        keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
+    }
 }
 
 /// [`CONDITION_STATS`]: means and stds, row-major `22 × 3` each.
@@ -246,9 +258,31 @@ pub struct ControlRun {
     pub texts: TextTable,
 }
 
+/// Fails unless `run` was written by `train-control` (it names an MLD run and holds condition
+/// statistics); `flag` names the option that pointed at it.
+pub fn check_control_run(run: &Path, flag: &str) -> Result<()> {
+    let kind = if run.join(CONTROL_LINK).exists() {
+        "a train-align run"
+    } else if run.join(MLD_LINK).exists() && run.join(CONDITION_STATS).exists() {
+        return Ok(());
+    } else if run.join(VAE_LINK).exists() {
+        "a train-mld run"
+    } else if run.join(CONFIG).exists() {
+        "a run of another stage (train-vae or train-evaluator)"
+    } else {
+        "not a run directory"
+    };
+    bail!(
+        "{}: {flag} expects a train-control run, but this is {kind} (no {MLD_LINK} and \
+         {CONDITION_STATS})",
+        run.display()
+    )
+}
+
 impl ControlRun {
     /// Loads the `train-control` run `run` and its MLD; `words` are embedded.
     pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        check_control_run(run, "the run")?;
         let config = read_config(run, "train-control")?;
         let mld = MldRun::load(&linked_run(run, MLD_LINK)?, &[])?;
         let stats = read_condition_stats(run)?;
@@ -261,6 +295,39 @@ impl ControlRun {
             model,
             stats,
             texts,
+        })
+    }
+}
+
+/// A trained mapper: the 2D encoders of a `train-align` run and the frozen control run they
+/// feed.
+pub struct AlignRun {
+    /// Its recorded configuration.
+    pub config: ExperimentConfig,
+    /// The control run (its generator unchanged by the mapper's training).
+    pub control: ControlRun,
+    /// The 2D encoders (evaluation mode, on the control run's device).
+    pub mapper: Mapper,
+}
+
+impl AlignRun {
+    /// Whether `run` is a `train-align` run.
+    pub fn is_align_run(run: &Path) -> bool {
+        run.join(CONTROL_LINK).exists()
+    }
+
+    /// Loads the `train-align` run `run` and its control run; `words` are embedded.
+    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        let config = read_config(run, "train-align")?;
+        let control = ControlRun::load(&linked_run(run, CONTROL_LINK)?, words)?;
+        let fresh = config
+            .mapper
+            .init(&config.control, None, &control.mld.device);
+        let mapper = load_weights(fresh, &model_file(run), "mapper")?.valid();
+        Ok(Self {
+            config,
+            control,
+            mapper,
         })
     }
 }
@@ -300,10 +367,12 @@ pub const VAE_ROW: &str = "VAE reconstruction";
 pub const REAL_ROW: &str = "Real motion";
 
 /// The columns of the paper's Tables 1 and 2, in their order, with their headings.
-pub const TABLE_COLUMNS: [(&str, &str); 13] = [
+pub const TABLE_COLUMNS: [(&str, &str); 15] = [
     ("fid", "FID ↓"),
     ("foot_skating", "Foot skating ↓"),
+    ("mpjpe_2d", "MPJPE-2D ↓"),
     ("mpjpe_3d", "MPJPE-3D ↓"),
+    ("avg_err_2d", "Avg.Err-2D ↓"),
     ("avg_err_3d", "Avg.Err-3D ↓"),
     ("traj_fail_50cm", "Traj.Err (50 cm) ↓"),
     ("kps_fail_50cm", "Loc.Err (50 cm) ↓"),
@@ -349,6 +418,49 @@ pub fn stat_table<'a>(
     out
 }
 
+/// The row name of a generator trained on 2D conditions directly.
+pub const DIRECT_ROW: &str = "Direct 2D-to-Motion";
+
+/// How well a mapper's 2D tokens stand in for the 3D ones, per condition.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TokenAlignment {
+    /// Trajectory tokens.
+    pub trajectory: AlignmentScores,
+    /// Keypose tokens (absent without a keypose encoder).
+    pub keypose: Option<AlignmentScores>,
+}
+
+/// A mapper's alignment on the evaluated cases, before (a fresh initialisation) and after
+/// `train-align`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AlignmentReport {
+    /// A fresh mapper seeded as the run's.
+    pub before: TokenAlignment,
+    /// The trained mapper.
+    pub after: TokenAlignment,
+}
+
+impl AlignmentReport {
+    /// A Markdown table: one row per condition and state.
+    pub fn markdown(&self) -> String {
+        let mut out = String::from(
+            "| tokens | state | paired cosine | unpaired cosine | top-1 in 32 |\n|---|---|---|---|---|\n",
+        );
+        for (state, t) in [("before", &self.before), ("after", &self.after)] {
+            let rows = [("trajectory", Some(t.trajectory)), ("keypose", t.keypose)];
+            for (name, s) in rows {
+                if let Some(s) = s {
+                    out.push_str(&format!(
+                        "| {name} | {state} | {:.3} | {:.3} | {:.3} |\n",
+                        s.paired_cosine, s.unpaired_cosine, s.top1
+                    ));
+                }
+            }
+        }
+        out
+    }
+}
+
 /// The report `s2a evaluate` writes (`RUN/eval_<protocol>_<split>….json`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvaluationReport {
@@ -372,6 +484,12 @@ pub struct EvaluationReport {
     /// Replications behind every mean and CI.
     #[serde(default)]
     pub replications: usize,
+    /// What the controlled row generated from.
+    #[serde(default)]
+    pub conditions: ConditionSource,
+    /// For a mapper: its alignment before and after training.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alignment: Option<AlignmentReport>,
     /// The evaluator of the embedding columns, if one was given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub evaluator: Option<PathBuf>,
@@ -390,6 +508,10 @@ impl EvaluationReport {
     /// value): the report's rows, then the per-word rows.
     pub fn markdown(&self) -> String {
         let mut out = stat_table(self.columns.iter().map(|(k, v)| (k.clone(), v)), &[]);
+        if let Some(a) = &self.alignment {
+            out.push_str("\nAlignment of the 2D tokens with the 3D ones:\n\n");
+            out.push_str(&a.markdown());
+        }
         if !self.per_word.is_empty() {
             out.push_str("\nPer action word:\n\n");
             let rows = self

@@ -1,12 +1,14 @@
 //! The columns of the paper's Tables 1 and 2 for one set of motions, through `crates/eval`:
-//! FID, foot skating, MPJPE-3D, Avg.Err-3D with the 20/50 cm failure rates, matching score,
+//! FID, foot skating, MPJPE-3D/2D, Avg.Err-3D/2D with the 20/50 cm failure rates, matching score,
 //! R-precision top-1/2/3 and Diversity; and their mean and 95 % CI over replications.
 //!
 //! Protocol (humanml3d spec §4–5, MotionLCM's `TM2TMetrics` for the control tables): the
 //! embeddings are shuffled once per replication (seeded) and matched in groups of 32 against
 //! "a person [action word]"; FID is against the embeddings of a draw of real test motions;
 //! Diversity uses up to 300 seeded pairs; skating and the trajectory errors are averaged over
-//! sequences; MPJPE-3D is averaged over keypose frames. Beside the paper's columns, the
+//! sequences; MPJPE-3D is averaged over keypose frames. The 2D columns project the motion and
+//! the ground truth through each case's camera at scale 1, exactly as its 2D conditions were
+//! projected (picture-plane metres). Beside the paper's columns, the
 //! root-relative joint speed (`eval::root_relative_speed`) says how much the motions move.
 
 use std::collections::BTreeMap;
@@ -30,6 +32,18 @@ pub struct CaseTruth {
     pub keypose_frame: usize,
     /// Controlled joints per frame `[T][22]` (the trajectory mask).
     pub trajectory_mask: Vec<Vec<bool>>,
+    /// The case's camera: the 2D columns project through it at scale 1, as the 2D
+    /// conditions were projected.
+    pub camera: motion::camera::OrthoCamera,
+    /// Whether the 2D conditions draw the stick-figure joints (`conditions.stick_figure`).
+    pub stick_2d: bool,
+}
+
+impl CaseTruth {
+    /// `pose` as this case's 2D conditions see it.
+    pub fn sketch(&self, pose: &Pose) -> [[f32; 2]; motion::skeleton::JOINTS] {
+        data::conditions::sketch_pose(pose, &self.camera, self.stick_2d)
+    }
 }
 
 /// One set of motions for the cases: joints and evaluator embeddings, in case order.
@@ -68,32 +82,48 @@ fn control_columns(set: &MotionSet, truth: &[CaseTruth], out: &mut Columns) -> R
     }
     let flat = |p: &Pose| p.to_vec();
     let (mut gt_key, mut pred_key) = (Vec::new(), Vec::new());
-    let mut sums = [0.0f64; 5];
+    let (mut gt_key_2d, mut pred_key_2d) = (Vec::new(), Vec::new());
+    let mut sums = [0.0f64; 6];
     for (motion, case) in set.joints.iter().zip(truth) {
         let f = case.keypose_frame;
         gt_key.push(flat(&case.joints[f]));
         pred_key.push(flat(&motion[f]));
+        gt_key_2d.push(case.sketch(&case.joints[f]).to_vec());
+        pred_key_2d.push(case.sketch(&motion[f]).to_vec());
         let gt: Vec<_> = case.joints.iter().map(flat).collect();
         let pred: Vec<_> = motion.iter().map(flat).collect();
         let e = eval::trajectory_errors(&pred, &gt, &case.trajectory_mask)?;
+        let gt_2d: Vec<_> = case
+            .joints
+            .iter()
+            .map(|p| case.sketch(p).to_vec())
+            .collect();
+        let pred_2d: Vec<_> = motion.iter().map(|p| case.sketch(p).to_vec()).collect();
+        let e2 = eval::trajectory_errors(&pred_2d, &gt_2d, &case.trajectory_mask)?;
         for (s, v) in sums.iter_mut().zip([
             e.avg_err,
             e.traj_fail_20cm,
             e.traj_fail_50cm,
             e.kps_fail_20cm,
             e.kps_fail_50cm,
+            e2.avg_err,
         ]) {
             *s += v;
         }
     }
     let n = set.joints.len().max(1) as f64;
     out.insert("mpjpe_3d".into(), eval::mpjpe(&gt_key, &pred_key)?.mean);
+    out.insert(
+        "mpjpe_2d".into(),
+        eval::mpjpe(&gt_key_2d, &pred_key_2d)?.mean,
+    );
     for (name, s) in [
         "avg_err_3d",
         "traj_fail_20cm",
         "traj_fail_50cm",
         "kps_fail_20cm",
         "kps_fail_50cm",
+        "avg_err_2d",
     ]
     .into_iter()
     .zip(sums)
@@ -217,6 +247,8 @@ mod tests {
                 trajectory_mask: (0..5)
                     .map(|f| (0..22).map(|j| j == 0 && f < 3).collect())
                     .collect(),
+                camera: motion::camera::OrthoCamera::from_degrees(0.0, 90.0, 1.0),
+                stick_2d: true,
             })
             .collect();
         // case 0 exact, case 1 shifted by 0.3 m: its root error is 0.3 on 3 frames, its
@@ -232,6 +264,9 @@ mod tests {
         near("traj_fail_50cm", 0.0);
         near("kps_fail_20cm", 0.5);
         near("mpjpe_3d", 0.0);
+        // seen from the side (yaw 90°), a shift along x is along the viewing axis: no 2D error
+        near("avg_err_2d", 0.0);
+        near("mpjpe_2d", 0.0);
         near("foot_skating", 0.0);
         near("joint_speed", 0.0);
         assert!(!c.contains_key("fid"), "no embeddings, no FID");

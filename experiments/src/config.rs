@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use data::{ConditionConfig, ReaderConfig};
 use model::{
-    ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig, MotionVaeConfig,
-    TransformerShape, VaeLossConfig, t2m::T2mShape,
+    AlignLossConfig, ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig,
+    MapperConfig, MotionVaeConfig, TransformerShape, VaeLossConfig, t2m::T2mShape,
 };
 use serde::{Deserialize, Serialize};
 
@@ -241,6 +241,8 @@ pub enum StageKind {
     Control,
     /// `train-evaluator`.
     Evaluator,
+    /// `train-align`.
+    Align,
 }
 
 /// The whole run configuration.
@@ -281,6 +283,12 @@ pub struct ExperimentConfig {
     pub evaluator: EvaluatorConfig,
     /// Evaluator training (movement pretraining, then matching).
     pub train_evaluator: TrainConfig,
+    /// The 2D encoders of the mapper.
+    pub mapper: MapperConfig,
+    /// Weights of `L_align`.
+    pub align_loss: AlignLossConfig,
+    /// Mapper training.
+    pub train_align: TrainConfig,
 }
 
 impl Default for ExperimentConfig {
@@ -310,6 +318,12 @@ impl Default for ExperimentConfig {
                 batch_size: 32,
                 warmup_steps: 0,
                 clip_norm: 0.0,
+                ..TrainConfig::default()
+            },
+            mapper: MapperConfig::default(),
+            align_loss: AlignLossConfig::default(),
+            train_align: TrainConfig {
+                lr: 1e-5,
                 ..TrainConfig::default()
             },
         }
@@ -346,6 +360,18 @@ impl ExperimentConfig {
         self.train_mld.validate("train_mld")?;
         self.train_control.validate("train_control")?;
         self.train_evaluator.validate("train_evaluator")?;
+        self.train_align.validate("train_align")?;
+        let t = self.mapper.temperature;
+        if !(t.is_finite() && t > 0.0) {
+            bail!("mapper.temperature {t}: expected a finite value > 0");
+        }
+        let a = &self.align_loss;
+        if [a.matching, a.recon, a.contrast]
+            .iter()
+            .any(|w| !(w.is_finite() && *w >= 0.0))
+        {
+            bail!("align_loss: matching, recon and contrast must be finite and ≥ 0");
+        }
         let e = &self.evaluator;
         if e.movement_steps >= self.train_evaluator.steps {
             bail!(
@@ -448,6 +474,11 @@ impl ExperimentConfig {
             c.evaluator = d.evaluator.clone();
             c.train_evaluator = d.train_evaluator.clone();
         }
+        if stage != StageKind::Align {
+            c.mapper = d.mapper.clone();
+            c.align_loss = d.align_loss.clone();
+            c.train_align = d.train_align.clone();
+        }
         match stage {
             StageKind::Vae | StageKind::Mld | StageKind::Evaluator => {
                 c.control = d.control.clone();
@@ -455,7 +486,7 @@ impl ExperimentConfig {
                 c.train_control = d.train_control.clone();
             }
             // a sampling setting: evaluation reads it, training does not
-            StageKind::Control => c.control.condition_guidance = None,
+            StageKind::Control | StageKind::Align => c.control.condition_guidance = None,
         }
         match stage {
             StageKind::Vae => {
@@ -473,6 +504,14 @@ impl ExperimentConfig {
                 c.vae_loss = d.vae_loss;
                 c.train_vae = d.train_vae;
                 c.train_mld = d.train_mld;
+            }
+            // the frozen generator is the control run's; the mapper reads its shapes
+            StageKind::Align => {
+                c.vae_loss = d.vae_loss;
+                c.train_vae = d.train_vae;
+                c.train_mld = d.train_mld;
+                c.control_loss = d.control_loss;
+                c.train_control = d.train_control;
             }
             // the evaluator reads the data alone
             StageKind::Evaluator => {

@@ -12,59 +12,19 @@ use anyhow::Result;
 use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
 use data::{ConditionBatch, Protocol};
-use model::ConditionGuidance;
+use model::mapper::{AlignmentScores, batch_alignment};
+use model::{ConditionGuidance, ConditionSource, Mapper};
 
 use crate::artifacts::{
-    ConditionErrors, ControlRun, EvaluationReport, MLD_ROW, REAL_ROW, RowTable, VAE_ROW, write_json,
+    AlignRun, AlignmentReport, CONTROL_LINK, ConditionErrors, ControlRun, DIRECT_ROW,
+    EvaluationReport, MLD_ROW, REAL_ROW, RowTable, TokenAlignment, VAE_ROW, write_json,
 };
 use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
 use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
-use crate::generation::{Row, conditioned_motion};
+use crate::generation::{Row, conditioned_motion, conditions};
 use crate::stage::poses;
 use crate::texts::action_words;
 use motion::FeatureRow;
-
-/// Draws one row per sample of `batch`: the trajectory condition (the ground truth on its
-/// mask) over the controlled motion, over the MLD without control (`motions` in that order)
-/// and over the ground truth.
-fn overlay(
-    variant: &str,
-    motions: &[Tensor<4>],
-    batch: &ConditionBatch,
-    path: &std::path::Path,
-) -> anyhow::Result<()> {
-    let mut rows = Vec::new();
-    for (i, (word, case)) in batch.action_words.iter().zip(truths(batch)?).enumerate() {
-        let len = case.joints.len();
-        let condition: Vec<(usize, usize, [f32; 3])> = case
-            .trajectory_mask
-            .iter()
-            .enumerate()
-            .flat_map(|(f, on)| (0..on.len()).filter(|&k| on[k]).map(move |k| (k, f)))
-            .map(|(k, f)| (k, f, case.joints[f][k]))
-            .collect();
-        let truth = case.joints;
-        let panels = [
-            (format!("{word}: {variant}"), poses(&motions[0], i, len)?),
-            (
-                format!("{word}: MLD without control"),
-                poses(&motions[1], i, len)?,
-            ),
-            (format!("{word}: ground truth"), truth),
-        ];
-        rows.push(
-            panels
-                .into_iter()
-                .map(|(title, motion)| render::OverlayPanel {
-                    title,
-                    motion,
-                    condition: condition.clone(),
-                })
-                .collect::<Vec<_>>(),
-        );
-    }
-    render::trajectory_overlay(&rows, 5, path)
-}
 
 /// De-normalised features `[B][len][263]` of each item's valid frames of `features`.
 fn host_features(
@@ -106,15 +66,21 @@ pub(crate) fn host_motions(
     })
 }
 
-/// What each case asks for, on the host.
-fn truths(batch: &ConditionBatch) -> Result<Vec<CaseTruth>> {
+/// What each case asks for, on the host (`stick_2d`: whether its 2D conditions draw the
+/// stick-figure joints).
+pub(crate) fn truths(batch: &ConditionBatch, stick_2d: bool) -> Result<Vec<CaseTruth>> {
     let [_, n, j] = batch.trajectory_mask.dims();
-    let mask: Vec<f32> = batch
-        .trajectory_mask
-        .clone()
-        .into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| anyhow::anyhow!("trajectory mask: {e:?}"))?;
+    let read = |t: Tensor<2>, what: &str| {
+        t.into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("{what}: {e:?}"))
+    };
+    let b = batch.lengths.len();
+    let mask = read(
+        batch.trajectory_mask.clone().reshape([b, n * j]),
+        "trajectory mask",
+    )?;
+    let camera = read(batch.camera.clone(), "cameras")?;
     (0..batch.lengths.len())
         .map(|i| {
             let len = batch.lengths[i].min(n);
@@ -124,6 +90,13 @@ fn truths(batch: &ConditionBatch) -> Result<Vec<CaseTruth>> {
                 trajectory_mask: (0..len)
                     .map(|f| (0..j).map(|k| mask[(i * n + f) * j + k] > 0.5).collect())
                     .collect(),
+                camera: motion::camera::OrthoCamera {
+                    pitch: camera[4 * i],
+                    yaw: camera[4 * i + 1],
+                    roll: camera[4 * i + 2],
+                    scale: camera[4 * i + 3],
+                },
+                stick_2d,
             })
         })
         .collect()
@@ -218,6 +191,11 @@ pub struct EvaluateArgs {
     /// text alone and the conditions act at scale 1; the report's name gets a `_both` suffix.
     #[arg(long, conflicts_with = "condition_guidance")]
     pub control_in_uncond: bool,
+    /// The conditions the run generates from, checked against it: `2d` for a `train-align`
+    /// run (the evaluation cameras, fixed per case) or a train-control run trained on 2D
+    /// conditions, `3d` for the others.
+    #[arg(long, value_enum)]
+    pub conditions: Option<ConditionSource>,
     /// DDIM η, overriding the MLD run's `diffusion.eta` (0: deterministic; > 0 draws step
     /// noise from the seeded generator); the report's name gets an `_eta<η>` suffix.
     #[arg(long)]
@@ -227,6 +205,10 @@ pub struct EvaluateArgs {
     /// ground truth); 0 draws none.
     #[arg(long, default_value_t = 4)]
     pub pictures: usize,
+    /// A further train-control run drawn in the overlay picture beside the evaluated one (the
+    /// Direct 2D-to-Motion baseline beside the mapper, say), from the same conditions.
+    #[arg(long)]
+    pub picture_baseline: Option<std::path::PathBuf>,
     /// The T2M evaluator for FID, matching score, R-precision and Diversity: a
     /// `train-evaluator` run or the official folder (`text_mot_match/model/finest.tar`,
     /// `Comp_v6_KLD01/meta`); without it those columns are left out.
@@ -241,9 +223,14 @@ pub struct EvaluateArgs {
     pub replications: Option<usize>,
 }
 
-/// An evaluation: the control run (with the flags' sampler settings), its cases and batcher.
+/// An evaluation: the control run (with the flags' sampler settings), the mapper that feeds it
+/// 2D conditions where the run is a `train-align` run, the cases and the batcher.
 struct Evaluation {
     run: ControlRun,
+    /// The 2D encoders replacing the generator's own (a `train-align` run).
+    mapper: Option<Mapper>,
+    /// The condition builder the cases came from.
+    cases_config: data::ConditionConfig,
     cases: data::ConditionDataset,
     batcher: data::ConditionBatcher,
     /// The evaluator of the realism and matching columns, if given.
@@ -295,7 +282,8 @@ impl Evaluation {
             let batch = self.batch(chunk)?;
             let seed = seed.wrapping_add(k as u64);
             for (row, acc) in rows.iter().zip(out.iter_mut()) {
-                let features = conditioned_motion(&self.run, *row, &batch, seed)?;
+                let features =
+                    conditioned_motion(&self.run, self.mapper.as_ref(), *row, &batch, seed)?;
                 acc.extend(host_motions(norm, features, &batch.lengths)?);
             }
         }
@@ -316,7 +304,7 @@ impl Evaluation {
             let decoded = mld.vae.decode(z, mask);
             floor.extend(host_motions(&mld.norm, decoded, &batch.lengths)?);
             // the ground truth's joints are the cases' own; only its features are new here
-            let cases = truths(&batch)?;
+            let cases = truths(&batch, self.cases_config.stick_2d())?;
             real.extend(Collected {
                 joints: cases.iter().map(|c| c.joints.clone()).collect(),
                 features: host_features(&mld.norm, batch.motion.clone(), &batch.lengths)?,
@@ -409,13 +397,15 @@ impl Evaluation {
     }
 
     /// Draws `pictures` of the first `n` cases (spread over the samples, each one joint
-    /// further along) generated by `rows` into `path`; returns how many.
+    /// further along) generated by `rows` (named `variant` and [`MLD_ROW`]) into `path`,
+    /// and by the `baseline` run (its name) between them: over the ground truth in 3D, or for
+    /// 2D input, each motion's projection under the sketch it came from. Returns how many.
     fn picture(
         &self,
         rows: &[Row; 2],
         n: usize,
         pictures: usize,
-        variant: &str,
+        (variant, baseline): (&str, Option<(&str, &ControlRun)>),
         path: &std::path::Path,
     ) -> Result<usize> {
         let k = pictures.min(n);
@@ -425,15 +415,71 @@ impl Evaluation {
         let picked: Vec<usize> = (0..k).map(|i| (i * n / k + i) % n).collect();
         let batch = self.batch(&picked)?;
         let seed = self.run.config.seed;
-        let motions = rows
-            .iter()
-            .map(|row| {
-                let features = conditioned_motion(&self.run, *row, &batch, seed)?;
-                Ok(self.run.mld.norm.joints(features))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        overlay(variant, &motions, &batch, path)?;
+        let mapper = self.mapper.as_ref();
+        let joints = |run: &ControlRun, mapper, row| -> Result<Tensor<4>> {
+            let features = conditioned_motion(run, mapper, row, &batch, seed)?;
+            Ok(self.run.mld.norm.joints(features))
+        };
+        let mut motions = vec![(variant.to_string(), joints(&self.run, mapper, rows[0])?)];
+        if let Some((name, run)) = baseline {
+            motions.push((name.to_string(), joints(run, None, rows[0])?));
+        }
+        motions.push((MLD_ROW.to_string(), joints(&self.run, mapper, rows[1])?));
+        let cases = truths(&batch, self.cases_config.stick_2d())?;
+        if self.mapper.is_some() || self.run.config.control.conditions == ConditionSource::TwoD {
+            crate::overlays::sketch_sheet(&motions, &batch.action_words, &cases, path)?;
+        } else {
+            crate::overlays::trajectory_sheet(&motions, &batch.action_words, &cases, path)?;
+        }
         Ok(k)
+    }
+}
+
+impl Evaluation {
+    /// How well `mapper`'s 2D tokens of the first `n` cases (batches of `size`) stand in for
+    /// the generator's 3D tokens, in groups of 32 within each batch.
+    fn alignment(&self, mapper: &Mapper, n: usize, size: usize) -> Result<TokenAlignment> {
+        let device = &self.run.mld.device;
+        let mut groups: [Vec<(AlignmentScores, usize)>; 2] = Default::default();
+        let idx: Vec<usize> = (0..n).collect();
+        for chunk in idx.chunks(size) {
+            let batch = self.batch(chunk)?;
+            let three_d = conditions(&batch, ConditionSource::ThreeD, device)?;
+            let two_d = conditions(&batch, ConditionSource::TwoD, device)?;
+            let scores = batch_alignment(&self.run.model, mapper, &three_d, &two_d);
+            for (acc, g) in groups.iter_mut().zip(scores) {
+                acc.extend(g);
+            }
+        }
+        Ok(TokenAlignment {
+            trajectory: AlignmentScores::mean(&groups[0]),
+            keypose: (!groups[1].is_empty()).then(|| AlignmentScores::mean(&groups[1])),
+        })
+    }
+
+    /// The alignment of the trained mapper and of a fresh one (the run's initialisation,
+    /// seeded by `seed`): before and after `train-align`.
+    fn alignment_report(
+        &self,
+        align: &crate::config::ExperimentConfig,
+        n: usize,
+        size: usize,
+    ) -> Result<Option<AlignmentReport>> {
+        let Some(mapper) = &self.mapper else {
+            return Ok(None);
+        };
+        let device = &self.run.mld.device;
+        device.seed(align.seed);
+        let m = &self.run.model;
+        let from = (&m.trajectory_encoder, m.keypose_encoder.as_ref());
+        let initial = align
+            .mapper
+            .init(&align.control, Some(from), device)
+            .valid();
+        Ok(Some(AlignmentReport {
+            before: self.alignment(&initial, n, size)?,
+            after: self.alignment(mapper, n, size)?,
+        }))
     }
 }
 
@@ -465,16 +511,45 @@ impl EvaluateArgs {
         suffix
     }
 
-    /// The control run with the flags' sampler settings and its evaluation cases.
+    /// The control run with the flags' sampler settings (and, for a `train-align` run, its
+    /// mapper) and the evaluation cases.
     fn open(&self) -> Result<Evaluation> {
         use std::sync::Arc;
-        let config = crate::artifacts::read_config(&self.run, "train-control")?;
+        let align = AlignRun::is_align_run(&self.run);
+        let control_dir = match align {
+            true => crate::artifacts::linked_run(&self.run, CONTROL_LINK)?,
+            false => self.run.clone(),
+        };
+        crate::artifacts::check_control_run(&control_dir, "--run")?;
+        // the cases are the control run's, so that 3D and 2D evaluations score the same ones
+        let config = crate::artifacts::read_config(&control_dir, "train-control")?;
         let mut reader = config.reader.clone();
         reader.progress = true;
         let root = &config.data.root;
         let test = Arc::new(data::MotionDataset::load(root, &self.split, &reader)?);
         let words = action_words(&[&test]);
-        let mut run = ControlRun::load(&self.run, &words)?;
+        let (mut run, mapper) = match align {
+            true => {
+                let a = AlignRun::load(&self.run, &words)?;
+                (a.control, Some(a.mapper))
+            }
+            false => (ControlRun::load(&self.run, &words)?, None),
+        };
+        let source = match mapper {
+            Some(_) => ConditionSource::TwoD,
+            None => run.config.control.conditions,
+        };
+        if let Some(asked) = self.conditions
+            && asked != source
+        {
+            anyhow::bail!(
+                "--conditions {}: {} generates from {} conditions (2D input needs a train-align \
+                 run, or a train-control run trained with --conditions 2d)",
+                asked.name(),
+                self.run.display(),
+                source.name()
+            );
+        }
         if let Some(w) = self.guidance {
             run.mld.diffusion.guidance = w;
         }
@@ -501,6 +576,8 @@ impl EvaluateArgs {
         };
         Ok(Evaluation {
             run,
+            mapper,
+            cases_config: config.conditions,
             cases,
             batcher,
             evaluator,
@@ -529,7 +606,22 @@ impl EvaluateArgs {
         let wiring = self.wiring(w, config.control.condition_guidance);
         let rows = [Row::Controlled(wiring), Row::Mld];
         let replications = self.replications(config.evaluation.replications)?;
-        let variant = format!("{:?}", config.control.variant);
+        let variant = match (&eval.mapper, config.control.conditions) {
+            (Some(_), _) => format!("{:?} from 2D (mapper)", config.control.variant),
+            (None, ConditionSource::TwoD) => DIRECT_ROW.to_string(),
+            (None, ConditionSource::ThreeD) => format!("{:?}", config.control.variant),
+        };
+        let conditions = match eval.mapper {
+            Some(_) => ConditionSource::TwoD,
+            None => config.control.conditions,
+        };
+        let alignment = match eval.mapper {
+            Some(_) => {
+                let align = crate::artifacts::read_config(&self.run, "train-align")?;
+                eval.alignment_report(&align, n, size)?
+            }
+            None => None,
+        };
         let Scores { table, per_word } = eval.score(&rows, &variant, n, size, replications)?;
         let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {
@@ -542,6 +634,8 @@ impl EvaluateArgs {
             mld_without_control: errors(MLD_ROW),
             vae_reconstruction: errors(VAE_ROW),
             replications,
+            conditions,
+            alignment,
             evaluator: self.evaluator.clone(),
             columns: table,
             per_word,
@@ -552,7 +646,13 @@ impl EvaluateArgs {
         write_json(&out, &report)?;
         if self.pictures > 0 {
             let picture = self.run.join(format!("overlay_{name}.png"));
-            let drawn = eval.picture(&rows, n, self.pictures, &report.variant, &picture)?;
+            let baseline = match &self.picture_baseline {
+                Some(dir) => Some(ControlRun::load(dir, &action_words(&[eval.cases.data()]))?),
+                None => None,
+            };
+            let named = baseline.as_ref().map(|b| (baseline_name(b), b));
+            let drawn =
+                eval.picture(&rows, n, self.pictures, (&report.variant, named), &picture)?;
             println!("overlay of {drawn} cases → {}", picture.display());
         }
         println!(
@@ -561,6 +661,14 @@ impl EvaluateArgs {
         );
         print!("{}", report.markdown());
         Ok(())
+    }
+}
+
+/// The row name of a generator run drawn as a picture baseline.
+fn baseline_name(run: &ControlRun) -> &'static str {
+    match run.config.control.conditions {
+        ConditionSource::TwoD => DIRECT_ROW,
+        ConditionSource::ThreeD => "3D-conditioned generator",
     }
 }
 

@@ -3,7 +3,7 @@
 //! Shared layers (no stage imports another stage):
 //! - [`config`]: the run configuration (`configs/*.toml`), with shared shapes the stacks inherit;
 //! - [`artifacts`]: run-directory layout and loading of VAE, MLD and control runs, reports;
-//! - [`generation`]: text-to-motion and 3D-conditioned generation through the one sampler;
+//! - [`generation`]: text-to-motion and 3D- or 2D-conditioned generation through the one sampler;
 //! - [`motions`]: deterministic batches of motion crops;
 //! - [`texts`]: action-word embeddings through the text cache;
 //! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
@@ -11,9 +11,10 @@
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
 //! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings;
 //! - [`columns`]: the columns of the paper's tables for a set of motions, and replications;
+//! - [`overlays`]: the evaluation's pictures (3D trajectory overlays, 2D sketch sheets);
 //! - [`arrays`]: validated `.npy` inputs.
 //!
-//! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`],
+//! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`], [`train_align`],
 //! [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
 pub mod arrays;
@@ -28,12 +29,14 @@ pub mod evaluator_checks;
 pub mod generation;
 pub mod metrics;
 pub mod motions;
+pub mod overlays;
 pub mod recognition;
 pub mod sample;
 pub mod stage;
 pub mod tables;
 pub mod texts;
 pub mod train;
+pub mod train_align;
 pub mod train_control;
 pub mod train_evaluator;
 pub mod train_mld;

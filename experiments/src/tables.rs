@@ -1,8 +1,9 @@
 //! `s2a tables`: the paper's Table 2 (the generator variants) and Table A1 (the full method
 //! with and without the condition losses) from `s2a evaluate` reports, in the six columns of
 //! both tables: FID, foot skating, MPJPE-3D, Avg.Err-3D, MM-Dist and R-precision top-3, each
-//! `mean ± 95 % CI`. The MLD without control, the VAE floor and real motion come from the
-//! first report.
+//! `mean ± 95 % CI`; and (`--table a2`) Table A2, the mapper's loss terms from 2D input in
+//! both protocols with the 2D columns too. The MLD without control, the VAE floor and real
+//! motion come from the first report (for Table A2, the first from 2D input).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -10,7 +11,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use crate::artifacts::{
-    EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, read_config, stat_table, write_file,
+    AlignRun, DIRECT_ROW, EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, read_config, stat_table,
+    write_file,
 };
 use crate::columns::Stat;
 
@@ -24,16 +26,49 @@ pub const SIX_COLUMNS: [&str; 6] = [
     "r_precision_top3",
 ];
 
+/// The columns of Table A2 (and Table 1): the 2D control columns join the 3D ones.
+pub const EIGHT_COLUMNS: [&str; 8] = [
+    "fid",
+    "foot_skating",
+    "mpjpe_2d",
+    "mpjpe_3d",
+    "avg_err_2d",
+    "avg_err_3d",
+    "matching_score",
+    "r_precision_top3",
+];
+
+/// Which tables `s2a tables` builds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum TableSet {
+    /// Table 2 (generator variants) and Table A1 (condition losses) from train-control runs.
+    #[default]
+    #[value(name = "2")]
+    Variants,
+    /// Table A2 (the mapper's loss terms, Average and Cross) from train-align runs, with
+    /// train-control runs as reference rows (3D conditions, or Direct 2D-to-Motion).
+    #[value(name = "a2")]
+    Mapper,
+}
+
 /// `s2a tables` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TablesArgs {
     /// Markdown file to write (also printed).
     #[arg(long)]
     pub out: PathBuf,
-    /// Report name inside each run (`eval_<protocol>_<split>.json`).
+    /// `2` (Tables 2 and A1) or `a2` (Table A2).
+    #[arg(long, value_enum, default_value_t = TableSet::Variants)]
+    pub table: TableSet,
+    /// Split of the reports Table A2 reads (`eval_average_<split>.json`,
+    /// `eval_cross_<split>.json`).
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Report name inside each run for Tables 2 and A1 (`eval_<protocol>_<split>.json`).
     #[arg(long, default_value = "eval_average_test.json")]
     pub report: String,
-    /// `train-control` runs, each evaluated with `s2a evaluate`.
+    /// Runs, each evaluated with `s2a evaluate`: train-control runs (Tables 2 and A1), or
+    /// train-align and train-control runs (Table A2).
     #[arg(required = true)]
     pub runs: Vec<PathBuf>,
 }
@@ -97,9 +132,105 @@ pub fn markdown(
     )
 }
 
+/// The Table A2 row of `run`: its loss ablation (a train-align run), or the reference a
+/// train-control run gives (3D conditions, or Direct 2D-to-Motion); rows sort in the paper's
+/// order, the references last.
+fn a2_row(run: &std::path::Path) -> Result<(usize, String)> {
+    if AlignRun::is_align_run(run) {
+        let c = read_config(run, "train-align")?;
+        let w = &c.align_loss;
+        let dropped: Vec<&str> = [
+            (w.recon, "L_recon"),
+            (w.contrast, "L_contrast"),
+            (w.matching, "L_match"),
+        ]
+        .into_iter()
+        .filter(|(v, _)| *v == 0.0)
+        .map(|(_, n)| n)
+        .collect();
+        return Ok(match dropped.as_slice() {
+            [] => (3, "Ours (mapper, full L_align)".to_string()),
+            ["L_recon"] => (0, "w/o L_recon".to_string()),
+            ["L_contrast"] => (1, "w/o L_contrast".to_string()),
+            ["L_match"] => (2, "w/o L_match".to_string()),
+            more => (4, format!("w/o {}", more.join(", "))),
+        });
+    }
+    let c = read_config(run, "train-control")?;
+    Ok(match c.control.conditions {
+        model::ConditionSource::TwoD => (5, DIRECT_ROW.to_string()),
+        model::ConditionSource::ThreeD => (6, "Generator on 3D conditions (reference)".to_string()),
+    })
+}
+
+/// Table A2 as Markdown: per protocol, the `rows` (name, columns per protocol) and then the
+/// references of the first report of each protocol (`references[p]`).
+pub fn a2_markdown(
+    protocols: &[&str],
+    rows: &[(String, Vec<BTreeMap<String, Stat>>)],
+    references: &[Vec<(String, BTreeMap<String, Stat>)>],
+) -> String {
+    let mut out = String::from("### Table A2: the mapper's loss terms (from 2D input)\n");
+    for (p, name) in protocols.iter().enumerate() {
+        let table = rows
+            .iter()
+            .map(|(n, cols)| (n.clone(), &cols[p]))
+            .chain(references[p].iter().map(|(n, c)| (n.clone(), c)));
+        out.push_str(&format!(
+            "\n{name}:\n\n{}",
+            stat_table(table, &EIGHT_COLUMNS)
+        ));
+    }
+    out
+}
+
 impl TablesArgs {
+    /// Table A2 from the runs' Average and Cross reports.
+    fn table_a2(&self) -> Result<String> {
+        let protocols = ["Average", "Cross"];
+        let mut rows = Vec::new();
+        let mut alignments = Vec::new();
+        let mut references = vec![Vec::new(); protocols.len()];
+        for run in &self.runs {
+            let (order, name) = a2_row(run)?;
+            let mut cols = Vec::new();
+            for (p, protocol) in protocols.iter().enumerate() {
+                let file = format!("eval_{}_{}.json", protocol.to_lowercase(), self.split);
+                let r = EvaluationReport::read(&run.join(file))?;
+                let row = |name: &str| r.columns.get(name).cloned().unwrap_or_default();
+                if references[p].is_empty() && r.conditions == model::ConditionSource::TwoD {
+                    references[p] = [MLD_ROW, REAL_ROW, VAE_ROW]
+                        .map(|name| (name.to_string(), row(name)))
+                        .to_vec();
+                }
+                cols.push(row(&r.variant));
+                if let (0, Some(a)) = (p, &r.alignment) {
+                    alignments.push((order, format!("{name}, {protocol} protocol"), *a));
+                }
+            }
+            rows.push((order, name, cols));
+        }
+        rows.sort_by_key(|r| r.0);
+        let rows: Vec<_> = rows.into_iter().map(|(_, n, c)| (n, c)).collect();
+        let mut md = a2_markdown(&protocols, &rows, &references);
+        alignments.sort_by_key(|a| a.0);
+        for (_, name, a) in alignments {
+            md.push_str(&format!(
+                "\n### Alignment of the 2D tokens with the 3D ones: {name}\n\n{}",
+                a.markdown()
+            ));
+        }
+        Ok(md)
+    }
+
     /// Runs `s2a tables`.
     pub fn run(&self) -> Result<()> {
+        if self.table == TableSet::Mapper {
+            let md = self.table_a2()?;
+            write_file(&self.out, md.as_bytes())?;
+            print!("{md}");
+            return Ok(());
+        }
         let mut runs = Vec::new();
         let mut references = Vec::new();
         for run in &self.runs {

@@ -666,6 +666,13 @@ impl Trainer {
         validation: &Table,
         title: &str,
     ) -> Result<()> {
+        // the tables first: a process killed before the checkpoint lands leaves rows past the
+        // last checkpoint, which resuming drops; the other order would lose rows
+        write_file(&run.path.join("metrics.csv"), metrics.to_csv().as_bytes())?;
+        write_file(
+            &run.path.join("validation.csv"),
+            validation.to_csv().as_bytes(),
+        )?;
         run.save_checkpoint(
             model,
             optim,
@@ -673,11 +680,6 @@ impl Trainer {
                 step,
                 seed: self.seed,
             },
-        )?;
-        write_file(&run.path.join("metrics.csv"), metrics.to_csv().as_bytes())?;
-        write_file(
-            &run.path.join("validation.csv"),
-            validation.to_csv().as_bytes(),
         )?;
         let mut series = vec![render::Series {
             name: "train loss".into(),

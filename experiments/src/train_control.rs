@@ -11,16 +11,13 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use data::conditions::condition_stats;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
-use model::generator_loss::{ConditionNorm, GeneratorBatch, GeneratorLoss, GeneratorTerms};
-use model::{ControlVariant, ControlledDenoiser, FeatureNorm, PositionNorm};
+use model::generator_loss::{GeneratorBatch, GeneratorLoss, GeneratorTerms};
+use model::{ConditionSource, ControlVariant, ControlledDenoiser, FeatureNorm};
 use rand::Rng;
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
 
 use crate::artifacts::{
-    MLD_LINK, VAE_LINK, VaeRun, flat, linked_run, load_denoiser, read_config, save_condition_stats,
-    save_stats, write_link,
+    MLD_LINK, VAE_LINK, VaeRun, condition_norm, linked_run, load_denoiser, read_config,
+    save_condition_stats, save_stats, write_link,
 };
 use crate::config::StageKind;
 use crate::generation::conditions;
@@ -43,15 +40,10 @@ pub struct TrainControlArgs {
     /// Set λ_tr = λ_key = 0 (Table A1's "w/o L_key & L_tr").
     #[arg(long)]
     pub without_condition_losses: bool,
-}
-
-/// The condition statistics of the data crate on the device.
-pub fn condition_norm(stats: &data::ConditionStats, device: &Device) -> ConditionNorm {
-    let (t, k) = (&stats.trajectory, &stats.keypose);
-    ConditionNorm {
-        trajectory: PositionNorm::new(&flat(&t.mean), &flat(&t.std), device),
-        keypose: PositionNorm::new(&flat(&k.mean), &flat(&k.std), device),
-    }
+    /// Override `control.conditions`: `2d` trains the Direct 2D-to-Motion baseline on the
+    /// augmented 2D views.
+    #[arg(long, value_enum)]
+    pub conditions: Option<ConditionSource>,
 }
 
 /// The control objective.
@@ -66,6 +58,8 @@ pub struct ControlObjective {
     pub texts: TextTable,
     /// Text dropout probability.
     pub text_dropout: f64,
+    /// What the encoders read.
+    pub source: ConditionSource,
     /// Steps in which the trajectory ControlNet trains alone.
     pub controlnet_first_steps: usize,
     /// Samples per step.
@@ -81,21 +75,7 @@ pub struct ControlObjective {
 impl ControlObjective {
     /// The training batch of `step` (items depend only on the seed and the step).
     pub fn batch(&self, step: usize) -> Result<ConditionBatch> {
-        let n = self.train.cases().len();
-        let mut cached: Option<(u64, Vec<usize>)> = None;
-        let mut items = Vec::with_capacity(self.batch_size);
-        for i in 0..self.batch_size {
-            let g = step * self.batch_size + i;
-            let epoch = (g / n) as u64;
-            if cached.as_ref().is_none_or(|(e, _)| *e != epoch) {
-                let mut p: Vec<usize> = (0..n).collect();
-                p.shuffle(&mut ChaCha8Rng::seed_from_u64(self.seed ^ 0xC0DE ^ epoch));
-                cached = Some((epoch, p));
-            }
-            self.train.epoch().set(epoch);
-            let index = cached.as_ref().expect("set above").1[g % n];
-            items.push(self.train.item(index)?);
-        }
+        let items = self.train.step_items(step, self.batch_size, self.seed)?;
         Ok(self.batcher.batch(items, &self.device))
     }
 
@@ -125,7 +105,8 @@ impl ControlObjective {
             motion: batch.motion.clone(),
             frame_mask: batch.frame_mask.clone(),
             text,
-            conditions: conditions(batch, &device),
+            inputs: conditions(batch, self.source, &device)?,
+            targets: conditions(batch, ConditionSource::ThreeD, &device)?,
             timesteps: t.to_vec(),
             noise,
         };
@@ -199,6 +180,9 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         if let Some(v) = args.variant {
             c.control.variant = v;
         }
+        if let Some(s) = args.conditions {
+            c.control.conditions = s;
+        }
         if args.without_condition_losses {
             c.control_loss.trajectory = 0.0;
             c.control_loss.keypose = 0.0;
@@ -229,18 +213,12 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         data::Protocol::Average,
         c.seed,
     )?;
-    let cases = val_set.cases().len().min(c.train_control.val_batches * bs);
-    let val_batches = (0..cases)
-        .collect::<Vec<_>>()
-        .chunks(bs)
-        .map(|idx| {
-            let items = idx
-                .iter()
-                .map(|&i| val_set.item(i))
-                .collect::<data::Result<Vec<_>>>()?;
-            Ok(batcher.batch(items, &stage.device))
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let val_batches = val_set.case_batches(
+        &batcher,
+        c.train_control.val_batches * bs,
+        bs,
+        &stage.device,
+    )?;
     let objective = ControlObjective {
         train: ConditionDataset::train(train.clone(), keyposes, c.conditions.clone(), c.seed)?,
         batcher,
@@ -254,6 +232,7 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         },
         texts,
         text_dropout: c.diffusion.text_dropout,
+        source: c.control.conditions,
         controlnet_first_steps: c.control.controlnet_first_steps,
         batch_size: bs,
         seed: c.seed,
@@ -266,8 +245,9 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     let model = c.control.init(base, &stage.autodiff);
     let trainer = stage.trainer(&c.train_control, &args.stage);
     let intro = format!(
-        "variant {:?}, {} training windows, {} steps of {bs}",
+        "variant {:?} on {} conditions, {} training windows, {} steps of {bs}",
         c.control.variant,
+        c.control.conditions.name(),
         objective.train.cases().len(),
         c.train_control.steps
     );

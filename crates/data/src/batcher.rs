@@ -162,6 +162,56 @@ impl ConditionDataset {
     }
 }
 
+impl ConditionDataset {
+    /// The items of training step `step` (`batch_size` each): the cases in an order reshuffled
+    /// every epoch from `seed`, each item drawn for its epoch, so a step's batch depends only
+    /// on the seed and the step.
+    pub fn step_items(
+        &self,
+        step: usize,
+        batch_size: usize,
+        seed: u64,
+    ) -> Result<Vec<ConditionItem>> {
+        use rand::seq::SliceRandom;
+        let n = self.cases.len();
+        let mut cached: Option<(u64, Vec<usize>)> = None;
+        let mut items = Vec::with_capacity(batch_size);
+        for i in 0..batch_size {
+            let g = step * batch_size + i;
+            let epoch = (g / n) as u64;
+            if cached.as_ref().is_none_or(|(e, _)| *e != epoch) {
+                let mut p: Vec<usize> = (0..n).collect();
+                p.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0xC0DE ^ epoch));
+                cached = Some((epoch, p));
+            }
+            self.epoch.set(epoch);
+            let index = cached.as_ref().expect("set above").1[g % n];
+            items.push(self.item(index)?);
+        }
+        Ok(items)
+    }
+
+    /// The first `cases` items (at most all) padded by `batcher` into batches of `size`.
+    pub fn case_batches(
+        &self,
+        batcher: &ConditionBatcher,
+        cases: usize,
+        size: usize,
+        device: &Device,
+    ) -> Result<Vec<ConditionBatch>> {
+        let idx: Vec<usize> = (0..cases.min(self.cases.len())).collect();
+        idx.chunks(size.max(1))
+            .map(|chunk| {
+                let items = chunk
+                    .iter()
+                    .map(|&i| self.item(i))
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(batcher.batch(items, device))
+            })
+            .collect()
+    }
+}
+
 impl Dataset<ConditionItem> for ConditionDataset {
     fn get(&self, index: usize) -> std::result::Result<ConditionItem, DatasetError> {
         self.item(index)

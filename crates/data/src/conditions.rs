@@ -109,6 +109,11 @@ impl Default for ConditionConfig {
 }
 
 impl ConditionConfig {
+    /// Whether the 2D view draws the stick-figure joints.
+    pub fn stick_2d(&self) -> bool {
+        self.stick_figure != StickFigure::Off
+    }
+
     /// The official code's variant: random joints at random frames over the whole segment,
     /// stick-figure joints in 3D too.
     pub fn official() -> Self {
@@ -421,6 +426,18 @@ pub fn build_conditions(
     }
 }
 
+/// `pose` as a clean 2D condition sees it: the stick-figure joints where `stick` (see
+/// [`StickFigure`]), through `camera`'s rotation at scale 1, picture-plane metres.
+pub fn sketch_pose(pose: &Pose, camera: &OrthoCamera, stick: bool) -> [[f32; 2]; JOINTS] {
+    let p = if stick { stick_figure(pose) } else { *pose };
+    let cam = OrthoCamera {
+        scale: 1.0,
+        ..*camera
+    };
+    let r = cam.rotation();
+    p.map(|x: Vec3| cam.project_with(&r, x))
+}
+
 /// Projects the conditions through `camera`. With `augment`, the keypose gets the
 /// proportion perturbation and every point the joint noise; the clean copies use the same
 /// rotation at scale 1 without either.
@@ -430,19 +447,15 @@ pub fn view_2d(
     camera: OrthoCamera,
     augment: Option<&mut dyn rand::RngCore>,
 ) -> View2d {
-    let stick_2d = config.stick_figure != StickFigure::Off;
+    let stick_2d = config.stick_2d();
     let prep = |p: &Pose| if stick_2d { stick_figure(p) } else { *p };
     let rotation = camera.rotation();
-    let clean_cam = OrthoCamera {
-        scale: 1.0,
-        ..camera
-    };
     let project = |cam: &OrthoCamera, p: &Pose| p.map(|x: Vec3| cam.project_with(&rotation, x));
-    let keypose_clean = project(&clean_cam, &prep(&conditions.keypose));
+    let keypose_clean = sketch_pose(&conditions.keypose, &camera, stick_2d);
     let trajectory_clean: Vec<_> = conditions
         .trajectory
         .iter()
-        .map(|p| project(&clean_cam, &prep(p)))
+        .map(|p| sketch_pose(p, &camera, stick_2d))
         .collect();
     let (keypose, trajectory) = match augment {
         None => (keypose_clean, trajectory_clean.clone()),

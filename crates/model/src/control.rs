@@ -37,6 +37,31 @@ pub enum ControlVariant {
     GlobalKeypose,
 }
 
+/// What the condition encoders read (`control.conditions`, `--conditions`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+pub enum ConditionSource {
+    /// Normalised 3D positions `(x, y, z)`: the paper's generator.
+    #[default]
+    #[serde(rename = "3d")]
+    #[value(name = "3d")]
+    ThreeD,
+    /// Normalised projections `(x, y, 1)`: the Direct 2D-to-Motion baseline, and the mapper's
+    /// input.
+    #[serde(rename = "2d")]
+    #[value(name = "2d")]
+    TwoD,
+}
+
+impl ConditionSource {
+    /// `"3d"` or `"2d"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ConditionSource::ThreeD => "3d",
+            ConditionSource::TwoD => "2d",
+        }
+    }
+}
+
 /// How the full method's keypose term reaches the action embedding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -65,6 +90,8 @@ impl ControlVariant {
 pub struct ControlConfig {
     /// The generator variant.
     pub variant: ControlVariant,
+    /// What the encoders read: 3D conditions (the paper), or 2D ones (Direct 2D-to-Motion).
+    pub conditions: ConditionSource,
     /// `E_tr`.
     pub trajectory_encoder: ConditionEncoderConfig,
     /// `E_k`.
@@ -141,6 +168,7 @@ impl Default for ControlConfig {
     fn default() -> Self {
         Self {
             variant: ControlVariant::Full,
+            conditions: ConditionSource::ThreeD,
             trajectory_encoder: ConditionEncoderConfig::default(),
             keypose_encoder: ConditionEncoderConfig::keypose(),
             control_scale: 1.0,
@@ -154,7 +182,7 @@ impl Default for ControlConfig {
 
 /// Gives every parameter a fresh id (a trainable copy must not share ids with its source,
 /// since gradients and optimiser state are keyed by them).
-struct FreshIds;
+pub(crate) struct FreshIds;
 
 impl ModuleMapper for FreshIds {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
@@ -227,17 +255,55 @@ impl ControlBranch {
     }
 }
 
-/// 3D conditions of a batch, normalised, zero outside their masks.
+/// Conditions of a batch as the encoders read them, normalised, zero outside their masks:
+/// 3D positions `(x, y, z)`, or 2D projections `(x, y, 1)` ([`Conditions::planar`]).
 #[derive(Debug, Clone)]
 pub struct Conditions {
-    /// `T_3D`, `[B, N, 22, 3]`.
+    /// `T_3D` (or `T_2D`), `[B, N, 22, 3]`.
     pub trajectory: Tensor<4>,
     /// `[B, N, 22]`.
     pub trajectory_mask: Tensor<3>,
-    /// `K_3D` on its frame, `[B, N, 22, 3]`.
+    /// `K_3D` (or `K_2D`) on its frame, `[B, N, 22, 3]`.
     pub keypose: Tensor<4>,
     /// `[B, N, 22]`.
     pub keypose_mask: Tensor<3>,
+}
+
+impl Conditions {
+    /// 2D conditions: normalised projections `[B, N, 22, 2]` with the third channel 1 on each
+    /// mask `[B, N, 22]` (the official encoders' input).
+    pub fn planar(
+        trajectory: Tensor<4>,
+        trajectory_mask: Tensor<3>,
+        keypose: Tensor<4>,
+        keypose_mask: Tensor<3>,
+    ) -> Self {
+        let lift = |v: Tensor<4>, m: &Tensor<3>| {
+            let m = m.clone().unsqueeze_dim::<4>(3);
+            Tensor::cat(vec![v * m.clone(), m], 3)
+        };
+        Self {
+            trajectory: lift(trajectory, &trajectory_mask),
+            keypose: lift(keypose, &keypose_mask),
+            trajectory_mask,
+            keypose_mask,
+        }
+    }
+
+    /// Whether any value is NaN or infinite (one read-back).
+    pub fn has_non_finite(&self) -> bool {
+        let bad = |t: &Tensor<4>| t.clone().is_nan().int().sum() + t.clone().is_inf().int().sum();
+        let n = bad(&self.trajectory) + bad(&self.keypose);
+        n.into_scalar::<i64>() > 0
+    }
+
+    /// Trajectory and keypose in one matrix `[B, N, 22, 2C]` with the union of their masks:
+    /// the single-ControlNet variant's hint.
+    pub fn joint_hint(&self) -> (Tensor<4>, Tensor<3>) {
+        let values = Tensor::cat(vec![self.trajectory.clone(), self.keypose.clone()], 3);
+        let mask = (self.trajectory_mask.clone() + self.keypose_mask.clone()).clamp_max(1.0);
+        (values, mask)
+    }
 }
 
 /// Encoded conditions: `E_tr(T)` (of trajectory and keypose together in the single-ControlNet
@@ -285,13 +351,10 @@ impl ControlConfig {
         let text_dim = base.text_proj.weight.dims()[0];
         let d = base.positions.dims()[1];
         let single = self.variant == ControlVariant::SingleControlNet;
-        let mut traj = self.trajectory_encoder.clone();
-        if single {
-            traj.channels *= 2;
-        }
+        let (trajectory_encoder, keypose_encoder) = self.init_encoders(device);
         ControlledDenoiser {
-            trajectory_encoder: traj.init(device),
-            keypose_encoder: (!single).then(|| self.keypose_encoder.init(device)),
+            trajectory_encoder,
+            keypose_encoder,
             controlnet: ControlBranch::from_denoiser(&base, self.branch_blocks, device),
             adapter: (!single)
                 .then(|| ControlBranch::from_denoiser(&base, self.branch_blocks, device)),
@@ -310,6 +373,22 @@ impl ControlConfig {
     }
 }
 
+impl ControlConfig {
+    /// Fresh condition encoders of the variant: `E_tr` (reading trajectory and keypose
+    /// channels in the single-ControlNet variant) and `E_k` where the variant has one.
+    pub fn init_encoders(&self, device: &Device) -> (ConditionEncoder, Option<ConditionEncoder>) {
+        let single = self.variant == ControlVariant::SingleControlNet;
+        let mut traj = self.trajectory_encoder.clone();
+        if single {
+            traj.channels *= 2;
+        }
+        (
+            traj.init(device),
+            (!single).then(|| self.keypose_encoder.init(device)),
+        )
+    }
+}
+
 impl ControlledDenoiser {
     /// Whether the second branch reads the ControlNet's residuals (see
     /// [`ControlVariant::chains_controlnet`]).
@@ -321,8 +400,7 @@ impl ControlledDenoiser {
     fn encode_trajectory(&self, c: &Conditions) -> Tensor<3> {
         match self.variant {
             ControlVariant::SingleControlNet => {
-                let values = Tensor::cat(vec![c.trajectory.clone(), c.keypose.clone()], 3);
-                let mask = (c.trajectory_mask.clone() + c.keypose_mask.clone()).clamp_max(1.0);
+                let (values, mask) = c.joint_hint();
                 self.trajectory_encoder.forward(values, mask)
             }
             _ => self

@@ -51,12 +51,38 @@ pub struct GeneratorBatch {
     pub frame_mask: Tensor<2>,
     /// Action embeddings `[B, D]` (the model's device).
     pub text: Tensor<2>,
-    /// Normalised 3D conditions (the model's device).
-    pub conditions: Conditions,
+    /// What the generator's encoders read: the 3D conditions, or their 2D views for the
+    /// Direct 2D-to-Motion baseline (the model's device).
+    pub inputs: Conditions,
+    /// Normalised 3D conditions, the condition losses' targets (the model's device).
+    pub targets: Conditions,
     /// One diffusion timestep per sample.
     pub timesteps: Vec<usize>,
     /// The noise `[B, k, d]` (the model's device).
     pub noise: Tensor<3>,
+}
+
+/// A motion's latent noised for training: `z₀`, `z_t` and the noise `[B, k, d]`, and the
+/// timesteps as a tensor `[B]`.
+#[derive(Debug, Clone)]
+pub struct Noised {
+    /// The clean latent.
+    pub z0: Tensor<3>,
+    /// `√ᾱ_t z₀ + √(1−ᾱ_t) ε`.
+    pub z_t: Tensor<3>,
+    /// `ε`.
+    pub noise: Tensor<3>,
+    /// `t` per sample.
+    pub timesteps: Tensor<1>,
+}
+
+impl Noised {
+    /// `L_recon`: the MSE of the network's `out` `[B, k, d]` against the schedule's target
+    /// (ε, or z₀ under `prediction = "sample"`) → `[1]`.
+    pub fn recon(&self, schedule: &NoiseSchedule, out: Tensor<3>) -> Tensor<1> {
+        let target = schedule.target(self.z0.clone(), self.noise.clone());
+        (out - target).powi_scalar(2).mean()
+    }
 }
 
 /// `L_gen` with the frozen VAE.
@@ -82,22 +108,16 @@ impl GeneratorLoss {
             motion,
             frame_mask,
             text,
-            conditions: c,
+            inputs,
+            targets: c,
             timesteps: t,
             noise,
         } = batch;
         let device = noise.device();
-        let z0 = self
-            .latent
-            .to_diffusion(self.vae.encode(motion, frame_mask.clone()))
-            .to_device(&device);
-        let z_t = self.schedule.add_noise(z0.clone(), noise.clone(), &t);
-        let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
-        let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
-        let out = model.forward(z_t.clone(), ts, text, &c);
-        let target = self.schedule.target(z0, noise);
-        let recon = (out.clone() - target).powi_scalar(2).mean();
-        let x0 = self.schedule.origin_of(out, z_t, &t);
+        let noised = self.noised(motion, frame_mask.clone(), &t, noise);
+        let out = model.forward(noised.z_t.clone(), noised.timesteps.clone(), text, &inputs);
+        let recon = noised.recon(&self.schedule, out.clone());
+        let x0 = self.schedule.origin_of(out, noised.z_t, &t);
         let mask = frame_mask.to_device(&device);
         let joints = self
             .norm
@@ -111,6 +131,30 @@ impl GeneratorLoss {
             recon,
             trajectory: l_tr,
             keypose: l_key,
+        }
+    }
+
+    /// The diffusion input of `motion` `[B, N, 263]` (mask `frame_mask` `[B, N]`, on the
+    /// VAE's device) at timesteps `t` with `noise` `[B, k, d]`, on `noise`'s device.
+    pub fn noised(
+        &self,
+        motion: Tensor<3>,
+        frame_mask: Tensor<2>,
+        t: &[usize],
+        noise: Tensor<3>,
+    ) -> Noised {
+        let device = noise.device();
+        let z0 = self
+            .latent
+            .to_diffusion(self.vae.encode(motion, frame_mask))
+            .to_device(&device);
+        let z_t = self.schedule.add_noise(z0.clone(), noise.clone(), t);
+        let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
+        Noised {
+            z0,
+            z_t,
+            noise,
+            timesteps: Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device),
         }
     }
 

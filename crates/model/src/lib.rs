@@ -11,6 +11,7 @@
 //! - [`generator_loss`]: the 3D-conditioned generator's `L_recon + λ_tr L_tr + λ_key L_key`;
 //! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
 //! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants;
+//! - [`mapper`]: the 2D encoders of the 2D–3D mapper and the terms of `L_align`;
 //! - [`t2m`]: the T2M evaluator (Guo et al.) and its official weights;
 //! - [`error`]: the crate's error type.
 
@@ -22,6 +23,7 @@ pub mod encoders;
 pub mod error;
 pub mod generator_loss;
 pub mod losses;
+pub mod mapper;
 pub mod recover;
 pub mod sampling;
 pub mod skip;
@@ -29,8 +31,8 @@ pub mod t2m;
 pub mod vae;
 
 pub use control::{
-    BranchDepth, ConditionTokens, Conditions, ControlConfig, ControlVariant, ControlledDenoiser,
-    TextUpdate,
+    BranchDepth, ConditionSource, ConditionTokens, Conditions, ControlConfig, ControlVariant,
+    ControlledDenoiser, TextUpdate,
 };
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
@@ -43,6 +45,7 @@ pub use losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
     masked_mean, masked_pose_loss, masked_position_loss,
 };
+pub use mapper::{AlignLossConfig, AlignmentScores, Mapper, MapperConfig, MapperInit};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use sampling::{ConditionGuidance, Guidance, GuidedEps, TextScale};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};

@@ -18,6 +18,7 @@ use crate::control::{ConditionTokens, Conditions, ControlledDenoiser};
 use crate::denoiser::Denoiser;
 use crate::diffusion::{Ddim, DdimStep, NoiseSchedule};
 use crate::error::{ModelError, Result};
+use crate::mapper::Mapper;
 
 /// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`, all `[B, k, d]`.
 pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
@@ -84,8 +85,11 @@ pub enum Guidance<'a> {
     Controlled {
         /// The generator (its frozen denoiser gives the condition-free passes).
         model: &'a ControlledDenoiser,
-        /// The 3D conditions, `[B, N, 22, 3]` and masks.
+        /// The conditions, `[B, N, 22, 3]` and masks: what the generator's own encoders
+        /// read, or 2D ones for `mapper`.
         conditions: &'a Conditions,
+        /// 2D encoders that replace the generator's own (generation from 2D input).
+        mapper: Option<&'a Mapper>,
         /// Text scale `w`.
         w: TextScale,
         /// How the conditions are guided.
@@ -122,8 +126,14 @@ impl<'a> GuidedEps<'a> {
     ) -> Self {
         let tokens = match guidance {
             Guidance::Controlled {
-                model, conditions, ..
-            } => Some(model.encode(conditions)),
+                model,
+                conditions,
+                mapper,
+                ..
+            } => Some(match mapper {
+                Some(m) => m.encode(conditions),
+                None => model.encode(conditions),
+            }),
             Guidance::Text { .. } => None,
         };
         let [b, d] = text.dims();
@@ -161,6 +171,7 @@ impl<'a> GuidedEps<'a> {
                 conditions,
                 w,
                 wiring,
+                ..
             } => (model, conditions, w.at(t), wiring),
         };
         let b = z.dims()[0];

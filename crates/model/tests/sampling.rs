@@ -78,6 +78,7 @@ fn condition_scale_separates_text_and_conditions() {
     let separate = |w_c| Guidance::Controlled {
         model: &g,
         conditions: &c,
+        mapper: None,
         w: w.into(),
         wiring: ConditionGuidance::Separate { conditions: w_c },
     };
@@ -100,6 +101,7 @@ fn condition_scale_separates_text_and_conditions() {
     let both = sample(Guidance::Controlled {
         model: &g,
         conditions: &c,
+        mapper: None,
         w: w.into(),
         wiring: ConditionGuidance::Both,
     });

@@ -1,7 +1,8 @@
 //! Storyboard-style 2D sheets: each panel shows one projected keypose as a stick figure and
 //! the projected joint trajectories as green polylines ending in a dot, fitted to the panel
-//! (picture y up). Rows are samples; columns are variants of the same sample (for example
-//! clean and augmented views).
+//! (picture y up), optionally over a projected motion (grey poses, orange joint paths). Rows are
+//! samples; columns are variants of the same sample (for example clean and augmented views, or
+//! the motions of several generators from the same sketch).
 
 use std::path::Path;
 
@@ -24,6 +25,9 @@ pub struct Panel2d {
     pub keypose_at: [f32; 2],
     /// Trajectories: joint index and its points.
     pub trajectories: Vec<(usize, Vec<[f32; 2]>)>,
+    /// A projected motion drawn beneath the sketch, picture-plane coordinates (empty: none):
+    /// five of its poses in grey and the path of each trajectory joint in orange.
+    pub motion: Vec<[[f32; 2]; JOINTS]>,
 }
 
 const PANEL: u32 = 230;
@@ -68,7 +72,8 @@ fn draw_panel(
         .collect();
     let all = placed
         .iter()
-        .chain(panel.trajectories.iter().flat_map(|(_, t)| t.iter()));
+        .chain(panel.trajectories.iter().flat_map(|(_, t)| t.iter()))
+        .chain(panel.motion.iter().flatten());
     let fit = Fit::new(all, (x0, y0 + TITLE_H as i32), PANEL, MARGIN);
     let px = |p: [f32; 2]| fit.px(p);
     root.draw(&Rectangle::new(
@@ -78,6 +83,7 @@ fn draw_panel(
         ],
         RGBColor(220, 220, 220),
     ))?;
+    draw_motion(root, &panel.motion, &panel.trajectories, &px)?;
     let green = RGBColor(20, 160, 60);
     for (_, t) in &panel.trajectories {
         root.draw(&PathElement::new(
@@ -101,6 +107,38 @@ fn draw_panel(
     Ok(())
 }
 
+/// Orange of the projected motion's joint paths.
+const MOTION_ORANGE: RGBColor = RGBColor(230, 120, 20);
+
+/// Five evenly spaced poses of `motion` in grey, then the path of every joint of
+/// `trajectories` through all of its frames in orange.
+fn draw_motion(
+    root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    motion: &[[[f32; 2]; JOINTS]],
+    trajectories: &[(usize, Vec<[f32; 2]>)],
+    px: &dyn Fn([f32; 2]) -> (i32, i32),
+) -> Result<()> {
+    if motion.is_empty() {
+        return Ok(());
+    }
+    let grey = RGBColor(175, 175, 175);
+    for k in 0..5 {
+        let pose = &motion[k * (motion.len() - 1) / 4];
+        for j in 1..JOINTS {
+            let parent = PARENTS[j] as usize;
+            root.draw(&PathElement::new(
+                vec![px(pose[parent]), px(pose[j])],
+                grey.stroke_width(1),
+            ))?;
+        }
+    }
+    for (j, _) in trajectories {
+        let path: Vec<_> = motion.iter().map(|p| px(p[*j])).collect();
+        root.draw(&PathElement::new(path, MOTION_ORANGE.stroke_width(2)))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -117,13 +155,25 @@ mod tests {
                 10,
                 (0..10).map(|i| [0.1 * i as f32, 0.05 * i as f32]).collect(),
             )],
+            motion: Vec::new(),
         };
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("sheet.png");
-        sheet_2d(&[vec![panel.clone(), panel]], &path).unwrap();
+        sheet_2d(&[vec![panel.clone(), panel.clone()]], &path).unwrap();
         let img = image::open(&path).unwrap().to_rgb8();
         assert_eq!(img.dimensions(), (2 * PANEL, PANEL + TITLE_H));
         let green = img.pixels().filter(|p| p.0 == [20, 160, 60]).count();
         assert!(green > 50, "trajectory drawn ({green} px)");
+        // with a motion beneath, its joint path shows in orange
+        let moving = Panel2d {
+            motion: (0..12)
+                .map(|f| std::array::from_fn(|j| [0.5 - 0.04 * f as f32, 0.07 * j as f32]))
+                .collect(),
+            ..panel
+        };
+        sheet_2d(&[vec![moving]], &path).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        let orange = img.pixels().filter(|p| p.0 == [230, 120, 20]).count();
+        assert!(orange > 50, "motion path drawn ({orange} px)");
     }
 }

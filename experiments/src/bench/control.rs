@@ -88,7 +88,8 @@ fn train_step(
             motion: motion.clone(),
             frame_mask: frame_mask.clone(),
             text: text.clone(),
-            conditions: c.clone(),
+            inputs: c.clone(),
+            targets: c.clone(),
             timesteps: t.clone(),
             noise: randn([b, k, d], ad),
         };
@@ -114,6 +115,7 @@ fn sample(model: &ControlledDenoiser, vae: &MotionVae, wiring: ConditionGuidance
         let guidance = Guidance::Controlled {
             model,
             conditions: &c,
+            mapper: None,
             w: diffusion.text_scale(),
             wiring,
         };
@@ -171,4 +173,69 @@ pub fn bench_control() -> Result<Vec<Measurement>> {
         }
     }
     Ok(out)
+}
+
+/// `s2a bench align`: median seconds of one `train-align` step in the paper configuration
+/// (batch 64, `N` = 40): the 2D encoders' tokens, `L_match + L_recon + L_contrast` through the
+/// frozen paper-sized generator, backward into the 2D encoders, and an AdamW step.
+pub fn bench_align() -> Result<Vec<Measurement>> {
+    use model::mapper::{AlignBatch, align_terms};
+    use model::{AlignLossConfig, MapperConfig};
+    let dev = Backend::from_env()?.device();
+    dev.seed(0);
+    let ad = dev.clone().autodiff();
+    let loss = loss(&dev);
+    let control = ControlConfig::default();
+    let generator = control
+        .init(DenoiserConfig::default().init(TEXT_DIM, &dev), &dev)
+        .valid();
+    let config = MapperConfig::default();
+    let mut mapper = config.init(&control, None, &ad);
+    let mut optim = AdamWConfig::new()
+        .with_epsilon(1e-8)
+        .with_weight_decay(0.0)
+        .init();
+    let (b, n) = (64, 40);
+    let three_d = conditions(b, n, &dev);
+    let xy = |t: &Tensor<4>| t.clone().slice(s![.., .., .., 0..2]).to_device(&ad);
+    let two_d = Conditions::planar(
+        xy(&three_d.trajectory),
+        three_d.trajectory_mask.clone().to_device(&ad),
+        xy(&three_d.keypose),
+        three_d.keypose_mask.clone().to_device(&ad),
+    );
+    let motion = randn([b, n, 263], &dev).mul_scalar(0.1);
+    let mask = Tensor::<2>::ones([b, n], &dev);
+    let t = model::diffusion::spread_timesteps(0, b, 1000);
+    let latent = [
+        b,
+        generator.base.latent_tokens,
+        generator.base.positions.dims()[1],
+    ];
+    let step = seconds(3, || {
+        let noised = loss.noised(motion.clone(), mask.clone(), &t, randn(latent, &ad));
+        let batch = AlignBatch {
+            three_d: &three_d,
+            two_d: &two_d,
+            noised: &noised,
+            text: randn([b, TEXT_DIM], &ad),
+        };
+        let weights = AlignLossConfig::default();
+        let terms = align_terms(
+            &generator,
+            &mapper,
+            &loss.schedule,
+            batch,
+            &weights,
+            &config,
+        );
+        let g = GradientsParams::from_grads(terms.total.backward(), &mapper);
+        mapper = optim.step(1e-5, mapper.clone(), g);
+        let _ = mapper.trajectory.embedding.weight.val().into_data();
+    });
+    Ok(vec![Measurement {
+        name: "align_train_step_batch64_40frames_paper_s".into(),
+        value: step,
+        unit: "s",
+    }])
 }

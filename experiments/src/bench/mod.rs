@@ -32,6 +32,8 @@ pub enum BenchName {
     Mld,
     /// Paper-sized control step and 3D-conditioned samples.
     Control,
+    /// One paper-sized `train-align` step (batch 64).
+    Align,
     /// T2M evaluator embeddings (196-frame motions, captions) and FID on 4,096 × 512.
     Eval,
 }
@@ -48,6 +50,7 @@ impl BenchName {
             BenchName::Text => pipeline::bench_text,
             BenchName::Mld => mld::bench_mld,
             BenchName::Control => control::bench_control,
+            BenchName::Align => control::bench_align,
             BenchName::Eval => eval::bench_eval,
         }
     }

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The paper's Table A2 on the embedded dataset with configs/tiny.toml: the mapper's 2D encoders
+# trained on the frozen tiny control run of scripts/main.sh with the whole L_align and without
+# each of its terms, the Direct 2D-to-Motion baseline (the same generator trained on the 2D
+# views), each evaluated from 2D input on the test split (Average and Cross protocols, every
+# column, the tiny evaluator of scripts/main.sh), beside the 3D-conditioned generator, and
+# writes docs/table_a2_tiny.md (or $DOC) and docs/align_overlay.png. Resumable: finished runs
+# are kept.
+#   scripts/table_a2.sh [DATA_DIR] [RUNS_DIR]
+# Environment:
+#   S2A=PATH   the binary (default: a release build of this tree)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DATA="${1:-data/mini-humanml3d}"
+RUNS="${2:-runs}"
+if [[ -z "${S2A:-}" ]]; then
+  cargo build --release --locked -p s2a
+  S2A=./target/release/s2a
+fi
+CONFIG=configs/tiny.toml
+CONTROL="$RUNS/tiny-control-full"
+evaluate() { # RUN PROTOCOL ARGS...
+  local run="$1" protocol="$2"; shift 2
+  if [[ ! -f "$run/eval_${protocol}_test.json" ]]; then
+    $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" "$@"
+  fi
+}
+align() { # NAME ARGS...
+  local name="$1"; shift
+  local run="$RUNS/tiny-align$name"
+  $S2A train-align --config "$CONFIG" --data "$DATA" --control "$CONTROL" --run "$run" --resume "$@"
+  for protocol in average cross; do evaluate "$run" $protocol; done
+}
+align ""
+align -no-recon --without recon
+align -no-contrast --without contrast
+align -no-match --without match
+DIRECT="$RUNS/tiny-control-direct"
+$S2A train-control --config "$CONFIG" --data "$DATA" --mld "$RUNS/tiny-mld" --run "$DIRECT" --resume --conditions 2d
+for protocol in average cross; do
+  evaluate "$DIRECT" $protocol
+  evaluate "$CONTROL" $protocol
+done
+DOC="${DOC:-docs/table_a2_tiny.md}"
+{
+  echo "# Table A2 on the embedded data, every column"
+  echo
+  echo "Written by \`scripts/table_a2.sh\`: the mapper's 2D encoders trained on the frozen tiny control run of \`scripts/main.sh\` with the whole \`L_align\` and without each term, and the Direct 2D-to-Motion baseline, all generating from the 2D views of the test cases (each case's evaluation camera, pitch U(15°, 30°), yaw U(30°, 45°)), scored with \`$RUNS/tiny-evaluator\` (mean ± 95 % CI over the config's replications). The 3D-conditioned generator is the reference row; the MLD without control, real motion and the VAE floor come from the first 2D report. 2D errors are in picture-plane metres."
+  echo
+  $S2A tables --table a2 --out "$RUNS/table_a2.md" "$RUNS"/tiny-align{,-no-recon,-no-contrast,-no-match} "$DIRECT" "$CONTROL" | sed 's/^### /## /'
+} > "$DOC"
+cat "$DOC"
