@@ -6,7 +6,9 @@
 # the motion VAE and the MLD denoiser with configs/tiny.toml and sample a few action words,
 # then train the 3D-conditioned generator (trajectory ControlNet + keypose adapter) on the frozen
 # MLD, train the T2M evaluator, diagnose where the MLD's motion goes (s2a diagnose, test split),
-# and score the generator on the test split (Average protocol) with its trajectory-overlay picture.
+# and score the generator on the test split (Average protocol) with its trajectory-overlay picture;
+# then train the mapper's 2D encoders against the frozen generator (train-align) and score the
+# generation from the test cases' 2D views, with the sketch-overlay picture.
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,3 +29,5 @@ cargo build --release --locked -p s2a
 ./target/release/s2a train-evaluator --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-evaluator" --resume
 ./target/release/s2a diagnose --run "$RUNS/tiny-mld" --split test --evaluator "$RUNS/tiny-evaluator"
 ./target/release/s2a evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"
+./target/release/s2a train-align --config configs/tiny.toml --data "$OUT" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-align" --resume
+./target/release/s2a evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator"

@@ -16,7 +16,7 @@ use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId, ParameterValue};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +53,22 @@ pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(step as u64 + 1);
     rng
+}
+
+/// The host draws of diffusion training step `step` for `b` samples, from
+/// [`step_rng`]`(seed, step)`: a timestep in `0..timesteps` per sample, then a text-dropout coin
+/// of probability `dropout` per sample.
+pub fn diffusion_draws(
+    seed: u64,
+    step: usize,
+    b: usize,
+    timesteps: usize,
+    dropout: f64,
+) -> (Vec<usize>, Vec<bool>) {
+    let mut rng = step_rng(seed, step);
+    let t = (0..b).map(|_| rng.random_range(0..timesteps)).collect();
+    let dropped = (0..b).map(|_| rng.random_bool(dropout)).collect();
+    (t, dropped)
 }
 
 /// Seed of the device generator before step `step`.

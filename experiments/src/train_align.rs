@@ -14,7 +14,6 @@ use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
 use model::generator_loss::GeneratorLoss;
 use model::mapper::{AlignBatch, AlignTerms, align_terms, batch_alignment};
 use model::{AlignLossConfig, AlignmentScores, ConditionSource, FeatureNorm, Mapper, MapperConfig};
-use rand::Rng;
 
 use crate::artifacts::{
     CONTROL_LINK, ControlRun, MLD_LINK, VAE_LINK, VaeRun, check_control_run, condition_norm,
@@ -24,7 +23,7 @@ use crate::config::{ExperimentConfig, StageKind};
 use crate::generation::conditions;
 use crate::stage::{Stage, StageArgs};
 use crate::texts::action_words;
-use crate::train::{Objective, StepLoss, step_rng};
+use crate::train::{Objective, StepLoss, diffusion_draws};
 
 /// A term of `L_align` (`--without`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -156,13 +155,16 @@ impl Objective for AlignObjective {
     }
 
     fn loss(&self, mapper: &Mapper, step: usize) -> Result<StepLoss> {
-        let mut rng = step_rng(self.seed, step);
         let items = self.train.step_items(step, self.batch_size, self.seed)?;
         let batch = self.batcher.batch(items, &self.device);
         let b = batch.lengths.len();
-        let schedule = self.loss.schedule.len();
-        let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..schedule)).collect();
-        let dropped: Vec<bool> = (0..b).map(|_| rng.random_bool(self.text_dropout)).collect();
+        let (t, dropped) = diffusion_draws(
+            self.seed,
+            step,
+            b,
+            self.loss.schedule.len(),
+            self.text_dropout,
+        );
         let noise = self.noise(b, &mapper.trajectory.token.device());
         let terms = self.terms(mapper, &batch, &t, noise, &dropped)?;
         Ok(StepLoss {

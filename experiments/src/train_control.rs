@@ -13,7 +13,6 @@ use data::conditions::condition_stats;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
 use model::generator_loss::{GeneratorBatch, GeneratorLoss, GeneratorTerms};
 use model::{ConditionSource, ControlVariant, ControlledDenoiser, FeatureNorm};
-use rand::Rng;
 
 use crate::artifacts::{
     MLD_LINK, VAE_LINK, VaeRun, condition_norm, linked_run, load_denoiser, read_config,
@@ -23,7 +22,7 @@ use crate::config::StageKind;
 use crate::generation::conditions;
 use crate::stage::{Stage, StageArgs};
 use crate::texts::{TextTable, action_words};
-use crate::train::{Objective, StepLoss, step_rng};
+use crate::train::{Objective, StepLoss, diffusion_draws};
 
 /// `s2a train-control` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -128,13 +127,15 @@ impl Objective for ControlObjective {
     fn loss(&self, model: &ControlledDenoiser, step: usize) -> Result<StepLoss> {
         let phase = self.phase_model(model, step < self.controlnet_first_steps);
         let model = phase.as_ref().unwrap_or(model);
-        let mut rng = step_rng(self.seed, step);
         let batch = self.batch(step)?;
         let b = batch.lengths.len();
-        let t: Vec<usize> = (0..b)
-            .map(|_| rng.random_range(0..self.loss.schedule.len()))
-            .collect();
-        let dropped: Vec<bool> = (0..b).map(|_| rng.random_bool(self.text_dropout)).collect();
+        let (t, dropped) = diffusion_draws(
+            self.seed,
+            step,
+            b,
+            self.loss.schedule.len(),
+            self.text_dropout,
+        );
         let ad = model.base.positions.device();
         let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
         let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &ad);

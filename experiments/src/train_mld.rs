@@ -9,7 +9,6 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use model::diffusion::{LatentMap, NoiseSchedule};
 use model::{Denoiser, FeatureNorm, MotionVae};
-use rand::Rng;
 
 use crate::artifacts::{MldRun, VAE_LINK, VaeRun, save_stats, write_json, write_link};
 use crate::config::StageKind;
@@ -18,7 +17,7 @@ use crate::motions::{MotionBatch, MotionSampler};
 use crate::recognition::{Labelled, recognise};
 use crate::stage::{Stage, StageArgs, poses};
 use crate::texts::{TextTable, action_words};
-use crate::train::{Objective, StepLoss, step_rng};
+use crate::train::{Objective, StepLoss, diffusion_draws};
 
 /// `s2a train-mld` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -134,7 +133,6 @@ impl Objective for MldObjective {
     }
 
     fn loss(&self, model: &Denoiser, step: usize) -> Result<StepLoss> {
-        let mut rng = step_rng(self.seed, step);
         let crops = self.train.train_crops(step, self.batch_size);
         let batch = self.train.batch(&crops, &self.device);
         let z0 = self
@@ -142,10 +140,8 @@ impl Objective for MldObjective {
             .to_diffusion(self.vae.encode(batch.motion, batch.frame_mask))
             .autodiff();
         let b = crops.len();
-        let t: Vec<usize> = (0..b)
-            .map(|_| rng.random_range(0..self.schedule.len()))
-            .collect();
-        let dropped: Vec<bool> = (0..b).map(|_| rng.random_bool(self.text_dropout)).collect();
+        let (t, dropped) =
+            diffusion_draws(self.seed, step, b, self.schedule.len(), self.text_dropout);
         let ad = z0.device();
         let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), &ad);
         let text = self.texts.batch(&batch.action_words, &dropped, &ad)?;
