@@ -25,22 +25,28 @@ evaluate() { # RUN PROTOCOL ARGS...
     $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" "$@"
   fi
 }
-align() { # NAME ARGS...
+align() { # NAME [--without TERM | --picture-baseline RUN]
   local name="$1"; shift
-  local run="$RUNS/tiny-align$name"
-  $S2A train-align --config "$CONFIG" --data "$DATA" --control "$CONTROL" --run "$run" --resume "$@"
-  for protocol in average cross; do evaluate "$run" $protocol; done
+  local run="$RUNS/tiny-align$name" train=() eval=()
+  case "${1:-}" in
+    --without) train=("$@") ;;
+    --picture-baseline) eval=("$@") ;;
+  esac
+  $S2A train-align --config "$CONFIG" --data "$DATA" --control "$CONTROL" --run "$run" --resume "${train[@]}"
+  for protocol in average cross; do evaluate "$run" $protocol "${eval[@]}"; done
 }
-align ""
-align -no-recon --without recon
-align -no-contrast --without contrast
-align -no-match --without match
 DIRECT="$RUNS/tiny-control-direct"
 $S2A train-control --config "$CONFIG" --data "$DATA" --mld "$RUNS/tiny-mld" --run "$DIRECT" --resume --conditions 2d
 for protocol in average cross; do
   evaluate "$DIRECT" $protocol
   evaluate "$CONTROL" $protocol
 done
+# the full mapper's picture shows the Direct baseline's motions beside its own
+align "" --picture-baseline "$DIRECT"
+cp "$RUNS/tiny-align/overlay_average_test.png" docs/align_overlay.png
+align -no-recon --without recon
+align -no-contrast --without contrast
+align -no-match --without match
 DOC="${DOC:-docs/table_a2_tiny.md}"
 {
   echo "# Table A2 on the embedded data, every column"
