@@ -1,6 +1,6 @@
 //! Seeded corruption of every kind of file the workspace parses: `.npy` arrays, HumanML3D
-//! caption files, `keyposes.csv`, TOML configs and Burn weight files. Each parser must return
-//! an error or a value, never panic.
+//! caption files, `keyposes.csv`, TOML configs, Burn weight files and the text encoders'
+//! safetensors. Each parser must return an error or a value, never panic.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
@@ -100,4 +100,21 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
     never_panics(&d.join("model.bpk"), &bpk, 1000, |f| {
         let _ = linear.clone().try_load_file(f);
     });
+    // a text encoder's weights: an 8-byte header length, the JSON header, the data
+    let header = br#"{"w":{"dtype":"F32","shape":[2,3],"data_offsets":[0,24]},"b":{"dtype":"F32","shape":[3],"data_offsets":[24,36]}}"#;
+    let mut safetensors = (header.len() as u64).to_le_bytes().to_vec();
+    safetensors.extend_from_slice(header);
+    safetensors.extend((0..9).flat_map(|i| (i as f32 * 0.25).to_le_bytes()));
+    let folder = d.join("encoder");
+    std::fs::create_dir_all(&folder).unwrap();
+    let model = text::files::ModelDir::open(&folder).unwrap();
+    let file = folder.join("model.safetensors");
+    never_panics(&file, &safetensors, 1000, |_| {
+        let _ = model.weights("model.safetensors");
+    });
+    std::fs::write(&file, &safetensors).unwrap();
+    assert!(
+        model.weights("model.safetensors").is_ok(),
+        "the unmutated file reads"
+    );
 }

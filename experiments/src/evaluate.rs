@@ -418,7 +418,7 @@ impl Evaluation {
         let mapper = self.mapper.as_ref();
         let joints = |run: &ControlRun, mapper, row| -> Result<Tensor<4>> {
             let features = conditioned_motion(run, mapper, row, &batch, seed)?;
-            Ok(self.run.mld.norm.joints(features))
+            Ok(run.mld.norm.joints(features))
         };
         let mut motions = vec![(variant.to_string(), joints(&self.run, mapper, rows[0])?)];
         if let Some((name, run)) = baseline {
@@ -457,8 +457,8 @@ impl Evaluation {
         })
     }
 
-    /// The alignment of the trained mapper and of a fresh one (the run's initialisation,
-    /// seeded by `seed`): before and after `train-align`.
+    /// The alignment of the trained mapper and of a fresh one (initialised as `align`
+    /// configures it, from its seed): before and after `train-align`.
     fn alignment_report(
         &self,
         align: &crate::config::ExperimentConfig,
