@@ -133,6 +133,8 @@ pub struct StageScores {
     pub root_speed_per_word: BTreeMap<String, f64>,
     /// Nearest-neighbour recognition per word: `(correct, total)`.
     pub recognition_per_word: BTreeMap<String, (usize, usize)>,
+    /// Per word, the words its motions were recognised as, with counts.
+    pub recognised_as: BTreeMap<String, BTreeMap<String, usize>>,
 }
 
 /// `RUN/diagnose_<split>.json`.
@@ -473,6 +475,7 @@ impl DiagnoseArgs {
             joint_speed_per_word: per_word(&joint, words),
             root_speed_per_word: per_word(&root, words),
             recognition_per_word: recognition.per_word,
+            recognised_as: recognition.confusions,
         })
     }
 

@@ -55,6 +55,8 @@ pub struct RecognitionReport {
     pub chance: f64,
     /// `word → (correct, total)`.
     pub per_word: BTreeMap<String, (usize, usize)>,
+    /// `word → (recognised word → count)`: where each word's motions went.
+    pub confusions: BTreeMap<String, BTreeMap<String, usize>>,
 }
 
 /// Classifies each of `queries` by its nearest neighbour in `references`.
@@ -69,6 +71,7 @@ pub fn recognise(queries: &[Labelled], references: &[Labelled]) -> RecognitionRe
         .collect::<std::collections::BTreeSet<_>>()
         .len();
     let mut per_word: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    let mut confusions: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
     let mut correct = 0;
     for q in queries {
         let d = descriptor(&q.joints);
@@ -80,6 +83,13 @@ pub fn recognise(queries: &[Labelled], references: &[Labelled]) -> RecognitionRe
             })
             .min_by(|a, b| a.0.total_cmp(&b.0));
         let hit = best.is_some_and(|(_, w)| *w == q.word);
+        if let Some((_, w)) = best {
+            *confusions
+                .entry(q.word.clone())
+                .or_default()
+                .entry(w.clone())
+                .or_default() += 1;
+        }
         let e = per_word.entry(q.word.clone()).or_default();
         e.1 += 1;
         if hit {
@@ -93,6 +103,7 @@ pub fn recognise(queries: &[Labelled], references: &[Labelled]) -> RecognitionRe
         accuracy: correct as f64 / queries.len().max(1) as f64,
         chance: 1.0 / classes.max(1) as f64,
         per_word,
+        confusions,
     }
 }
 
@@ -136,6 +147,9 @@ mod tests {
         assert_eq!(r.classes, 2);
         assert!((r.accuracy - 2.0 / 3.0).abs() < 1e-9, "{r:?}");
         assert_eq!(r.per_word["stand"], (1, 2));
+        // the fast "stand" went to "walk"
+        assert_eq!(r.confusions["stand"]["walk"], 1);
+        assert_eq!(r.confusions["stand"]["stand"], 1);
         assert_eq!(
             descriptor(&clip(0.0, 7)).len(),
             DESCRIPTOR_FRAMES * JOINTS * 3
