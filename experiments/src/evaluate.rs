@@ -21,7 +21,7 @@ use crate::artifacts::{
 };
 use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
 use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
-use crate::generation::{Row, conditioned_motion, conditions};
+use crate::generation::{Row, conditioned_motion, conditions, source_of};
 use crate::stage::poses;
 use crate::texts::action_words;
 use motion::FeatureRow;
@@ -229,6 +229,8 @@ struct Evaluation {
     run: ControlRun,
     /// The 2D encoders replacing the generator's own (a `train-align` run).
     mapper: Option<Mapper>,
+    /// That run's configuration.
+    align_config: Option<crate::config::ExperimentConfig>,
     /// The condition builder the cases came from.
     cases_config: data::ConditionConfig,
     cases: data::ConditionDataset,
@@ -426,7 +428,7 @@ impl Evaluation {
         }
         motions.push((MLD_ROW.to_string(), joints(&self.run, mapper, rows[1])?));
         let cases = truths(&batch, self.cases_config.stick_2d())?;
-        if self.mapper.is_some() || self.run.config.control.conditions == ConditionSource::TwoD {
+        if source_of(&self.run, mapper) == ConditionSource::TwoD {
             crate::overlays::sketch_sheet(&motions, &batch.action_words, &cases, path)?;
         } else {
             crate::overlays::trajectory_sheet(&motions, &batch.action_words, &cases, path)?;
@@ -457,15 +459,10 @@ impl Evaluation {
         })
     }
 
-    /// The alignment of the trained mapper and of a fresh one (initialised as `align`
-    /// configures it, from its seed): before and after `train-align`.
-    fn alignment_report(
-        &self,
-        align: &crate::config::ExperimentConfig,
-        n: usize,
-        size: usize,
-    ) -> Result<Option<AlignmentReport>> {
-        let Some(mapper) = &self.mapper else {
+    /// The alignment of the trained mapper and of a fresh one (initialised as the align run
+    /// configures it, from its seed): before and after `train-align`; `None` for a control run.
+    fn alignment_report(&self, n: usize, size: usize) -> Result<Option<AlignmentReport>> {
+        let (Some(mapper), Some(align)) = (&self.mapper, &self.align_config) else {
             return Ok(None);
         };
         let device = &self.run.mld.device;
@@ -531,14 +528,11 @@ impl EvaluateArgs {
         let (mut run, mapper) = match align {
             true => {
                 let a = AlignRun::load(&self.run, &words)?;
-                (a.control, Some(a.mapper))
+                (a.control, Some((a.mapper, a.config)))
             }
             false => (ControlRun::load(&self.run, &words)?, None),
         };
-        let source = match mapper {
-            Some(_) => ConditionSource::TwoD,
-            None => run.config.control.conditions,
-        };
+        let source = source_of(&run, mapper.as_ref().map(|m| &m.0));
         if let Some(asked) = self.conditions
             && asked != source
         {
@@ -574,9 +568,11 @@ impl EvaluateArgs {
             )?),
             None => None,
         };
+        let (mapper, align_config) = mapper.unzip();
         Ok(Evaluation {
             run,
             mapper,
+            align_config,
             cases_config: config.conditions,
             cases,
             batcher,
@@ -611,17 +607,8 @@ impl EvaluateArgs {
             (None, ConditionSource::TwoD) => DIRECT_ROW.to_string(),
             (None, ConditionSource::ThreeD) => format!("{:?}", config.control.variant),
         };
-        let conditions = match eval.mapper {
-            Some(_) => ConditionSource::TwoD,
-            None => config.control.conditions,
-        };
-        let alignment = match eval.mapper {
-            Some(_) => {
-                let align = crate::artifacts::read_config(&self.run, "train-align")?;
-                eval.alignment_report(&align, n, size)?
-            }
-            None => None,
-        };
+        let conditions = source_of(&eval.run, eval.mapper.as_ref());
+        let alignment = eval.alignment_report(n, size)?;
         let Scores { table, per_word } = eval.score(&rows, &variant, n, size, replications)?;
         let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {

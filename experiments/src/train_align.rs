@@ -9,7 +9,6 @@ use std::sync::Arc;
 use anyhow::{Result, bail};
 use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
-use burn::tensor::Distribution;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
 use model::generator_loss::GeneratorLoss;
 use model::mapper::{AlignBatch, AlignTerms, align_terms, batch_alignment};
@@ -165,7 +164,11 @@ impl Objective for AlignObjective {
             self.loss.schedule.len(),
             self.text_dropout,
         );
-        let noise = self.noise(b, &mapper.trajectory.token.device());
+        let noise = self
+            .control
+            .model
+            .base
+            .latent_noise(b, &mapper.trajectory.token.device());
         let terms = self.terms(mapper, &batch, &t, noise, &dropped)?;
         Ok(StepLoss {
             total: terms.total,
@@ -184,7 +187,7 @@ impl Objective for AlignObjective {
         for (i, batch) in self.val.iter().enumerate() {
             let b = batch.lengths.len();
             let t = model::diffusion::spread_timesteps(i * b, b, self.loss.schedule.len());
-            let noise = self.noise(b, &self.device);
+            let noise = self.control.model.base.latent_noise(b, &self.device);
             let terms = self.terms(mapper, batch, &t, noise, &vec![false; b])?;
             let values = [terms.total, terms.matching, terms.recon, terms.contrast]
                 .map(|v| v.into_scalar::<f32>() as f64);
@@ -206,15 +209,6 @@ impl Objective for AlignObjective {
 
     fn samples_per_step(&self) -> usize {
         self.batch_size
-    }
-}
-
-impl AlignObjective {
-    /// Standard normal noise of the latent's shape for `b` samples on `device`.
-    fn noise(&self, b: usize, device: &Device) -> Tensor<3> {
-        let base = &self.control.model.base;
-        let shape = [b, base.latent_tokens, base.positions.dims()[1]];
-        Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
     }
 }
 

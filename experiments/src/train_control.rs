@@ -8,7 +8,6 @@ use std::sync::Arc;
 use anyhow::Result;
 use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
-use burn::tensor::Distribution;
 use data::conditions::condition_stats;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable};
 use model::generator_loss::{GeneratorBatch, GeneratorLoss, GeneratorTerms};
@@ -100,12 +99,18 @@ impl ControlObjective {
     ) -> Result<GeneratorTerms> {
         let device = noise.device();
         let text = self.texts.batch(&batch.action_words, dropped, &device)?;
+        // the condition losses' 3D targets; the encoders read them too unless trained on 2D
+        let targets = conditions(batch, ConditionSource::ThreeD, &device)?;
+        let inputs = match self.source {
+            ConditionSource::ThreeD => targets.clone(),
+            ConditionSource::TwoD => conditions(batch, ConditionSource::TwoD, &device)?,
+        };
         let batch = GeneratorBatch {
             motion: batch.motion.clone(),
             frame_mask: batch.frame_mask.clone(),
             text,
-            inputs: conditions(batch, self.source, &device)?,
-            targets: conditions(batch, ConditionSource::ThreeD, &device)?,
+            inputs,
+            targets,
             timesteps: t.to_vec(),
             noise,
         };
@@ -136,9 +141,7 @@ impl Objective for ControlObjective {
             self.loss.schedule.len(),
             self.text_dropout,
         );
-        let ad = model.base.positions.device();
-        let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
-        let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &ad);
+        let noise = model.base.latent_noise(b, &model.base.positions.device());
         let terms = self.terms(model, &batch, &t, noise, &dropped)?;
         Ok(StepLoss {
             total: terms.total,
@@ -159,8 +162,7 @@ impl Objective for ControlObjective {
         for (i, batch) in self.val.iter().enumerate() {
             let b = batch.lengths.len();
             let t = model::diffusion::spread_timesteps(i * b, b, self.loss.schedule.len());
-            let [k, d] = [model.base.latent_tokens, model.base.positions.dims()[1]];
-            let noise = Tensor::random([b, k, d], Distribution::Normal(0.0, 1.0), &self.device);
+            let noise = model.base.latent_noise(b, &self.device);
             let terms = self.terms(model, batch, &t, noise, &vec![false; b])?;
             for (s, v) in sums.iter_mut().zip(terms.values()) {
                 *s += v;

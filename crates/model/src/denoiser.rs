@@ -144,6 +144,13 @@ pub struct Denoiser {
 }
 
 impl Denoiser {
+    /// Standard-normal noise of the latent's shape for `b` samples, `[b, k, d]`, on `device`
+    /// (from its seeded generator).
+    pub fn latent_noise(&self, b: usize, device: &Device) -> Tensor<3> {
+        let shape = [b, self.latent_tokens, self.positions.dims()[1]];
+        Tensor::random(shape, burn::tensor::Distribution::Normal(0.0, 1.0), device)
+    }
+
     /// The time token, `[B] → [B, 1, d]`.
     pub fn time_token(&self, t: Tensor<1>) -> Tensor<3> {
         let x = timestep_features(t, self.time_features);

@@ -86,7 +86,8 @@ pub struct Mapper {
 
 impl MapperConfig {
     /// 2D encoders for the generator built by `control`: fresh, or (`init = "copy"`) copies of
-    /// `from`'s encoders, the trained 3D ones.
+    /// `from`'s encoders, the trained 3D ones. Without `from` they are fresh whatever `init`
+    /// says (the shapes of a checkpoint about to be loaded).
     pub fn init(
         &self,
         control: &ControlConfig,
