@@ -774,6 +774,8 @@ fn mapper_from_2d(
         "64",
         "--evaluator",
         evaluator.to_str().unwrap(),
+        "--inference-guidance",
+        "none",
     ]);
     assert_ok(&out);
     let report = align.join("eval_average_test.json");
@@ -792,6 +794,7 @@ fn mapper_from_2d(
             .unwrap()
             .contains("\"conditions\": \"2d\"")
     );
+    inference_guidance(dir, &align, control);
     // a 3D-conditioned run cannot be asked for 2D input
     let out = s2a(&[
         "evaluate",
@@ -826,6 +829,8 @@ fn mapper_from_2d(
         "8",
         "--pictures",
         "0",
+        "--inference-guidance",
+        "none",
     ]);
     assert_ok(&out);
     let direct_report = direct.join("eval_average_test.json");
@@ -867,6 +872,85 @@ fn mapper_from_2d(
         "{e}"
     );
     align
+}
+
+/// Inference guidance on the micro mapper `align` (its control run `control`): Table A3's
+/// three evaluations per protocol, second order nearer the sketch than none, the table, and
+/// the bad inputs (guidance on 3D input, K = 0, τ ≤ 0).
+fn inference_guidance(dir: &std::path::Path, align: &std::path::Path, control: &std::path::Path) {
+    let run = align.to_str().unwrap();
+    let evaluate = |run: &str, extra: &[&str]| {
+        let mut a = vec![
+            "evaluate",
+            "--run",
+            run,
+            "--max-cases",
+            "8",
+            "--pictures",
+            "0",
+        ];
+        a.extend_from_slice(extra);
+        s2a(&a)
+    };
+    for protocol in ["average", "cross"] {
+        for order in ["none", "first", "second"] {
+            let extra = ["--protocol", protocol, "--inference-guidance", order];
+            assert_ok(&evaluate(run, &extra));
+        }
+    }
+    let report = |suffix: &str| align.join(format!("eval_average_test{suffix}.json"));
+    let guided = std::fs::read_to_string(report("_igsecond")).unwrap();
+    assert!(guided.contains("\"order\": \"second\""), "{guided}");
+    let err_2d = |suffix: &str| {
+        json_number(
+            &report(suffix),
+            ".columns.Full from 2D (mapper).avg_err_2d.mean",
+        )
+    };
+    let (none, second) = (err_2d(""), err_2d("_igsecond"));
+    assert!(
+        second < none,
+        "Avg.Err-2D: {second} guided against {none} unguided"
+    );
+    // the MLD without control is never guided
+    let mld = |suffix: &str| {
+        json_number(
+            &report(suffix),
+            ".columns.MLD without control.avg_err_2d.mean",
+        )
+    };
+    assert_eq!(mld(""), mld("_igsecond"));
+    let table = dir.join("table_a3.md");
+    assert_ok(&s2a(&[
+        "tables",
+        "--table",
+        "a3",
+        "--out",
+        table.to_str().unwrap(),
+        run,
+    ]));
+    let md = std::fs::read_to_string(&table).unwrap();
+    for row in [
+        "| w/o inf. guidance |",
+        "| w/ 2nd order grad. |",
+        "| paper: w/ 1st order grad. |",
+        "Cross:",
+    ] {
+        assert!(md.contains(row), "{row}: {md}");
+    }
+    let err = |out: std::process::Output| {
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = err(evaluate(
+        control.to_str().unwrap(),
+        &["--inference-guidance", "second"],
+    ));
+    assert!(e.contains("3D conditions"), "{e}");
+    let e = err(evaluate(run, &["--guidance-iterations", "0"]));
+    assert!(e.contains("guidance.iterations 0"), "{e}");
+    let e = err(evaluate(run, &["--guidance-strength", "-1"]));
+    assert!(e.contains("guidance.strength"), "{e}");
 }
 
 /// Runs a training stage of `s2a` with `args`, then the same stage interrupted after `stop`

@@ -490,6 +490,9 @@ pub struct EvaluationReport {
     /// For a mapper: its alignment before and after training.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alignment: Option<AlignmentReport>,
+    /// The inference guidance of the controlled row (2D input), absent when off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inference_guidance: Option<model::InferenceGuidanceConfig>,
     /// The evaluator of the embedding columns, if one was given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub evaluator: Option<PathBuf>,

@@ -8,7 +8,8 @@ use anyhow::{Context, Result, bail};
 use data::{ConditionConfig, ReaderConfig};
 use model::{
     AlignLossConfig, ControlConfig, ControlLossConfig, DenoiserConfig, DiffusionConfig,
-    MapperConfig, MotionVaeConfig, TransformerShape, VaeLossConfig, t2m::T2mShape,
+    InferenceGuidanceConfig, MapperConfig, MotionVaeConfig, TransformerShape, VaeLossConfig,
+    t2m::T2mShape,
 };
 use serde::{Deserialize, Serialize};
 
@@ -289,6 +290,8 @@ pub struct ExperimentConfig {
     pub align_loss: AlignLossConfig,
     /// Mapper training.
     pub train_align: TrainConfig,
+    /// Inference guidance of generation from 2D input (a sampling setting).
+    pub guidance: InferenceGuidanceConfig,
 }
 
 impl Default for ExperimentConfig {
@@ -326,6 +329,7 @@ impl Default for ExperimentConfig {
                 lr: 1e-5,
                 ..TrainConfig::default()
             },
+            guidance: InferenceGuidanceConfig::default(),
         }
     }
 }
@@ -361,6 +365,7 @@ impl ExperimentConfig {
         self.train_control.validate("train_control")?;
         self.train_evaluator.validate("train_evaluator")?;
         self.train_align.validate("train_align")?;
+        self.guidance.validate()?;
         let t = self.mapper.temperature;
         if !(t.is_finite() && t > 0.0) {
             bail!("mapper.temperature {t}: expected a finite value > 0");
@@ -468,8 +473,9 @@ impl ExperimentConfig {
     pub fn relevant_to(&self, stage: StageKind) -> Self {
         let mut c = self.clone();
         let d = Self::default();
-        // a scoring setting: no stage trains with it
+        // scoring and sampling settings: no stage trains with them
         c.evaluation = d.evaluation.clone();
+        c.guidance = d.guidance.clone();
         if stage != StageKind::Evaluator {
             c.evaluator = d.evaluator.clone();
             c.train_evaluator = d.train_evaluator.clone();

@@ -13,7 +13,7 @@ use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
 use data::{ConditionBatch, Protocol};
 use model::mapper::{AlignmentScores, batch_alignment};
-use model::{ConditionGuidance, ConditionSource, Mapper};
+use model::{ConditionGuidance, ConditionSource, GuidanceOrder, InferenceGuidanceConfig, Mapper};
 
 use crate::artifacts::{
     AlignRun, AlignmentReport, CONTROL_LINK, ConditionErrors, ControlRun, DIRECT_ROW,
@@ -221,6 +221,19 @@ pub struct EvaluateArgs {
     /// `[evaluation] replications`; every column reports its mean and 95 % CI.
     #[arg(long)]
     pub replications: Option<usize>,
+    /// Inference guidance of generation from 2D input towards the sketched trajectories,
+    /// overriding the run's `[guidance] order` (`second`, L-BFGS, in the paper); off for 3D
+    /// input. The report's name gets an `_ig<order>` suffix when it is on.
+    #[arg(long, value_enum)]
+    pub inference_guidance: Option<GuidanceOrder>,
+    /// `K`, iterations of inference guidance per denoising step, overriding
+    /// `[guidance] iterations` (suffix `_k<K>`).
+    #[arg(long)]
+    pub guidance_iterations: Option<usize>,
+    /// `τ`, the step of inference guidance, overriding `[guidance] strength` (suffix
+    /// `_tau<τ>`).
+    #[arg(long)]
+    pub guidance_strength: Option<f64>,
 }
 
 /// An evaluation: the control run (with the flags' sampler settings), the mapper that feeds it
@@ -233,6 +246,8 @@ struct Evaluation {
     align_config: Option<crate::config::ExperimentConfig>,
     /// The condition builder the cases came from.
     cases_config: data::ConditionConfig,
+    /// Inference guidance of the controlled row.
+    inference: InferenceGuidanceConfig,
     cases: data::ConditionDataset,
     batcher: data::ConditionBatcher,
     /// The evaluator of the realism and matching columns, if given.
@@ -284,8 +299,9 @@ impl Evaluation {
             let batch = self.batch(chunk)?;
             let seed = seed.wrapping_add(k as u64);
             for (row, acc) in rows.iter().zip(out.iter_mut()) {
+                let mapper = self.mapper.as_ref();
                 let features =
-                    conditioned_motion(&self.run, self.mapper.as_ref(), *row, &batch, seed)?;
+                    conditioned_motion(&self.run, mapper, *row, &batch, seed, &self.inference)?;
                 acc.extend(host_motions(norm, features, &batch.lengths)?);
             }
         }
@@ -418,15 +434,31 @@ impl Evaluation {
         let batch = self.batch(&picked)?;
         let seed = self.run.config.seed;
         let mapper = self.mapper.as_ref();
-        let joints = |run: &ControlRun, mapper, row| -> Result<Tensor<4>> {
-            let features = conditioned_motion(run, mapper, row, &batch, seed)?;
+        let joints = |run: &ControlRun,
+                      mapper: Option<&Mapper>,
+                      row: Row,
+                      inference: &InferenceGuidanceConfig|
+         -> Result<Tensor<4>> {
+            let features = conditioned_motion(run, mapper, row, &batch, seed, inference)?;
             Ok(run.mld.norm.joints(features))
         };
-        let mut motions = vec![(variant.to_string(), joints(&self.run, mapper, rows[0])?)];
+        let guided = &self.inference;
+        let mut motions = vec![(
+            variant.to_string(),
+            joints(&self.run, mapper, rows[0], guided)?,
+        )];
         if let Some((name, run)) = baseline {
-            motions.push((name.to_string(), joints(run, None, rows[0])?));
+            // the baseline is drawn as its own evaluation would sample it, 3D or 2D
+            let inference = match run.config.control.conditions {
+                ConditionSource::TwoD => guided.clone(),
+                ConditionSource::ThreeD => off(),
+            };
+            motions.push((name.to_string(), joints(run, None, rows[0], &inference)?));
         }
-        motions.push((MLD_ROW.to_string(), joints(&self.run, mapper, rows[1])?));
+        motions.push((
+            MLD_ROW.to_string(),
+            joints(&self.run, mapper, rows[1], guided)?,
+        ));
         let cases = truths(&batch, self.cases_config.stick_2d())?;
         if source_of(&self.run, mapper) == ConditionSource::TwoD {
             crate::overlays::sketch_sheet(&motions, &batch.action_words, &cases, path)?;
@@ -508,6 +540,58 @@ impl EvaluateArgs {
         suffix
     }
 
+    /// The report-name suffix of inference guidance `g` (empty when off).
+    fn guidance_suffix(&self, g: &InferenceGuidanceConfig) -> String {
+        if g.order == GuidanceOrder::None {
+            return String::new();
+        }
+        let mut suffix = format!("_ig{}", g.order.name());
+        if let Some(k) = self.guidance_iterations {
+            suffix.push_str(&format!("_k{k}"));
+        }
+        if let Some(tau) = self.guidance_strength {
+            suffix.push_str(&format!("_tau{tau}"));
+        }
+        suffix
+    }
+
+    /// The inference guidance of the evaluation: `configured` (the evaluated run's
+    /// `[guidance]`) with the flags' overrides, for 2D input; off for 3D input, where asking
+    /// for it is an error.
+    fn inference(
+        &self,
+        configured: &InferenceGuidanceConfig,
+        source: ConditionSource,
+    ) -> Result<InferenceGuidanceConfig> {
+        let asked = self.inference_guidance.unwrap_or(configured.order);
+        if source == ConditionSource::ThreeD {
+            if self
+                .inference_guidance
+                .is_some_and(|o| o != GuidanceOrder::None)
+            {
+                anyhow::bail!(
+                    "--inference-guidance {}: {} generates from 3D conditions; inference guidance \
+                     follows 2D trajectories (a train-align run, or train-control --conditions 2d)",
+                    asked.name(),
+                    self.run.display()
+                );
+            }
+            return Ok(off());
+        }
+        let g = InferenceGuidanceConfig {
+            order: asked,
+            iterations: self.guidance_iterations.unwrap_or(configured.iterations),
+            strength: self.guidance_strength.unwrap_or(configured.strength),
+            ..configured.clone()
+        };
+        g.validate().map_err(|e| {
+            anyhow::anyhow!(
+                "{e} (--inference-guidance, --guidance-iterations, --guidance-strength)"
+            )
+        })?;
+        Ok(g)
+    }
+
     /// The control run with the flags' sampler settings (and, for a `train-align` run, its
     /// mapper) and the evaluation cases.
     fn open(&self) -> Result<Evaluation> {
@@ -568,11 +652,17 @@ impl EvaluateArgs {
             )?),
             None => None,
         };
+        let configured = match &mapper {
+            Some((_, align)) => &align.guidance,
+            None => &run.config.guidance,
+        };
+        let inference = self.inference(configured, source)?;
         let (mapper, align_config) = mapper.unzip();
         Ok(Evaluation {
             run,
             mapper,
             align_config,
+            inference,
             cases_config: config.conditions,
             cases,
             batcher,
@@ -623,11 +713,13 @@ impl EvaluateArgs {
             replications,
             conditions,
             alignment,
+            inference_guidance: (eval.inference.order != GuidanceOrder::None)
+                .then(|| eval.inference.clone()),
             evaluator: self.evaluator.clone(),
             columns: table,
             per_word,
         };
-        let suffix = self.suffix();
+        let suffix = self.suffix() + &self.guidance_suffix(&eval.inference);
         let name = format!("{}_{}{suffix}", self.protocol.name(), self.split);
         let out = self.run.join(format!("eval_{name}.json"));
         write_json(&out, &report)?;
@@ -656,6 +748,14 @@ fn baseline_name(run: &ControlRun) -> &'static str {
     match run.config.control.conditions {
         ConditionSource::TwoD => DIRECT_ROW,
         ConditionSource::ThreeD => "3D-conditioned generator",
+    }
+}
+
+/// Inference guidance off.
+fn off() -> InferenceGuidanceConfig {
+    InferenceGuidanceConfig {
+        order: GuidanceOrder::None,
+        ..InferenceGuidanceConfig::default()
     }
 }
 

@@ -2,8 +2,10 @@
 //! with and without the condition losses) from `s2a evaluate` reports, in the six columns of
 //! both tables: FID, foot skating, MPJPE-3D, Avg.Err-3D, MM-Dist and R-precision top-3, each
 //! `mean ± 95 % CI`; and (`--table a2`) Table A2, the mapper's loss terms from 2D input in
-//! both protocols with the 2D columns too. The MLD without control, the VAE floor and real
-//! motion come from the first report (for Table A2, the first from 2D input).
+//! both protocols with the 2D columns too; and (`--table a3`) Table A3, generation from 2D
+//! input without inference guidance, with first-order and with second-order guidance, beside
+//! the paper's values. The MLD without control, the VAE floor and real motion come from the
+//! first report (for Table A2, the first from 2D input).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -49,7 +51,40 @@ pub enum TableSet {
     /// train-control runs as reference rows (3D conditions, or Direct 2D-to-Motion).
     #[value(name = "a2")]
     Mapper,
+    /// Table A3 (inference guidance none / first / second order, Average and Cross) from
+    /// runs generating from 2D input, each evaluated three times.
+    #[value(name = "a3")]
+    Guidance,
 }
+
+/// Table A3's rows: the report-name suffix `s2a evaluate` gives each, the row name and the
+/// paper's HumanML3D values (Average, then Cross) in [`EIGHT_COLUMNS`] order.
+pub const A3_ROWS: [(&str, &str, [[f64; 8]; 2]); 3] = [
+    (
+        "",
+        "w/o inf. guidance",
+        [
+            [0.516, 0.108, 0.0361, 0.0498, 0.158, 0.227, 3.128, 0.769],
+            [0.502, 0.107, 0.0357, 0.0493, 0.159, 0.225, 2.888, 0.815],
+        ],
+    ),
+    (
+        "_igfirst",
+        "w/ 1st order grad.",
+        [
+            [0.520, 0.105, 0.0361, 0.0490, 0.102, 0.183, 3.093, 0.797],
+            [0.596, 0.104, 0.0350, 0.0471, 0.0981, 0.184, 2.906, 0.801],
+        ],
+    ),
+    (
+        "_igsecond",
+        "w/ 2nd order grad.",
+        [
+            [0.525, 0.103, 0.0360, 0.0478, 0.0867, 0.134, 3.077, 0.802],
+            [0.577, 0.102, 0.0329, 0.0462, 0.0792, 0.132, 3.042, 0.796],
+        ],
+    ),
+];
 
 /// `s2a tables` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -57,11 +92,11 @@ pub struct TablesArgs {
     /// Markdown file to write (also printed).
     #[arg(long)]
     pub out: PathBuf,
-    /// `2` (Tables 2 and A1) or `a2` (Table A2).
+    /// `2` (Tables 2 and A1), `a2` (Table A2) or `a3` (Table A3).
     #[arg(long, value_enum, default_value_t = TableSet::Variants)]
     pub table: TableSet,
-    /// Split of the reports Table A2 reads (`eval_average_<split>.json`,
-    /// `eval_cross_<split>.json`).
+    /// Split of the reports Tables A2 and A3 read (`eval_average_<split>.json`,
+    /// `eval_cross_<split>.json`; Table A3 also their `_igfirst` and `_igsecond` twins).
     #[arg(long, default_value = "test")]
     pub split: String,
     /// Report name inside each run for Tables 2 and A1 (`eval_<protocol>_<split>.json`).
@@ -223,10 +258,59 @@ impl TablesArgs {
         Ok(md)
     }
 
+    /// Table A3 from each run's three reports per protocol, with the paper's rows.
+    fn table_a3(&self) -> Result<String> {
+        let mut out = String::from(
+            "### Table A3: inference guidance (from 2D input; ours, then the paper's HumanML3D values)\n",
+        );
+        for (p, protocol) in ["average", "cross"].into_iter().enumerate() {
+            let mut rows: Vec<(String, BTreeMap<String, Stat>)> = Vec::new();
+            for run in &self.runs {
+                for (suffix, name, _) in A3_ROWS {
+                    let file = format!("eval_{protocol}_{}{suffix}.json", self.split);
+                    let r = EvaluationReport::read(&run.join(&file))?;
+                    if r.conditions != model::ConditionSource::TwoD {
+                        anyhow::bail!(
+                            "{}: generated from {} conditions; Table A3 needs 2D input",
+                            run.join(&file).display(),
+                            r.conditions.name()
+                        );
+                    }
+                    let label = match self.runs.len() {
+                        1 => name.to_string(),
+                        _ => format!("{name} ({})", run.display()),
+                    };
+                    rows.push((
+                        label,
+                        r.columns.get(&r.variant).cloned().unwrap_or_default(),
+                    ));
+                }
+            }
+            for (_, name, paper) in A3_ROWS {
+                let cols = EIGHT_COLUMNS
+                    .iter()
+                    .zip(paper[p])
+                    .map(|(c, v)| (c.to_string(), Stat { mean: v, ci95: 0.0 }))
+                    .collect();
+                rows.push((format!("paper: {name}"), cols));
+            }
+            out.push_str(&format!(
+                "\n{}:\n\n{}",
+                ["Average", "Cross"][p],
+                stat_table(rows.iter().map(|(n, c)| (n.clone(), c)), &EIGHT_COLUMNS)
+            ));
+        }
+        Ok(out)
+    }
+
     /// Runs `s2a tables`.
     pub fn run(&self) -> Result<()> {
-        if self.table == TableSet::Mapper {
-            let md = self.table_a2()?;
+        let md = match self.table {
+            TableSet::Mapper => Some(self.table_a2()?),
+            TableSet::Guidance => Some(self.table_a3()?),
+            TableSet::Variants => None,
+        };
+        if let Some(md) = md {
             write_file(&self.out, md.as_bytes())?;
             print!("{md}");
             return Ok(());

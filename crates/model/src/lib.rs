@@ -7,6 +7,8 @@
 //! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
 //! - [`diffusion`]: noise schedule, DDPM targets and posterior, the DDIM step and its inverse;
 //! - [`sampling`]: the one guided DDIM sampler (classifier-free guidance, ε hooks, inversion);
+//! - [`inference_guidance`]: first- and second-order (L-BFGS) guidance of ε towards a 2D
+//!   trajectory through the decoder and the camera;
 //! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective;
 //! - [`generator_loss`]: the 3D-conditioned generator's `L_recon + λ_tr L_tr + λ_key L_key`;
 //! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
@@ -22,6 +24,7 @@ pub mod diffusion;
 pub mod encoders;
 pub mod error;
 pub mod generator_loss;
+pub mod inference_guidance;
 pub mod losses;
 pub mod mapper;
 pub mod recover;
@@ -41,6 +44,10 @@ pub use diffusion::{
 };
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
+pub use inference_guidance::{
+    GuidanceOrder, InferenceGuidance, InferenceGuidanceConfig, LatentDecoder, TrajectoryObjective,
+    TrajectoryTarget,
+};
 pub use losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
     masked_mean, masked_pose_loss, masked_position_loss,

@@ -317,8 +317,20 @@ pub fn denoise(
     text: Tensor<2>,
     empty: Tensor<2>,
 ) -> Tensor<3> {
+    denoise_with(ddim, guidance, z, text, empty, &mut NoHook)
+}
+
+/// [`denoise`] with `hook` around every step (inference guidance corrects ε there).
+pub fn denoise_with(
+    ddim: &Ddim,
+    guidance: Guidance,
+    z: Tensor<3>,
+    text: Tensor<2>,
+    empty: Tensor<2>,
+    hook: &mut impl StepHook,
+) -> Tensor<3> {
     let mut eps = GuidedEps::new(guidance, &ddim.schedule, text, empty);
     let steps = 0..ddim.timesteps.len();
-    run(ddim, &mut eps, z, steps, Direction::Denoise, &mut NoHook)
+    run(ddim, &mut eps, z, steps, Direction::Denoise, hook)
         .expect("the full range is inside the timesteps")
 }

@@ -4,6 +4,7 @@
 
 pub mod control;
 pub mod eval;
+pub mod guidance;
 pub mod mld;
 pub mod pipeline;
 pub mod timer;
@@ -36,6 +37,8 @@ pub enum BenchName {
     Align,
     /// T2M evaluator embeddings (196-frame motions, captions) and FID on 4,096 × 512.
     Eval,
+    /// What inference guidance adds to a 40-frame clip at K = 4 (tiny and paper shapes).
+    Guidance,
 }
 
 impl BenchName {
@@ -52,6 +55,7 @@ impl BenchName {
             BenchName::Control => control::bench_control,
             BenchName::Align => control::bench_align,
             BenchName::Eval => eval::bench_eval,
+            BenchName::Guidance => guidance::bench_guidance,
         }
     }
 }

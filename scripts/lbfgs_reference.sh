@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Regenerates crates/model/tests/fixtures/lbfgs_torch.json, the reference of the L-BFGS parity
+# test: PyTorch's torch.optim.LBFGS on an 8-D Rosenbrock function and a masked quadratic.
+# PyTorch goes into a venv (TORCH_VENV, default target/torch-venv) from PyPI; it is never a
+# test dependency: the test reads the checked-in file.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV="${TORCH_VENV:-target/torch-venv}"
+if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c 'import torch' 2>/dev/null; then
+  python3 -m venv "$VENV"
+  "$VENV/bin/pip" install --quiet --disable-pip-version-check torch
+fi
+"$VENV/bin/python" scripts/lbfgs_reference.py crates/model/tests/fixtures/lbfgs_torch.json
+echo "lbfgs_reference: wrote crates/model/tests/fixtures/lbfgs_torch.json"
