@@ -22,7 +22,8 @@ CONTROL="$RUNS/tiny-control-full"
 evaluate() { # RUN PROTOCOL ARGS...
   local run="$1" protocol="$2"; shift 2
   if [[ ! -f "$run/eval_${protocol}_test.json" ]]; then
-    $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" "$@"
+    # Table A2 is without inference guidance, as in the paper
+    $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" --inference-guidance none "$@"
   fi
 }
 align() { # NAME [--without TERM | --picture-baseline RUN]

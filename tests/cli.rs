@@ -54,10 +54,9 @@ fn json_number(path: &std::path::Path, key: &str) -> f64 {
 /// Outputs recorded on this project's 2-core AVX-512 machine: the samples before the sampler
 /// and artifacts refactor (issue 14, the code of 0be98f5), which the refactor reproduced byte
 /// for byte; the evaluation reports when `evaluate` gained every column of the tables and
-/// per-sequence trajectory errors (issue 15). Flex picks its SIMD kernels at run time, so a CPU with other vector units may
-/// round differently: re-record there from a commit known to be right, never from a change
-/// under test. `S2A_BLESS=1` rewrites them (only for a deliberate change of numbers, said in
-/// the commit).
+/// per-sequence trajectory errors (issue 15). They are compared within a floating-point
+/// tolerance ([`FIXTURE_TOLERANCE`]), since other CPUs round differently. `S2A_BLESS=1`
+/// rewrites them (only for a deliberate change of numbers, said in the commit).
 const FIXTURES: &str = "tests/fixtures/micro";
 
 /// The bytes of `file`; for an evaluation report, without the line naming the evaluator's
@@ -75,24 +74,81 @@ fn fixture_bytes(file: &std::path::Path) -> Vec<u8> {
     bytes
 }
 
-/// Asserts that `file` holds the same bytes as the fixture `name` (see [`fixture_bytes`]).
+/// How far a fixture's numbers may move: `|a − b| ≤ t · (1 + |b|)`. Flex picks its SIMD
+/// kernels at run time, so CPUs with other vector units round differently (the micro samples
+/// moved by at most 4.1e-6 m between the blessing machine and an AMD EPYC); a change of the
+/// code's numbers moves them far more.
+const FIXTURE_TOLERANCE: f64 = 1e-4;
+
+/// Whether `a` matches `b` within [`FIXTURE_TOLERANCE`]: the same structure and strings,
+/// numbers close. Returns the path of the first difference.
+fn json_close(a: &serde_json::Value, b: &serde_json::Value, at: &str) -> Result<(), String> {
+    use serde_json::Value::{Array, Number, Object};
+    match (a, b) {
+        (Number(x), Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            match (x - y).abs() <= FIXTURE_TOLERANCE * (1.0 + y.abs()) {
+                true => Ok(()),
+                false => Err(format!("{at}: {x} against {y}")),
+            }
+        }
+        (Array(x), Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .try_for_each(|(i, (x, y))| json_close(x, y, &format!("{at}[{i}]"))),
+        (Object(x), Object(y)) if x.keys().eq(y.keys()) => x
+            .iter()
+            .try_for_each(|(k, v)| json_close(v, &y[k], &format!("{at}.{k}"))),
+        _ if a == b => Ok(()),
+        _ => Err(format!("{at}: {a} against {b}")),
+    }
+}
+
+/// Whether `file` matches the fixture bytes `want`: `.npy` arrays and `.json` reports within
+/// [`FIXTURE_TOLERANCE`] (a report without the line naming the evaluator's folder), other
+/// files byte for byte.
+fn fixture_matches(file: &std::path::Path, want: &[u8]) -> Result<(), String> {
+    match file.extension().and_then(|e| e.to_str()) {
+        Some("npy") => {
+            let got = motion::io::read_npy_f32(file).map_err(|e| e.to_string())?;
+            let tmp = tempfile::NamedTempFile::new().unwrap();
+            std::fs::write(tmp.path(), want).unwrap();
+            let want = motion::io::read_npy_f32(tmp.path()).map_err(|e| e.to_string())?;
+            if got.shape != want.shape {
+                return Err(format!("shape {:?} against {:?}", got.shape, want.shape));
+            }
+            let to = |v: &[f32]| serde_json::json!(v);
+            json_close(&to(&got.data), &to(&want.data), "values")
+        }
+        Some("json") => {
+            let parse = |b: &[u8]| serde_json::from_slice::<serde_json::Value>(b).unwrap();
+            json_close(&parse(&fixture_bytes(file)), &parse(want), "")
+        }
+        _ => match fixture_bytes(file) == want {
+            true => Ok(()),
+            false => Err("the bytes differ".into()),
+        },
+    }
+}
+
+/// Asserts that `file` matches the fixture `name` (see [`fixture_matches`]).
 fn assert_fixture(file: &std::path::Path, name: &str) {
     let fixture = repo().join(FIXTURES).join(name);
-    let got = fixture_bytes(file);
     if std::env::var_os("S2A_BLESS").is_some() {
         std::fs::create_dir_all(fixture.parent().unwrap()).unwrap();
-        std::fs::write(&fixture, &got).unwrap();
+        std::fs::write(&fixture, fixture_bytes(file)).unwrap();
         return;
     }
     let want = std::fs::read(&fixture)
         .unwrap_or_else(|e| panic!("{}: {e} (S2A_BLESS=1 writes it)", fixture.display()));
-    assert!(
-        got == want,
-        "{} differs from the fixture {}:\n{}",
-        file.display(),
-        fixture.display(),
-        String::from_utf8_lossy(&got)
-    );
+    if let Err(e) = fixture_matches(file, &want) {
+        panic!(
+            "{} differs from the fixture {}: {e}",
+            file.display(),
+            fixture.display()
+        );
+    }
 }
 
 #[test]
@@ -649,6 +705,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
             "8",
             "--pictures",
             "0",
+            "--inference-guidance",
+            "none",
         ]);
         assert_ok(&out);
     }
@@ -949,7 +1007,7 @@ fn inference_guidance(dir: &std::path::Path, align: &std::path::Path, control: &
     assert!(e.contains("3D conditions"), "{e}");
     let e = err(evaluate(run, &["--guidance-iterations", "0"]));
     assert!(e.contains("guidance.iterations 0"), "{e}");
-    let e = err(evaluate(run, &["--guidance-strength", "-1"]));
+    let e = err(evaluate(run, &["--guidance-strength=-1"]));
     assert!(e.contains("guidance.strength"), "{e}");
 }
 
