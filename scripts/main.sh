@@ -30,4 +30,4 @@ cargo build --release --locked -p s2a
 ./target/release/s2a diagnose --run "$RUNS/tiny-mld" --split test --evaluator "$RUNS/tiny-evaluator"
 ./target/release/s2a evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"
 ./target/release/s2a train-align --config configs/tiny.toml --data "$OUT" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-align" --resume
-./target/release/s2a evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator"
+./target/release/s2a evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator" --inference-guidance none

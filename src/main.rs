@@ -10,6 +10,7 @@ use experiments::stage::StageArgs;
 use experiments::tables::TablesArgs;
 use experiments::train_align::TrainAlignArgs;
 use experiments::train_control::TrainControlArgs;
+use experiments::train_lift::TrainLiftArgs;
 use experiments::train_mld::TrainMldArgs;
 
 #[derive(Parser)]
@@ -43,6 +44,9 @@ enum Command {
     /// Train the mapper's 2D encoders against a frozen train-control run (--control RUN):
     /// L_match + L_recon + L_contrast.
     TrainAlign(TrainAlignArgs),
+    /// Train the Lift-and-Control baseline's lifting network (2D keypose and trajectories →
+    /// 3D) for a frozen train-control run (--control RUN).
+    TrainLift(TrainLiftArgs),
     /// Train the T2M evaluator (movement autoencoder, then text and motion encoders) on the
     /// dataset.
     TrainEvaluator(StageArgs),
@@ -79,6 +83,7 @@ fn main() -> Result<()> {
         Command::TrainMld(args) => experiments::train_mld::run(&args),
         Command::TrainControl(args) => experiments::train_control::run(&args),
         Command::TrainAlign(args) => experiments::train_align::run(&args),
+        Command::TrainLift(args) => experiments::train_lift::run(&args),
         Command::TrainEvaluator(args) => experiments::train_evaluator::run(&args),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),

@@ -721,6 +721,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && md.contains("| MPJPE-2D ↓ | MPJPE-3D ↓ | Avg.Err-2D ↓ | Avg.Err-3D ↓ |"),
         "{md}"
     );
+    lift_and_control(dir.path(), &config, root_s, &control, &align, &direct);
     let table = dir.path().join("table.md");
     let out = s2a(&[
         "tables",
@@ -930,6 +931,122 @@ fn mapper_from_2d(
         "{e}"
     );
     align
+}
+
+/// The Lift-and-Control baseline on the micro control run `control`: `train-lift` learns
+/// (validation loss falls), `evaluate` of the lift run reports its lifting errors and scores the
+/// generator on the lifted conditions, Table 1 gathers it with the Direct run `direct` and the
+/// mapper `align` (whose guided reports exist), and the bad inputs are named.
+fn lift_and_control(
+    dir: &std::path::Path,
+    config: &std::path::Path,
+    root: &str,
+    control: &std::path::Path,
+    align: &std::path::Path,
+    direct: &std::path::Path,
+) {
+    let lift = dir.join("runs/lift");
+    let train_lift = |run: &std::path::Path, control: &std::path::Path| {
+        s2a(&[
+            "train-lift",
+            "--config",
+            config.to_str().unwrap(),
+            "--data",
+            root,
+            "--run",
+            run.to_str().unwrap(),
+            "--control",
+            control.to_str().unwrap(),
+        ])
+    };
+    assert_ok(&train_lift(&lift, control));
+    let csv = std::fs::read_to_string(lift.join("metrics.csv")).unwrap();
+    assert!(
+        csv.starts_with("step,lr,loss,keypose_position,trajectory_position,trajectory_velocity"),
+        "{csv}"
+    );
+    // learning happens: the validation loss of the last check is below the first one's
+    let val = std::fs::read_to_string(lift.join("validation.csv")).unwrap();
+    let losses: Vec<f64> = val
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        losses.len() >= 2 && losses[losses.len() - 1] < losses[0],
+        "{val}"
+    );
+    let evaluate = |protocol: &str, extra: &[&str]| {
+        let mut a = vec![
+            "evaluate",
+            "--run",
+            lift.to_str().unwrap(),
+            "--protocol",
+            protocol,
+            "--max-cases",
+            "8",
+            "--pictures",
+            "0",
+        ];
+        a.extend_from_slice(extra);
+        s2a(&a)
+    };
+    for protocol in ["average", "cross"] {
+        assert_ok(&evaluate(protocol, &[]));
+    }
+    let report = lift.join("eval_average_test.json");
+    let mpjpe = json_number(&report, ".lifting.keypose_mpjpe_m.mean");
+    assert!(mpjpe > 0.0 && mpjpe < 1.0, "lifting MPJPE {mpjpe} m");
+    assert!(json_number(&report, ".columns.Lift-and-Control.avg_err_2d.mean") >= 0.0);
+    assert_eq!(
+        std::fs::read_to_string(&report)
+            .unwrap()
+            .matches("\"conditions\": \"2d\"")
+            .count(),
+        1,
+        "a lift run generates from 2D input"
+    );
+    let table = dir.join("table_1.md");
+    assert_ok(&s2a(&[
+        "tables",
+        "--table",
+        "1",
+        "--out",
+        table.to_str().unwrap(),
+        lift.to_str().unwrap(),
+        direct.to_str().unwrap(),
+        align.to_str().unwrap(),
+    ]));
+    let md = std::fs::read_to_string(&table).unwrap();
+    for row in [
+        "| Lift-and-Control |",
+        "| Direct 2D-to-Motion |",
+        "| Ours (mapper + 2nd-order inf. guidance) |",
+        "| Ours without inf. guidance |",
+        "| paper: Motion Retrieval |",
+        "Cross:",
+        "MPJPE",
+    ] {
+        assert!(md.contains(row), "{row}: {md}");
+    }
+    // bad input: a lifter for the Direct run, Table 1 with a 3D run, guidance on lifted input
+    let err = |out: std::process::Output| {
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = err(train_lift(&dir.join("runs/bad_lift"), direct));
+    assert!(e.contains("2D conditions"), "{e}");
+    let e = err(s2a(&[
+        "tables",
+        "--table",
+        "1",
+        "--out",
+        table.to_str().unwrap(),
+        control.to_str().unwrap(),
+    ]));
+    assert!(e.contains("3D conditions"), "{e}");
+    let e = err(evaluate("average", &["--inference-guidance", "second"]));
+    assert!(e.contains("lifted"), "{e}");
 }
 
 /// Inference guidance on the micro mapper `align` (its control run `control`): Table A3's

@@ -33,6 +33,8 @@ pub const VAE_LINK: &str = "vae_run.txt";
 pub const MLD_LINK: &str = "mld_run.txt";
 /// File in a `train-align` run naming the `train-control` run whose generator it feeds.
 pub const CONTROL_LINK: &str = "control_run.txt";
+/// File in a `train-lift` run naming the `train-control` run its lifted conditions feed.
+pub const LIFT_LINK: &str = "lifted_control_run.txt";
 /// File in a `train-control` run holding the condition statistics it normalised with.
 pub const CONDITION_STATS: &str = "condition_stats.json";
 
@@ -263,6 +265,8 @@ pub struct ControlRun {
 pub fn check_control_run(run: &Path, flag: &str) -> Result<()> {
     let kind = if run.join(CONTROL_LINK).exists() {
         "a train-align run"
+    } else if run.join(LIFT_LINK).exists() {
+        "a train-lift run"
     } else if run.join(MLD_LINK).exists() && run.join(CONDITION_STATS).exists() {
         return Ok(());
     } else if run.join(VAE_LINK).exists() {
@@ -328,6 +332,65 @@ impl AlignRun {
             config,
             control,
             mapper,
+        })
+    }
+}
+
+/// A trained lifter of the Lift-and-Control baseline and the frozen control run it feeds.
+pub struct LiftRun {
+    /// Its recorded configuration.
+    pub config: ExperimentConfig,
+    /// The 3D-conditioned control run.
+    pub control: ControlRun,
+    /// The lifter (evaluation mode, on the control run's device).
+    pub lifter: model::Lifter,
+    /// The condition statistics it lifts into (the control run's).
+    pub norm: ConditionNorm,
+}
+
+impl LiftRun {
+    /// Whether `run` is a `train-lift` run.
+    pub fn is_lift_run(run: &Path) -> bool {
+        run.join(LIFT_LINK).exists()
+    }
+
+    /// Loads the `train-lift` run `run` and its control run; `words` are embedded.
+    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        let config = read_config(run, "train-lift")?;
+        let control = ControlRun::load(&linked_run(run, LIFT_LINK)?, words)?;
+        let device = control.mld.device.clone();
+        let lifter = load_weights(config.lifter.init(&device), &model_file(run), "lifter")?.valid();
+        let norm = condition_norm(&read_condition_stats(run)?, &device);
+        Ok(Self {
+            config,
+            control,
+            lifter,
+            norm,
+        })
+    }
+}
+
+/// The row name of the Lift-and-Control baseline.
+pub const LIFT_ROW: &str = "Lift-and-Control";
+
+/// How well a lifter lifts the evaluated cases (mean ± 95 % CI over the cases).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LiftingErrors {
+    /// Cases scored.
+    pub cases: usize,
+    /// MPJPE of the lifted root-relative 3D keypose, metres.
+    pub keypose_mpjpe_m: Stat,
+    /// Mean distance of the lifted 3D trajectory points from the truth, per case, metres.
+    pub trajectory_error_m: Stat,
+}
+
+impl LiftingErrors {
+    /// The errors of per-case values.
+    pub fn of(keypose: &[f64], trajectory: &[f64]) -> Result<Self> {
+        Ok(Self {
+            cases: keypose.len(),
+            keypose_mpjpe_m: Stat::of(keypose)?,
+            trajectory_error_m: Stat::of(trajectory)?,
         })
     }
 }
@@ -490,6 +553,9 @@ pub struct EvaluationReport {
     /// For a mapper: its alignment before and after training.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alignment: Option<AlignmentReport>,
+    /// For Lift-and-Control: the lifter's errors on the evaluated cases.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lifting: Option<LiftingErrors>,
     /// The inference guidance of the controlled row (2D input), absent when off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inference_guidance: Option<model::InferenceGuidanceConfig>,
@@ -514,6 +580,17 @@ impl EvaluationReport {
         if let Some(a) = &self.alignment {
             out.push_str("\nAlignment of the 2D tokens with the 3D ones:\n\n");
             out.push_str(&a.markdown());
+        }
+        if let Some(l) = &self.lifting {
+            out.push_str(&format!(
+                "\nLifting ({} cases): keypose MPJPE {:.4} ± {:.4} m, trajectory error {:.4} ± \
+                 {:.4} m\n",
+                l.cases,
+                l.keypose_mpjpe_m.mean,
+                l.keypose_mpjpe_m.ci95,
+                l.trajectory_error_m.mean,
+                l.trajectory_error_m.ci95
+            ));
         }
         if !self.per_word.is_empty() {
             out.push_str("\nPer action word:\n\n");

@@ -244,6 +244,8 @@ pub enum StageKind {
     Evaluator,
     /// `train-align`.
     Align,
+    /// `train-lift`.
+    Lift,
 }
 
 /// The whole run configuration.
@@ -292,6 +294,12 @@ pub struct ExperimentConfig {
     pub train_align: TrainConfig,
     /// Inference guidance of generation from 2D input (a sampling setting).
     pub guidance: InferenceGuidanceConfig,
+    /// The lifting network of the Lift-and-Control baseline.
+    pub lifter: model::LifterConfig,
+    /// Weights of the lifting loss.
+    pub lift_loss: model::LiftLossConfig,
+    /// Lifter training.
+    pub train_lift: TrainConfig,
 }
 
 impl Default for ExperimentConfig {
@@ -330,6 +338,12 @@ impl Default for ExperimentConfig {
                 ..TrainConfig::default()
             },
             guidance: InferenceGuidanceConfig::default(),
+            lifter: model::LifterConfig::default(),
+            lift_loss: model::LiftLossConfig::default(),
+            train_lift: TrainConfig {
+                lr: 5e-4,
+                ..TrainConfig::default()
+            },
         }
     }
 }
@@ -365,7 +379,10 @@ impl ExperimentConfig {
         self.train_control.validate("train_control")?;
         self.train_evaluator.validate("train_evaluator")?;
         self.train_align.validate("train_align")?;
+        self.train_lift.validate("train_lift")?;
         self.guidance.validate()?;
+        self.lift_loss.validate()?;
+        self.lifter.validate(self.conditions.window)?;
         let t = self.mapper.temperature;
         if !(t.is_finite() && t > 0.0) {
             bail!("mapper.temperature {t}: expected a finite value > 0");
@@ -480,13 +497,18 @@ impl ExperimentConfig {
             c.evaluator = d.evaluator.clone();
             c.train_evaluator = d.train_evaluator.clone();
         }
+        if stage != StageKind::Lift {
+            c.lifter = d.lifter.clone();
+            c.lift_loss = d.lift_loss.clone();
+            c.train_lift = d.train_lift.clone();
+        }
         if stage != StageKind::Align {
             c.mapper = d.mapper.clone();
             c.align_loss = d.align_loss.clone();
             c.train_align = d.train_align.clone();
         }
         match stage {
-            StageKind::Vae | StageKind::Mld | StageKind::Evaluator => {
+            StageKind::Vae | StageKind::Mld | StageKind::Evaluator | StageKind::Lift => {
                 c.control = d.control.clone();
                 c.control_loss = d.control_loss.clone();
                 c.train_control = d.train_control.clone();
@@ -518,6 +540,20 @@ impl ExperimentConfig {
                 c.train_mld = d.train_mld;
                 c.control_loss = d.control_loss;
                 c.train_control = d.train_control;
+            }
+            // the lifter reads the data and its conditions alone (the control run's condition
+            // statistics are recorded in the run)
+            StageKind::Lift => {
+                return Self {
+                    seed: c.seed,
+                    data: c.data,
+                    reader: c.reader,
+                    conditions: c.conditions,
+                    lifter: c.lifter,
+                    lift_loss: c.lift_loss,
+                    train_lift: c.train_lift,
+                    ..d
+                };
             }
             // the evaluator reads the data alone
             StageKind::Evaluator => {

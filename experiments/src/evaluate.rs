@@ -17,11 +17,13 @@ use model::{ConditionGuidance, ConditionSource, GuidanceOrder, InferenceGuidance
 
 use crate::artifacts::{
     AlignRun, AlignmentReport, CONTROL_LINK, ConditionErrors, ControlRun, DIRECT_ROW,
-    EvaluationReport, MLD_ROW, REAL_ROW, RowTable, TokenAlignment, VAE_ROW, write_json,
+    EvaluationReport, LIFT_LINK, LIFT_ROW, LiftRun, LiftingErrors, MLD_ROW, REAL_ROW, RowTable,
+    TokenAlignment, VAE_ROW, write_json,
 };
 use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
 use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::generation::{Row, conditioned_motion, conditions, source_of};
+use crate::lifting::{case_lifting_errors, lifted_batch};
 use crate::stage::poses;
 use crate::texts::action_words;
 use motion::FeatureRow;
@@ -226,12 +228,16 @@ pub struct EvaluateArgs {
     /// input. The report's name gets an `_ig<order>` suffix when it is on.
     #[arg(long, value_enum)]
     pub inference_guidance: Option<GuidanceOrder>,
+    /// A config file whose `[guidance]` section replaces the evaluated run's (inference
+    /// settings tuned after training); the flags below still override it.
+    #[arg(long)]
+    pub guidance_config: Option<std::path::PathBuf>,
     /// `K`, iterations of inference guidance per denoising step, overriding
     /// `[guidance] iterations` (suffix `_k<K>`).
     #[arg(long)]
     pub guidance_iterations: Option<usize>,
-    /// `τ`, the step of inference guidance, overriding `[guidance] strength` (suffix
-    /// `_tau<τ>`).
+    /// `τ`, the step of inference guidance, overriding `[guidance] strength` (second order)
+    /// or `first_order_strength` (first order); suffix `_tau<τ>`.
     #[arg(long)]
     pub guidance_strength: Option<f64>,
 }
@@ -244,6 +250,9 @@ struct Evaluation {
     mapper: Option<Mapper>,
     /// That run's configuration.
     align_config: Option<crate::config::ExperimentConfig>,
+    /// The lifter whose 3D conditions replace the cases' (a `train-lift` run) and the
+    /// statistics it lifts into.
+    lifter: Option<(model::Lifter, model::generator_loss::ConditionNorm)>,
     /// The condition builder the cases came from.
     cases_config: data::ConditionConfig,
     /// Inference guidance of the controlled row.
@@ -255,13 +264,46 @@ struct Evaluation {
 }
 
 impl Evaluation {
-    /// The padded batch of the cases `idx`.
-    fn batch(&self, idx: &[usize]) -> Result<ConditionBatch> {
+    /// The padded batch of the cases `idx`, as built from the data.
+    fn cases_batch(&self, idx: &[usize]) -> Result<ConditionBatch> {
         let items = idx
             .iter()
             .map(|&i| self.cases.item(i))
             .collect::<data::Result<Vec<_>>>()?;
         Ok(self.batcher.batch(items, &self.run.mld.device))
+    }
+
+    /// The batch the generator reads for the cases `idx`: for Lift-and-Control, their 3D
+    /// conditions lifted from the 2D views.
+    fn batch(&self, idx: &[usize]) -> Result<ConditionBatch> {
+        let batch = self.cases_batch(idx)?;
+        match &self.lifter {
+            Some((lifter, _)) => lifted_batch(lifter, &batch),
+            None => Ok(batch),
+        }
+    }
+
+    /// The lifter's errors over the first `n` cases (batches of `size`), if there is one.
+    fn lifting(&self, n: usize, size: usize) -> Result<Option<LiftingErrors>> {
+        let Some((lifter, norm)) = &self.lifter else {
+            return Ok(None);
+        };
+        let (mut keypose, mut trajectory) = (Vec::new(), Vec::new());
+        let idx: Vec<usize> = (0..n).collect();
+        for chunk in idx.chunks(size) {
+            let (k, t) = case_lifting_errors(lifter, &self.cases_batch(chunk)?, norm)?;
+            keypose.extend(k);
+            trajectory.extend(t);
+        }
+        Ok(Some(LiftingErrors::of(&keypose, &trajectory)?))
+    }
+
+    /// What the evaluated run reads: 2D for a mapper, a lifter or the Direct baseline.
+    fn input(&self) -> ConditionSource {
+        match self.lifter {
+            Some(_) => ConditionSource::TwoD,
+            None => source_of(&self.run, self.mapper.as_ref()),
+        }
     }
 
     /// The "Real motion" row's motions in replication `r`: for each case, a random window of
@@ -460,7 +502,7 @@ impl Evaluation {
             joints(&self.run, mapper, rows[1], guided)?,
         ));
         let cases = truths(&batch, self.cases_config.stick_2d())?;
-        if source_of(&self.run, mapper) == ConditionSource::TwoD {
+        if self.input() == ConditionSource::TwoD {
             crate::overlays::sketch_sheet(&motions, &batch.action_words, &cases, path)?;
         } else {
             crate::overlays::trajectory_sheet(&motions, &batch.action_words, &cases, path)?;
@@ -581,8 +623,11 @@ impl EvaluateArgs {
         let g = InferenceGuidanceConfig {
             order: asked,
             iterations: self.guidance_iterations.unwrap_or(configured.iterations),
-            strength: self.guidance_strength.unwrap_or(configured.strength),
             ..configured.clone()
+        };
+        let g = match self.guidance_strength {
+            Some(tau) => g.with_tau(tau),
+            None => g,
         };
         g.validate().map_err(|e| {
             anyhow::anyhow!(
@@ -592,14 +637,30 @@ impl EvaluateArgs {
         Ok(g)
     }
 
+    /// Inference guidance off for Lift-and-Control, whose generator reads lifted 3D
+    /// conditions; asking for it is an error.
+    fn no_guidance_for_lifted(&self) -> Result<InferenceGuidanceConfig> {
+        match self.inference_guidance {
+            Some(o) if o != GuidanceOrder::None => anyhow::bail!(
+                "--inference-guidance {}: {} is Lift-and-Control, whose generator reads lifted \
+                 3D conditions; the baseline runs without inference guidance",
+                o.name(),
+                self.run.display()
+            ),
+            _ => Ok(off()),
+        }
+    }
+
     /// The control run with the flags' sampler settings (and, for a `train-align` run, its
-    /// mapper) and the evaluation cases.
+    /// mapper; for a `train-lift` run, its lifter) and the evaluation cases.
     fn open(&self) -> Result<Evaluation> {
         use std::sync::Arc;
         let align = AlignRun::is_align_run(&self.run);
-        let control_dir = match align {
-            true => crate::artifacts::linked_run(&self.run, CONTROL_LINK)?,
-            false => self.run.clone(),
+        let lift = LiftRun::is_lift_run(&self.run);
+        let control_dir = match (align, lift) {
+            (true, _) => crate::artifacts::linked_run(&self.run, CONTROL_LINK)?,
+            (_, true) => crate::artifacts::linked_run(&self.run, LIFT_LINK)?,
+            _ => self.run.clone(),
         };
         crate::artifacts::check_control_run(&control_dir, "--run")?;
         // the cases are the control run's, so that 3D and 2D evaluations score the same ones
@@ -609,14 +670,21 @@ impl EvaluateArgs {
         let root = &config.data.root;
         let test = Arc::new(data::MotionDataset::load(root, &self.split, &reader)?);
         let words = action_words(&[&test]);
-        let (mut run, mapper) = match align {
-            true => {
+        let (mut run, mapper, lifter) = match (align, lift) {
+            (true, _) => {
                 let a = AlignRun::load(&self.run, &words)?;
-                (a.control, Some((a.mapper, a.config)))
+                (a.control, Some((a.mapper, a.config)), None)
             }
-            false => (ControlRun::load(&self.run, &words)?, None),
+            (_, true) => {
+                let l = LiftRun::load(&self.run, &words)?;
+                (l.control, None, Some((l.lifter, l.norm)))
+            }
+            _ => (ControlRun::load(&self.run, &words)?, None, None),
         };
-        let source = source_of(&run, mapper.as_ref().map(|m| &m.0));
+        let source = match lifter {
+            Some(_) => ConditionSource::TwoD,
+            None => source_of(&run, mapper.as_ref().map(|m| &m.0)),
+        };
         if let Some(asked) = self.conditions
             && asked != source
         {
@@ -652,16 +720,21 @@ impl EvaluateArgs {
             )?),
             None => None,
         };
-        let configured = match &mapper {
-            Some((_, align)) => &align.guidance,
-            None => &run.config.guidance,
+        let configured = match (&self.guidance_config, &mapper) {
+            (Some(file), _) => crate::config::ExperimentConfig::read(file)?.guidance,
+            (None, Some((_, align))) => align.guidance.clone(),
+            (None, None) => run.config.guidance.clone(),
         };
-        let inference = self.inference(configured, source)?;
+        let inference = match lifter {
+            Some(_) => self.no_guidance_for_lifted()?,
+            None => self.inference(&configured, source)?,
+        };
         let (mapper, align_config) = mapper.unzip();
         Ok(Evaluation {
             run,
             mapper,
             align_config,
+            lifter,
             inference,
             cases_config: config.conditions,
             cases,
@@ -692,13 +765,15 @@ impl EvaluateArgs {
         let wiring = self.wiring(w, config.control.condition_guidance);
         let rows = [Row::Controlled(wiring), Row::Mld];
         let replications = self.replications(config.evaluation.replications)?;
-        let variant = match (&eval.mapper, config.control.conditions) {
-            (Some(_), _) => format!("{:?} from 2D (mapper)", config.control.variant),
-            (None, ConditionSource::TwoD) => DIRECT_ROW.to_string(),
-            (None, ConditionSource::ThreeD) => format!("{:?}", config.control.variant),
+        let variant = match (&eval.mapper, &eval.lifter, config.control.conditions) {
+            (Some(_), _, _) => format!("{:?} from 2D (mapper)", config.control.variant),
+            (None, Some(_), _) => LIFT_ROW.to_string(),
+            (None, None, ConditionSource::TwoD) => DIRECT_ROW.to_string(),
+            (None, None, ConditionSource::ThreeD) => format!("{:?}", config.control.variant),
         };
-        let conditions = source_of(&eval.run, eval.mapper.as_ref());
+        let conditions = eval.input();
         let alignment = eval.alignment_report(n, size)?;
+        let lifting = eval.lifting(n, size)?;
         let Scores { table, per_word } = eval.score(&rows, &variant, n, size, replications)?;
         let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {
@@ -713,6 +788,7 @@ impl EvaluateArgs {
             replications,
             conditions,
             alignment,
+            lifting,
             inference_guidance: (eval.inference.order != GuidanceOrder::None)
                 .then(|| eval.inference.clone()),
             evaluator: self.evaluator.clone(),

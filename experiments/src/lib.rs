@@ -12,21 +12,25 @@
 //! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings;
 //! - [`columns`]: the columns of the paper's tables for a set of motions, and replications;
 //! - [`overlays`]: the evaluation's pictures (3D trajectory overlays, 2D sketch sheets);
+//! - [`lifting`]: the Lift-and-Control baseline's lifted batches and lifting errors;
+//! - [`comparison`]: Table 1, generation from 2D input by the competitors and the full method;
 //! - [`arrays`]: validated `.npy` inputs.
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`], [`train_align`],
-//! [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
+//! [`train_lift`], [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
 
 pub mod arrays;
 pub mod artifacts;
 pub mod bench;
 pub mod columns;
+pub mod comparison;
 pub mod config;
 pub mod diagnose;
 pub mod evaluate;
 pub mod evaluator;
 pub mod evaluator_checks;
 pub mod generation;
+pub mod lifting;
 pub mod metrics;
 pub mod motions;
 pub mod overlays;
@@ -39,5 +43,6 @@ pub mod train;
 pub mod train_align;
 pub mod train_control;
 pub mod train_evaluator;
+pub mod train_lift;
 pub mod train_mld;
 pub mod train_vae;

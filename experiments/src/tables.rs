@@ -4,7 +4,7 @@
 //! `mean ± 95 % CI`; and (`--table a2`) Table A2, the mapper's loss terms from 2D input in
 //! both protocols with the 2D columns too; and (`--table a3`) Table A3, generation from 2D
 //! input without inference guidance, with first-order and with second-order guidance, beside
-//! the paper's values. The MLD without control, the VAE floor and real motion come from the
+//! the paper's values; and (`--table 1`, [`crate::comparison`]) Table 1. The MLD without control, the VAE floor and real motion come from the
 //! first report (for Table A2, the first from 2D input).
 
 use std::collections::BTreeMap;
@@ -55,6 +55,11 @@ pub enum TableSet {
     /// runs generating from 2D input, each evaluated three times.
     #[value(name = "a3")]
     Guidance,
+    /// Table 1 (generation from 2D input, Average and Cross) from a train-lift run
+    /// (Lift-and-Control), a train-control run on 2D conditions (Direct 2D-to-Motion) and a
+    /// train-align run evaluated with second-order inference guidance (the full method).
+    #[value(name = "1")]
+    Comparison,
 }
 
 /// Table A3's rows: the report-name suffix `s2a evaluate` gives each, the row name and the
@@ -92,7 +97,7 @@ pub struct TablesArgs {
     /// Markdown file to write (also printed).
     #[arg(long)]
     pub out: PathBuf,
-    /// `2` (Tables 2 and A1), `a2` (Table A2) or `a3` (Table A3).
+    /// `2` (Tables 2 and A1), `a2` (Table A2), `a3` (Table A3) or `1` (Table 1).
     #[arg(long, value_enum, default_value_t = TableSet::Variants)]
     pub table: TableSet,
     /// Split of the reports Tables A2 and A3 read (`eval_average_<split>.json`,
@@ -308,6 +313,7 @@ impl TablesArgs {
         let md = match self.table {
             TableSet::Mapper => Some(self.table_a2()?),
             TableSet::Guidance => Some(self.table_a3()?),
+            TableSet::Comparison => Some(crate::comparison::table_1(&self.runs, &self.split)?),
             TableSet::Variants => None,
         };
         if let Some(md) = md {

@@ -9,10 +9,10 @@
 //! orthographic projection of the storyboard camera `v`. The batch objective is `Σ_b G_b`, so
 //! that each case's gradient is its own `G`'s.
 //!
-//! - **first order** (the form OmniControl and GMD use): `K` steps `ε ← ε − τ ∇_ε G`;
+//! - **first order** (the form OmniControl and GMD use): `K` steps `ε ← ε − τ₁ ∇_ε G`;
 //! - **second order** (the paper): `K` L-BFGS iterations on ε, Burn's port of
-//!   `torch.optim.LBFGS` (strong-Wolfe line search, history `h`) with initial step `τ`, i.e.
-//!   `ε ← ε − τ H⁻¹ ∇_ε G`, one fresh optimiser per denoising step.
+//!   `torch.optim.LBFGS` (strong-Wolfe line search, history `h`) with initial step `τ₂`, i.e.
+//!   `ε ← ε − τ₂ H⁻¹ ∇_ε G`, one fresh optimiser per denoising step.
 //!
 //! The paper writes `∇_{z_t} G`; with ε as the variable only `∇_ε G` descends (see
 //! `docs/paper-vs-code.md`), and the official code optimises ε with L-BFGS, as here.
@@ -74,8 +74,10 @@ pub struct InferenceGuidanceConfig {
     pub order: GuidanceOrder,
     /// `K`: iterations per denoising step (4 in the paper).
     pub iterations: usize,
-    /// `τ`: the gradient step of first order, the initial L-BFGS step of second order.
+    /// `τ₂`: the initial L-BFGS step (its `lr`) of second order.
     pub strength: f64,
+    /// `τ₁`: the gradient step of first order.
+    pub first_order_strength: f64,
     /// L-BFGS history size (10 in the official code).
     pub history: usize,
     /// Strong-Wolfe line search in L-BFGS (else fixed steps of `τ`).
@@ -94,6 +96,7 @@ impl Default for InferenceGuidanceConfig {
             order: GuidanceOrder::Second,
             iterations: 4,
             strength: 1.0,
+            first_order_strength: 1.0,
             history: 10,
             line_search: true,
             evaluations: None,
@@ -116,11 +119,13 @@ impl InferenceGuidanceConfig {
                 "guidance.iterations 0 with {order}-order guidance: expected K ≥ 1 (or order \"none\")"
             ));
         }
-        if !(self.strength.is_finite() && self.strength > 0.0) {
-            return bad(format!(
-                "guidance.strength {}: expected a finite τ > 0",
-                self.strength
-            ));
+        for (field, tau) in [
+            ("strength", self.strength),
+            ("first_order_strength", self.first_order_strength),
+        ] {
+            if !(tau.is_finite() && tau > 0.0) {
+                return bad(format!("guidance.{field} {tau}: expected a finite τ > 0"));
+            }
         }
         if self.order == GuidanceOrder::Second && self.history == 0 {
             return bad("guidance.history 0: L-BFGS needs a history of at least 1".into());
@@ -134,6 +139,24 @@ impl InferenceGuidanceConfig {
             return bad(format!("guidance.timesteps [{lo}, {hi}]: expected lo ≤ hi"));
         }
         Ok(())
+    }
+
+    /// The step `τ` of the configured order.
+    pub fn tau(&self) -> f64 {
+        match self.order {
+            GuidanceOrder::First => self.first_order_strength,
+            _ => self.strength,
+        }
+    }
+
+    /// The same settings with `τ` of the configured order set to `tau`.
+    pub fn with_tau(&self, tau: f64) -> Self {
+        let mut c = self.clone();
+        match c.order {
+            GuidanceOrder::First => c.first_order_strength = tau,
+            _ => c.strength = tau,
+        }
+        c
     }
 
     /// Whether a step of a sampling run is guided.
@@ -334,7 +357,7 @@ impl<'a> InferenceGuidance<'a> {
             let loss = self.objective(z_t, e.clone(), t);
             losses.push(loss.clone().into_scalar::<f64>());
             let grad = e.grad(&loss.backward()).expect("ε requires its gradient");
-            eps = eps - grad.mul_scalar(self.config.strength);
+            eps = eps - grad.mul_scalar(self.config.first_order_strength);
         }
         (eps, losses)
     }
@@ -420,6 +443,12 @@ mod tests {
                 ..Default::default()
             };
             assert!(err(c).contains("guidance.strength"));
+            let c = InferenceGuidanceConfig {
+                order: GuidanceOrder::First,
+                first_order_strength: tau,
+                ..Default::default()
+            };
+            assert!(err(c).contains("guidance.first_order_strength"));
         }
         let off = InferenceGuidanceConfig {
             order: GuidanceOrder::None,

@@ -14,6 +14,7 @@
 //! - [`encoders`]: the trajectory and keypose encoders `E_tr`, `E_k`;
 //! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants;
 //! - [`mapper`]: the 2D encoders of the 2D–3D mapper and the terms of `L_align`;
+//! - [`lifter`]: the DSTformer lifting network of the Lift-and-Control baseline and its loss;
 //! - [`t2m`]: the T2M evaluator (Guo et al.) and its official weights;
 //! - [`error`]: the crate's error type.
 
@@ -25,6 +26,7 @@ pub mod encoders;
 pub mod error;
 pub mod generator_loss;
 pub mod inference_guidance;
+pub mod lifter;
 pub mod losses;
 pub mod mapper;
 pub mod recover;
@@ -48,6 +50,7 @@ pub use inference_guidance::{
     GuidanceOrder, InferenceGuidance, InferenceGuidanceConfig, LatentDecoder, TrajectoryObjective,
     TrajectoryTarget,
 };
+pub use lifter::{LiftLossConfig, Lifter, LifterConfig};
 pub use losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
     masked_mean, masked_pose_loss, masked_position_loss,

@@ -146,14 +146,14 @@ pub struct Block {
     pub dropout: Dropout,
 }
 
-fn attention(shape: &TransformerShape, device: &Device) -> MultiHeadAttention {
+pub(crate) fn attention(shape: &TransformerShape, device: &Device) -> MultiHeadAttention {
     MultiHeadAttentionConfig::new(shape.d_model, shape.heads)
         .with_dropout(shape.dropout)
         .with_initializer(xavier())
         .init(device)
 }
 
-fn norm(d: usize, device: &Device) -> LayerNorm {
+pub(crate) fn norm(d: usize, device: &Device) -> LayerNorm {
     LayerNormConfig::new(d).with_epsilon(1e-5).init(device)
 }
 

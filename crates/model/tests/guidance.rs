@@ -50,12 +50,12 @@ fn setup(dev: &Device) -> (LatentDecoder, TrajectoryTarget) {
     (decoder, target)
 }
 
-fn config(order: GuidanceOrder, strength: f64) -> InferenceGuidanceConfig {
+fn config(order: GuidanceOrder, tau: f64) -> InferenceGuidanceConfig {
     InferenceGuidanceConfig {
         order,
-        strength,
         ..InferenceGuidanceConfig::default()
     }
+    .with_tau(tau)
 }
 
 /// The objective at the clean estimate of `eps` at `(z_t, t)`.

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The paper's Table A3 on the embedded dataset: the tiny mapper of scripts/main.sh generating
+# from the test cases' 2D views without inference guidance, with first-order and with
+# second-order guidance (K = 4 per denoising step, the [guidance] section of configs/tiny.toml),
+# Average and Cross protocols, every column, scored with the tiny evaluator; writes
+# docs/table_a3_tiny.md (or $DOC) and docs/guidance_overlay.png. Resumable: finished reports
+# are kept.
+#   scripts/table_a3.sh [RUNS_DIR]
+# Environment:
+#   S2A=PATH   the binary (default: a release build of this tree)
+#   REPS=N       replications per evaluation (default 2: guidance costs about 15× an unguided
+#                sample on this 2-core machine)
+#   MAX_CASES=N  score the first N cases of each protocol only (default: all)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUNS="${1:-runs}"
+REPS="${REPS:-2}"
+MAX_CASES="${MAX_CASES:-0}"
+if [[ -z "${S2A:-}" ]]; then
+  cargo build --release --locked -p s2a
+  S2A=./target/release/s2a
+fi
+RUN="$RUNS/tiny-align"
+for protocol in average cross; do
+  for order in none first second; do
+    suffix=""
+    [[ "$order" != none ]] && suffix="_ig$order"
+    pictures=0
+    [[ "$protocol" == average && "$order" == second ]] && pictures=4
+    if [[ ! -f "$RUN/eval_${protocol}_test${suffix}.json" ]]; then
+      start=$(date +%s)
+      $S2A evaluate --run "$RUN" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" \
+        --guidance-config configs/tiny.toml --inference-guidance "$order" \
+        --replications "$REPS" --max-cases "$MAX_CASES" --pictures "$pictures" > /dev/null
+      echo "table_a3: $protocol, $order order: $(( $(date +%s) - start )) s"
+    fi
+  done
+done
+cp "$RUN/overlay_average_test_igsecond.png" docs/guidance_overlay.png
+DOC="${DOC:-docs/table_a3_tiny.md}"
+{
+  echo "# Table A3 on the embedded data, every column"
+  echo
+  echo "Written by \`scripts/table_a3.sh\`: the tiny mapper of \`scripts/main.sh\` generating from the 2D views of the test cases (each case's evaluation camera), without inference guidance and with first- and second-order guidance at K = 4 (\`configs/tiny.toml [guidance]\`), scored with \`$RUNS/tiny-evaluator\` (mean ± 95 % CI over $REPS replications; the first $MAX_CASES cases of each protocol where MAX_CASES is set, 0 meaning all). 2D errors are in picture-plane metres. The paper's rows are its HumanML3D values (no CI)."
+  echo
+  $S2A tables --table a3 --out "$RUNS/table_a3.md" "$RUN" | sed 's/^### /## /'
+} > "$DOC"
+cat "$DOC"

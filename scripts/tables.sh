@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# Every table of the paper on the embedded dataset, from one command: the main job's runs
+# (scripts/main.sh, if missing), Tables 2 and A1 (scripts/table2.sh), Table A2
+# (scripts/table_a2.sh), Table A3 (scripts/table_a3.sh), and Table 1: the Lift-and-Control
+# baseline (train-lift on the tiny control run), the Direct 2D-to-Motion baseline (from
+# Table A2) and the mapper with second-order inference guidance (from Table A3), Average and
+# Cross protocols, every column, with the paper's values beside ours. Writes
+# docs/tables_tiny.md (or $DOC) with the time each stage took.
+# Resumable: training resumes from the last checkpoint and finished reports are kept, so the
+# command can be stopped and started again; a stage that is already done takes seconds.
+#   scripts/tables.sh [DATA_DIR] [RUNS_DIR]
+# Environment:
+#   S2A=PATH    the binary (default: a release build of this tree)
+#   REPS=N      replications of the guided Table A3 evaluations (scripts/table_a3.sh)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DATA="${1:-data/mini-humanml3d}"
+RUNS="${2:-runs}"
+if [[ -z "${S2A:-}" ]]; then
+  cargo build --release --locked -p s2a
+  S2A=./target/release/s2a
+fi
+export S2A
+STATE="$RUNS/tables_state.txt"
+mkdir -p "$RUNS"
+touch "$STATE"
+TIMES=()
+stage() { # NAME COMMAND...: runs COMMAND unless STATE records NAME as done
+  local name="$1"; shift
+  local prior
+  prior=$(awk -F'\t' -v n="$name" '$1 == "done" && $2 == n { t = $3 } END { print t }' "$STATE")
+  if [[ -n "$prior" ]]; then
+    TIMES+=("$name: $prior (an earlier invocation)")
+    echo "tables: $name already done ($prior)"
+    return
+  fi
+  echo "tables: $name ..."
+  local start took
+  start=$(date +%s)
+  "$@"
+  took="$(( ($(date +%s) - start) / 60 )) min $(( ($(date +%s) - start) % 60 )) s"
+  printf 'done\t%s\t%s\n' "$name" "$took" >> "$STATE"
+  TIMES+=("$name: $took")
+  echo "tables: $name done in $took"
+}
+main_job() {
+  [[ -f "$RUNS/tiny-align/eval_average_test.json" ]] || scripts/main.sh "$DATA" 400 0 "$RUNS"
+}
+lift() {
+  local run="$RUNS/tiny-lift"
+  $S2A train-lift --config configs/tiny.toml --data "$DATA" --control "$RUNS/tiny-control-full" --run "$run" --resume
+  for protocol in average cross; do
+    [[ -f "$run/eval_${protocol}_test.json" ]] ||
+      $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" --pictures 0 > /dev/null
+  done
+}
+stage "main job (scripts/main.sh)" main_job
+stage "Tables 2 and A1 (scripts/table2.sh)" env DOC=docs/table2_columns_tiny.md scripts/table2.sh "$DATA" "$RUNS"
+stage "Table A2 (scripts/table_a2.sh)" scripts/table_a2.sh "$DATA" "$RUNS"
+stage "Table A3 (scripts/table_a3.sh)" scripts/table_a3.sh "$RUNS"
+stage "Lift-and-Control (train-lift, evaluate)" lift
+DOC="${DOC:-docs/tables_tiny.md}"
+{
+  echo "# Every table on the embedded data"
+  echo
+  echo "Written by \`scripts/tables.sh\` on the tiny runs of \`scripts/main.sh\` (\`configs/tiny.toml\`), test split, scored with \`$RUNS/tiny-evaluator\`: mean ± 95 % CI over each evaluation's replications. Our numbers are on the procedural mini-HumanML3D, so they sit beside the paper's HumanML3D values for the ordering, not the values. 2D errors are in picture-plane metres, 3D errors in metres."
+  echo
+  $S2A tables --table 1 --out "$RUNS/table_1.md" "$RUNS/tiny-lift" "$RUNS/tiny-control-direct" "$RUNS/tiny-align" | sed 's/^### /## /'
+  echo
+  # each table's own page, its headings one level down
+  for page in docs/table2_columns_tiny.md docs/table_a2_tiny.md docs/table_a3_tiny.md; do
+    sed 's/^#/##/' "$page"
+    echo
+  done
+  echo
+  echo "## Time on this machine (2 cores)"
+  echo
+  for t in "${TIMES[@]}"; do echo "- $t"; done
+} > "$DOC"
+cat "$DOC"
