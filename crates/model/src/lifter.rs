@@ -468,10 +468,9 @@ mod tests {
         // a padding frame's values do not reach the real frames
         let mut changed = c.clone();
         let last = s![.., n - 1..n];
-        changed.trajectory = changed.trajectory.slice_assign(
-            last.clone(),
-            Tensor::ones([b, 1, JOINTS, 3], &dev).mul_scalar(9.0),
-        );
+        changed.trajectory = changed
+            .trajectory
+            .slice_assign(last, Tensor::ones([b, 1, JOINTS, 3], &dev).mul_scalar(9.0));
         let padded = frames.slice_assign(s![.., n - 1..n], Tensor::zeros([b, 1], &dev));
         let a = lifter
             .forward(&c, padded.clone())
