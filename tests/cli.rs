@@ -315,6 +315,19 @@ fn embed_writes_rows_in_input_order() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
 }
 
+/// The stderr of a command that must have failed.
+fn failure(out: std::process::Output) -> String {
+    assert!(!out.status.success());
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+/// Fails unless `text` holds every one of `parts`.
+fn assert_contains_all(text: &str, parts: &[&str]) {
+    for part in parts {
+        assert!(text.contains(part), "{part}: {text}");
+    }
+}
+
 /// `configs/micro.toml` as `edit` changes it, written to `dir/name`: the path and the text.
 fn micro_config(
     dir: &std::path::Path,
@@ -900,16 +913,12 @@ fn mapper_from_2d(
         ) >= 0.0
     );
     // bad input: an align run pointed at an MLD run, at the Direct run, or with other widths
-    let err = |out: std::process::Output| {
-        assert!(!out.status.success());
-        String::from_utf8_lossy(&out.stderr).to_string()
-    };
-    let e = err(train_align(&dir.join("runs/bad1"), mld, cfg));
+    let e = failure(train_align(&dir.join("runs/bad1"), mld, cfg));
     assert!(
         e.contains("expects a train-control run") && e.contains("train-mld run"),
         "{e}"
     );
-    let e = err(train_align(
+    let e = failure(train_align(
         &dir.join("runs/bad2"),
         direct.to_str().unwrap(),
         cfg,
@@ -921,7 +930,7 @@ fn mapper_from_2d(
             "[control.trajectory_encoder]\nmax_positions = 28",
         )
     });
-    let e = err(train_align(
+    let e = failure(train_align(
         &dir.join("runs/bad3"),
         control.to_str().unwrap(),
         wide.to_str().unwrap(),
@@ -1018,25 +1027,22 @@ fn lift_and_control(
         align.to_str().unwrap(),
     ]));
     let md = std::fs::read_to_string(&table).unwrap();
-    for row in [
-        "| Lift-and-Control |",
-        "| Direct 2D-to-Motion |",
-        "| Ours (mapper + 2nd-order inf. guidance) |",
-        "| Ours without inf. guidance |",
-        "| paper: Motion Retrieval |",
-        "Cross:",
-        "MPJPE",
-    ] {
-        assert!(md.contains(row), "{row}: {md}");
-    }
+    assert_contains_all(
+        &md,
+        &[
+            "| Lift-and-Control |",
+            "| Direct 2D-to-Motion |",
+            "| Ours (mapper + 2nd-order inf. guidance) |",
+            "| Ours without inf. guidance |",
+            "| paper: Motion Retrieval |",
+            "Cross:",
+            "MPJPE",
+        ],
+    );
     // bad input: a lifter for the Direct run, Table 1 with a 3D run, guidance on lifted input
-    let err = |out: std::process::Output| {
-        assert!(!out.status.success());
-        String::from_utf8_lossy(&out.stderr).to_string()
-    };
-    let e = err(train_lift(&dir.join("runs/bad_lift"), direct));
+    let e = failure(train_lift(&dir.join("runs/bad_lift"), direct));
     assert!(e.contains("2D conditions"), "{e}");
-    let e = err(s2a(&[
+    let e = failure(s2a(&[
         "tables",
         "--table",
         "1",
@@ -1045,7 +1051,7 @@ fn lift_and_control(
         control.to_str().unwrap(),
     ]));
     assert!(e.contains("3D conditions"), "{e}");
-    let e = err(evaluate("average", &["--inference-guidance", "second"]));
+    let e = failure(evaluate("average", &["--inference-guidance", "second"]));
     assert!(e.contains("lifted"), "{e}");
 }
 
@@ -1105,26 +1111,23 @@ fn inference_guidance(dir: &std::path::Path, align: &std::path::Path, control: &
         run,
     ]));
     let md = std::fs::read_to_string(&table).unwrap();
-    for row in [
-        "| w/o inf. guidance |",
-        "| w/ 2nd order grad. |",
-        "| paper: w/ 1st order grad. |",
-        "Cross:",
-    ] {
-        assert!(md.contains(row), "{row}: {md}");
-    }
-    let err = |out: std::process::Output| {
-        assert!(!out.status.success());
-        String::from_utf8_lossy(&out.stderr).to_string()
-    };
-    let e = err(evaluate(
+    assert_contains_all(
+        &md,
+        &[
+            "| w/o inf. guidance |",
+            "| w/ 2nd order grad. |",
+            "| paper: w/ 1st order grad. |",
+            "Cross:",
+        ],
+    );
+    let e = failure(evaluate(
         control.to_str().unwrap(),
         &["--inference-guidance", "second"],
     ));
     assert!(e.contains("3D conditions"), "{e}");
-    let e = err(evaluate(run, &["--guidance-iterations", "0"]));
+    let e = failure(evaluate(run, &["--guidance-iterations", "0"]));
     assert!(e.contains("guidance.iterations 0"), "{e}");
-    let e = err(evaluate(run, &["--guidance-strength=-1"]));
+    let e = failure(evaluate(run, &["--guidance-strength=-1"]));
     assert!(e.contains("guidance.strength"), "{e}");
 }
 

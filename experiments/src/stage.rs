@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use burn::prelude::*;
-use data::MotionDataset;
+use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable, MotionDataset};
 use model::Backend;
 use motion::skeleton::{JOINTS, Pose};
 
@@ -152,6 +152,27 @@ impl Stage {
             );
         }
         Ok(Arc::new(data))
+    }
+
+    /// The fixed validation batches of a conditioned stage: the first `train.val_batches`
+    /// batches of `train.batch_size` Average-protocol cases of `val`, padded by `batcher`.
+    pub fn validation_cases(
+        &self,
+        val: Arc<MotionDataset>,
+        keyposes: Arc<KeyposeTable>,
+        batcher: &ConditionBatcher,
+        train: &TrainConfig,
+    ) -> Result<Vec<ConditionBatch>> {
+        let c = &self.config;
+        let cases = ConditionDataset::eval(
+            val,
+            keyposes,
+            c.conditions.clone(),
+            data::Protocol::Average,
+            c.seed,
+        )?;
+        let bs = train.batch_size;
+        Ok(cases.case_batches(batcher, train.val_batches * bs, bs, &self.device)?)
     }
 }
 

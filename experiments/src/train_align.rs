@@ -279,15 +279,8 @@ pub fn run(args: &TrainAlignArgs) -> Result<()> {
     let stats = control.stats.clone();
     let batcher = ConditionBatcher::new(stats.clone());
     let bs = c.train_align.batch_size;
-    let val_set = ConditionDataset::eval(
-        val.clone(),
-        keyposes.clone(),
-        c.conditions.clone(),
-        data::Protocol::Average,
-        c.seed,
-    )?;
     let val_batches =
-        val_set.case_batches(&batcher, c.train_align.val_batches * bs, bs, &stage.device)?;
+        stage.validation_cases(val.clone(), keyposes.clone(), &batcher, &c.train_align)?;
     let mld_run = linked_run(&args.control, MLD_LINK)?;
     let mld_config = read_config(&mld_run, "train-mld")?;
     let vae = VaeRun::load(&linked_run(&mld_run, VAE_LINK)?, &stage.device)?.vae;

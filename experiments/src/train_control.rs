@@ -209,19 +209,8 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     let base = load_denoiser(&mld_config.denoiser, texts.dim, &args.mld, &stage.autodiff)?;
     let batcher = ConditionBatcher::new(stats.clone());
     let bs = c.train_control.batch_size;
-    let val_set = ConditionDataset::eval(
-        val.clone(),
-        keyposes.clone(),
-        c.conditions.clone(),
-        data::Protocol::Average,
-        c.seed,
-    )?;
-    let val_batches = val_set.case_batches(
-        &batcher,
-        c.train_control.val_batches * bs,
-        bs,
-        &stage.device,
-    )?;
+    let val_batches =
+        stage.validation_cases(val.clone(), keyposes.clone(), &batcher, &c.train_control)?;
     let objective = ControlObjective {
         train: ConditionDataset::train(train.clone(), keyposes, c.conditions.clone(), c.seed)?,
         batcher,

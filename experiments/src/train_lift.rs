@@ -125,15 +125,7 @@ pub fn run(args: &TrainLiftArgs) -> Result<()> {
     let stats = read_condition_stats(&args.control)?;
     let batcher = ConditionBatcher::new(stats.clone());
     let bs = c.train_lift.batch_size;
-    let val_set = ConditionDataset::eval(
-        val,
-        keyposes.clone(),
-        c.conditions.clone(),
-        data::Protocol::Average,
-        c.seed,
-    )?;
-    let val_batches =
-        val_set.case_batches(&batcher, c.train_lift.val_batches * bs, bs, &stage.device)?;
+    let val_batches = stage.validation_cases(val, keyposes.clone(), &batcher, &c.train_lift)?;
     let objective = LiftObjective {
         train: ConditionDataset::train(train, keyposes, c.conditions.clone(), c.seed)?,
         batcher,
