@@ -8,7 +8,8 @@
 # MLD, train the T2M evaluator, diagnose where the MLD's motion goes (s2a diagnose, test split),
 # and score the generator on the test split (Average protocol) with its trajectory-overlay picture;
 # then train the mapper's 2D encoders against the frozen generator (train-align) and score the
-# generation from the test cases' 2D views, with the sketch-overlay picture.
+# generation from the test cases' 2D views (without inference guidance: scripts/table_a3.sh
+# scores it with), with the sketch-overlay picture.
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
