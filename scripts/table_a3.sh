@@ -11,6 +11,9 @@
 #   REPS=N       replications per evaluation (default 2: guidance costs about 15× an unguided
 #                sample on this 2-core machine)
 #   MAX_CASES=N  score the first N cases of each protocol only (default: all)
+#                (a finished report is kept whatever its cases, and the unguided report has
+#                the name scripts/main.sh gives its own: point MAX_CASES runs at a copy of
+#                the runs folder holding a fresh copy of tiny-align)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS="${1:-runs}"

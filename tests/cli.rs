@@ -315,6 +315,21 @@ fn embed_writes_rows_in_input_order() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
 }
 
+/// `s2a evaluate --run RUN` on the first 8 cases without pictures, then `extra`.
+fn evaluate_eight(run: &str, extra: &[&str]) -> std::process::Output {
+    let mut a = vec![
+        "evaluate",
+        "--run",
+        run,
+        "--max-cases",
+        "8",
+        "--pictures",
+        "0",
+    ];
+    a.extend_from_slice(extra);
+    s2a(&a)
+}
+
 /// The stderr of a command that must have failed.
 fn failure(out: std::process::Output) -> String {
     assert!(!out.status.success());
@@ -986,19 +1001,9 @@ fn lift_and_control(
         "{val}"
     );
     let evaluate = |protocol: &str, extra: &[&str]| {
-        let mut a = vec![
-            "evaluate",
-            "--run",
-            lift.to_str().unwrap(),
-            "--protocol",
-            protocol,
-            "--max-cases",
-            "8",
-            "--pictures",
-            "0",
-        ];
+        let mut a = vec!["--protocol", protocol];
         a.extend_from_slice(extra);
-        s2a(&a)
+        evaluate_eight(lift.to_str().unwrap(), &a)
     };
     for protocol in ["average", "cross"] {
         assert_ok(&evaluate(protocol, &[]));
@@ -1060,19 +1065,7 @@ fn lift_and_control(
 /// the bad inputs (guidance on 3D input, K = 0, τ ≤ 0).
 fn inference_guidance(dir: &std::path::Path, align: &std::path::Path, control: &std::path::Path) {
     let run = align.to_str().unwrap();
-    let evaluate = |run: &str, extra: &[&str]| {
-        let mut a = vec![
-            "evaluate",
-            "--run",
-            run,
-            "--max-cases",
-            "8",
-            "--pictures",
-            "0",
-        ];
-        a.extend_from_slice(extra);
-        s2a(&a)
-    };
+    let evaluate = evaluate_eight;
     for protocol in ["average", "cross"] {
         for order in ["none", "first", "second"] {
             let extra = ["--protocol", protocol, "--inference-guidance", order];

@@ -12,7 +12,7 @@ use crate::artifacts::{
     stat_table,
 };
 use crate::columns::Stat;
-use crate::tables::EIGHT_COLUMNS;
+use crate::tables::{EIGHT_COLUMNS, paper_row};
 
 /// The row of the full method: the mapper with second-order inference guidance.
 pub const OURS_ROW: &str = "Ours (mapper + 2nd-order inf. guidance)";
@@ -121,12 +121,7 @@ pub fn table_1(runs: &[std::path::PathBuf], split: &str) -> Result<String> {
         rows.sort_by_key(|r| r.0);
         rows.extend(references);
         for (name, paper) in PAPER_TABLE_1 {
-            let cols = EIGHT_COLUMNS
-                .iter()
-                .zip(paper[p])
-                .map(|(c, v)| (c.to_string(), Stat { mean: v, ci95: 0.0 }))
-                .collect();
-            rows.push((10, format!("paper: {name}"), cols));
+            rows.push((10, format!("paper: {name}"), paper_row(paper[p])));
         }
         out.push_str(&format!(
             "\n{}:\n\n{}",
@@ -136,7 +131,7 @@ pub fn table_1(runs: &[std::path::PathBuf], split: &str) -> Result<String> {
     }
     for l in lifting {
         out.push_str(&format!(
-            "\nLift-and-Control's lifter on the {} test keyposes (Average protocol): MPJPE \
+            "\nLift-and-Control's lifter on the {} {split} keyposes (Average protocol): MPJPE \
              {:.4} ± {:.4} m; its lifted trajectories are {:.4} ± {:.4} m from the truth.\n",
             l.cases,
             l.keypose_mpjpe_m.mean,

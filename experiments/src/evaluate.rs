@@ -298,12 +298,9 @@ impl Evaluation {
         Ok(Some(LiftingErrors::of(&keypose, &trajectory)?))
     }
 
-    /// What the evaluated run reads: 2D for a mapper, a lifter or the Direct baseline.
+    /// What the evaluated run reads.
     fn input(&self) -> ConditionSource {
-        match self.lifter {
-            Some(_) => ConditionSource::TwoD,
-            None => source_of(&self.run, self.mapper.as_ref()),
-        }
+        input_of(&self.run, self.mapper.as_ref(), self.lifter.is_some())
     }
 
     /// The "Real motion" row's motions in replication `r`: for each case, a random window of
@@ -681,10 +678,7 @@ impl EvaluateArgs {
             }
             _ => (ControlRun::load(&self.run, &words)?, None, None),
         };
-        let source = match lifter {
-            Some(_) => ConditionSource::TwoD,
-            None => source_of(&run, mapper.as_ref().map(|m| &m.0)),
-        };
+        let source = input_of(&run, mapper.as_ref().map(|m| &m.0), lifter.is_some());
         if let Some(asked) = self.conditions
             && asked != source
         {
@@ -824,6 +818,15 @@ fn baseline_name(run: &ControlRun) -> &'static str {
     match run.config.control.conditions {
         ConditionSource::TwoD => DIRECT_ROW,
         ConditionSource::ThreeD => "3D-conditioned generator",
+    }
+}
+
+/// What an evaluation of `run` reads: 2D for a mapper, a lifter (`lifted`) or the Direct
+/// baseline, else the run's 3D conditions.
+fn input_of(run: &ControlRun, mapper: Option<&Mapper>, lifted: bool) -> ConditionSource {
+    match lifted {
+        true => ConditionSource::TwoD,
+        false => source_of(run, mapper),
     }
 }
 

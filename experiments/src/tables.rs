@@ -40,6 +40,15 @@ pub const EIGHT_COLUMNS: [&str; 8] = [
     "r_precision_top3",
 ];
 
+/// A paper row of published values in [`EIGHT_COLUMNS`] order, each with a CI of 0.
+pub fn paper_row(values: [f64; 8]) -> BTreeMap<String, Stat> {
+    EIGHT_COLUMNS
+        .iter()
+        .zip(values)
+        .map(|(c, v)| (c.to_string(), Stat { mean: v, ci95: 0.0 }))
+        .collect()
+}
+
 /// Which tables `s2a tables` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum TableSet {
@@ -292,12 +301,7 @@ impl TablesArgs {
                 }
             }
             for (_, name, paper) in A3_ROWS {
-                let cols = EIGHT_COLUMNS
-                    .iter()
-                    .zip(paper[p])
-                    .map(|(c, v)| (c.to_string(), Stat { mean: v, ci95: 0.0 }))
-                    .collect();
-                rows.push((format!("paper: {name}"), cols));
+                rows.push((format!("paper: {name}"), paper_row(paper[p])));
             }
             out.push_str(&format!(
                 "\n{}:\n\n{}",
