@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every table of the paper on the embedded dataset, from one command: the main job's runs
 # (scripts/main.sh, if missing), Tables 2 and A1 (scripts/table2.sh), Table A2
-# (scripts/table_a2.sh), Table A3 (scripts/table_a3.sh), and Table 1: the Lift-and-Control
+# (scripts/table_a2.sh), Table A3 (scripts/table_a3.sh), and Table 1: the Motion Retrieval
+# baseline (train-retrieval from the tiny TMR and mapper), the Lift-and-Control
 # baseline (train-lift on the tiny control run), the Direct 2D-to-Motion baseline (from
 # Table A2) and the mapper with second-order inference guidance (from Table A3), Average and
 # Cross protocols, every column, with the paper's values beside ours. Writes
@@ -14,7 +15,7 @@
 #   REPS=N          replications of the guided Table A3 evaluations (scripts/table_a3.sh)
 #   CONTROL_STEPS=N train Table 2's five generators for N steps (scripts/table2.sh)
 #   MAX_CASES=N     Tables A3 and 1 on the first N cases of each protocol: they then evaluate
-#                   fresh copies of the mapper, lift and Direct runs in RUNS/first-N/
+#                   fresh copies of the mapper, retrieval, lift and Direct runs in RUNS/first-N/
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA="${1:-data/mini-humanml3d}"
@@ -76,11 +77,24 @@ lift() {
     done
   done
 }
+retrieval() {
+  [[ -f "$RUNS/tiny-tmr/retrieval_test.json" ]] ||
+    $S2A train-tmr --config configs/tiny.toml --data "$DATA" --run "$RUNS/tiny-tmr" --resume
+  $S2A train-retrieval --config configs/tiny.toml --data "$DATA" --tmr "$RUNS/tiny-tmr" \
+    --align "$RUNS/tiny-align" --run "$RUNS/tiny-retrieval" --resume
+  copy tiny-retrieval
+  for protocol in average cross; do
+    [[ -f "$FIRST/tiny-retrieval/eval_${protocol}_test.json" ]] ||
+      $S2A evaluate --run "$FIRST/tiny-retrieval" --protocol "$protocol" \
+        --evaluator "$RUNS/tiny-evaluator" --max-cases "$MAX_CASES" --pictures 0 > /dev/null
+  done
+}
 stage "main job (scripts/main.sh)" main_job
 stage "Tables 2 and A1 (scripts/table2.sh)" env DOC=docs/table2_columns_tiny.md scripts/table2.sh "$DATA" "$RUNS"
 stage "Table A2 (scripts/table_a2.sh)" scripts/table_a2.sh "$DATA" "$RUNS"
 stage "Table A3 (scripts/table_a3.sh)" a3
 stage "Lift-and-Control (train-lift, evaluate)" lift
+stage "Motion Retrieval (train-tmr, train-retrieval, evaluate)" retrieval
 DOC="${DOC:-docs/tables_tiny.md}"
 {
   echo "# Every table on the embedded data"
@@ -89,7 +103,7 @@ DOC="${DOC:-docs/tables_tiny.md}"
   echo
   echo "Settings of this invocation: Table 2's generators trained for ${CONTROL_STEPS:-the tiny.toml number of} steps (CONTROL_STEPS), Tables A3 and 1 on $( (( MAX_CASES > 0 )) && echo "the first $MAX_CASES cases of each protocol (MAX_CASES, in $FIRST)" || echo "every test case"), guided evaluations replicated ${REPS:-2} times (REPS)."
   echo
-  $S2A tables --table 1 --out "$FIRST/table_1.md" "$FIRST/tiny-lift" "$FIRST/tiny-control-direct" "$FIRST/tiny-align" | sed 's/^### /## /'
+  $S2A tables --table 1 --out "$FIRST/table_1.md" "$FIRST/tiny-retrieval" "$FIRST/tiny-lift" "$FIRST/tiny-control-direct" "$FIRST/tiny-align" | sed 's/^### /## /'
   echo
   # each table's own page, its headings one level down
   for page in docs/table2_columns_tiny.md docs/table_a2_tiny.md docs/table_a3_tiny.md; do

@@ -53,6 +53,9 @@ enum Command {
     /// Train TMR (text and motion encoders into one latent, the TEMOS decoder) on the
     /// dataset's captions; reports text↔motion retrieval on the test split.
     TrainTmr(StageArgs),
+    /// Train the Motion Retrieval baseline: a train-tmr run's TMR (--tmr RUN) with a text
+    /// and 2D-sketch query whose 2D encoders start from a train-align run's (--align RUN).
+    TrainRetrieval(experiments::train_retrieval::TrainRetrievalArgs),
     /// TMR-style keypose selection: the best-scoring window of every (segment, caption)
     /// against "a person [word]" with a train-tmr run (--tmr RUN), written as a keypose table.
     SelectKeyposes(experiments::select_keyposes::SelectKeyposesArgs),
@@ -92,6 +95,7 @@ fn main() -> Result<()> {
         Command::TrainLift(args) => experiments::train_lift::run(&args),
         Command::TrainEvaluator(args) => experiments::train_evaluator::run(&args),
         Command::TrainTmr(args) => experiments::train_tmr::run(&args),
+        Command::TrainRetrieval(args) => experiments::train_retrieval::run(&args),
         Command::SelectKeyposes(args) => args.run(),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),

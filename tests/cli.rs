@@ -749,7 +749,13 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && md.contains("| MPJPE-2D ↓ | MPJPE-3D ↓ | Avg.Err-2D ↓ | Avg.Err-3D ↓ |"),
         "{md}"
     );
-    lift_and_control(dir.path(), &config, root_s, &control, &align, &direct);
+    let retrieval = motion_retrieval(dir.path(), &config, root_s, &align);
+    let runs = Table1Runs {
+        align: &align,
+        direct: &direct,
+        retrieval: &retrieval,
+    };
+    lift_and_control(dir.path(), &config, root_s, &control, runs);
     let table = dir.path().join("table.md");
     let out = s2a(&[
         "tables",
@@ -957,18 +963,99 @@ fn mapper_from_2d(
     align
 }
 
+/// The Motion Retrieval baseline on the micro dataset `root` and mapper `align`: a micro
+/// `train-tmr`, then `train-retrieval` from it and the mapper; `evaluate` scores the retrieved
+/// training windows in both protocols from 2D input; the bad inputs are named. Returns the run.
+fn motion_retrieval(
+    dir: &std::path::Path,
+    config: &std::path::Path,
+    root: &str,
+    align: &std::path::Path,
+) -> std::path::PathBuf {
+    let (tmr, run) = (dir.join("runs/tmr"), dir.join("runs/retrieval"));
+    let stage = |name: &str, run: &std::path::Path, extra: &[&str]| {
+        let mut a = vec![name, "--config", config.to_str().unwrap(), "--data", root];
+        a.extend(["--run", run.to_str().unwrap()]);
+        a.extend_from_slice(extra);
+        s2a(&a)
+    };
+    assert_ok(&stage("train-tmr", &tmr, &[]));
+    let (tmr_s, align_s) = (tmr.to_str().unwrap(), align.to_str().unwrap());
+    assert_ok(&stage(
+        "train-retrieval",
+        &run,
+        &["--tmr", tmr_s, "--align", align_s],
+    ));
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert!(
+        csv.starts_with("step,lr,loss,recons,kl,latent,contrastive"),
+        "{csv}"
+    );
+    let val = std::fs::read_to_string(run.join("validation.csv")).unwrap();
+    assert!(
+        val.starts_with("step,median_rank,r1,r3,r10,r1_text_only\n"),
+        "{val}"
+    );
+    for protocol in ["average", "cross"] {
+        assert_ok(&evaluate_eight(
+            run.to_str().unwrap(),
+            &["--protocol", protocol],
+        ));
+        let report = run.join(format!("eval_{protocol}_test.json"));
+        let err = json_number(&report, ".columns.Motion Retrieval.avg_err_2d.mean");
+        // real training windows: never the test case's own motion
+        assert!(err > 0.0, "{protocol}: Avg.Err-2D {err}");
+        let text = std::fs::read_to_string(&report).unwrap();
+        assert!(text.contains("\"conditions\": \"2d\""), "{text}");
+    }
+    // bad input: guidance on retrieval, the runs swapped
+    let e = failure(evaluate_eight(
+        run.to_str().unwrap(),
+        &["--inference-guidance", "second"],
+    ));
+    assert!(e.contains("samples nothing"), "{e}");
+    let swapped = ["--tmr", align_s, "--align", tmr_s];
+    let e = failure(stage(
+        "train-retrieval",
+        &dir.join("runs/bad_ret"),
+        &swapped,
+    ));
+    assert!(e.contains("not a train-align run"), "{e}");
+    let e = failure(stage(
+        "train-retrieval",
+        &dir.join("runs/bad_ret2"),
+        &["--tmr", align_s, "--align", align_s],
+    ));
+    assert!(e.contains("not a train-tmr run"), "{e}");
+    run
+}
+
+/// The 2D-input runs Table 1 gathers beside Lift-and-Control.
+struct Table1Runs<'a> {
+    /// The mapper, with its guided reports.
+    align: &'a std::path::Path,
+    /// The Direct 2D-to-Motion run.
+    direct: &'a std::path::Path,
+    /// The Motion Retrieval run.
+    retrieval: &'a std::path::Path,
+}
+
 /// The Lift-and-Control baseline on the micro control run `control`: `train-lift` learns
 /// (validation loss falls), `evaluate` of the lift run reports its lifting errors and scores the
-/// generator on the lifted conditions, Table 1 gathers it with the Direct run `direct` and the
-/// mapper `align` (whose guided reports exist), and the bad inputs are named.
+/// generator on the lifted conditions, Table 1 gathers it with the other `runs`, and the bad
+/// inputs are named.
 fn lift_and_control(
     dir: &std::path::Path,
     config: &std::path::Path,
     root: &str,
     control: &std::path::Path,
-    align: &std::path::Path,
-    direct: &std::path::Path,
+    runs: Table1Runs,
 ) {
+    let Table1Runs {
+        align,
+        direct,
+        retrieval,
+    } = runs;
     let lift = dir.join("runs/lift");
     let train_lift = |run: &std::path::Path, control: &std::path::Path| {
         s2a(&[
@@ -1030,11 +1117,13 @@ fn lift_and_control(
         lift.to_str().unwrap(),
         direct.to_str().unwrap(),
         align.to_str().unwrap(),
+        retrieval.to_str().unwrap(),
     ]));
     let md = std::fs::read_to_string(&table).unwrap();
     assert_contains_all(
         &md,
         &[
+            "| Motion Retrieval |",
             "| Lift-and-Control |",
             "| Direct 2D-to-Motion |",
             "| Ours (mapper + 2nd-order inf. guidance) |",

@@ -35,6 +35,11 @@ pub const MLD_LINK: &str = "mld_run.txt";
 pub const CONTROL_LINK: &str = "control_run.txt";
 /// File in a `train-lift` run naming the `train-control` run its lifted conditions feed.
 pub const LIFT_LINK: &str = "lifted_control_run.txt";
+/// File in a `train-retrieval` run naming the `train-tmr` run it started from.
+pub const TMR_LINK: &str = "tmr_run.txt";
+/// File in a `train-retrieval` run naming the `train-align` run whose 2D encoders it started
+/// from and whose control run gives the evaluation cases.
+pub const ALIGN_LINK: &str = "align_run.txt";
 /// File in a `train-control` run holding the condition statistics it normalised with.
 pub const CONDITION_STATS: &str = "condition_stats.json";
 
@@ -370,6 +375,9 @@ impl LiftRun {
     }
 }
 
+/// The row name of the Motion Retrieval baseline.
+pub const RETRIEVAL_ROW: &str = "Motion Retrieval";
+
 /// The row name of the Lift-and-Control baseline.
 pub const LIFT_ROW: &str = "Lift-and-Control";
 
@@ -671,6 +679,47 @@ impl TmrRun {
             tmr,
             encoder,
             device,
+        })
+    }
+}
+
+/// A trained Motion Retrieval baseline: TMR with the sketch query, the TMR run's text
+/// encoder, and the `train-align` run it started from (its control run gives the cases and
+/// the MLD row).
+pub struct RetrievalRun {
+    /// Its recorded configuration.
+    pub config: ExperimentConfig,
+    /// The TMR run (its text encoder).
+    pub tmr: TmrRun,
+    /// The align run and its control run.
+    pub align: AlignRun,
+    /// The trained baseline (evaluation mode, on the control run's device).
+    pub model: model::SketchTmr,
+}
+
+impl RetrievalRun {
+    /// Whether `run` is a `train-retrieval` run.
+    pub fn is_retrieval_run(run: &Path) -> bool {
+        run.join(ALIGN_LINK).exists() && run.join(TMR_LINK).exists()
+    }
+
+    /// Loads the `train-retrieval` run `run` and the runs it links; `words` are embedded.
+    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        let config = read_config(run, "train-retrieval")?;
+        let tmr = TmrRun::load(&linked_run(run, TMR_LINK)?)?;
+        let align = AlignRun::load(&linked_run(run, ALIGN_LINK)?, words)?;
+        let device = align.control.mld.device.clone();
+        let fresh = model::SketchTmr::new(
+            tmr.tmr.clone().to_device(&device),
+            align.mapper.clone(),
+            &device,
+        );
+        let model = load_weights(fresh, &model_file(run), "Motion Retrieval")?.valid();
+        Ok(Self {
+            config,
+            tmr,
+            align,
+            model,
         })
     }
 }

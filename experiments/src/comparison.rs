@@ -8,8 +8,8 @@ use std::path::Path;
 use anyhow::{Result, bail};
 
 use crate::artifacts::{
-    AlignRun, DIRECT_ROW, EvaluationReport, LIFT_ROW, LiftRun, MLD_ROW, REAL_ROW, read_config,
-    stat_table,
+    AlignRun, DIRECT_ROW, EvaluationReport, LIFT_ROW, LiftRun, MLD_ROW, REAL_ROW, RETRIEVAL_ROW,
+    RetrievalRun, read_config, stat_table,
 };
 use crate::columns::Stat;
 use crate::tables::{EIGHT_COLUMNS, paper_row};
@@ -59,7 +59,8 @@ struct RowSource {
     optional: bool,
 }
 
-/// The Table 1 rows of `run`: Lift-and-Control (a train-lift run), Direct 2D-to-Motion (a
+/// The Table 1 rows of `run`: Motion Retrieval (a train-retrieval run), Lift-and-Control (a
+/// train-lift run), Direct 2D-to-Motion (a
 /// train-control run on 2D conditions), or the full method with guidance and, where it was
 /// evaluated, without (a train-align run).
 fn row_sources(run: &Path) -> Result<Vec<RowSource>> {
@@ -69,6 +70,9 @@ fn row_sources(run: &Path) -> Result<Vec<RowSource>> {
         suffix,
         optional,
     };
+    if RetrievalRun::is_retrieval_run(run) {
+        return Ok(vec![row(0, RETRIEVAL_ROW, "", false)]);
+    }
     if LiftRun::is_lift_run(run) {
         return Ok(vec![row(1, LIFT_ROW, "", false)]);
     }

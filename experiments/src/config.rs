@@ -262,6 +262,8 @@ pub enum StageKind {
     Lift,
     /// `train-tmr`.
     Tmr,
+    /// `train-retrieval`.
+    Retrieval,
 }
 
 /// The whole run configuration.
@@ -322,6 +324,37 @@ pub struct ExperimentConfig {
     pub tmr_loss: model::TmrLossConfig,
     /// TMR training.
     pub train_tmr: TrainConfig,
+    /// The Motion Retrieval baseline's database.
+    pub retrieval: RetrievalConfig,
+    /// Training of the Motion Retrieval baseline (TMR with the sketch query).
+    pub train_retrieval: TrainConfig,
+}
+
+/// The `[retrieval]` section: the Motion Retrieval baseline's database of training windows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RetrievalConfig {
+    /// Frames between the starts of consecutive windows of a training segment (each window
+    /// is `conditions.window` frames long).
+    pub stride: usize,
+}
+
+impl Default for RetrievalConfig {
+    fn default() -> Self {
+        Self { stride: 5 }
+    }
+}
+
+/// TMR's recipe: AdamW at a constant 1e-4, batch 32, no warm-up, no clipping.
+fn tmr_recipe() -> TrainConfig {
+    TrainConfig {
+        lr: 1e-4,
+        batch_size: 32,
+        warmup_steps: 0,
+        decay: LrDecay::Constant,
+        clip_norm: 0.0,
+        ..TrainConfig::default()
+    }
 }
 
 impl Default for ExperimentConfig {
@@ -368,15 +401,10 @@ impl Default for ExperimentConfig {
             },
             tmr: model::TmrConfig::default(),
             tmr_loss: model::TmrLossConfig::default(),
-            // TMR's recipe: AdamW at 1e-4, batch 32, no warm-up, no clipping
-            train_tmr: TrainConfig {
-                lr: 1e-4,
-                batch_size: 32,
-                warmup_steps: 0,
-                decay: LrDecay::Constant,
-                clip_norm: 0.0,
-                ..TrainConfig::default()
-            },
+            train_tmr: tmr_recipe(),
+            retrieval: RetrievalConfig::default(),
+            // the supplementary gives the baseline TMR's lr and batch
+            train_retrieval: tmr_recipe(),
         }
     }
 }
@@ -414,6 +442,10 @@ impl ExperimentConfig {
         self.train_align.validate("train_align")?;
         self.train_lift.validate("train_lift")?;
         self.train_tmr.validate("train_tmr")?;
+        self.train_retrieval.validate("train_retrieval")?;
+        if self.retrieval.stride == 0 {
+            bail!("retrieval.stride 0: expected at least 1 frame between windows");
+        }
         self.tmr.validate()?;
         self.tmr_loss.validate()?;
         self.guidance.validate()?;
@@ -540,8 +572,14 @@ impl ExperimentConfig {
         }
         if stage != StageKind::Tmr {
             c.tmr = d.tmr.clone();
-            c.tmr_loss = d.tmr_loss.clone();
             c.train_tmr = d.train_tmr.clone();
+        }
+        if !matches!(stage, StageKind::Tmr | StageKind::Retrieval) {
+            c.tmr_loss = d.tmr_loss.clone();
+        }
+        if stage != StageKind::Retrieval {
+            c.retrieval = d.retrieval.clone();
+            c.train_retrieval = d.train_retrieval.clone();
         }
         if stage != StageKind::Align {
             c.mapper = d.mapper.clone();
@@ -553,7 +591,8 @@ impl ExperimentConfig {
             | StageKind::Mld
             | StageKind::Evaluator
             | StageKind::Lift
-            | StageKind::Tmr => {
+            | StageKind::Tmr
+            | StageKind::Retrieval => {
                 c.control = d.control.clone();
                 c.control_loss = d.control_loss.clone();
                 c.train_control = d.train_control.clone();
@@ -609,6 +648,20 @@ impl ExperimentConfig {
                     tmr: c.tmr,
                     tmr_loss: c.tmr_loss,
                     train_tmr: c.train_tmr,
+                    ..d
+                };
+            }
+            // the baseline reads the data, its conditions and TMR's loss; its shapes are the
+            // linked TMR and align runs'
+            StageKind::Retrieval => {
+                return Self {
+                    seed: c.seed,
+                    data: c.data,
+                    reader: c.reader,
+                    conditions: c.conditions,
+                    tmr_loss: c.tmr_loss,
+                    retrieval: c.retrieval,
+                    train_retrieval: c.train_retrieval,
                     ..d
                 };
             }

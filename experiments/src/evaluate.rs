@@ -18,14 +18,15 @@ use model::{
 };
 
 use crate::artifacts::{
-    AlignRun, AlignmentReport, CONTROL_LINK, ConditionErrors, ControlRun, DIRECT_ROW,
-    EvaluationReport, LIFT_LINK, LIFT_ROW, LiftRun, LiftingErrors, MLD_ROW, REAL_ROW, RowTable,
-    TokenAlignment, VAE_ROW, write_json,
+    ALIGN_LINK, AlignRun, AlignmentReport, CONTROL_LINK, ConditionErrors, ControlRun, DIRECT_ROW,
+    EvaluationReport, LIFT_LINK, LIFT_ROW, LiftRun, LiftingErrors, MLD_ROW, REAL_ROW,
+    RETRIEVAL_ROW, RetrievalRun, RowTable, TokenAlignment, VAE_ROW, linked_run, write_json,
 };
 use crate::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
 use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::generation::{Row, conditioned_motion, conditions, source_of};
 use crate::lifting::{case_lifting_errors, lifted_batch};
+use crate::retrieval::Retriever;
 use crate::stage::poses;
 use crate::texts::action_words;
 use motion::FeatureRow;
@@ -260,6 +261,9 @@ struct Evaluation {
     /// The lifter whose 3D conditions replace the cases' (a `train-lift` run) and the
     /// statistics it lifts into.
     lifter: Option<(model::Lifter, model::generator_loss::ConditionNorm)>,
+    /// The Motion Retrieval baseline whose retrieved windows replace the controlled row (a
+    /// `train-retrieval` run).
+    retriever: Option<Retriever>,
     /// The condition builder the cases came from.
     cases_config: data::ConditionConfig,
     /// Inference guidance of the controlled row.
@@ -307,7 +311,21 @@ impl Evaluation {
 
     /// What the evaluated run reads.
     fn input(&self) -> ConditionSource {
-        input_of(&self.run, self.mapper.as_ref(), self.lifter.is_some())
+        let baseline_2d = self.lifter.is_some() || self.retriever.is_some();
+        input_of(&self.run, self.mapper.as_ref(), baseline_2d)
+    }
+
+    /// Normalised features `[B, N, 263]` of `row` for `batch`: the retrieved windows for the
+    /// controlled row of the Motion Retrieval baseline, else generated (noise seeded by
+    /// `seed`).
+    fn motions(&self, row: Row, batch: &ConditionBatch, seed: u64) -> Result<Tensor<3>> {
+        match (&self.retriever, row) {
+            (Some(r), Row::Controlled(_)) => r.motions(batch),
+            _ => {
+                let mapper = self.mapper.as_ref();
+                conditioned_motion(&self.run, mapper, row, batch, seed, &self.inference)
+            }
+        }
     }
 
     /// The "Real motion" row's motions in replication `r`: for each case, a random window of
@@ -345,9 +363,7 @@ impl Evaluation {
             let batch = self.batch(chunk)?;
             let seed = seed.wrapping_add(k as u64);
             for (row, acc) in rows.iter().zip(out.iter_mut()) {
-                let mapper = self.mapper.as_ref();
-                let features =
-                    conditioned_motion(&self.run, mapper, *row, &batch, seed, &self.inference)?;
+                let features = self.motions(*row, &batch, seed)?;
                 acc.extend(host_motions(norm, features, &batch.lengths)?);
             }
         }
@@ -489,10 +505,12 @@ impl Evaluation {
             Ok(run.mld.norm.joints(features))
         };
         let guided = &self.inference;
-        let mut motions = vec![(
-            variant.to_string(),
-            joints(&self.run, mapper, rows[0], guided)?,
-        )];
+        let ours = self
+            .run
+            .mld
+            .norm
+            .joints(self.motions(rows[0], &batch, seed)?);
+        let mut motions = vec![(variant.to_string(), ours)];
         if let Some((name, run)) = baseline {
             // the baseline is drawn as its own evaluation would sample it, 3D or 2D
             let inference = match run.config.control.conditions {
@@ -645,13 +663,14 @@ impl EvaluateArgs {
         Ok(g)
     }
 
-    /// Inference guidance off for Lift-and-Control, whose generator reads lifted 3D
-    /// conditions; asking for it is an error.
-    fn no_guidance_for_lifted(&self) -> Result<InferenceGuidanceConfig> {
+    /// Inference guidance off for a baseline that does not sample from 2D input
+    /// (Lift-and-Control's generator reads lifted 3D conditions, Motion Retrieval samples
+    /// nothing); asking for it is an error naming `why`.
+    fn no_guidance_for(&self, why: &str) -> Result<InferenceGuidanceConfig> {
         match self.inference_guidance {
             Some(o) if o != GuidanceOrder::None => anyhow::bail!(
-                "--inference-guidance {}: {} is Lift-and-Control, whose generator reads lifted \
-                 3D conditions; the baseline runs without inference guidance",
+                "--inference-guidance {}: {} is {why}; the baseline runs without inference \
+                 guidance",
                 o.name(),
                 self.run.display()
             ),
@@ -663,11 +682,13 @@ impl EvaluateArgs {
     /// mapper; for a `train-lift` run, its lifter) and the evaluation cases.
     fn open(&self) -> Result<Evaluation> {
         use std::sync::Arc;
+        let retrieval = RetrievalRun::is_retrieval_run(&self.run);
         let align = AlignRun::is_align_run(&self.run);
         let lift = LiftRun::is_lift_run(&self.run);
-        let control_dir = match (align, lift) {
-            (true, _) => crate::artifacts::linked_run(&self.run, CONTROL_LINK)?,
-            (_, true) => crate::artifacts::linked_run(&self.run, LIFT_LINK)?,
+        let control_dir = match (retrieval, align, lift) {
+            (true, _, _) => linked_run(&linked_run(&self.run, ALIGN_LINK)?, CONTROL_LINK)?,
+            (_, true, _) => linked_run(&self.run, CONTROL_LINK)?,
+            (_, _, true) => linked_run(&self.run, LIFT_LINK)?,
             _ => self.run.clone(),
         };
         crate::artifacts::check_control_run(&control_dir, "--run")?;
@@ -678,18 +699,23 @@ impl EvaluateArgs {
         let root = &config.data.root;
         let test = Arc::new(data::MotionDataset::load(root, &self.split, &reader)?);
         let words = action_words(&[&test]);
-        let (mut run, mapper, lifter) = match (align, lift) {
-            (true, _) => {
+        let (mut run, mapper, lifter, retriever) = match (retrieval, align, lift) {
+            (true, _, _) => {
+                let (control, retriever) = self.retriever(&words, &reader)?;
+                (control, None, None, Some(retriever))
+            }
+            (_, true, _) => {
                 let a = AlignRun::load(&self.run, &words)?;
-                (a.control, Some((a.mapper, a.config)), None)
+                (a.control, Some((a.mapper, a.config)), None, None)
             }
-            (_, true) => {
+            (_, _, true) => {
                 let l = LiftRun::load(&self.run, &words)?;
-                (l.control, None, Some((l.lifter, l.norm)))
+                (l.control, None, Some((l.lifter, l.norm)), None)
             }
-            _ => (ControlRun::load(&self.run, &words)?, None, None),
+            _ => (ControlRun::load(&self.run, &words)?, None, None, None),
         };
-        let source = input_of(&run, mapper.as_ref().map(|m| &m.0), lifter.is_some());
+        let baseline_2d = lifter.is_some() || retriever.is_some();
+        let source = input_of(&run, mapper.as_ref().map(|m| &m.0), baseline_2d);
         if let Some(asked) = self.conditions
             && asked != source
         {
@@ -730,9 +756,11 @@ impl EvaluateArgs {
             (None, Some((_, align))) => align.guidance.clone(),
             (None, None) => run.config.guidance.clone(),
         };
-        let inference = match lifter {
-            Some(_) => self.no_guidance_for_lifted()?,
-            None => self.inference(&configured, source)?,
+        let inference = match (&lifter, &retriever) {
+            (Some(_), _) => self
+                .no_guidance_for("Lift-and-Control, whose generator reads lifted 3D conditions")?,
+            (_, Some(_)) => self.no_guidance_for("Motion Retrieval, which samples nothing")?,
+            _ => self.inference(&configured, source)?,
         };
         let (mapper, align_config) = mapper.unzip();
         Ok(Evaluation {
@@ -740,12 +768,29 @@ impl EvaluateArgs {
             mapper,
             align_config,
             lifter,
+            retriever,
             inference,
             cases_config: config.conditions,
             cases,
             batcher,
             evaluator,
         })
+    }
+
+    /// The Motion Retrieval baseline of the `train-retrieval` run `--run`, with its database
+    /// of the training split (read with `reader`), and the control run of its align run.
+    fn retriever(
+        &self,
+        words: &[String],
+        reader: &data::ReaderConfig,
+    ) -> Result<(ControlRun, Retriever)> {
+        let r = RetrievalRun::load(&self.run, words)?;
+        let c = &r.config;
+        let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, reader)?;
+        let device = r.align.control.mld.device.clone();
+        let text = (c, r.tmr.encoder.as_ref());
+        let retriever = Retriever::new(r.model, text, std::sync::Arc::new(train), words, &device)?;
+        Ok((r.align.control, retriever))
     }
 
     /// The replications asked for: the flag, else the run's `[evaluation] replications`.
@@ -771,6 +816,7 @@ impl EvaluateArgs {
         let rows = [Row::Controlled(wiring), Row::Mld];
         let replications = self.replications(config.evaluation.replications)?;
         let variant = match (&eval.mapper, &eval.lifter, config.control.conditions) {
+            _ if eval.retriever.is_some() => RETRIEVAL_ROW.to_string(),
             (Some(_), _, _) => format!("{:?} from 2D (mapper)", config.control.variant),
             (None, Some(_), _) => LIFT_ROW.to_string(),
             (None, None, ConditionSource::TwoD) => DIRECT_ROW.to_string(),
@@ -832,10 +878,10 @@ fn baseline_name(run: &ControlRun) -> &'static str {
     }
 }
 
-/// What an evaluation of `run` reads: 2D for a mapper, a lifter (`lifted`) or the Direct
-/// baseline, else the run's 3D conditions.
-fn input_of(run: &ControlRun, mapper: Option<&Mapper>, lifted: bool) -> ConditionSource {
-    match lifted {
+/// What an evaluation of `run` reads: 2D for a mapper, a 2D baseline (`baseline_2d`: the
+/// lifter or retrieval) or the Direct baseline, else the run's 3D conditions.
+fn input_of(run: &ControlRun, mapper: Option<&Mapper>, baseline_2d: bool) -> ConditionSource {
+    match baseline_2d {
         true => ConditionSource::TwoD,
         false => source_of(run, mapper),
     }

@@ -10,7 +10,7 @@ use burn::prelude::*;
 use eval::ranking::{
     RankScores, Retrieval, retrieval, retrieval_in_groups, retrieval_with_threshold,
 };
-use model::{Tmr, TmrBatch, TmrLossConfig};
+use model::{Tmr, TmrBatch, TmrLossConfig, TmrLossTerms};
 use serde::Serialize;
 
 use crate::artifacts::{TMR_TEXT, TmrText, write_json};
@@ -73,7 +73,7 @@ impl TmrObjective {
             frames: motion.frame_mask,
             tokens,
             token_mask,
-            sentences,
+            sentences: Some(sentences),
         })
     }
 }
@@ -116,7 +116,7 @@ impl Objective for TmrObjective {
     type Model = Tmr;
 
     fn term_names(&self) -> Vec<&'static str> {
-        vec!["recons", "kl", "latent", "contrastive"]
+        TmrLossTerms::NAMES.to_vec()
     }
 
     fn validation_names(&self) -> Vec<&'static str> {
@@ -126,15 +126,8 @@ impl Objective for TmrObjective {
     fn loss(&self, model: &Tmr, step: usize) -> Result<StepLoss> {
         let crops = self.train.train_crops(step, self.batch_size);
         let t = self.loss.loss(model, &self.batch(&crops, &self.autodiff)?);
-        Ok(StepLoss {
-            total: t.total,
-            terms: vec![
-                ("recons", t.recons),
-                ("kl", t.kl),
-                ("latent", t.latent),
-                ("contrastive", t.contrastive),
-            ],
-        })
+        let (total, terms) = t.into_named();
+        Ok(StepLoss { total, terms })
     }
 
     fn validate(&self, model: &Tmr, _done: usize) -> Result<Vec<f64>> {

@@ -61,5 +61,5 @@ pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use sampling::{ConditionGuidance, Guidance, GuidedEps, TextScale};
 pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 pub use t2m::{T2mEvaluator, T2mShape};
-pub use tmr::{Tmr, TmrBatch, TmrConfig, TmrLossConfig, TmrLossTerms};
+pub use tmr::{SketchTmr, Tmr, TmrBatch, TmrConfig, TmrLossConfig, TmrLossTerms};
 pub use vae::{LatentDistribution, LogVarHead, MotionVae, MotionVaeConfig};

@@ -1,13 +1,17 @@
 //! TMR: encoder and decoder shapes and masks, the KL between two Gaussians and the filtered
-//! InfoNCE against hand values, and a micro TMR that learns to retrieve: after training,
-//! each toy text's embedding is nearest to its own motions.
+//! InfoNCE against hand values, a micro TMR that learns to retrieve (after training, each toy
+//! text's embedding is nearest to its own motions), and the Motion Retrieval baseline's
+//! sketch query, which tells apart motions of the same text by their 2D conditions.
 
 mod common;
 
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
-use common::{randn, seeded, shape};
-use model::{LatentDistribution, TmrBatch, TmrConfig, TmrLossConfig};
+use common::{control_config, randn, seeded, shape};
+use model::{
+    Conditions, ControlVariant, LatentDistribution, MapperConfig, SketchTmr, TmrBatch, TmrConfig,
+    TmrLossConfig,
+};
 
 const TEXT: usize = 6;
 
@@ -84,7 +88,7 @@ fn info_nce_drops_negatives_with_the_same_text_and_keeps_the_positive() {
     // texts 0 and 2 say the same thing; text 1 differs
     let sentences = rows(vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0], 3);
     let loss = TmrLossConfig::default();
-    let got = scalar(loss.info_nce(text.clone(), motion.clone(), sentences));
+    let got = scalar(loss.info_nce(text.clone(), motion.clone(), Some(sentences)));
     let cos = |a: [f32; 2], b: [f32; 2]| a[0] * b[0] + a[1] * b[1];
     let t = [[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]];
     let m = [[0.8, 0.6], [0.0, 1.0], [1.0, 0.0]];
@@ -110,8 +114,15 @@ fn info_nce_drops_negatives_with_the_same_text_and_keeps_the_positive() {
         threshold: 1.0,
         ..TmrLossConfig::default()
     };
-    let all = scalar(open.info_nce(text, motion, rows(vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0], 3)));
+    let same = rows(vec![1.0, 0.0, 0.0, 1.0, 1.0, 0.0], 3);
+    let all = scalar(open.info_nce(text.clone(), motion.clone(), Some(same)));
     assert!(all > got + 0.1, "unfiltered {all}, filtered {got}");
+    // no sentences: nothing is filtered
+    let unfiltered = scalar(loss.info_nce(text, motion, None));
+    assert!(
+        (unfiltered - all).abs() < 1e-5,
+        "{unfiltered} against {all}"
+    );
 }
 
 /// Four toy "texts" (fixed random token states, 3 tokens each) and eight motions, two per
@@ -134,7 +145,7 @@ fn toy(dev: &Device) -> TmrBatch {
         frames: Tensor::ones([8, 12], dev),
         tokens,
         token_mask: Tensor::ones([8, 3], dev),
-        sentences,
+        sentences: Some(sentences),
     }
 }
 
@@ -148,7 +159,7 @@ fn a_micro_tmr_learns_to_retrieve_the_motions_of_each_text() {
         frames: b.frames.clone().to_device(&ad),
         tokens: b.tokens.clone().to_device(&ad),
         token_mask: b.token_mask.clone().to_device(&ad),
-        sentences: b.sentences.clone().to_device(&ad),
+        sentences: b.sentences.clone().map(|s| s.to_device(&ad)),
     };
     let train = on(&batch);
     let mut tmr = micro().init(TEXT, &ad);
@@ -185,4 +196,113 @@ fn a_micro_tmr_learns_to_retrieve_the_motions_of_each_text() {
         let best = (0..8).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
         assert_eq!(best % 4, i, "text {i}'s nearest motion is {best}: {row:?}");
     }
+}
+
+/// Eight motions under two texts (four each); each motion's 2D trajectory (joint 0 over every
+/// frame) and keypose (frame 0) are its own pattern's first channels, so only the sketch tells
+/// the four motions of a text apart.
+fn sketched_toy(dev: &Device) -> (TmrBatch, Conditions) {
+    let (b, n) = (8, 12);
+    let text_of =
+        Tensor::<1, Int>::from_data(TensorData::new(vec![0i64, 0, 0, 0, 1, 1, 1, 1], [b]), dev);
+    let tokens = randn([2, 3, TEXT], dev).select(0, text_of);
+    let patterns = randn([b, 1, 10], dev);
+    let ramp = Tensor::<1, Int>::arange(0..n as i64, dev)
+        .float()
+        .reshape([1, n, 1])
+        .div_scalar(6.0);
+    let motions =
+        patterns.clone().repeat_dim(1, n) * ramp.clone() + randn([b, n, 10], dev).mul_scalar(0.1);
+    let one_hot = |joint: usize, frames: usize| {
+        let mut m = vec![0f32; b * n * 22];
+        for i in 0..b {
+            for f in 0..frames {
+                for j in 0..22 {
+                    if joint == 22 || j == joint {
+                        m[(i * n + f) * 22 + j] = 1.0;
+                    }
+                }
+            }
+        }
+        Tensor::<3>::from_data(TensorData::new(m, [b, n, 22]), dev)
+    };
+    let (tm, km) = (one_hot(0, n), one_hot(22, 1));
+    let xy = |from: usize| {
+        patterns
+            .clone()
+            .narrow(2, from, 2)
+            .reshape([b, 1, 1, 2])
+            .repeat_dim(1, n)
+            .repeat_dim(2, 22)
+    };
+    let trajectory = xy(0) * ramp.unsqueeze_dim::<4>(3);
+    let c = Conditions::planar(trajectory, tm, xy(2), km);
+    let batch = TmrBatch {
+        motions,
+        frames: Tensor::ones([b, n], dev),
+        tokens,
+        token_mask: Tensor::ones([b, 3], dev),
+        sentences: None,
+    };
+    (batch, c)
+}
+
+#[test]
+fn the_sketch_query_starts_as_the_text_and_learns_to_tell_same_text_motions_apart() {
+    let (dev, _lock) = seeded(33);
+    let ad = dev.clone().autodiff();
+    let (batch, c) = sketched_toy(&dev);
+    let control = control_config(ControlVariant::Full);
+    let sketch = MapperConfig::default().init(&control, None, &ad);
+    let mut model = SketchTmr::new(micro().init(TEXT, &ad), sketch, &ad);
+    let on = |t: &Tensor<3>| t.clone().to_device(&ad);
+    let train = TmrBatch {
+        motions: on(&batch.motions),
+        frames: batch.frames.clone().to_device(&ad),
+        tokens: on(&batch.tokens),
+        token_mask: batch.token_mask.clone().to_device(&ad),
+        sentences: None,
+    };
+    let c_ad = Conditions {
+        trajectory: c.trajectory.clone().to_device(&ad),
+        trajectory_mask: on(&c.trajectory_mask),
+        keypose: c.keypose.clone().to_device(&ad),
+        keypose_mask: on(&c.keypose_mask),
+    };
+    // zero fusion: the query is the text encoder's Gaussian
+    let valid = model.clone().valid();
+    let text = valid
+        .tmr
+        .embed_texts(batch.tokens.clone(), batch.token_mask.clone());
+    let query = valid.embed_queries(batch.tokens.clone(), batch.token_mask.clone(), &c);
+    let gap = values(text - query)
+        .iter()
+        .fold(0f32, |m, v| m.max(v.abs()));
+    assert_eq!(gap, 0.0, "a fresh fusion moved the query by {gap}");
+    let loss = TmrLossConfig::default();
+    let mut optim = AdamWConfig::new().init();
+    let nce0 = scalar(model.loss(&loss, &train, &c_ad).contrastive.inner());
+    for _ in 0..300 {
+        let terms = model.loss(&loss, &train, &c_ad);
+        let grads = GradientsParams::from_grads(terms.total.backward(), &model);
+        model = optim.step(3e-3, model, grads);
+    }
+    let nce1 = scalar(model.loss(&loss, &train, &c_ad).contrastive.inner());
+    eprintln!("sketch InfoNCE {nce0} → {nce1}");
+    let model = model.valid();
+    let queries = model.embed_queries(batch.tokens, batch.token_mask, &c);
+    let motions = model.tmr.embed_motions(batch.motions, batch.frames);
+    let sims = values(model::tmr::cosine_similarities(queries, motions));
+    let hits = (0..8)
+        .filter(|&i| {
+            let row = &sims[i * 8..(i + 1) * 8];
+            (0..8).max_by(|&a, &b| row[a].total_cmp(&row[b])) == Some(i)
+        })
+        .count();
+    // the text alone ties four motions: at best 2 of 8 by chance, ln 4 of InfoNCE at best
+    assert!(
+        hits >= 7,
+        "{hits} of 8 queries retrieve their own motion: {sims:?}"
+    );
+    assert!(nce1 < 0.5 * 4f32.ln(), "InfoNCE {nce0} → {nce1}");
 }

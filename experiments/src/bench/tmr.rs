@@ -62,7 +62,7 @@ pub fn bench_tmr() -> Result<Vec<Measurement>> {
         frames: Tensor::ones([32, 196], &autodiff),
         tokens: normal([32, 20, TEXT], &autodiff),
         token_mask: Tensor::ones([32, 20], &autodiff),
-        sentences: Tensor::<2>::eye(32, &autodiff),
+        sentences: Some(Tensor::<2>::eye(32, &autodiff)),
     };
     let loss = TmrLossConfig::default();
     let mut tmr = Some(TmrConfig::default().init(TEXT, &autodiff));

@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::{Tmr, cosine_similarities};
 use crate::error::{ModelError, Result};
 use crate::losses::{masked_mean, smooth_l1};
+use crate::vae::LatentDistribution;
 
 /// The `[tmr_loss]` section: TMR's weights (its `lmd`) and contrastive settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -63,8 +64,9 @@ pub struct TmrBatch {
     pub tokens: Tensor<3>,
     /// 1 on real tokens, `[B, L]`.
     pub token_mask: Tensor<2>,
-    /// Unit sentence embeddings of the texts `[B, S]` (the negatives' filter).
-    pub sentences: Tensor<2>,
+    /// Unit sentence embeddings of the texts `[B, S]`, the negatives' filter; `None` keeps
+    /// every negative (the sketch query, which tells apart motions of the same text).
+    pub sentences: Option<Tensor<2>>,
 }
 
 /// The objective and its terms, each `[1]`.
@@ -80,6 +82,17 @@ pub struct TmrLossTerms {
     pub latent: Tensor<1>,
     /// Symmetric filtered InfoNCE.
     pub contrastive: Tensor<1>,
+}
+
+impl TmrLossTerms {
+    /// The terms' names, in the order of [`Self::into_named`].
+    pub const NAMES: [&'static str; 4] = ["recons", "kl", "latent", "contrastive"];
+
+    /// The weighted sum and the named terms.
+    pub fn into_named(self) -> (Tensor<1>, Vec<(&'static str, Tensor<1>)>) {
+        let terms = [self.recons, self.kl, self.latent, self.contrastive];
+        (self.total, Self::NAMES.into_iter().zip(terms).collect())
+    }
 }
 
 impl TmrLossConfig {
@@ -118,6 +131,17 @@ impl TmrLossConfig {
         let text = model
             .text_encoder
             .forward(batch.tokens.clone(), batch.token_mask.clone());
+        self.loss_of_query(model, text, batch)
+    }
+
+    /// The objective with `query` `[B, 1, d]` (μ, log σ²) in the place of the text
+    /// encoder's Gaussian of `batch.tokens`.
+    pub fn loss_of_query(
+        &self,
+        model: &Tmr,
+        text: LatentDistribution,
+        batch: &TmrBatch,
+    ) -> TmrLossTerms {
         let motion = model
             .motion_encoder
             .forward(batch.motions.clone(), batch.frames.clone());
@@ -149,19 +173,29 @@ impl TmrLossConfig {
     }
 
     /// Symmetric InfoNCE of paired latents `[B, d]` with the negatives of near-identical
-    /// texts (unit sentence embeddings `[B, S]`) left out; `[1]`.
-    pub fn info_nce(&self, text: Tensor<2>, motion: Tensor<2>, sentences: Tensor<2>) -> Tensor<1> {
+    /// texts (unit sentence embeddings `[B, S]`, where given) left out; `[1]`.
+    pub fn info_nce(
+        &self,
+        text: Tensor<2>,
+        motion: Tensor<2>,
+        sentences: Option<Tensor<2>>,
+    ) -> Tensor<1> {
         let [b, _] = text.dims();
         let device = text.device();
         let logits = cosine_similarities(text, motion).div_scalar(self.temperature);
         let eye = Tensor::<2>::eye(b, &device);
-        let same_text = sentences.clone().matmul(sentences.transpose());
-        // the diagonal is the positive, whatever its score
-        let dropped = (same_text - eye.clone())
-            .greater_elem(2.0 * self.threshold - 1.0)
-            .bool_and(eye.clone().lower_elem(0.5));
-        // −∞ in effect; finite so that the masked products below stay 0, not NaN
-        let logits = logits.mask_fill(dropped, -1e9);
+        let logits = match sentences {
+            Some(s) => {
+                let same_text = s.clone().matmul(s.transpose());
+                // the diagonal is the positive, whatever its score
+                let dropped = (same_text - eye.clone())
+                    .greater_elem(2.0 * self.threshold - 1.0)
+                    .bool_and(eye.clone().lower_elem(0.5));
+                // −∞ in effect; finite so that the masked products below stay 0, not NaN
+                logits.mask_fill(dropped, -1e9)
+            }
+            None => logits,
+        };
         let positive = |log_p: Tensor<2>| -(log_p * eye.clone()).sum().div_scalar(b as f64);
         (positive(log_softmax(logits.clone(), 1)) + positive(log_softmax(logits, 0)))
             .div_scalar(2.0)

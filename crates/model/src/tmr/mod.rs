@@ -15,6 +15,7 @@
 //! Retrieval compares the means (dropout off); training samples both latents ([`loss`]).
 
 pub mod loss;
+pub mod sketch;
 
 use burn::module::Param;
 use burn::nn::{
@@ -29,6 +30,7 @@ use crate::skip::{Block, TransformerShape, xavier};
 use crate::vae::LatentDistribution;
 
 pub use loss::{TmrBatch, TmrLossConfig, TmrLossTerms};
+pub use sketch::SketchTmr;
 
 /// The `[tmr]` section: widths and depth shared by the three stacks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
