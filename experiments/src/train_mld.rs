@@ -85,7 +85,7 @@ impl MldObjective {
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
         let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
         let out = model.forward(z_t, ts, text, None);
-        (out - self.schedule.target(z0, noise))
+        (out - self.schedule.target(z0, noise, t))
             .powi_scalar(2)
             .mean()
     }

@@ -70,6 +70,9 @@ pub enum Prediction {
     Epsilon,
     /// `z₀` itself.
     Sample,
+    /// The velocity `v = √ᾱ_t ε − √(1 − ᾱ_t) z₀` (Salimans & Ho, 2022): ε at low noise, `−z₀`
+    /// at high noise.
+    Velocity,
 }
 
 impl Prediction {
@@ -78,6 +81,7 @@ impl Prediction {
         match self {
             Prediction::Epsilon => "eps_mse",
             Prediction::Sample => "x0_mse",
+            Prediction::Velocity => "v_mse",
         }
     }
 }
@@ -277,24 +281,32 @@ impl NoiseSchedule {
             / self.coefficient(t, f64::sqrt, &device)
     }
 
-    /// What the denoiser should output for `z₀` noised with `noise` (both `[B, k, d]`).
-    pub fn target(&self, z0: Tensor<3>, noise: Tensor<3>) -> Tensor<3> {
+    /// What the denoiser should output for `z₀` noised with `noise` (both `[B, k, d]`) at
+    /// timesteps `t`.
+    pub fn target(&self, z0: Tensor<3>, noise: Tensor<3>, t: &[usize]) -> Tensor<3> {
         match self.prediction {
             Prediction::Epsilon => noise,
             Prediction::Sample => z0,
+            Prediction::Velocity => {
+                let device = z0.device();
+                noise * self.coefficient(t, f64::sqrt, &device)
+                    - z0 * self.coefficient(t, |a| (1.0 - a).sqrt(), &device)
+            }
         }
     }
 
     /// The noise prediction ε̂ `[B, k, d]` of a denoiser `output` at `z_t` (`t`: B timesteps):
-    /// the output itself, or `(z_t − √ᾱ_t x̂₀) / √(1 − ᾱ_t)`.
+    /// the output itself, `(z_t − √ᾱ_t x̂₀) / √(1 − ᾱ_t)`, or `√(1 − ᾱ_t) z_t + √ᾱ_t v̂`.
     pub fn eps_of(&self, output: Tensor<3>, z_t: Tensor<3>, t: &[usize]) -> Tensor<3> {
+        let device = z_t.device();
+        let (root, rest) = (
+            self.coefficient(t, f64::sqrt, &device),
+            self.coefficient(t, |a| (1.0 - a).sqrt(), &device),
+        );
         match self.prediction {
             Prediction::Epsilon => output,
-            Prediction::Sample => {
-                let device = z_t.device();
-                (z_t - output * self.coefficient(t, f64::sqrt, &device))
-                    / self.coefficient(t, |a| (1.0 - a).sqrt(), &device)
-            }
+            Prediction::Sample => (z_t - output * root) / rest,
+            Prediction::Velocity => z_t * rest + output * root,
         }
     }
 
@@ -303,6 +315,12 @@ impl NoiseSchedule {
         match self.prediction {
             Prediction::Epsilon => self.predicted_origin(z_t, output, t),
             Prediction::Sample => output,
+            // x̂₀ = √ᾱ_t z_t − √(1 − ᾱ_t) v̂
+            Prediction::Velocity => {
+                let device = z_t.device();
+                z_t * self.coefficient(t, f64::sqrt, &device)
+                    - output * self.coefficient(t, |a| (1.0 - a).sqrt(), &device)
+            }
         }
     }
 

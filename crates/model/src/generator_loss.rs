@@ -74,13 +74,15 @@ pub struct Noised {
     pub noise: Tensor<3>,
     /// `t` per sample.
     pub timesteps: Tensor<1>,
+    /// The same timesteps as indices.
+    pub steps: Vec<usize>,
 }
 
 impl Noised {
     /// `L_recon`: the MSE of the network's `out` `[B, k, d]` against the schedule's target
-    /// (ε, or z₀ under `prediction = "sample"`) → `[1]`.
+    /// (ε, z₀ under `prediction = "sample"`, v under `"velocity"`) → `[1]`.
     pub fn recon(&self, schedule: &NoiseSchedule, out: Tensor<3>) -> Tensor<1> {
-        let target = schedule.target(self.z0.clone(), self.noise.clone());
+        let target = schedule.target(self.z0.clone(), self.noise.clone(), &self.steps);
         (out - target).powi_scalar(2).mean()
     }
 }
@@ -155,6 +157,7 @@ impl GeneratorLoss {
             z_t,
             noise,
             timesteps: Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device),
+            steps: t.to_vec(),
         }
     }
 

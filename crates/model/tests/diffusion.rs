@@ -187,7 +187,7 @@ fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
     let t = [10, 900];
     let zt = s.add_noise(z0.clone(), eps.clone(), &t);
     // the target is z₀; its exact prediction implies the noise drawn and the same z₀
-    s.target(z0.clone(), eps.clone())
+    s.target(z0.clone(), eps.clone(), &t)
         .into_data()
         .assert_approx_eq::<f32>(&z0.clone().into_data(), Tolerance::absolute(0.0));
     s.eps_of(z0.clone(), zt.clone(), &t)
@@ -204,6 +204,41 @@ fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
     e.origin_of(eps, zt, &t)
         .into_data()
         .assert_approx_eq::<f32>(&z0.into_data(), Tolerance::absolute(1e-4));
+}
+
+#[test]
+fn a_velocity_prediction_gives_the_noise_and_origin_of_its_step() {
+    let dev = Device::flex();
+    let config = DiffusionConfig {
+        prediction: Prediction::Velocity,
+        ..DiffusionConfig::default()
+    };
+    let s = config.schedule();
+    let z0 = Tensor::<3>::from_floats([[[0.3, -1.0]], [[2.0, 0.5]]], &dev);
+    let eps = Tensor::<3>::from_floats([[[1.0, 0.2]], [[-0.7, 0.1]]], &dev);
+    let t = [10, 900];
+    let zt = s.add_noise(z0.clone(), eps.clone(), &t);
+    // v = √ᾱ ε − √(1 − ᾱ) z₀, by hand from the schedule's ᾱ
+    let a = [s.alphas_cumprod[10], s.alphas_cumprod[900]];
+    let (z, e) = ([[0.3f64, -1.0], [2.0, 0.5]], [[1.0f64, 0.2], [-0.7, 0.1]]);
+    let v: Vec<f32> = (0..2)
+        .flat_map(|i| {
+            (0..2).map(move |j| (a[i].sqrt() * e[i][j] - (1.0 - a[i]).sqrt() * z[i][j]) as f32)
+        })
+        .collect();
+    let v = Tensor::<3>::from_data(TensorData::new(v, [2, 1, 2]), &dev);
+    let target = s.target(z0.clone(), eps.clone(), &t);
+    target
+        .clone()
+        .into_data()
+        .assert_approx_eq::<f32>(&v.into_data(), Tolerance::absolute(1e-6));
+    // its exact prediction implies the noise drawn and the clean latent
+    s.eps_of(target.clone(), zt.clone(), &t)
+        .into_data()
+        .assert_approx_eq::<f32>(&eps.into_data(), Tolerance::absolute(1e-5));
+    s.origin_of(target, zt, &t)
+        .into_data()
+        .assert_approx_eq::<f32>(&z0.into_data(), Tolerance::absolute(1e-5));
 }
 
 #[test]

@@ -384,7 +384,9 @@ fn a_clean_latent_denoiser_trained_on_one_latent_samples_it() {
         );
         let text = text.clone().expand([16, TEXT_DIM]).to_device(&ad);
         let out = den.forward(z_t, t, text, None);
-        let loss = (out - schedule.target(z0, noise)).powi_scalar(2).mean();
+        let loss = (out - schedule.target(z0, noise, &ts))
+            .powi_scalar(2)
+            .mean();
         let grads = GradientsParams::from_grads(loss.backward(), &den);
         den = optim.step(2e-3, den, grads);
     }
