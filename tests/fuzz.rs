@@ -1,6 +1,8 @@
 //! Seeded corruption of every kind of file the workspace parses: `.npy` arrays, HumanML3D
-//! caption files, `keyposes.csv`, TOML configs, Burn weight files and the text encoders'
-//! safetensors. Each parser must return an error or a value, never panic.
+//! caption files, `keyposes.csv`, TOML configs, Burn weight files, the text encoders'
+//! safetensors and checkpoints' `state.json`. Each parser must return an error or a value, never
+//! panic. `S2A_FUZZ_CASES=N` sets the mutants per parser (default 1,000; `scripts/reliability.sh`
+//! runs the longer variant).
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
@@ -9,6 +11,14 @@ use burn::module::Module;
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// Mutants per parser: `S2A_FUZZ_CASES`, else 1,000 (the CI-sized run).
+fn cases() -> u64 {
+    std::env::var("S2A_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1000)
+}
 
 /// Mutated copies of `valid` per seed: a flipped byte, a truncation, inserted noise, a deleted
 /// or a repeated slice.
@@ -74,30 +84,44 @@ fn corrupt_files_give_errors_not_panics() {
     let d = dir.path();
     let values: Vec<f32> = (0..12).map(|i| i as f32 * 0.5).collect();
     let npy = motion::io::npy_bytes(&[3, 4], &values).unwrap();
-    never_panics(&d.join("a.npy"), &npy, 1000, |f| {
+    never_panics(&d.join("a.npy"), &npy, cases(), |f| {
         let _ = motion::io::read_npy_f32(f);
     });
     let caption = b"a person walks forward.#a/DET person/NOUN walk/VERB forward/ADV#0.0#0.0\n\
 a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
-    never_panics(&d.join("000001.txt"), caption, 1000, |f| {
+    never_panics(&d.join("000001.txt"), caption, cases(), |f| {
         let _ = data::captions::read_caption_file(f);
     });
     let keyposes = b"id,caption_index,action_word,frames,window_start,window_end\n\
 000000,0,walk,29,0,59\n000000,1,walk,29 31,0,59\n";
-    never_panics(&d.join("keyposes.csv"), keyposes, 1000, |f| {
+    never_panics(&d.join("keyposes.csv"), keyposes, cases(), |f| {
         let _ = data::keypose::KeyposeTable::read(f);
     });
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let toml = std::fs::read(repo.join("configs/micro.toml")).unwrap();
-    never_panics(&d.join("config.toml"), &toml, 1000, |f| {
+    never_panics(&d.join("config.toml"), &toml, cases(), |f| {
         let _ = experiments::config::ExperimentConfig::read(f);
     });
+    let state = br#"{
+  "step": 100,
+  "seed": 1
+}"#;
+    never_panics(&d.join("state.json"), state, cases(), |f| {
+        let _ = experiments::train::CheckpointState::read(f);
+    });
+    std::fs::write(d.join("state.json"), state).unwrap();
+    let read = experiments::train::CheckpointState::read(&d.join("state.json")).unwrap();
+    assert_eq!(
+        (read.step, read.seed),
+        (100, 1),
+        "the unmutated state reads"
+    );
     let device = Device::flex();
     let linear = burn::nn::LinearConfig::new(4, 3).init(&device);
     let weights = d.join("valid.bpk");
     linear.clone().save_file(&weights).unwrap();
     let bpk = std::fs::read(&weights).unwrap();
-    never_panics(&d.join("model.bpk"), &bpk, 1000, |f| {
+    never_panics(&d.join("model.bpk"), &bpk, cases(), |f| {
         let _ = linear.clone().try_load_file(f);
     });
     // a text encoder's weights: an 8-byte header length, the JSON header, the data
@@ -109,7 +133,7 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
     std::fs::create_dir_all(&folder).unwrap();
     let model = text::files::ModelDir::open(&folder).unwrap();
     let file = folder.join("model.safetensors");
-    never_panics(&file, &safetensors, 1000, |_| {
+    never_panics(&file, &safetensors, cases(), |_| {
         let _ = model.weights("model.safetensors");
     });
     std::fs::write(&file, &safetensors).unwrap();

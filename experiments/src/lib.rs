@@ -29,6 +29,7 @@ pub mod diagnose;
 pub mod evaluate;
 pub mod evaluator;
 pub mod evaluator_checks;
+mod faults;
 pub mod generation;
 pub mod lifting;
 pub mod metrics;

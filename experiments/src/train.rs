@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::artifacts::write_file;
 use crate::config::{LrDecay, TrainConfig};
+use crate::faults::{NanAt, fault, nan_at};
 
 /// A training loss and the terms worth logging, each `[1]`.
 #[derive(Debug, Clone)]
@@ -141,13 +142,35 @@ pub fn clip_global_norm<M: Module>(module: &M, grads: &mut GradientsParams, max_
     norm
 }
 
-/// The resumable state beside the weights.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct CheckpointState {
+/// The resumable state beside the weights (`checkpoint/state.json`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CheckpointState {
     /// Steps completed.
-    step: usize,
+    pub step: usize,
     /// The run seed.
-    seed: u64,
+    pub seed: u64,
+}
+
+impl CheckpointState {
+    /// Reads `path`; a missing, unreadable or malformed file is an error naming it.
+    pub fn read(path: &Path) -> Result<Self> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+        serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: not a checkpoint state", path.display()))
+    }
+}
+
+/// Sets the first float parameter it meets to NaN (`S2A_NAN_AT=weights:STEP`).
+struct Poison(bool);
+
+impl ModuleMapper for Poison {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        if std::mem::replace(&mut self.0, true) {
+            return param;
+        }
+        param.map(|t| t.mul_scalar(f32::NAN).detach().require_grad())
+    }
 }
 
 /// Numbers the parameters of a module 0, 1, 2, … in traversal order.
@@ -201,38 +224,6 @@ fn save_optimizer(optim: &ModuleOptimizer, path: &Path) -> Result<()> {
         writer = writer.with_metadata(key, value);
     }
     Ok(writer.write_to_file(path)?)
-}
-
-/// Whether `var` (`POINT:N`) names `point` and this is its `N`-th passage (from 1), counted
-/// in `passes`.
-fn hits(var: &str, point: &str, passes: &std::sync::atomic::AtomicUsize) -> bool {
-    let Ok(spec) = std::env::var(var) else {
-        return false;
-    };
-    spec.split_once(':').is_some_and(|(name, n)| {
-        name == point
-            && n.parse() == Ok(passes.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1)
-    })
-}
-
-/// Fault injection for the crash tests at `point`: `checkpoint-write` (a checkpoint's model
-/// written, its optimiser not yet) or `between-renames` (the last checkpoint moved aside, the
-/// new one not yet in place). `S2A_CRASH_AT=POINT:N` aborts the process there, as a SIGKILL
-/// would, the `N`-th time; `S2A_DISK_FULL_AT=POINT:N` fails that write as a full disk does.
-fn fault(point: &str) -> std::io::Result<()> {
-    use std::sync::atomic::AtomicUsize;
-    static CRASHES: AtomicUsize = AtomicUsize::new(0);
-    static FULL: AtomicUsize = AtomicUsize::new(0);
-    if hits("S2A_CRASH_AT", point, &CRASHES) {
-        std::process::abort();
-    }
-    if hits("S2A_DISK_FULL_AT", point, &FULL) {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::StorageFull,
-            "no space left on device (S2A_DISK_FULL_AT)",
-        ));
-    }
-    Ok(())
 }
 
 /// The lock file of a run directory.
@@ -355,10 +346,27 @@ impl RunDir {
         state: &CheckpointState,
     ) -> Result<()> {
         let tmp = self.path.join("checkpoint.tmp");
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp)?;
+        let written = self.write_checkpoint(&tmp, model, optim, state);
+        if written.is_err() {
+            // a full disk or a failed write leaves no partial checkpoint behind
+            let _ = std::fs::remove_dir_all(&tmp);
         }
-        std::fs::create_dir_all(&tmp)?;
+        written
+    }
+
+    /// [`Self::save_checkpoint`] through the temporary folder `tmp`.
+    fn write_checkpoint<M: Module + Clone>(
+        &self,
+        tmp: &Path,
+        model: &M,
+        optim: &ModuleOptimizer,
+        state: &CheckpointState,
+    ) -> Result<()> {
+        if tmp.exists() {
+            std::fs::remove_dir_all(tmp)?;
+        }
+        std::fs::create_dir_all(tmp)
+            .with_context(|| format!("{}: cannot create", tmp.display()))?;
         model
             .clone()
             .save_file(tmp.join("model.bpk"))
@@ -368,7 +376,9 @@ impl RunDir {
             .map_err(anyhow::Error::from)
             .and_then(|()| save_optimizer(optim, &optim_file))
             .with_context(|| format!("{}: cannot save the optimiser", optim_file.display()))?;
-        std::fs::write(tmp.join("state.json"), serde_json::to_vec_pretty(state)?)?;
+        let state_file = tmp.join("state.json");
+        std::fs::write(&state_file, serde_json::to_vec_pretty(state)?)
+            .with_context(|| format!("{}: cannot write", state_file.display()))?;
         let (ckpt, old) = (self.checkpoint(), self.previous_checkpoint());
         if ckpt.exists() {
             if old.exists() {
@@ -377,7 +387,7 @@ impl RunDir {
             std::fs::rename(&ckpt, &old)?;
         }
         fault("between-renames")
-            .and_then(|()| std::fs::rename(&tmp, &ckpt))
+            .and_then(|()| std::fs::rename(tmp, &ckpt))
             .with_context(|| format!("{}: cannot move the checkpoint in place", ckpt.display()))?;
         Ok(())
     }
@@ -417,12 +427,7 @@ impl RunDir {
         model: M,
         optim: ModuleOptimizer,
     ) -> Result<(M, ModuleOptimizer, CheckpointState)> {
-        let state_path = dir.join("state.json");
-        let state: CheckpointState = serde_json::from_slice(
-            &std::fs::read(&state_path)
-                .with_context(|| format!("{}: cannot read", state_path.display()))?,
-        )
-        .with_context(|| format!("{}: not a checkpoint state", state_path.display()))?;
+        let state = CheckpointState::read(&dir.join("state.json"))?;
         let model = model
             .try_load_file(dir.join("model.bpk"))
             .with_context(|| {
@@ -608,7 +613,14 @@ impl Trainer {
                 .clone()
                 .inner()
                 .seed(device_seed(self.seed, step));
-            let out = objective.loss(&model, step)?;
+            let nan = nan_at(step + 1);
+            if nan == Some(NanAt::Weights) {
+                model = model.map(&mut Poison(false));
+            }
+            let mut out = objective.loss(&model, step)?;
+            if nan == Some(NanAt::Loss) {
+                out.total = out.total.mul_scalar(f32::NAN);
+            }
             let loss = out.total.clone().into_scalar::<f32>() as f64;
             let terms: Vec<f64> = out
                 .terms
@@ -640,6 +652,7 @@ impl Trainer {
             bar.set_message(format!("loss {loss:.4} lr {lr:.2e} {rate:.0} samples/s"));
             bar.inc(1);
             if done % c.val_every == 0 || done == c.steps {
+                fault("validation")?;
                 let values = objective.validate(&model.valid(), done)?;
                 run.log(&format!(
                     "step {done}: validation {}",
