@@ -142,25 +142,18 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
         let m = vae.decode(z0, Tensor::ones([1, 40], &dev));
         let _ = m.into_data();
     });
+    // PyTorch's side is measured by scripts/bench_vs_pytorch.sh, under the same names
     let mut out = op_breakdown(&dev);
-    // Measured on this 2-core machine with PyTorch 2.15 on two threads (the figures).
-    let torch = [16.0, 0.12, 0.30];
-    let ours = [vae_step, den_step, sample];
     let names = [
         "vae_train_step_batch64_196frames_paper_s",
         "denoiser_train_step_batch64_paper_s",
         "ddim50_cfg_sample_decode40_paper_s",
     ];
-    for ((name, v), p) in names.iter().zip(ours).zip(torch) {
+    for (name, value) in names.iter().zip([vae_step, den_step, sample]) {
         out.push(Measurement {
             name: name.to_string(),
-            value: v,
+            value,
             unit: "s",
-        });
-        out.push(Measurement {
-            name: format!("{}_speedup_vs_pytorch", name.trim_end_matches("_s")),
-            value: p / v,
-            unit: "x",
         });
     }
     Ok(out)

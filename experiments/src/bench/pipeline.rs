@@ -28,7 +28,6 @@ pub fn bench_process_file() -> Vec<Measurement> {
             process_file(std::hint::black_box(&clip), &target, FEET_THRESHOLD).expect("valid clip"),
         );
     });
-    // The official numpy/torch implementation: about 15.8 ms per 170-frame clip on one thread.
     vec![
         Measurement {
             name: "process_file_170_frames_1_thread".into(),
@@ -39,11 +38,6 @@ pub fn bench_process_file() -> Vec<Measurement> {
             name: "process_file_170_frames_1_thread_fastest".into(),
             value: s.min * 1e3,
             unit: "ms",
-        },
-        Measurement {
-            name: "process_file_speedup_vs_official_15.8ms".into(),
-            value: 15.8e-3 / s.median,
-            unit: "x",
         },
     ]
 }
