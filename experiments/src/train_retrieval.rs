@@ -27,7 +27,7 @@ use crate::artifacts::{
 };
 use crate::config::StageKind;
 use crate::evaluator::rows;
-use crate::retrieval::{query_embeddings, query_inputs, query_texts};
+use crate::retrieval::{query_inputs, query_texts};
 use crate::stage::{Stage, StageArgs};
 use crate::texts::action_words;
 use crate::token_texts::TokenTexts;
@@ -96,14 +96,11 @@ impl Objective for RetrievalObjective {
         for batch in &self.val {
             // a case's window: its segment and where in it the keypose falls
             names.extend(batch.names.iter().zip(&batch.keypose_frames));
-            let q = query_embeddings(model, &self.texts, batch, &self.device)?;
-            let m = model
-                .tmr
-                .embed_motions(batch.motion.clone(), batch.frame_mask.clone());
-            let (t, _) = query_inputs(&self.texts, batch, &self.device)?;
-            texts.extend(rows(model.tmr.embed_texts(t.tokens, t.token_mask))?);
-            queries.extend(rows(q)?);
-            motions.extend(rows(m)?);
+            let (q, c) = query_inputs(&self.texts, batch, &self.device)?;
+            let (tokens, mask) = (q.tokens, q.token_mask);
+            texts.extend(rows(model.tmr.embed_texts(tokens.clone(), mask.clone()))?);
+            queries.extend(rows(model.embed_queries(tokens, mask, &c))?);
+            motions.extend(rows(model.tmr.embed_motions(q.motions, q.frames))?);
         }
         // the Average protocol's cases of one segment and keypose share a window: any of them
         // is a hit

@@ -174,11 +174,20 @@ fn validation_timesteps_cover_the_whole_range() {
     assert_eq!(spread_timesteps(32, 32, 1000), t[32..].to_vec());
 }
 
-#[test]
-fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
+/// The schedule of a denoiser predicting `prediction`, two latents `[2, 1, 2]`, their noise,
+/// timesteps 10 and 900, and the noised latents.
+fn two_latents(
+    prediction: Prediction,
+) -> (
+    model::diffusion::NoiseSchedule,
+    Tensor<3>,
+    Tensor<3>,
+    [usize; 2],
+    Tensor<3>,
+) {
     let dev = Device::flex();
     let config = DiffusionConfig {
-        prediction: Prediction::Sample,
+        prediction,
         ..DiffusionConfig::default()
     };
     let s = config.schedule();
@@ -186,6 +195,12 @@ fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
     let eps = Tensor::<3>::from_floats([[[1.0, 0.2]], [[-0.7, 0.1]]], &dev);
     let t = [10, 900];
     let zt = s.add_noise(z0.clone(), eps.clone(), &t);
+    (s, z0, eps, t, zt)
+}
+
+#[test]
+fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
+    let (s, z0, eps, t, zt) = two_latents(Prediction::Sample);
     // the target is z₀; its exact prediction implies the noise drawn and the same z₀
     s.target(z0.clone(), eps.clone(), &t)
         .into_data()
@@ -208,16 +223,7 @@ fn a_clean_latent_prediction_gives_the_noise_and_origin_of_its_step() {
 
 #[test]
 fn a_velocity_prediction_gives_the_noise_and_origin_of_its_step() {
-    let dev = Device::flex();
-    let config = DiffusionConfig {
-        prediction: Prediction::Velocity,
-        ..DiffusionConfig::default()
-    };
-    let s = config.schedule();
-    let z0 = Tensor::<3>::from_floats([[[0.3, -1.0]], [[2.0, 0.5]]], &dev);
-    let eps = Tensor::<3>::from_floats([[[1.0, 0.2]], [[-0.7, 0.1]]], &dev);
-    let t = [10, 900];
-    let zt = s.add_noise(z0.clone(), eps.clone(), &t);
+    let (s, z0, eps, t, zt) = two_latents(Prediction::Velocity);
     // v = √ᾱ ε − √(1 − ᾱ) z₀, by hand from the schedule's ᾱ
     let a = [s.alphas_cumprod[10], s.alphas_cumprod[900]];
     let (z, e) = ([[0.3f64, -1.0], [2.0, 0.5]], [[1.0f64, 0.2], [-0.7, 0.1]]);
@@ -226,7 +232,7 @@ fn a_velocity_prediction_gives_the_noise_and_origin_of_its_step() {
             (0..2).map(move |j| (a[i].sqrt() * e[i][j] - (1.0 - a[i]).sqrt() * z[i][j]) as f32)
         })
         .collect();
-    let v = Tensor::<3>::from_data(TensorData::new(v, [2, 1, 2]), &dev);
+    let v = Tensor::<3>::from_data(TensorData::new(v, [2, 1, 2]), &z0.device());
     let target = s.target(z0.clone(), eps.clone(), &t);
     target
         .clone()
