@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Ours beside PyTorch on this CPU, one after the other: `s2a bench mld`, then the same
-# paper-configuration shapes in PyTorch (scripts/torch_reference/bench_mld.py) on THREADS
-# threads (default 2). PyTorch comes from PyPI into a venv (VENV, default .venv-torch) on the
-# first run; it is never a test dependency. Prints every measurement of both sides and, per
+# Ours beside PyTorch on this CPU, one after the other: `s2a bench mld` and `s2a bench control`,
+# each followed by the same paper-configuration shapes in PyTorch
+# (scripts/torch_reference/bench_{mld,control}.py) on THREADS threads (default 2). PyTorch
+# comes from PyPI into a venv (VENV, default .venv-torch) on the first run; it is never a test
+# dependency. Prints every measurement of both sides and, per
 # shared name, `<name>_ours_over_pytorch`: PyTorch's time over ours (above 1: we are faster),
 # or our GFLOP/s over PyTorch's, all as JSON lines {"name", "value", "unit"}.
 #   scripts/bench_vs_pytorch.sh
@@ -18,8 +19,10 @@ fi
 ours="$(mktemp)"
 theirs="$(mktemp)"
 trap 'rm -f "$ours" "$theirs"' EXIT
-"$S2A" bench mld > "$ours"
-"$VENV/bin/python" scripts/torch_reference/bench_mld.py --threads "${THREADS:-2}" > "$theirs"
+for bench in mld control; do
+  "$S2A" bench "$bench" >> "$ours"
+  "$VENV/bin/python" "scripts/torch_reference/bench_$bench.py" --threads "${THREADS:-2}" >> "$theirs"
+done
 python3 - "$ours" "$theirs" <<'PY'
 import json
 import sys

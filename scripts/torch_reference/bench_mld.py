@@ -57,15 +57,26 @@ class SkipTransformer(nn.Module):
         self.merges = nn.ModuleList(nn.Linear(2 * D, D) for _ in range(n))
         self.norm = nn.LayerNorm(D, eps=1e-5)
 
-    def forward(self, x, pad=None, memory=None):
-        skips = []
+    def blocks(self, x, pad=None, memory=None, residuals=()):
+        """Every block's output in order, residual `i` added after block `i` (a ControlNet's)."""
+        outs = []
+
+        def add(h):
+            i = len(outs)
+            outs.append(h + residuals[i] if i < len(residuals) else h)
+            return outs[-1]
+
         for block in self.inputs:
-            x = block(x, pad, memory)
-            skips.append(x)
-        x = self.middle(x, pad, memory)
-        for block, merge in zip(self.outputs, self.merges):
-            x = block(merge(torch.cat([x, skips.pop()], -1)), pad, memory)
-        return self.norm(x)
+            x = add(block(x, pad, memory))
+        if self.middle is not None:
+            x = add(self.middle(x, pad, memory))
+        n = len(self.inputs)
+        for k, (block, merge) in enumerate(zip(self.outputs, self.merges)):
+            x = add(block(merge(torch.cat([x, outs[n - 1 - k]], -1)), pad, memory))
+        return outs
+
+    def forward(self, x, pad=None, memory=None, residuals=()):
+        return self.norm(self.blocks(x, pad, memory, residuals)[-1])
 
 
 class MotionVae(nn.Module):
@@ -129,11 +140,14 @@ class Denoiser(nn.Module):
         half = D // 2
         self.register_buffer("freqs", torch.exp(-math.log(10_000) * torch.arange(half) / half))
 
-    def forward(self, z, t, text):
+    def tokens(self, z, t, text):
         args = t[:, None] * self.freqs[None]
         time = self.time_out(F.silu(self.time_in(torch.cat([args.cos(), args.sin()], 1))))
         x = torch.cat([z, time[:, None], self.text_proj(F.relu(text))[:, None]], 1)
-        return self.encoder(x + self.positions[: x.shape[1]])[:, :1]
+        return x + self.positions[: x.shape[1]]
+
+    def forward(self, z, t, text, residuals=()):
+        return self.encoder(self.tokens(z, t, text), residuals=residuals)[:, :1]
 
 
 def seconds(runs, f):
