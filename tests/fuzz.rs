@@ -1,6 +1,6 @@
 //! Seeded corruption of every kind of file the workspace parses: `.npy` arrays, HumanML3D
 //! caption files, `keyposes.csv`, TOML configs, Burn weight files, the text encoders'
-//! safetensors and checkpoints' `state.json`. Each parser must return an error or a value, never
+//! safetensors, checkpoints' `state.json` and storyboards. Each parser must return an error or a value, never
 //! panic. `S2A_FUZZ_CASES=N` sets the mutants per parser (default 1,000; `scripts/reliability.sh`
 //! runs the longer variant).
 
@@ -101,6 +101,10 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
     let toml = std::fs::read(repo.join("configs/micro.toml")).unwrap();
     never_panics(&d.join("config.toml"), &toml, cases(), |f| {
         let _ = experiments::config::ExperimentConfig::read(f);
+    });
+    let board = std::fs::read(repo.join("examples/storyboards/kick_punch.json")).unwrap();
+    never_panics(&d.join("board.json"), &board, cases(), |f| {
+        let _ = data::storyboard::Storyboard::read(f);
     });
     let state = br#"{
   "step": 100,

@@ -10,7 +10,8 @@
 //! - [`augment`]: cameras, joint noise, body-proportion perturbation;
 //! - [`protocol`]: the Average and Cross evaluation protocols;
 //! - [`batcher`]: the Burn dataset, batcher and data loader;
-//! - [`word_vectors`]: the T2M evaluator's text input (GloVe or a vocabulary table).
+//! - [`word_vectors`]: the T2M evaluator's text input (GloVe or a vocabulary table);
+//! - [`storyboard`]: the storyboard JSON format and its checks.
 
 pub mod augment;
 pub mod batcher;
@@ -23,6 +24,7 @@ pub mod layout;
 pub mod protocol;
 pub mod reader;
 pub mod stats;
+pub mod storyboard;
 pub mod word_vectors;
 
 pub use batcher::{ConditionBatch, ConditionBatcher, ConditionDataset, EpochCounter, dataloader};
