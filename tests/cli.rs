@@ -567,6 +567,15 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "8",
     ]);
     assert_ok(&out);
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert_contains_all(
+        &printed,
+        &[
+            "the share of the real joint speed each stage keeps",
+            "| word | VAE, posterior mean | x0 at t=100, w=",
+            "x0 at t=900, w=",
+        ],
+    );
     let diagnosis = mld.join("diagnose_test.json");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&diagnosis).unwrap()).unwrap();

@@ -564,7 +564,7 @@ fn per_word(values: &[f64], words: &[String]) -> BTreeMap<String, f64> {
 
 impl DiagnoseReport {
     /// The stages as a Markdown table, then the run's sampler per word against the real
-    /// windows.
+    /// windows, then per word the share of the real joint speed each stage keeps.
     pub fn markdown(&self) -> String {
         let cols = [
             ("joint_speed", "joint speed m/s"),
@@ -624,6 +624,58 @@ impl DiagnoseReport {
                     v / r
                 ));
             }
+        }
+        s.push_str(&self.stages_per_word(own));
+        s
+    }
+
+    /// Per word, the share of the real joint speed that each stage keeps, with its
+    /// recognition: the VAE's reconstructions, the one-step x̂₀ at the run's guidance at the
+    /// smallest and the largest timestep, and the run's samples (`own`). Empty without the
+    /// real windows.
+    fn stages_per_word(&self, own: Stage) -> String {
+        let Some(real) = self.stage(Stage::Real) else {
+            return String::new();
+        };
+        let one_step: Vec<usize> = self
+            .stages
+            .iter()
+            .filter_map(|st| match st.stage {
+                Stage::OneStep { t, w } if w == self.run_guidance => Some(t),
+                _ => None,
+            })
+            .collect();
+        let w = self.run_guidance;
+        let mut wanted = vec![Stage::VaeMean];
+        if let (Some(&lo), Some(&hi)) = (one_step.iter().min(), one_step.iter().max()) {
+            wanted.push(Stage::OneStep { t: lo, w });
+            wanted.push(Stage::OneStep { t: hi, w });
+        }
+        wanted.push(own);
+        let stages: Vec<&StageScores> = wanted.iter().filter_map(|&st| self.stage(st)).collect();
+        let mut s = String::from(
+            "\nPer word, the share of the real joint speed each stage keeps (recognised / windows)\n\n| word |",
+        );
+        for st in &stages {
+            s.push_str(&format!(" {} |", st.stage));
+        }
+        s.push_str(&format!("\n|---|{}\n", "---|".repeat(stages.len())));
+        for (word, r) in &real.joint_speed_per_word {
+            s.push_str(&format!("| {word} |"));
+            for st in &stages {
+                let v = st
+                    .joint_speed_per_word
+                    .get(word)
+                    .copied()
+                    .unwrap_or(f64::NAN);
+                let (c, n) = st
+                    .recognition_per_word
+                    .get(word)
+                    .copied()
+                    .unwrap_or_default();
+                s.push_str(&format!(" {:.2} ({c}/{n}) |", v / r));
+            }
+            s.push('\n');
         }
         s
     }
