@@ -17,8 +17,7 @@ source scripts/lib.sh
 use_s2a
 STEPS="${CONTROL_STEPS:-1200}"
 TMR="$RUNS/tiny-tmr"
-[[ -f "$TMR/retrieval_test.json" ]] ||
-  $S2A train-tmr --config configs/tiny.toml --data "$DATA" --run "$TMR" --resume
+tiny_tmr "$DATA" "$RUNS"
 $S2A select-keyposes "$DATA" --tmr "$TMR" --split test --out "$TMR/keyposes_test.csv" --force \
   --truth "$DATA/keyposes.csv"
 $S2A select-keyposes "$DATA" --tmr "$TMR" --split train_val --out "$TMR/keyposes_train_val.csv" \

@@ -16,3 +16,8 @@ scaled_control_config() {
     section == "[control]" && /^controlnet_first_steps = / { print "controlnet_first_steps = " int(n / 2); next }
     { print }' configs/tiny.toml > "$2"
 }
+# tiny_tmr DATA RUNS: the tiny TMR in RUNS/tiny-tmr, trained (or resumed) unless it has finished.
+tiny_tmr() {
+  [[ -f "$2/tiny-tmr/retrieval_test.json" ]] ||
+    "$S2A" train-tmr --config configs/tiny.toml --data "$1" --run "$2/tiny-tmr" --resume
+}

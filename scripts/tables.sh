@@ -78,8 +78,7 @@ lift() {
   done
 }
 retrieval() {
-  [[ -f "$RUNS/tiny-tmr/retrieval_test.json" ]] ||
-    $S2A train-tmr --config configs/tiny.toml --data "$DATA" --run "$RUNS/tiny-tmr" --resume
+  tiny_tmr "$DATA" "$RUNS"
   $S2A train-retrieval --config configs/tiny.toml --data "$DATA" --tmr "$RUNS/tiny-tmr" \
     --align "$RUNS/tiny-align" --run "$RUNS/tiny-retrieval" --resume
   copy tiny-retrieval

@@ -689,8 +689,8 @@ impl TmrRun {
 pub struct RetrievalRun {
     /// Its recorded configuration.
     pub config: ExperimentConfig,
-    /// The TMR run (its text encoder).
-    pub tmr: TmrRun,
+    /// The text encoder of its TMR run.
+    pub encoder: Box<dyn text::TextEncoder>,
     /// The align run and its control run.
     pub align: AlignRun,
     /// The trained baseline (evaluation mode, on the control run's device).
@@ -706,18 +706,14 @@ impl RetrievalRun {
     /// Loads the `train-retrieval` run `run` and the runs it links; `words` are embedded.
     pub fn load(run: &Path, words: &[String]) -> Result<Self> {
         let config = read_config(run, "train-retrieval")?;
-        let tmr = TmrRun::load(&linked_run(run, TMR_LINK)?)?;
+        let TmrRun { tmr, encoder, .. } = TmrRun::load(&linked_run(run, TMR_LINK)?)?;
         let align = AlignRun::load(&linked_run(run, ALIGN_LINK)?, words)?;
         let device = align.control.mld.device.clone();
-        let fresh = model::SketchTmr::new(
-            tmr.tmr.clone().to_device(&device),
-            align.mapper.clone(),
-            &device,
-        );
+        let fresh = model::SketchTmr::new(tmr.to_device(&device), align.mapper.clone(), &device);
         let model = load_weights(fresh, &model_file(run), "Motion Retrieval")?.valid();
         Ok(Self {
             config,
-            tmr,
+            encoder,
             align,
             model,
         })

@@ -788,7 +788,7 @@ impl EvaluateArgs {
         let c = &r.config;
         let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, reader)?;
         let device = r.align.control.mld.device.clone();
-        let text = (c, r.tmr.encoder.as_ref());
+        let text = (c, r.encoder.as_ref());
         let retriever = Retriever::new(r.model, text, std::sync::Arc::new(train), words, &device)?;
         Ok((r.align.control, retriever))
     }

@@ -46,6 +46,34 @@ pub struct Crop {
     pub caption: usize,
 }
 
+/// One window start per `stride` over `frames` frames (the last start `frames − window`
+/// included); none where the segment is shorter than the window.
+pub fn window_starts(frames: usize, window: usize, stride: usize) -> Vec<usize> {
+    if frames < window {
+        return Vec::new();
+    }
+    let last = frames - window;
+    let mut starts: Vec<usize> = (0..=last).step_by(stride.max(1)).collect();
+    if starts.last() != Some(&last) {
+        starts.push(last);
+    }
+    starts
+}
+
+/// The `window`-frame crops (first caption) of `segment`, `frames` frames long, at every
+/// start of [`window_starts`].
+pub fn window_crops(segment: usize, frames: usize, window: usize, stride: usize) -> Vec<Crop> {
+    window_starts(frames, window, stride)
+        .into_iter()
+        .map(|offset| Crop {
+            segment,
+            offset,
+            frames: window,
+            caption: 0,
+        })
+        .collect()
+}
+
 /// Draws crops from a split (see the module docs).
 #[derive(Debug, Clone)]
 pub struct MotionSampler {
@@ -176,5 +204,24 @@ impl MotionSampler {
                 .collect(),
             segments: crops.iter().map(|c| c.segment).collect(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_cover_the_segment_and_end_at_its_last_frame() {
+        assert_eq!(window_starts(50, 40, 5), vec![0, 5, 10]);
+        assert_eq!(window_starts(52, 40, 5), vec![0, 5, 10, 12]);
+        assert_eq!(window_starts(40, 40, 5), vec![0]);
+        assert!(window_starts(39, 40, 5).is_empty());
+        let crops = window_crops(3, 52, 40, 5);
+        assert_eq!(crops.len(), 4);
+        assert_eq!(
+            (crops[3].segment, crops[3].offset, crops[3].frames),
+            (3, 12, 40)
+        );
     }
 }

@@ -4,7 +4,8 @@
 //! - A query is "a person [word]" (TMR's token states of the simplified text) and the
 //!   case's 2D keypose and trajectories, through [`model::SketchTmr`].
 //! - The database ([`Retriever`]) is every `window`-frame window of the training split,
-//!   starting every `stride` frames, embedded by TMR's motion encoder.
+//!   starting every `stride` frames and at each segment's end, embedded by TMR's motion
+//!   encoder.
 //! - Each case gets the features of the database window nearest its query (cosine), cut to
 //!   the case's length: real motion, as retrieved.
 
@@ -13,12 +14,13 @@ use std::sync::Arc;
 use anyhow::{Result, bail};
 use burn::prelude::*;
 use data::{ConditionBatch, MotionDataset};
+use model::tmr::unit_rows;
 use model::{ConditionSource, Conditions, SketchTmr, TmrBatch};
 use text::TextEncoder;
 
 use crate::config::ExperimentConfig;
 use crate::generation::conditions;
-use crate::motions::{Crop, MotionSampler};
+use crate::motions::{Crop, MotionSampler, window_crops};
 use crate::token_texts::TokenTexts;
 
 /// Windows embedded per call of the motion encoder.
@@ -77,28 +79,13 @@ pub struct Retriever {
 }
 
 /// The `window`-frame windows of every segment of `data` at least that long, starting every
-/// `stride` frames.
+/// `stride` frames and at the segment's last window ([`window_crops`]).
 pub fn database_windows(data: &MotionDataset, window: usize, stride: usize) -> Vec<Crop> {
     data.segments
         .iter()
         .enumerate()
-        .filter(|(_, s)| s.frames() >= window)
-        .flat_map(|(segment, s)| {
-            (0..=s.frames() - window)
-                .step_by(stride.max(1))
-                .map(move |offset| Crop {
-                    segment,
-                    offset,
-                    frames: window,
-                    caption: 0,
-                })
-        })
+        .flat_map(|(segment, s)| window_crops(segment, s.frames(), window, stride))
         .collect()
-}
-
-fn unit(x: Tensor<2>) -> Tensor<2> {
-    let norm = x.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12);
-    x / norm
 }
 
 impl Retriever {
@@ -131,7 +118,7 @@ impl Retriever {
             bar.inc(chunk.len() as u64);
         }
         bar.finish_and_clear();
-        let embeddings = unit(Tensor::cat(parts, 0));
+        let embeddings = unit_rows(Tensor::cat(parts, 0));
         println!(
             "Motion Retrieval: {} windows of {window} frames (stride {}) from split {:?}",
             windows.len(),
@@ -151,7 +138,7 @@ impl Retriever {
     pub fn nearest(&self, batch: &ConditionBatch) -> Result<Vec<usize>> {
         let device = self.embeddings.device();
         let q = query_embeddings(&self.model, &self.texts, batch, &device)?;
-        let scores = unit(q).matmul(self.embeddings.clone().transpose());
+        let scores = unit_rows(q).matmul(self.embeddings.clone().transpose());
         let best = scores.argmax(1).into_data();
         Ok(best
             .iter::<i64>()

@@ -23,7 +23,7 @@ use serde::Serialize;
 
 use crate::artifacts::{TmrRun, write_json};
 use crate::evaluator::rows;
-use crate::motions::{Crop, MotionSampler};
+use crate::motions::{MotionSampler, window_crops};
 use crate::token_texts::TokenTexts;
 
 /// Segments per chunk between two writes of the partial table.
@@ -63,20 +63,6 @@ pub struct SelectKeyposesArgs {
     /// Seed of the random-window baseline.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-}
-
-/// One window start per `stride` over `frames` frames (the last start `frames − window`
-/// included); none where the segment is shorter than the window.
-pub fn window_starts(frames: usize, window: usize, stride: usize) -> Vec<usize> {
-    if frames < window {
-        return Vec::new();
-    }
-    let last = frames - window;
-    let mut starts: Vec<usize> = (0..=last).step_by(stride.max(1)).collect();
-    if starts.last() != Some(&last) {
-        starts.push(last);
-    }
-    starts
 }
 
 /// The key of a table row.
@@ -223,16 +209,7 @@ impl SelectKeyposesArgs {
         for &segment in chunk {
             let frames = sampler.data.segments[segment].frames();
             let start = windows.len();
-            windows.extend(
-                window_starts(frames, self.window, self.stride)
-                    .into_iter()
-                    .map(|offset| Crop {
-                        segment,
-                        offset,
-                        frames: self.window,
-                        caption: 0,
-                    }),
-            );
+            windows.extend(window_crops(segment, frames, self.window, self.stride));
             spans.push(start..windows.len());
         }
         let mut embeddings = Vec::with_capacity(windows.len());
@@ -428,14 +405,6 @@ fn score(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn windows_cover_the_segment_and_end_at_its_last_frame() {
-        assert_eq!(window_starts(50, 40, 5), vec![0, 5, 10]);
-        assert_eq!(window_starts(52, 40, 5), vec![0, 5, 10, 12]);
-        assert_eq!(window_starts(40, 40, 5), vec![0]);
-        assert!(window_starts(39, 40, 5).is_empty());
-    }
 
     #[test]
     fn agreement_counts_hits_and_takes_the_median_error() {

@@ -219,11 +219,13 @@ impl Tmr {
     }
 }
 
+/// The rows of `x` `[N, d]` scaled to unit length (a zero row stays zero).
+pub fn unit_rows(x: Tensor<2>) -> Tensor<2> {
+    let norm = x.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12);
+    x / norm
+}
+
 /// Cosine similarities `[N, M]` between rows of `a` `[N, d]` and `b` `[M, d]`.
 pub fn cosine_similarities(a: Tensor<2>, b: Tensor<2>) -> Tensor<2> {
-    let unit = |x: Tensor<2>| {
-        let norm = x.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(1e-12);
-        x / norm
-    };
-    unit(a).matmul(unit(b).transpose())
+    unit_rows(a).matmul(unit_rows(b).transpose())
 }
