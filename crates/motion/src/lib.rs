@@ -5,7 +5,7 @@
 //! - [`features`]: the 263-dim features and `process_file` (joints → features);
 //! - [`recover`]: `recover_from_ric` / `recover_from_rot` (features → joints);
 //! - [`mirror`]: left/right mirroring; [`stats`]: Mean/Std as the dataset computes them;
-//! - [`camera`]: the orthographic storyboard camera;
+//! - [`camera`]: the orthographic storyboard camera; [`bvh`]: BVH export;
 //! - [`io`]: `.npy` reading and writing, atomic file replacement.
 //!
 //! The official code's quirks are reproduced on purpose and documented where they live
@@ -13,6 +13,7 @@
 //! rotation on frame 0, the half-angle root yaw velocity, and the velocity of row `t` being
 //! rotated by frame `t+1`'s facing for the root and frame `t`'s for the joints.
 
+pub mod bvh;
 pub mod camera;
 pub mod error;
 pub mod features;
