@@ -59,6 +59,9 @@ enum Command {
     /// TMR-style keypose selection: the best-scoring window of every (segment, caption)
     /// against "a person [word]" with a train-tmr run (--tmr RUN), written as a keypose table.
     SelectKeyposes(experiments::select_keyposes::SelectKeyposesArgs),
+    /// Animate a storyboard (docs/storyboard.md): one clip per frame from its sketch through
+    /// the align run's mapper, blended at the junctions, exported as npy, BVH, GIF and JSON.
+    Animate(experiments::animate::AnimateArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
@@ -97,6 +100,7 @@ fn main() -> Result<()> {
         Command::TrainTmr(args) => experiments::train_tmr::run(&args),
         Command::TrainRetrieval(args) => experiments::train_retrieval::run(&args),
         Command::SelectKeyposes(args) => args.run(),
+        Command::Animate(args) => args.run(),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),
         Command::Evaluate(args) => args.run(),

@@ -759,6 +759,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
         "{md}"
     );
     let retrieval = motion_retrieval(dir.path(), &config, root_s, &align);
+    animate_storyboards(dir.path(), &align);
     let runs = Table1Runs {
         align: &align,
         direct: &direct,
@@ -1546,4 +1547,229 @@ fn a_locked_run_refuses_a_second_process_and_a_killed_holder_frees_it() {
     assert_ok(&s2a(&args(&["--resume", "--stop-after", "2"])));
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
+}
+
+/// A storyboard of micro clips: frame 0 walks along a pelvis stroke from its keypose, frame 1
+/// (an untrained action, free text) ends in a head stroke, frame 2 is an editing-loop frame
+/// with a 3D pelvis path.
+fn micro_storyboard() -> serde_json::Value {
+    let keypose = serde_json::json!({
+        "pelvis": [128, 150], "spine1": [128, 135], "neck": [128, 100], "head": [128, 85],
+        "left_hip": [138, 152], "right_hip": [118, 152], "left_knee": [140, 190],
+        "right_knee": [116, 190], "left_ankle": [141, 228], "right_ankle": [115, 228],
+        "left_collar": [136, 102], "right_collar": [120, 102], "left_elbow": [150, 128],
+        "right_elbow": [106, 128], "left_wrist": [152, 150], "right_wrist": [104, 150]
+    });
+    let path: Vec<[f32; 3]> = (0..20).map(|f| [0.0, 0.9, 0.02 * f as f32]).collect();
+    serde_json::json!({ "frames": [
+        { "action": "walk", "canvas": {"width": 256, "height": 256}, "keypose": keypose,
+          "trajectories": [{"joint": "pelvis", "points": [[128, 150], [200, 150]], "span": "clip"}],
+          "frames": 20, "camera": {"pitch_deg": 10, "yaw_deg": 0, "scale": 1} },
+        { "action": "spins around", "canvas": {"width": 256, "height": 256}, "keypose": keypose,
+          "trajectories": [{"joint": "head", "points": [[128, 85], [128, 60]], "span": {"end": {"frames": 8}}}],
+          "frames": 18, "seed": 7 },
+        { "action": "walk", "canvas": {"width": 256, "height": 256},
+          "trajectories_3d": [{"joint": "pelvis", "points": path, "span": "clip"}], "frames": 20 }
+    ]})
+}
+
+/// `s2a animate` on the micro mapper `align`: three clips blended at two junctions, every
+/// export present and consistent (the joints' and the BVH's frames, the GIF's frames, the
+/// record's ranges), the free-text warning, and bad storyboards refused by frame and field
+/// with nothing written.
+fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
+    let board = dir.join("board.json");
+    std::fs::write(&board, micro_storyboard().to_string()).unwrap();
+    let out = dir.join("animation");
+    let animate = |board: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
+        let mut a = vec![
+            "animate",
+            board.to_str().unwrap(),
+            "--align",
+            align.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--transition",
+            "8",
+        ];
+        a.extend_from_slice(extra);
+        s2a(&a)
+    };
+    let run = animate(&board, &out, &[]);
+    assert_ok(&run);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains(
+            "frame 1: action \"spins around\" is not a trained word; encoded as free text"
+        ),
+        "{stderr}"
+    );
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        stdout.contains("3 clips, 58 frames") && stdout.contains("per junction"),
+        "{stdout}"
+    );
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("animation.json")).unwrap())
+            .unwrap();
+    assert_eq!(record["frames"], 58);
+    let ranges: Vec<_> = record["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["frames"].clone())
+        .collect();
+    assert_eq!(
+        ranges,
+        vec![
+            serde_json::json!([0, 20]),
+            serde_json::json!([20, 38]),
+            serde_json::json!([38, 58])
+        ]
+    );
+    assert_eq!(
+        record["clips"][1]["keypose_frame"], 37,
+        "the head stroke ends in the keypose"
+    );
+    assert_eq!(record["clips"][2]["source"], "3d");
+    assert_eq!(
+        record["junctions"][0]["frames"],
+        serde_json::json!([16, 24])
+    );
+    assert_eq!(
+        record["junctions"][1]["text"],
+        "spins around and then walks"
+    );
+    for j in record["junctions"].as_array().unwrap() {
+        let g = j["g_m"].as_array().unwrap();
+        assert!(
+            g[0].as_f64().unwrap().is_finite() && g[1].as_f64().unwrap().is_finite(),
+            "{j}"
+        );
+    }
+    let joints = motion::io::read_joints(&out.join("animation.joints.npy")).unwrap();
+    assert_eq!(joints.len(), 58);
+    let features = motion::io::read_features(&out.join("animation.features.npy")).unwrap();
+    assert_eq!(features.len(), 58);
+    let bvh = std::fs::read_to_string(out.join("animation.bvh")).unwrap();
+    assert!(
+        bvh.starts_with("HIERARCHY\nROOT pelvis")
+            && bvh.contains("Frames: 58\nFrame Time: 0.050000")
+    );
+    assert_eq!(
+        bvh.lines()
+            .filter(|l| l.trim_start().starts_with("JOINT"))
+            .count(),
+        21
+    );
+    let mut gif = gif::DecodeOptions::new()
+        .read_info(std::fs::File::open(out.join("animation.gif")).unwrap())
+        .unwrap();
+    let mut gif_frames = 0;
+    while gif.read_next_frame().unwrap().is_some() {
+        gif_frames += 1;
+    }
+    assert_eq!(gif_frames, 58);
+    for f in ["animation_sheet.png", "storyboard.json"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    // the editing loop: clip 0's pelvis moved at its frame 10 and regenerated through the 3D
+    // path; clip 1's own frames (outside both transitions) come back unchanged
+    let edited = dir.join("animation_edited");
+    let run = s2a(&[
+        "animate",
+        "--edit",
+        out.to_str().unwrap(),
+        "--clip",
+        "0",
+        "--move",
+        "pelvis:10:0.3,0,0.2",
+        "--align",
+        align.to_str().unwrap(),
+        "--out",
+        edited.to_str().unwrap(),
+        "--transition",
+        "8",
+    ]);
+    assert_ok(&run);
+    assert!(edited.join("edit.png").is_file());
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(edited.join("animation.json")).unwrap())
+            .unwrap();
+    assert_eq!(record["edited_clip"], 0);
+    assert_eq!(record["clips"][0]["source"], "3d");
+    let edited_board: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(edited.join("storyboard.json")).unwrap())
+            .unwrap();
+    let path = &edited_board["frames"][0]["trajectories_3d"][0];
+    assert_eq!(path["joint"], "pelvis");
+    let before = motion::recover_from_ric(&features[0..20]);
+    let moved = path["points"][10].as_array().unwrap();
+    for (c, offset) in [0.3, 0.0, 0.2].iter().enumerate() {
+        let got = moved[c].as_f64().unwrap();
+        assert!(
+            (got - (before[10][0][c] as f64 + offset)).abs() < 1e-4,
+            "{path}"
+        );
+    }
+    let after = motion::io::read_features(&edited.join("animation.features.npy")).unwrap();
+    assert_eq!(
+        after[24..34],
+        features[24..34],
+        "clip 1 unchanged outside the transitions"
+    );
+    assert_ne!(after[0..16], features[0..16], "clip 0 regenerated");
+    // the control run given beside the align run must be its own
+    let e = failure(animate(
+        &board,
+        &dir.join("other"),
+        &["--control", align.to_str().unwrap()],
+    ));
+    assert!(e.contains("is not the control run of --align"), "{e}");
+    // bad storyboards: named by frame and field, and no output folder appears
+    let bad = |edit: &dyn Fn(&mut serde_json::Value), parts: &[&str]| {
+        let mut b = micro_storyboard();
+        edit(&mut b);
+        let file = dir.join("bad.json");
+        std::fs::write(&file, b.to_string()).unwrap();
+        let target = dir.join("bad_animation");
+        let e = failure(animate(&file, &target, &[]));
+        assert_contains_all(&e, parts);
+        assert!(!target.exists(), "nothing written for {parts:?}");
+    };
+    bad(
+        &|b| b["frames"][1]["keypose"]["left_hnad"] = serde_json::json!([1, 1]),
+        &["frame 1", "keypose.left_hnad", "unknown joint"],
+    );
+    bad(
+        &|b| b["frames"][0]["trajectories"][0]["points"] = serde_json::json!([]),
+        &["frame 0", "trajectories[0].points", "at least one point"],
+    );
+    bad(
+        &|b| b["frames"][0]["trajectories"][0]["points"][1] = serde_json::json!([300, 10]),
+        &[
+            "frame 0",
+            "trajectories[0].points[1]",
+            "off the 256×256 canvas",
+        ],
+    );
+    bad(
+        &|b| b["frames"][2]["frames"] = serde_json::json!(12),
+        &["frame 2", "frames", "at least 16"],
+    );
+    bad(
+        &|b| {
+            b["frames"][0]["trajectories"][0]["span"] =
+                serde_json::json!({"frames": {"first": 10, "last": 25}})
+        },
+        &["frame 0", "trajectories[0].span"],
+    );
+    bad(
+        &|b| b["frames"][0]["frames"] = serde_json::json!(40),
+        &["frame 0", "frames", "longer than the 23 frames"],
+    );
+    let broken = dir.join("broken.json");
+    std::fs::write(&broken, "{\"frames\": [\n  {\"action\": NaN}]}").unwrap();
+    let e = failure(animate(&broken, &dir.join("bad_animation"), &[]));
+    assert!(e.contains("broken.json:2:"), "{e}");
 }

@@ -17,8 +17,10 @@
 //! - [`arrays`]: validated `.npy` inputs.
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`], [`train_align`],
-//! [`train_lift`], [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`]; and [`bench`], the benchmarks behind `s2a bench`.
+//! [`train_lift`], [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`],
+//! [`animate`] (storyboards to animation); and [`bench`], the benchmarks behind `s2a bench`.
 
+pub mod animate;
 pub mod arrays;
 pub mod artifacts;
 pub mod bench;

@@ -134,9 +134,14 @@ pub fn third_person(verb: &str) -> String {
     }
 }
 
-/// The paper's simplified text for an action word: `"a person kicks"`.
-pub fn simplified_text(action_word: &str) -> String {
-    format!("a person {}", third_person(action_word))
+/// The paper's simplified text for an action word: `"a person kicks"`. Free text (more than
+/// one word, e.g. a storyboard's `"kicks twice"`) is taken as written: `"a person kicks twice"`.
+pub fn simplified_text(action: &str) -> String {
+    let action = action.trim();
+    match action.contains(char::is_whitespace) {
+        true => format!("a person {action}"),
+        false => format!("a person {}", third_person(action)),
+    }
 }
 
 /// Swaps the words that a left/right mirror inverts, keeping case:
@@ -243,6 +248,7 @@ mod tests {
             assert_eq!(third_person(v), s);
         }
         assert_eq!(simplified_text("kick"), "a person kicks");
+        assert_eq!(simplified_text(" kicks twice"), "a person kicks twice");
     }
 
     #[test]

@@ -84,6 +84,30 @@ pub struct Canvas {
     pub width: f32,
     /// Height in pixels.
     pub height: f32,
+    /// Pixels per picture-plane metre; [`Canvas::pixels_per_metre`] where absent.
+    #[serde(default)]
+    pub pixels_per_metre: Option<f32>,
+}
+
+/// The picture-plane height a canvas spans when it does not say: 2.5 m.
+pub const DEFAULT_CANVAS_METRES: f32 = 2.5;
+
+impl Canvas {
+    /// Pixels per metre: the given value, else the height over [`DEFAULT_CANVAS_METRES`].
+    pub fn pixels_per_metre(&self) -> f32 {
+        self.pixels_per_metre
+            .unwrap_or(self.height / DEFAULT_CANVAS_METRES)
+    }
+}
+
+/// Which clip frame the keypose is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KeyposeAt {
+    /// The first frame: the clip starts from the keypose.
+    Start,
+    /// The last frame: the clip arrives at it.
+    End,
 }
 
 /// The camera a frame was sketched through (degrees; the evaluation camera where absent).
@@ -191,12 +215,52 @@ pub struct StoryFrame {
     /// The clip's noise seed.
     #[serde(default)]
     pub seed: Option<u64>,
+    /// The keypose's frame; [`StoryFrame::keypose_at`] where absent.
+    #[serde(default)]
+    pub keypose_at: Option<KeyposeAt>,
+    /// The canvas point under which the pelvis stands on the clip's first frame; where
+    /// absent, the first point of a pelvis trajectory starting on frame 0, else the
+    /// keypose's pelvis, else the canvas centre.
+    #[serde(default)]
+    pub origin: Option<[f32; 2]>,
     /// A 3D keypose in metres, replacing the sketched one (editing loop).
     #[serde(default)]
     pub keypose_3d: Option<BTreeMap<String, [f32; 3]>>,
     /// 3D trajectories in metres, replacing sketched ones of the same joint.
     #[serde(default)]
     pub trajectories_3d: Vec<Trajectory3d>,
+}
+
+impl StoryFrame {
+    /// The keypose's frame: as given, else the end when every trajectory ends on the last
+    /// frame and one starts later than the first (the strokes lead into the keypose), else
+    /// the start.
+    pub fn keypose_at(&self) -> KeyposeAt {
+        if let Some(at) = self.keypose_at {
+            return at;
+        }
+        let spans: Vec<(usize, usize)> = self
+            .trajectories
+            .iter()
+            .filter_map(|t| t.span.range(self.frames))
+            .collect();
+        let ends = spans.iter().all(|&(_, last)| last + 1 == self.frames);
+        match ends && spans.iter().any(|&(first, _)| first > 0) {
+            true => KeyposeAt::End,
+            false => KeyposeAt::Start,
+        }
+    }
+
+    /// The canvas point of the pelvis on the clip's first frame (see [`StoryFrame::origin`]).
+    pub fn origin(&self) -> [f32; 2] {
+        let pelvis_stroke = self.trajectories.iter().find(|t| {
+            t.joint == JOINT_NAMES[0] && t.span.range(self.frames).is_some_and(|(f, _)| f == 0)
+        });
+        self.origin
+            .or_else(|| pelvis_stroke.and_then(|t| t.points.first().copied()))
+            .or_else(|| self.keypose.get(JOINT_NAMES[0]).copied())
+            .unwrap_or([self.canvas.width / 2.0, self.canvas.height / 2.0])
+    }
 }
 
 /// The index of a HumanML3D joint name.
@@ -248,6 +312,33 @@ impl StoryFrame {
         let c = self.canvas;
         if !(c.width.is_finite() && c.height.is_finite() && c.width > 0.0 && c.height > 0.0) {
             return Err(("canvas".into(), format!("{c:?}: expected a positive size")));
+        }
+        let ppm = c.pixels_per_metre();
+        if !(ppm.is_finite() && ppm > 0.0) {
+            return Err((
+                "canvas.pixels_per_metre".into(),
+                format!("{ppm}: expected a positive number"),
+            ));
+        }
+        if let Some(o) = &self.origin {
+            c.holds("origin".into(), o)?;
+        }
+        if !self.keypose.is_empty() && !self.keypose.contains_key(JOINT_NAMES[0]) {
+            return Err((
+                "keypose".into(),
+                "a keypose needs its pelvis (the other joints are read relative to it)".into(),
+            ));
+        }
+        if let Some(cam) = &self.camera {
+            let finite = [cam.pitch_deg, cam.yaw_deg, cam.scale]
+                .iter()
+                .all(|v| v.is_finite());
+            if !finite || cam.scale <= 0.0 {
+                return Err((
+                    "camera".into(),
+                    format!("{cam:?}: expected finite angles and a scale > 0"),
+                ));
+            }
         }
         if self.frames < MIN_FRAMES {
             return Err((

@@ -41,7 +41,15 @@ fn the_examples_parse_with_their_defaults() {
     let actions: Vec<&str> = board.frames.iter().map(|f| f.action.as_str()).collect();
     assert_eq!(actions, ["walk", "jump", "sit"]);
     assert_eq!(board.frames[0].frames, DEFAULT_FRAMES);
-    assert_eq!(board.frames[2].frames, 48);
+    assert_eq!(board.frames[2].frames, 44);
+    // the derived placement: the walk starts at its stroke, the jump's stroke leads into its
+    // keypose, the sit starts from its keypose; 512 px span 2.5 m
+    use data::storyboard::KeyposeAt;
+    assert_eq!(board.frames[0].origin(), [120.0, 300.0]);
+    assert_eq!(board.frames[1].origin(), board.frames[1].keypose["pelvis"]);
+    let at: Vec<KeyposeAt> = board.frames.iter().map(|f| f.keypose_at()).collect();
+    assert_eq!(at, [KeyposeAt::Start, KeyposeAt::End, KeyposeAt::Start]);
+    assert_eq!(board.frames[0].canvas.pixels_per_metre(), 512.0 / 2.5);
     assert_eq!(board.frames[0].keypose.len(), 22);
     assert_eq!(
         board.frames[1].trajectories[0].span,
@@ -144,6 +152,29 @@ fn bad_storyboards_name_the_frame_and_the_field() {
         (
             refusal(&json!({"frames": []})),
             vec!["bad.json", "at least one frame"],
+        ),
+        (
+            with(&|b| {
+                b["frames"][0]["keypose"]
+                    .as_object_mut()
+                    .unwrap()
+                    .retain(|k, _| k != "pelvis")
+            }),
+            vec!["frame 0", "keypose", "needs its pelvis"],
+        ),
+        (
+            with(&|b| {
+                b["frames"][1]["camera"] = json!({"pitch_deg": 10, "yaw_deg": 0, "scale": 0})
+            }),
+            vec!["frame 1", "camera", "scale > 0"],
+        ),
+        (
+            with(&|b| b["frames"][0]["canvas"]["pixels_per_metre"] = json!(-3)),
+            vec!["frame 0", "canvas.pixels_per_metre", "positive"],
+        ),
+        (
+            with(&|b| b["frames"][0]["origin"] = json!([-5, 10])),
+            vec!["frame 0", "origin", "off the 512×512 canvas"],
         ),
     ];
     for (message, parts) in &cases {

@@ -222,23 +222,26 @@ pub fn camera_projection(cameras: &[OrthoCamera], device: &Device) -> Tensor<3> 
     Tensor::from_data(TensorData::new(values, [cameras.len(), 3, 2]), device)
 }
 
-/// Projects joints `[B, N, 22, 3]` through `projection` `[B, 3, 2]` → `[B, N, 22, 2]`.
+/// Projects joints `[B, N, 22, 3]` through `projection` `[B, 3, C]` → `[B, N, 22, C]`.
 pub fn project(joints: Tensor<4>, projection: &Tensor<3>) -> Tensor<4> {
     let [b, n, j, _] = joints.dims();
+    let c = projection.dims()[2];
     joints
         .reshape([b, n * j, 3])
         .matmul(projection.clone())
-        .reshape([b, n, j, 2])
+        .reshape([b, n, j, c])
 }
 
-/// What guidance pulls the motions towards: the sketched 2D trajectory of each case.
+/// What guidance pulls the motions towards: the sketched 2D trajectory of each case, or
+/// (blending's `G_m`) global joint positions themselves.
 #[derive(Debug, Clone)]
 pub struct TrajectoryTarget {
-    /// `T_2D` in picture-plane metres (through the camera, scale included), `[B, N, 22, 2]`.
+    /// `T_2D` in picture-plane metres (through the camera, scale included), `[B, N, 22, 2]`;
+    /// or global positions in metres, `[B, N, 22, 3]`.
     pub points: Tensor<4>,
     /// 1 on the controlled (frame, joint) entries, `[B, N, 22]`.
     pub mask: Tensor<3>,
-    /// [`camera_projection`] of each case, `[B, 3, 2]`.
+    /// [`camera_projection`] of each case, `[B, 3, 2]`, or the identity `[B, 3, 3]`.
     pub projection: Tensor<3>,
 }
 
@@ -271,6 +274,18 @@ impl TrajectoryTarget {
             mask,
             projection,
         })
+    }
+
+    /// The target of global joint positions `points` `[B, N, 22, 3]` (metres) on `mask`
+    /// `[B, N, 22]`: `G = Σ m ‖R(D(x̂₀)) − points‖² / Σ m` per case, blending's `G_m`.
+    pub fn global(points: Tensor<4>, mask: Tensor<3>) -> Self {
+        let b = points.dims()[0];
+        let eye = Tensor::<2>::eye(3, &points.device()).unsqueeze::<3>();
+        Self {
+            projection: eye.repeat_dim(0, b),
+            points,
+            mask,
+        }
     }
 
     /// The target of case `i` alone (batch dimension 1).
@@ -571,5 +586,15 @@ mod tests {
         assert!((g(TrajectoryObjective::MaskedMean) - want).abs() < 1e-6);
         let all = (0.09 + 0.02) / (2.0 * 2.0 * 22.0 * 2.0);
         assert!((g(TrajectoryObjective::AllEntries) - all).abs() < 1e-8);
+        // the global form compares all three coordinates: a 0.2 m offset in z now counts
+        let mut moved: Vec<f32> = joints.clone().into_data().try_to_vec().unwrap();
+        moved[2] = 0.2;
+        let moved = Tensor::<4>::from_data(TensorData::new(moved, [2, 2, 22, 3]), &device);
+        let global =
+            TrajectoryTarget::global(Tensor::zeros([2, 2, 22, 3], &device), target.mask.clone());
+        let g = global
+            .objective(moved, TrajectoryObjective::MaskedMean)
+            .into_scalar::<f32>();
+        assert!((g - ((0.09 + 0.04) / 2.0 + 0.01)).abs() < 1e-6, "{g}");
     }
 }

@@ -2,6 +2,7 @@
 //! Speed targets live here, never in timed unit tests. One timer ([`timer`]) and a
 //! name → function registry ([`run`]).
 
+pub mod animate;
 pub mod control;
 pub mod eval;
 pub mod guidance;
@@ -42,6 +43,8 @@ pub enum BenchName {
     Guidance,
     /// TMR: windows scored per second (tiny, paper) and a paper-sized training step.
     Tmr,
+    /// `s2a animate` per clip and per junction on a three-frame storyboard (tiny shapes).
+    Animate,
 }
 
 impl BenchName {
@@ -60,6 +63,7 @@ impl BenchName {
             BenchName::Eval => eval::bench_eval,
             BenchName::Guidance => guidance::bench_guidance,
             BenchName::Tmr => tmr::bench_tmr,
+            BenchName::Animate => animate::bench_animate,
         }
     }
 }

@@ -1,0 +1,466 @@
+//! `s2a animate`: a storyboard (`docs/storyboard.md`) to one animation. Each frame's sketch
+//! goes through the align run's mapper and the controlled generator (guided DDIM, with
+//! inference guidance on the 2D trajectories) to a clip; a frame with 3D overrides (the
+//! editing loop) goes through the 3D path instead. Adjacent clips are then blended
+//! ([`blend`]) and the whole is exported ([`export`]): features and joints `.npy`, BVH, an
+//! animated GIF of the sketches, a contact sheet and `animation.json`.
+
+pub mod blend;
+pub mod edit;
+pub mod export;
+pub mod sketch;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use data::ConditionBatcher;
+use data::storyboard::Storyboard;
+use indicatif::{ProgressBar, ProgressStyle};
+use model::{ConditionSource, GuidanceOrder, InferenceGuidanceConfig};
+use motion::OrthoCamera;
+use serde::Serialize;
+
+use crate::artifacts::{AlignRun, CONTROL_LINK, linked_run};
+use crate::generation::{Row, conditioned_motion};
+use blend::{Blended, blend, junction_window, seam_corrected};
+use sketch::{FrameConditions, frame_conditions};
+
+/// `s2a animate` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AnimateArgs {
+    /// The storyboard JSON (`docs/storyboard.md`); with `--edit`, the edited output's own.
+    #[arg(required_unless_present = "edit")]
+    pub storyboard: Option<PathBuf>,
+    /// A `train-align` run: its mapper reads the sketches, its control run generates.
+    #[arg(long)]
+    pub align: PathBuf,
+    /// The align run's control run (checked against the align run's own link).
+    #[arg(long)]
+    pub control: Option<PathBuf>,
+    /// Output folder, written whole or not at all.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Transition frames `l` at each junction.
+    #[arg(long, default_value_t = 20)]
+    pub transition: usize,
+    /// Frames from each side of a junction in the window that is inverted (0: half the
+    /// VAE's training crop, `data.crop_max_frames`); shorter clips give all their frames.
+    #[arg(long, default_value_t = 0)]
+    pub half_window: usize,
+    /// `τ₃`, the strength of blending's L-BFGS guidance on `G_m` (the run's `[guidance]`
+    /// otherwise: iterations, history, line search).
+    #[arg(long, default_value_t = 1.0)]
+    pub blend_strength: f64,
+    /// Generate without inference guidance on the 2D trajectories.
+    #[arg(long)]
+    pub no_inference_guidance: bool,
+    /// Noise seed of frame `i` where the frame has none: `seed + i`.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The editing loop: a previous `s2a animate` output whose clip `--clip` is regenerated
+    /// from its own 3D trajectory, moved by `--move`, through the 3D path.
+    #[arg(long, conflicts_with = "storyboard", requires_all = ["clip", "moves"])]
+    pub edit: Option<PathBuf>,
+    /// The clip to edit (0-based).
+    #[arg(long)]
+    pub clip: Option<usize>,
+    /// A move `JOINT:FRAME:DX,DY,DZ` (metres, clip frame), e.g. `pelvis:20:0.3,0,0.5`;
+    /// repeatable.
+    #[arg(long = "move", value_name = "JOINT:FRAME:DX,DY,DZ")]
+    pub moves: Vec<edit::Move>,
+}
+
+/// One generated clip.
+pub struct Clip {
+    /// Its frame's conditions.
+    pub conditions: FrameConditions,
+    /// Normalised features `[N, 263]`.
+    pub features: Tensor<2>,
+    /// The noise seed.
+    pub seed: u64,
+    /// Generation time, seconds.
+    pub seconds: f64,
+}
+
+/// One blended junction.
+pub struct Junction {
+    /// The transition's frames in the animation.
+    pub frames: std::ops::Range<usize>,
+    /// The combined action text it was inverted and denoised with.
+    pub text: String,
+    /// What the blend did.
+    pub blended: Blended,
+    /// Blending time, seconds.
+    pub seconds: f64,
+}
+
+/// The animation three ways: hard cuts, linear transitions, and ours, normalised `[T, 263]`.
+pub struct Assembled {
+    /// The clips concatenated.
+    pub cut: Tensor<2>,
+    /// Transitions by linear blending.
+    pub linear: Tensor<2>,
+    /// Transitions by inversion-based blending.
+    pub blended: Tensor<2>,
+    /// First frame of each clip.
+    pub starts: Vec<usize>,
+    /// The junctions.
+    pub junctions: Vec<Junction>,
+}
+
+/// The text of the junction from `a` to `b`: `"walks and then jumps"` (free text as written).
+fn junction_text(a: &str, b: &str) -> String {
+    let verb = |s: &str| match s.trim().contains(char::is_whitespace) {
+        true => s.trim().to_string(),
+        false => data::captions::third_person(s.trim()),
+    };
+    format!("{} and then {}", verb(a), verb(b))
+}
+
+/// A progress bar of `len` items named `what`.
+fn bar(len: usize, what: &str) -> ProgressBar {
+    let template = format!("animate {{bar:30}} {{pos}}/{{len}} {what} {{per_sec}} eta {{eta}}");
+    ProgressBar::new(len as u64)
+        .with_style(ProgressStyle::with_template(&template).expect("valid template"))
+}
+
+/// The words the generator was trained on (for the free-text warning); `None` where its
+/// training split cannot be read.
+fn trained_words(run: &AlignRun) -> Option<Vec<String>> {
+    let c = &run.control.config;
+    let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, &c.reader).ok()?;
+    Some(crate::texts::action_words(&[&train]))
+}
+
+fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
+    if !AlignRun::is_align_run(align) {
+        bail!(
+            "{}: --align expects a train-align run (no {CONTROL_LINK})",
+            align.display()
+        );
+    }
+    let Some(control) = control else {
+        return Ok(());
+    };
+    let linked = linked_run(align, CONTROL_LINK)?;
+    let same = |p: &Path| p.canonicalize().unwrap_or_else(|_| p.to_path_buf());
+    if same(&linked) != same(control) {
+        bail!(
+            "--control {} is not the control run of --align {} (it links {})",
+            control.display(),
+            align.display(),
+            linked.display()
+        );
+    }
+    Ok(())
+}
+
+/// The actions of `board`'s frames and the texts of its junctions.
+pub fn texts_of(board: &Storyboard) -> (Vec<String>, Vec<String>) {
+    let actions: Vec<String> = board
+        .frames
+        .iter()
+        .map(|f| f.action.trim().to_string())
+        .collect();
+    let texts = actions
+        .windows(2)
+        .map(|w| junction_text(&w[0], &w[1]))
+        .collect();
+    (actions, texts)
+}
+
+impl AnimateArgs {
+    /// The storyboard file read (or edited).
+    fn source(&self) -> PathBuf {
+        match (&self.edit, &self.storyboard) {
+            (Some(dir), _) => dir.join("storyboard.json"),
+            (None, Some(file)) => file.clone(),
+            (None, None) => PathBuf::from("storyboard.json"),
+        }
+    }
+
+    /// The storyboard, edited for `--edit`, and the edited clip's joints before the edit.
+    fn storyboard(&self) -> Result<(Storyboard, Option<(usize, Vec<motion::Pose>)>)> {
+        let (Some(dir), Some(clip)) = (&self.edit, self.clip) else {
+            return Ok((Storyboard::read(&self.source())?, None));
+        };
+        let board = edit::edited_storyboard(dir, clip, &self.moves)?;
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("animation.json"))?)?;
+        let range = &record["clips"][clip]["frames"];
+        let (a, b) = (
+            range[0].as_u64().unwrap_or(0) as usize,
+            range[1].as_u64().unwrap_or(0) as usize,
+        );
+        let joints = motion::io::read_joints(&dir.join("animation.joints.npy"))?;
+        let before = joints.get(a..b).map(|j| (clip, j.to_vec()));
+        Ok((board, before))
+    }
+
+    /// Runs `s2a animate`.
+    pub fn run(&self) -> Result<()> {
+        let (board, before) = self.storyboard()?;
+        check_control(&self.align, self.control.as_deref())?;
+        let (actions, texts) = texts_of(&board);
+        let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
+        let run = AlignRun::load(&self.align, &words)?;
+        let mut warnings = Vec::new();
+        match trained_words(&run) {
+            Some(known) => {
+                for (i, action) in board.unknown_actions(&known) {
+                    warnings.push(format!(
+                        "frame {i}: action {action:?} is not a trained word; encoded as free text"
+                    ));
+                }
+            }
+            None => warnings.push(
+                "the control run's training split cannot be read: actions not checked".into(),
+            ),
+        }
+        let clips = self.clips(&run, &board)?;
+        warnings.extend(clips.iter().flat_map(|c| c.conditions.warnings.clone()));
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+        let assembled = self.assemble(&run, &clips, &texts)?;
+        let record = export::write(&export::Export {
+            args: self,
+            board: &board,
+            run: &run,
+            clips: &clips,
+            assembled: &assembled,
+            warnings,
+            before,
+        })?;
+        println!("{}", record.summary());
+        Ok(())
+    }
+
+    /// Inference guidance of generation from the sketches.
+    fn inference(&self, run: &AlignRun) -> InferenceGuidanceConfig {
+        let mut g = run.config.guidance.clone();
+        if self.no_inference_guidance {
+            g.order = GuidanceOrder::None;
+        }
+        g
+    }
+
+    /// One clip per storyboard frame.
+    pub fn clips(&self, run: &AlignRun, board: &Storyboard) -> Result<Vec<Clip>> {
+        let control = &run.control;
+        let device = &control.mld.device;
+        let batcher = ConditionBatcher::new(control.stats.clone());
+        let pelvis_height = control.stats.trajectory.mean[0][1];
+        let [pitch, yaw] = [
+            control.config.conditions.eval_pitch_deg,
+            control.config.conditions.eval_yaw_deg,
+        ]
+        .map(|r| 0.5 * (r[0] + r[1]));
+        let shapes = &control.config.control;
+        let max = [
+            shapes.trajectory_encoder.max_positions,
+            shapes.keypose_encoder.max_positions,
+        ]
+        .into_iter()
+        .map(|p| p.saturating_sub(1))
+        .fold(control.mld.vae.max_frames(), usize::min);
+        let w = control.mld.diffusion.guidance;
+        let wiring = model::ConditionGuidance::Separate {
+            conditions: control.config.control.condition_guidance.unwrap_or(w),
+        };
+        let progress = bar(board.frames.len(), "clips");
+        let mut clips = Vec::new();
+        for (i, frame) in board.frames.iter().enumerate() {
+            if frame.frames > max {
+                bail!(
+                    "{}: frame {i}: frames: {} is longer than the {max} frames the generator's encoders have positions for",
+                    self.source().display(),
+                    frame.frames
+                );
+            }
+            let camera = frame
+                .camera
+                .map(|c| OrthoCamera::from_degrees(c.pitch_deg, c.yaw_deg, c.scale))
+                .unwrap_or(OrthoCamera::from_degrees(pitch, yaw, 1.0));
+            let conditions = frame_conditions(frame, i, camera, pelvis_height);
+            let seed = frame.seed.unwrap_or(self.seed.wrapping_add(i as u64));
+            let started = Instant::now();
+            let mut batch = batcher_batch(&batcher, &conditions, device);
+            let given: Vec<f32> = conditions
+                .keypose_given
+                .iter()
+                .map(|&g| f32::from(u8::from(g)))
+                .collect();
+            let given = Tensor::<1>::from_data(TensorData::new(given, [motion::JOINTS]), device)
+                .reshape([1, 1, motion::JOINTS]);
+            batch.keypose_mask = batch.keypose_mask * given.clone();
+            let given4 = given.unsqueeze_dim::<4>(3);
+            batch.keypose_2d = batch.keypose_2d * given4.clone();
+            batch.keypose_3d = batch.keypose_3d * given4;
+            let has_trajectory = batch.trajectory_mask.clone().sum().into_scalar::<f32>() > 0.0;
+            let (mapper, inference) = match conditions.source {
+                ConditionSource::TwoD if has_trajectory => (Some(&run.mapper), self.inference(run)),
+                ConditionSource::TwoD => (
+                    Some(&run.mapper),
+                    InferenceGuidanceConfig {
+                        order: GuidanceOrder::None,
+                        ..Default::default()
+                    },
+                ),
+                ConditionSource::ThreeD => (
+                    None,
+                    InferenceGuidanceConfig {
+                        order: GuidanceOrder::None,
+                        ..Default::default()
+                    },
+                ),
+            };
+            let features = conditioned_motion(
+                control,
+                mapper,
+                Row::Controlled(wiring),
+                &batch,
+                seed,
+                &inference,
+            )
+            .with_context(|| {
+                format!(
+                    "{}: frame {i}: generating its clip",
+                    self.source().display()
+                )
+            })?;
+            let features = features.squeeze_dim::<2>(0);
+            clips.push(Clip {
+                conditions,
+                features,
+                seed,
+                seconds: started.elapsed().as_secs_f64(),
+            });
+            progress.inc(1);
+        }
+        progress.finish_and_clear();
+        Ok(clips)
+    }
+
+    /// The clips joined: cut, linearly blended, and blended by inversion at every junction.
+    pub fn assemble(&self, run: &AlignRun, clips: &[Clip], texts: &[String]) -> Result<Assembled> {
+        let control = &run.control;
+        let device = &control.mld.device;
+        let l = self.transition;
+        let half = match self.half_window {
+            0 => (control.config.data.crop_max_frames / 2).max(1),
+            h => h,
+        };
+        let mut guidance = run.config.guidance.clone();
+        guidance.order = GuidanceOrder::Second;
+        guidance.strength = self.blend_strength;
+        guidance.timesteps = None;
+        let first = clips
+            .first()
+            .context("a storyboard has at least one frame")?
+            .features
+            .clone();
+        let (mut cut, mut linear, mut blended) = (first.clone(), first.clone(), first);
+        let mut starts = vec![0];
+        let mut junctions = Vec::new();
+        let progress = bar(clips.len().saturating_sub(1), "junctions");
+        for (k, clip) in clips.iter().enumerate().skip(1) {
+            let started = Instant::now();
+            let start = blended.dims()[0];
+            let n = clip.features.dims()[0];
+            let h = half.min(start).min(n);
+            let window = junction_window(&blended, &clip.features, h, l)
+                .with_context(|| format!("junction {k} (frames {start} of the animation)"))?;
+            let text = control.texts.batch(&texts[k - 1..k], &[false], device)?;
+            let result = blend(control, &window, text, &guidance)?;
+            let t = window.transition.clone();
+            let original = window.features.clone().squeeze_dim::<2>(0);
+            let ours = seam_corrected(
+                &result.features.clone().squeeze_dim::<2>(0),
+                &original,
+                t.clone(),
+            );
+            let line = original.slice(s![t.clone(), ..]);
+            let (before, into) = (start - h + t.start, t.end - h);
+            let tail = clip.features.clone().slice(s![into..n, ..]);
+            let join = |whole: &Tensor<2>, middle: Tensor<2>| {
+                Tensor::cat(
+                    vec![whole.clone().slice(s![0..before, ..]), middle, tail.clone()],
+                    0,
+                )
+            };
+            blended = join(&blended, ours);
+            linear = join(&linear, line);
+            cut = Tensor::cat(vec![cut, clip.features.clone()], 0);
+            starts.push(start);
+            junctions.push(Junction {
+                frames: before..start + into,
+                text: texts[k - 1].clone(),
+                blended: result,
+                seconds: started.elapsed().as_secs_f64(),
+            });
+            progress.inc(1);
+        }
+        progress.finish_and_clear();
+        Ok(Assembled {
+            cut,
+            linear,
+            blended,
+            starts,
+            junctions,
+        })
+    }
+}
+
+/// The one-item batch of a frame's conditions.
+fn batcher_batch(
+    batcher: &ConditionBatcher,
+    c: &FrameConditions,
+    device: &Device,
+) -> data::ConditionBatch {
+    use burn::data::dataloader::batcher::Batcher;
+    batcher.batch(vec![c.item.clone()], device)
+}
+
+/// Seconds as a record field: rounded to the millisecond.
+fn seconds(s: f64) -> f64 {
+    (s * 1000.0).round() / 1000.0
+}
+
+/// Timing of one stage of the animation.
+#[derive(Debug, Clone, Serialize)]
+pub struct Timing {
+    /// Per clip, seconds.
+    pub clips_s: Vec<f64>,
+    /// Per junction, seconds.
+    pub junctions_s: Vec<f64>,
+}
+
+impl Timing {
+    fn of(clips: &[Clip], junctions: &[Junction]) -> Self {
+        Self {
+            clips_s: clips.iter().map(|c| seconds(c.seconds)).collect(),
+            junctions_s: junctions.iter().map(|j| seconds(j.seconds)).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn junction_texts_join_the_actions_in_the_third_person() {
+        assert_eq!(junction_text("walk", "jump"), "walks and then jumps");
+        assert_eq!(
+            junction_text("kicks twice", "punch"),
+            "kicks twice and then punches"
+        );
+        assert_eq!(
+            data::captions::simplified_text(&junction_text("walk", "sit")),
+            "a person walks and then sits"
+        );
+    }
+}
