@@ -62,6 +62,9 @@ enum Command {
     /// Animate a storyboard (docs/storyboard.md): one clip per frame from its sketch through
     /// the align run's mapper, blended at the junctions, exported as npy, BVH, GIF and JSON.
     Animate(experiments::animate::AnimateArgs),
+    /// Table A4: blending methods (SQUAD, linear, DoubleTake-style, ours) filling the middle
+    /// of held-out synth composites, scored by FID, AUJ and PJ against the ground truth.
+    Blending(experiments::blending::BlendingArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
@@ -101,6 +104,7 @@ fn main() -> Result<()> {
         Command::TrainRetrieval(args) => experiments::train_retrieval::run(&args),
         Command::SelectKeyposes(args) => args.run(),
         Command::Animate(args) => args.run(),
+        Command::Blending(args) => args.run(),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),
         Command::Evaluate(args) => args.run(),

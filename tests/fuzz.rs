@@ -103,8 +103,14 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
         let _ = experiments::config::ExperimentConfig::read(f);
     });
     let board = std::fs::read(repo.join("examples/storyboards/kick_punch.json")).unwrap();
+    // what parses must also become conditions without a panic
     never_panics(&d.join("board.json"), &board, cases(), |f| {
-        let _ = data::storyboard::Storyboard::read(f);
+        if let Ok(b) = data::storyboard::Storyboard::read(f) {
+            for (i, frame) in b.frames.iter().enumerate() {
+                let camera = motion::OrthoCamera::from_degrees(22.5, 37.5, 1.0);
+                let _ = experiments::animate::sketch::frame_conditions(frame, i, camera, 0.9);
+            }
+        }
     });
     let state = br#"{
   "step": 100,

@@ -211,3 +211,28 @@ fn synth_writes_the_humanml3d_layout() {
         split("train.txt") + split("val.txt")
     );
 }
+
+#[test]
+fn composites_know_where_their_second_action_starts() {
+    for clip in clips() {
+        let composite = matches!(clip.action, Action::WalkThenJump | Action::WalkThenTurn);
+        assert_eq!(clip.second_action.is_some(), composite, "{:?}", clip.action);
+        let Some(s) = clip.second_action else {
+            continue;
+        };
+        assert!(
+            s > 10 && s + 1 < clip.joints.len(),
+            "{:?}: {s} of {}",
+            clip.action,
+            clip.joints.len()
+        );
+        // the walk moves the pelvis forward before s; a jump lifts it, a turn spins the hips after
+        let pelvis = |t: usize| clip.joints[t][0];
+        let walked = norm(sub(pelvis(s), pelvis(0)));
+        assert!(
+            walked > 0.5,
+            "{:?}: walked {walked} m before frame {s}",
+            clip.action
+        );
+    }
+}

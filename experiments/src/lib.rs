@@ -18,12 +18,13 @@
 //!
 //! Stages (one `s2a` command each): [`train_vae`], [`train_mld`], [`train_control`], [`train_align`],
 //! [`train_lift`], [`train_evaluator`], [`sample`], [`diagnose`], [`metrics`], [`evaluate`], [`tables`],
-//! [`animate`] (storyboards to animation); and [`bench`], the benchmarks behind `s2a bench`.
+//! [`animate`] (storyboards to animation), [`blending`] (Table A4); and [`bench`], the benchmarks behind `s2a bench`.
 
 pub mod animate;
 pub mod arrays;
 pub mod artifacts;
 pub mod bench;
+pub mod blending;
 pub mod columns;
 pub mod comparison;
 pub mod config;

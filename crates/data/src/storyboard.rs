@@ -19,6 +19,9 @@ use serde::{Deserialize, Serialize};
 /// The shortest clip a frame may ask for.
 pub const MIN_FRAMES: usize = 16;
 
+/// The longest clip a frame may ask for (100 s at 20 fps; generators allow far fewer).
+pub const MAX_FRAMES: usize = 2000;
+
 /// A clip's length when the frame does not say (the paper's `N`).
 pub const DEFAULT_FRAMES: usize = 40;
 
@@ -340,10 +343,13 @@ impl StoryFrame {
                 ));
             }
         }
-        if self.frames < MIN_FRAMES {
+        if !(MIN_FRAMES..=MAX_FRAMES).contains(&self.frames) {
             return Err((
                 "frames".into(),
-                format!("{}: a clip has at least {MIN_FRAMES} frames", self.frames),
+                format!(
+                    "{}: a clip has at least {MIN_FRAMES} frames and at most {MAX_FRAMES}",
+                    self.frames
+                ),
             ));
         }
         for (name, p) in &self.keypose {

@@ -6,6 +6,7 @@
 //! - [`recover`]: `recover_from_ric` / `recover_from_rot` (features → joints);
 //! - [`mirror`]: left/right mirroring; [`stats`]: Mean/Std as the dataset computes them;
 //! - [`camera`]: the orthographic storyboard camera; [`bvh`]: BVH export;
+//! - [`interpolate`]: slerp and SQUAD of joint rotations across a gap;
 //! - [`io`]: `.npy` reading and writing, atomic file replacement.
 //!
 //! The official code's quirks are reproduced on purpose and documented where they live
@@ -18,6 +19,7 @@ pub mod camera;
 pub mod error;
 pub mod features;
 pub mod filter;
+pub mod interpolate;
 pub mod io;
 pub mod mirror;
 pub mod quat;

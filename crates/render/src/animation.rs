@@ -80,8 +80,8 @@ where
             SKETCH.stroke_width(4),
         ))?;
     }
-    for j in 1..JOINTS {
-        let parent = PARENTS[j] as usize;
+    for (j, &parent) in PARENTS.iter().enumerate().skip(1) {
+        let parent = parent as usize;
         if let (Some(a), Some(b)) = (f.sketch.keypose[parent], f.sketch.keypose[j]) {
             root.draw(&PathElement::new(
                 vec![px(a), px(b)],
@@ -89,8 +89,8 @@ where
             ))?;
         }
     }
-    for j in 1..JOINTS {
-        let parent = PARENTS[j] as usize;
+    for (j, &parent) in PARENTS.iter().enumerate().skip(1) {
+        let parent = parent as usize;
         let style = colour(j).stroke_width(3);
         root.draw(&PathElement::new(
             vec![px(f.pose[parent]), px(f.pose[j])],

@@ -345,6 +345,24 @@ impl Action {
     }
 }
 
+impl Action {
+    /// For a composite, the frame its second action starts on when generated from `rng` in
+    /// this state (the first action's length); `None` for a single action.
+    pub fn second_action_frame(
+        self,
+        body: &Body,
+        rng: &mut ChaCha8Rng,
+        start: Start,
+    ) -> Option<usize> {
+        match self {
+            Action::WalkThenJump | Action::WalkThenTurn => {
+                Some(walk(body, rng, start, 1.0).frames.len())
+            }
+            _ => None,
+        }
+    }
+}
+
 fn chain(first: Segment, next: impl FnOnce(Start) -> Segment) -> Segment {
     let second = next(first.end);
     let mut frames = first.frames;

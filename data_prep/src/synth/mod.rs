@@ -63,6 +63,8 @@ pub struct Clip {
     /// Ground-truth key frame and the action's window `[start, end)`, in frames; both lie within
     /// the first `T − 1` frames, the ones `prepare` turns into features.
     pub key: (usize, (usize, usize)),
+    /// For a composite (walk then jump, walk then turn), the frame its second action starts on.
+    pub second_action: Option<usize>,
 }
 
 /// Generates clip `index` of the set seeded by `seed`: action `ACTIONS[index % 19]`, all random
@@ -78,6 +80,7 @@ pub fn generate(seed: u64, index: usize) -> Clip {
     };
     let side = action.sided().then(|| rng.random_range(0..2usize));
     let body = Body::new(body_size);
+    let second_action = action.second_action_frame(&body, &mut rng.clone(), start);
     let mut segment = action.generate(&body, &mut rng, start, side.unwrap_or(1));
     segment.frames.truncate(FRAME_RANGE.1);
     let last = *segment.frames.last().expect("every action makes frames");
@@ -103,6 +106,7 @@ pub fn generate(seed: u64, index: usize) -> Clip {
         planted,
         params: segment.params,
         key,
+        second_action: second_action.filter(|&f| f + 1 < segment.frames.len()),
     }
 }
 

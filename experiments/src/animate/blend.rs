@@ -6,8 +6,9 @@
 //! L-BFGS guidance on `G_m`, the global-joint agreement with both clips outside the
 //! transition. The transition frames of the result replace the linear blend, with the
 //! decoded motion's offset from the clips at the transition's two edges taken out (linearly
-//! across it, in feature space), so that it starts and ends where the clips are; the clips
-//! outside it are kept as generated (the residual of `G_m` there says how far a whole-window
+//! across it, in feature space) and a `sin²` fade from the linear blend at both edges, so
+//! that it starts and ends where the clips are ([`seam_corrected`]); the clips outside it
+//! are kept as generated (the residual of `G_m` there says how far a whole-window
 //! paste, the paper's, would move them).
 
 use std::ops::Range;
@@ -76,7 +77,10 @@ pub fn junction_window(
 }
 
 /// The transition frames of `decoded` `[W, 263]` with its offset from `original` `[W, 263]`
-/// at the frames just outside `transition` removed, linearly across it: `[l, 263]`.
+/// at the frames just outside `transition` removed, linearly across it, and faded in from
+/// `original`'s (the linear blend's) with weight `sin²(π t)`, `t = (i + 1)/(l + 1)`: the
+/// result starts and ends on the linear blend, which continues the clips, and is the decoded
+/// motion in the middle. `[l, 263]`.
 pub fn seam_corrected(
     decoded: &Tensor<2>,
     original: &Tensor<2>,
@@ -92,9 +96,15 @@ pub fn seam_corrected(
         .map(|i| {
             let t = (i + 1) as f64 / (l + 1) as f64;
             let f = a + i;
-            decoded.clone().slice(s![f..f + 1, ..])
+            let corrected = decoded.clone().slice(s![f..f + 1, ..])
                 - before.clone().mul_scalar(1.0 - t)
-                - after.clone().mul_scalar(t)
+                - after.clone().mul_scalar(t);
+            let weight = (std::f64::consts::PI * t).sin().powi(2);
+            corrected.mul_scalar(weight)
+                + original
+                    .clone()
+                    .slice(s![f..f + 1, ..])
+                    .mul_scalar(1.0 - weight)
         })
         .collect();
     Tensor::cat(rows, 0)
@@ -196,6 +206,60 @@ pub fn blend(
     })
 }
 
+/// The DoubleTake-style second take (Shafir et al. 2023, as Table A4's baseline): `window`'s
+/// VAE latent noised afresh to the DDIM step `from` (of the run's steps) with noise seeded by
+/// `seed`, then denoised from there with classifier-free guidance on `text` `[1, D]`; no
+/// inversion and no `G_m`. Normalised features `[1, W, 263]`.
+pub fn second_take(
+    run: &ControlRun,
+    window: &Window,
+    text: Tensor<2>,
+    from: usize,
+    seed: u64,
+) -> Result<Tensor<3>> {
+    let mld = &run.mld;
+    let device = &mld.device;
+    let w = window.features.dims()[1];
+    let mask = Tensor::<2>::ones([1, w], device);
+    let latents = LatentMap {
+        draw: TrainLatent::Mean,
+        ..mld.diffusion.latents()
+    };
+    let z0 = latents.to_diffusion(mld.vae.encode(window.features.clone(), mask.clone()));
+    let config = &mld.diffusion;
+    let ddim = Ddim::new(
+        config.schedule(),
+        config.sample_steps,
+        config.steps_offset,
+        0.0,
+    );
+    let len = ddim.timesteps.len();
+    if from >= len {
+        bail!("second take: step {from} of {len} DDIM steps");
+    }
+    device.seed(seed);
+    let noise = Tensor::<3>::random(
+        z0.dims(),
+        burn::tensor::Distribution::Normal(0.0, 1.0),
+        device,
+    );
+    let z_t = ddim.schedule.add_noise(z0, noise, &[ddim.timesteps[from]]);
+    let cfg = Guidance::Text {
+        denoiser: &run.model.base,
+        w: config.text_scale(),
+    };
+    let mut eps = GuidedEps::new(cfg, &ddim.schedule, text, run.texts.empty(device));
+    let z0 = run_steps(
+        &ddim,
+        &mut eps,
+        z_t,
+        from..len,
+        Direction::Denoise,
+        &mut NoHook,
+    )?;
+    Ok(mld.vae.decode(latents.to_vae(z0), mask))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -222,7 +286,8 @@ mod tests {
         }
         assert!(junction_window(&ramp(1.0, 10), &ramp(5.0, 25), 20, 6).is_err());
         // a decode 2 above the window before the transition and 4 above after it is brought
-        // back onto the clips at both edges, keeping its own shape inside
+        // back onto the clips at both edges, keeping its own shape inside, and faded in from
+        // the linear blend at the edges (weight sin²(π t))
         let original = w.features.clone().squeeze_dim::<2>(0);
         let mut shifted: Vec<f32> = original.clone().into_data().try_to_vec().unwrap();
         for (f, row) in shifted.chunks_mut(263).enumerate() {
@@ -244,8 +309,10 @@ mod tests {
         for (i, (f, l)) in fixed.iter().zip(&line).enumerate() {
             // the decode is the line plus a step of 2 at frame 20 (index 3), minus the ramp of offsets
             let t = (i + 1) as f32 / 7.0;
-            let want = l + if i < 3 { 2.0 } else { 4.0 } + if i == 2 { 0.5 } else { 0.0 }
+            let corrected = l + if i < 3 { 2.0 } else { 4.0 } + if i == 2 { 0.5 } else { 0.0 }
                 - (2.0 * (1.0 - t) + 4.0 * t);
+            let weight = (std::f32::consts::PI * t).sin().powi(2);
+            let want = weight * corrected + (1.0 - weight) * l;
             assert!((f - want).abs() < 1e-5, "{fixed:?} vs line {line:?}");
         }
         assert!(junction_window(&ramp(1.0, 30), &ramp(5.0, 25), 20, 40).is_err());

@@ -16,7 +16,7 @@ use data::storyboard::{Span, Storyboard, Trajectory3d, joint_index};
 use motion::skeleton::{JOINT_NAMES, JOINTS, Pose};
 
 /// Width of a move's falloff, frames.
-pub const FALLOFF_FRAMES: f32 = 4.0;
+pub const FALLOFF_FRAMES: f32 = 8.0;
 
 /// One move: a joint's generated position at a clip frame displaced by `offset` metres.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,8 +75,8 @@ pub fn moved_path(path: &[[f32; 3]], joint: usize, moves: &[Move]) -> Vec<[f32; 
             for m in moves.iter().filter(|m| m.joint == joint) {
                 let d = (f as f32 - m.frame as f32) / FALLOFF_FRAMES;
                 let w = (-0.5 * d * d).exp();
-                for c in 0..3 {
-                    q[c] += w * m.offset[c];
+                for (v, d) in q.iter_mut().zip(m.offset) {
+                    *v += w * d;
                 }
             }
             q
@@ -85,8 +85,13 @@ pub fn moved_path(path: &[[f32; 3]], joint: usize, moves: &[Move]) -> Vec<[f32; 
 }
 
 /// The storyboard of `dir` (a finished `s2a animate` output) with clip `clip` set up for the
-/// 3D path: its generated paths moved by `moves`, its generated keypose.
-pub fn edited_storyboard(dir: &Path, clip: usize, moves: &[Move]) -> Result<Storyboard> {
+/// 3D path: its generated paths moved by `moves`, its generated keypose; and the clip's
+/// joints before the edit, in its canonical frame.
+pub fn edited_storyboard(
+    dir: &Path,
+    clip: usize,
+    moves: &[Move],
+) -> Result<(Storyboard, Vec<Pose>)> {
     let board_file = dir.join("storyboard.json");
     let mut board = Storyboard::read(&board_file)?;
     let record: serde_json::Value = serde_json::from_str(
@@ -159,7 +164,7 @@ pub fn edited_storyboard(dir: &Path, clip: usize, moves: &[Move]) -> Result<Stor
             })
             .collect(),
     );
-    Ok(board)
+    Ok((board, joints))
 }
 
 #[cfg(test)]
@@ -187,14 +192,15 @@ mod tests {
             assert!(bad.parse::<Move>().is_err(), "{bad}");
         }
         let path = vec![[0.0f32; 3]; 30];
-        let moved = moved_path(&path, 0, &[m.clone()]);
+        let moved = moved_path(&path, 0, std::slice::from_ref(&m));
         assert_eq!(moved[10], [0.5, 0.0, -0.25]);
+        // one σ (8 frames) away: e^(−1/2) of the offset; far away: almost nothing
         assert!(
-            moved[14][0] > 0.25 && moved[14][0] < 0.35,
+            (moved[18][0] - 0.5 * (-0.5f32).exp()).abs() < 1e-6,
             "{:?}",
-            moved[14]
+            moved[18]
         );
-        assert!(moved[29][0] < 1e-4);
+        assert!(moved[29][0] < 0.05 && moved[0][0] > 0.05);
         assert_eq!(moved_path(&path, 15, &[m]), path, "other joints stay");
     }
 }

@@ -37,8 +37,9 @@ pub struct Export<'a> {
     pub assembled: &'a Assembled,
     /// Warnings given.
     pub warnings: Vec<String>,
-    /// The editing loop: the edited clip and its joints before the edit.
-    pub before: Option<(usize, Vec<Pose>)>,
+    /// The editing loop: the edited clip and its joints before the edit, in its canonical
+    /// frame.
+    pub before: Option<super::EditedClip>,
 }
 
 /// Peak jerk around a junction, three ways: the maximum over its frames of the largest
@@ -85,6 +86,8 @@ pub struct JunctionRecord {
     pub outside_change_m: f64,
     /// Peak jerk around the transition (its frames ± 5).
     pub peak_jerk: JunctionJerk,
+    /// Mean joint distance between the blended and the linear transition, m.
+    pub from_linear_m: f64,
 }
 
 /// `animation.json`.
@@ -191,6 +194,12 @@ fn distance(a: &Pose, b: &Pose) -> [f64; JOINTS] {
     std::array::from_fn(|j| f64::from(motion::quat::norm(motion::quat::sub(a[j], b[j]))))
 }
 
+/// Mean per-joint distance of two motions of equal length, m.
+fn mean_distance(a: &[Pose], b: &[Pose]) -> f64 {
+    let d: Vec<f64> = a.iter().zip(b).flat_map(|(p, q)| distance(p, q)).collect();
+    d.iter().sum::<f64>() / d.len().max(1) as f64
+}
+
 /// Writes every file of `e` and returns its record.
 pub fn write(e: &Export) -> Result<AnimationRecord> {
     let out = &e.args.out;
@@ -247,14 +256,13 @@ fn write_files(e: &Export, dir: &Path) -> Result<AnimationRecord> {
     let flat: Vec<f32> = joints.iter().flatten().flatten().copied().collect();
     motion::io::write_npy(&dir.join("animation.joints.npy"), &[t, JOINTS, 3], &flat)?;
     motion::io::write_atomic(&dir.join("animation.bvh"), fit.text(FPS).as_bytes())?;
-    let moved: Vec<f64> = joints
+    let moved = joints
         .iter()
         .zip(&generated)
-        .flat_map(|(a, b)| distance(a, b))
-        .collect();
+        .flat_map(|(a, b)| distance(a, b));
     let bvh_fit_m = [
-        moved.iter().sum::<f64>() / moved.len().max(1) as f64,
-        moved.iter().copied().fold(0.0, f64::max),
+        mean_distance(&joints, &generated),
+        moved.fold(0.0, f64::max),
     ];
     let ends: Vec<usize> = a.starts.iter().skip(1).copied().chain([t]).collect();
     write_gif(e, dir, &ends, (&generated, &joints))?;
@@ -269,17 +277,7 @@ fn write_files(e: &Export, dir: &Path) -> Result<AnimationRecord> {
         .collect();
     render::filmstrip(&sheet, 8, &dir.join("animation_sheet.png"))?;
     if let Some((k, before)) = &e.before {
-        let rows = [
-            FilmstripRow {
-                label: format!("clip {k} before"),
-                joints: before.clone(),
-            },
-            FilmstripRow {
-                label: format!("clip {k} edited"),
-                joints: joints[a.starts[*k]..ends[*k]].to_vec(),
-            },
-        ];
-        render::filmstrip(&rows, 8, &dir.join("edit.png"))?;
+        write_edit_picture(e, dir, *k, before, &ends)?;
     }
     let (cut, linear) = (joints_of(run, &a.cut)?, joints_of(run, &a.linear)?);
     let junctions = a
@@ -295,6 +293,7 @@ fn write_files(e: &Export, dir: &Path) -> Result<AnimationRecord> {
                 linear: peak_jerk(&linear, j.frames.clone()),
                 blended: peak_jerk(&generated, j.frames.clone()),
             },
+            from_linear_m: mean_distance(&generated[j.frames.clone()], &linear[j.frames.clone()]),
         })
         .collect();
     let clips = e
@@ -339,6 +338,50 @@ fn write_files(e: &Export, dir: &Path) -> Result<AnimationRecord> {
     let board = serde_json::to_string_pretty(e.board)?;
     motion::io::write_atomic(&dir.join("storyboard.json"), board.as_bytes())?;
     Ok(record)
+}
+
+/// `edit.png`: clip `k` before and after the edit, in its canonical frame, with the edited
+/// 3D trajectories drawn over both.
+fn write_edit_picture(
+    e: &Export,
+    dir: &Path,
+    k: usize,
+    before: &[Pose],
+    ends: &[usize],
+) -> Result<()> {
+    let a = e.assembled;
+    let after = joints_of(
+        e.run,
+        &a.blended.clone().slice(s![a.starts[k]..ends[k], ..]),
+    )?;
+    let frame = &e.board.frames[k];
+    let condition: Vec<(usize, usize, [f32; 3])> = frame
+        .trajectories_3d
+        .iter()
+        .filter_map(|t| {
+            Some((
+                data::storyboard::joint_index(&t.joint)?,
+                t.span.range(frame.frames)?.0,
+                &t.points,
+            ))
+        })
+        .flat_map(|(j, first, points)| {
+            points
+                .iter()
+                .enumerate()
+                .map(move |(i, &p)| (j, first + i, p))
+        })
+        .collect();
+    let panel = |title: String, motion: Vec<Pose>| render::OverlayPanel {
+        title,
+        motion,
+        condition: condition.clone(),
+    };
+    let row = vec![
+        panel(format!("clip {k} before"), before.to_vec()),
+        panel(format!("clip {k} edited"), after),
+    ];
+    render::trajectory_overlay(&[row], 6, &dir.join("edit.png"))
 }
 
 /// The GIF's longer side, pixels.

@@ -72,6 +72,9 @@ pub struct AnimateArgs {
     pub moves: Vec<edit::Move>,
 }
 
+/// The editing loop's clip and its joints before the edit, in its canonical frame.
+pub type EditedClip = (usize, Vec<motion::Pose>);
+
 /// One generated clip.
 pub struct Clip {
     /// Its frame's conditions.
@@ -181,22 +184,14 @@ impl AnimateArgs {
         }
     }
 
-    /// The storyboard, edited for `--edit`, and the edited clip's joints before the edit.
-    fn storyboard(&self) -> Result<(Storyboard, Option<(usize, Vec<motion::Pose>)>)> {
+    /// The storyboard, edited for `--edit`, and the edited clip's joints before the edit (in
+    /// its canonical frame).
+    fn storyboard(&self) -> Result<(Storyboard, Option<EditedClip>)> {
         let (Some(dir), Some(clip)) = (&self.edit, self.clip) else {
             return Ok((Storyboard::read(&self.source())?, None));
         };
-        let board = edit::edited_storyboard(dir, clip, &self.moves)?;
-        let record: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("animation.json"))?)?;
-        let range = &record["clips"][clip]["frames"];
-        let (a, b) = (
-            range[0].as_u64().unwrap_or(0) as usize,
-            range[1].as_u64().unwrap_or(0) as usize,
-        );
-        let joints = motion::io::read_joints(&dir.join("animation.joints.npy"))?;
-        let before = joints.get(a..b).map(|j| (clip, j.to_vec()));
-        Ok((board, before))
+        let (board, before) = edit::edited_storyboard(dir, clip, &self.moves)?;
+        Ok((board, Some((clip, before))))
     }
 
     /// Runs `s2a animate`.
