@@ -9,7 +9,8 @@
 # and score the generator on the test split (Average protocol) with its trajectory-overlay picture;
 # then train the mapper's 2D encoders against the frozen generator (train-align) and score the
 # generation from the test cases' 2D views (without inference guidance: scripts/table_a3.sh
-# scores it with), with the sketch-overlay picture.
+# scores it with), with the sketch-overlay picture; and animate the example storyboard
+# walk → jump → sit (s2a animate: npy, BVH, GIF, contact sheet).
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,3 +33,5 @@ cargo build --release --locked -p s2a
 ./target/release/s2a evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"
 ./target/release/s2a train-align --config configs/tiny.toml --data "$OUT" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-align" --resume
 ./target/release/s2a evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator" --inference-guidance none
+# a three-frame storyboard animated end to end (README, "Storyboards to animation")
+./target/release/s2a animate examples/storyboards/walk_jump_sit.json --align "$RUNS/tiny-align" --out "$RUNS/animate-walk_jump_sit"

@@ -94,6 +94,11 @@ stage "Table A2 (scripts/table_a2.sh)" scripts/table_a2.sh "$DATA" "$RUNS"
 stage "Table A3 (scripts/table_a3.sh)" a3
 stage "Lift-and-Control (train-lift, evaluate)" lift
 stage "Motion Retrieval (train-tmr, train-retrieval, evaluate)" retrieval
+blending() {
+  $S2A blending --align "$RUNS/tiny-align" --evaluator "$RUNS/tiny-evaluator" --out "$RUNS/table-a4" > /dev/null
+  cp "$RUNS/table-a4/table_a4.md" docs/table_a4_tiny.md
+}
+stage "Table A4 (s2a blending)" blending
 DOC="${DOC:-docs/tables_tiny.md}"
 {
   echo "# Every table on the embedded data"
@@ -105,7 +110,7 @@ DOC="${DOC:-docs/tables_tiny.md}"
   $S2A tables --table 1 --out "$FIRST/table_1.md" "$FIRST/tiny-retrieval" "$FIRST/tiny-lift" "$FIRST/tiny-control-direct" "$FIRST/tiny-align" | sed 's/^### /## /'
   echo
   # each table's own page, its headings one level down
-  for page in docs/table2_columns_tiny.md docs/table_a2_tiny.md docs/table_a3_tiny.md; do
+  for page in docs/table2_columns_tiny.md docs/table_a2_tiny.md docs/table_a3_tiny.md docs/table_a4_tiny.md; do
     sed 's/^#/##/' "$page"
     echo
   done

@@ -760,6 +760,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     );
     let retrieval = motion_retrieval(dir.path(), &config, root_s, &align);
     animate_storyboards(dir.path(), &align);
+    blending_table(dir.path(), &align, &evaluator);
     let runs = Table1Runs {
         align: &align,
         direct: &direct,
@@ -1772,4 +1773,59 @@ fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
     std::fs::write(&broken, "{\"frames\": [\n  {\"action\": NaN}]}").unwrap();
     let e = failure(animate(&broken, &dir.join("bad_animation"), &[]));
     assert!(e.contains("broken.json:2:"), "{e}");
+}
+
+/// `s2a blending` on the micro runs: Table A4's five rows on held-out composites, finite, the
+/// interpolations without jerk inside the gap, and bad settings named.
+fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &std::path::Path) {
+    let out = dir.join("table_a4");
+    let run = |half: &str, gap: &str| {
+        s2a(&[
+            "blending",
+            "--align",
+            align.to_str().unwrap(),
+            "--evaluator",
+            evaluator.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--cases",
+            "3",
+            "--half",
+            half,
+            "--gap",
+            gap,
+            "--bootstrap",
+            "5",
+        ])
+    };
+    assert_ok(&run("10", "8"));
+    let md = std::fs::read_to_string(out.join("table_a4.md")).unwrap();
+    for row in [
+        "| Ground truth |",
+        "| SQUAD |",
+        "| Linear |",
+        "| DoubleTake-style |",
+        "| Ours |",
+    ] {
+        assert!(md.contains(row), "{md}");
+    }
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table_a4.json")).unwrap()).unwrap();
+    for r in rows.as_array().unwrap() {
+        for key in ["fid", "auj", "pj"] {
+            assert!(r[key]["value"].as_f64().unwrap().is_finite(), "{r}");
+        }
+    }
+    assert!(
+        rows[0]["fid"]["value"].as_f64().unwrap().abs() < 1e-6,
+        "the truth against itself"
+    );
+    assert!(
+        rows[2]["pj"]["value"].as_f64().unwrap() < 1e-3,
+        "a linear blend has no jerk inside the gap"
+    );
+    let e = failure(run("30", "8"));
+    assert!(e.contains("longer than the VAE's"), "{e}");
+    let e = failure(run("10", "2"));
+    assert!(e.contains("--gap 2"), "{e}");
 }

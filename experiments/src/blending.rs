@@ -16,8 +16,9 @@
 //!
 //! The two diffusion rows paste their transition with the same seam correction. Each filled
 //! window is scored against the ground-truth windows: FID of the T2M evaluator's motion
-//! embeddings, AUJ and PJ of the jerk around the transition (`eval::jerk`, reference: the
-//! ground truth's mean jerk), with 95 % bootstrap intervals over the cases.
+//! embeddings of the whole windows, AUJ and PJ of the jerk over the filled frames, the
+//! transition region (`eval::jerk`; AUJ's reference is the ground truth's mean jerk there; a
+//! PJ near the ground truth's is better), with 95 % bootstrap intervals over the cases.
 
 use std::path::PathBuf;
 
@@ -37,9 +38,6 @@ use crate::animate::blend::{Window, blend, junction_window, seam_corrected, seco
 use crate::artifacts::AlignRun;
 use crate::evaluator::Evaluator;
 
-/// Frames on each side of the second action's start.
-const HALF: usize = 20;
-
 /// `s2a blending` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BlendingArgs {
@@ -55,12 +53,15 @@ pub struct BlendingArgs {
     /// Composites per kind (walk then jump, walk then turn).
     #[arg(long, default_value_t = 60)]
     pub cases: usize,
-    /// `synth` seed of the held-out composites (the embedded data uses 1).
+    /// `synth` seed of the held-out composites (the embedded data of `scripts/main.sh` uses 0).
     #[arg(long, default_value_t = 2024)]
     pub seed: u64,
     /// Frames filled (the paper masks 20).
     #[arg(long, default_value_t = 20)]
     pub gap: usize,
+    /// Frames of each window on each side of the second action's start.
+    #[arg(long, default_value_t = 20)]
+    pub half: usize,
     /// `τ₃` of our blending.
     #[arg(long, default_value_t = 1.0)]
     pub blend_strength: f64,
@@ -74,7 +75,7 @@ pub struct BlendingArgs {
 
 /// One held-out case.
 struct Case {
-    /// Its window's features, unnormalised, `[2 · HALF]` rows.
+    /// Its window's features, unnormalised, `[2 · half]` rows.
     features: Vec<FeatureRow>,
     /// The combined words.
     text: String,
@@ -102,16 +103,22 @@ pub struct BlendingRow {
     pub auj: Interval,
     /// Peak jerk.
     pub pj: Interval,
+    /// The mean jerk curve over the filled frames, m/frame³.
+    pub curve: Vec<f64>,
 }
 
-/// The held-out composites of `seed`: `per_kind` of each, with windows inside their clips.
-fn cases(seed: u64, per_kind: usize) -> Result<Vec<Case>> {
+/// The composites and their combined words.
+const KINDS: [(Action, &str); 2] = [
+    (Action::WalkThenJump, "walks and then jumps"),
+    (Action::WalkThenTurn, "walks and then turns"),
+];
+
+/// The held-out composites of `seed`: `per_kind` of each, with `half` frames on both sides
+/// of the second action's start inside their clips.
+fn cases(seed: u64, per_kind: usize, half: usize) -> Result<Vec<Case>> {
     let skeleton = Skeleton::default();
     let mut out = Vec::new();
-    for (kind, text) in [
-        (Action::WalkThenJump, "walks and then jumps"),
-        (Action::WalkThenTurn, "walks and then turns"),
-    ] {
+    for (kind, text) in KINDS {
         let slot = ACTIONS
             .iter()
             .position(|&a| a == kind)
@@ -126,11 +133,11 @@ fn cases(seed: u64, per_kind: usize) -> Result<Vec<Case>> {
                 continue;
             };
             let features = process_file(&clip.joints, &skeleton, FEET_THRESHOLD)?;
-            if s < HALF || s + HALF > features.len() {
+            if s < half || s + half > features.len() {
                 continue;
             }
             out.push(Case {
-                features: features[s - HALF..s + HALF].to_vec(),
+                features: features[s - half..s + half].to_vec(),
                 text: text.into(),
             });
             found += 1;
@@ -138,7 +145,7 @@ fn cases(seed: u64, per_kind: usize) -> Result<Vec<Case>> {
         if found < per_kind {
             bail!(
                 "only {found} of {per_kind} {kind:?} composites of seed {seed} hold a {}-frame window",
-                2 * HALF
+                2 * half
             );
         }
     }
@@ -189,13 +196,25 @@ fn bootstrap(
 impl BlendingArgs {
     /// Runs `s2a blending`.
     pub fn run(&self) -> Result<()> {
-        if self.gap < 2 || self.gap / 2 + 2 > HALF {
-            bail!("--gap {}: expected 2..={} frames", self.gap, 2 * (HALF - 2));
+        if self.half < 4 || self.gap < 4 || self.gap / 2 + 2 > self.half {
+            bail!(
+                "--gap {} with --half {}: expected --half ≥ 4 and a gap of 4..=2·(half − 2) frames",
+                self.gap,
+                self.half
+            );
         }
-        let cases = cases(self.seed, self.cases)?;
-        let texts: Vec<String> = cases.iter().map(|c| c.text.clone()).collect();
+        let texts: Vec<String> = KINDS.iter().map(|(_, t)| t.to_string()).collect();
         let run = AlignRun::load(&self.align, &texts)?;
         let device = run.control.mld.device.clone();
+        let max = run.control.mld.vae.max_frames();
+        if 2 * self.half > max {
+            bail!(
+                "--half {}: a {}-frame window is longer than the VAE's {max} positions",
+                self.half,
+                2 * self.half
+            );
+        }
+        let cases = cases(self.seed, self.cases, self.half)?;
         let evaluator = Evaluator::load(&self.evaluator, self.glove.as_deref(), &device)?;
         let methods = [
             "Ground truth",
@@ -220,7 +239,7 @@ impl BlendingArgs {
         self.write(&rows, cases.len())
     }
 
-    /// The case's window five ways, joints `[2 · HALF]`: ground truth, SQUAD, linear,
+    /// The case's window five ways, joints `[2 · half]`: ground truth, SQUAD, linear,
     /// DoubleTake-style, ours.
     fn fill(&self, run: &AlignRun, case: &Case, index: u64) -> Result<Vec<Vec<Pose>>> {
         let control = &run.control;
@@ -228,12 +247,15 @@ impl BlendingArgs {
         let device = &control.mld.device;
         let flat: Vec<f32> = case.features.iter().flatten().copied().collect();
         let raw = Tensor::<3>::from_data(
-            TensorData::new(flat, [1, 2 * HALF, motion::FEATURE_DIM]),
+            TensorData::new(flat, [1, 2 * self.half, motion::FEATURE_DIM]),
             device,
         );
         let x = ((raw - norm.mean.clone()) / norm.std.clone()).squeeze_dim::<2>(0);
-        let (first, second) = (x.clone().slice(s![0..HALF, ..]), x.slice(s![HALF.., ..]));
-        let window = junction_window(&first, &second, HALF, self.gap)?;
+        let (first, second) = (
+            x.clone().slice(s![0..self.half, ..]),
+            x.slice(s![self.half.., ..]),
+        );
+        let window = junction_window(&first, &second, self.half, self.gap)?;
         let gt = recover_from_ric(&case.features);
         let transition = window.transition.clone();
         let squad = fill_gap(
@@ -307,7 +329,13 @@ impl BlendingArgs {
             .iter()
             .map(|f| evaluator.embed_motions(&f.iter().map(Vec::as_slice).collect::<Vec<_>>(), 64))
             .collect::<Result<_>>()?;
-        let gt_curves: Vec<f64> = motions[0].iter().flat_map(|j| jerk_curve(j)).collect();
+        // the jerk is read on the filled frames, the paper's transition region
+        let lo = self.half - self.gap / 2;
+        let around = lo..lo + self.gap;
+        let gt_curves: Vec<f64> = motions[0]
+            .iter()
+            .flat_map(|j| jerk_curve(&j[around.clone()]))
+            .collect();
         let reference = gt_curves.iter().sum::<f64>() / gt_curves.len().max(1) as f64;
         let n = motions[0].len();
         methods
@@ -324,17 +352,22 @@ impl BlendingArgs {
                     )?)
                 })?;
                 let jerk = |idx: &[usize]| -> Result<eval::jerk::TransitionJerk> {
-                    let windows: Vec<&[Pose]> =
-                        idx.iter().map(|&i| motions[k][i].as_slice()).collect();
+                    let windows: Vec<&[Pose]> = idx
+                        .iter()
+                        .map(|&i| &motions[k][i][around.clone()])
+                        .collect();
                     Ok(transition_jerk(&windows, reference)?)
                 };
                 let auj = bootstrap(n, self.bootstrap, self.seed + 1, |idx| Ok(jerk(idx)?.auj))?;
                 let pj = bootstrap(n, self.bootstrap, self.seed + 2, |idx| Ok(jerk(idx)?.pj))?;
+                let all: Vec<usize> = (0..n).collect();
+                let curve = jerk(&all)?.curve;
                 Ok(BlendingRow {
                     method: name.to_string(),
                     fid,
                     auj,
                     pj,
+                    curve,
                 })
             })
             .collect()
@@ -347,7 +380,7 @@ impl BlendingArgs {
         let cell = |v: &Interval| format!("{:.4} [{:.4}, {:.4}]", v.value, v.lo, v.hi);
         let gt_pj = rows.first().map(|r| r.pj.value).unwrap_or(f64::NAN);
         let mut md = format!(
-            "## Table A4: motion blending on held-out composites of the embedded data\n\n{cases} composites (walk then jump, walk then turn; synth seed {}), the middle {} of 40 frames around the second action's start filled; 95 % bootstrap intervals over the cases ({} resamples).\n\n| method | FID ↓ | AUJ ↓ | PJ (GT = {gt_pj:.4}) |\n|---|---|---|---|\n",
+            "## Table A4: motion blending on held-out composites of the embedded data\n\n{cases} composites (walk then jump, walk then turn; synth seed {}), the middle {} of 40 frames around the second action's start filled. FID on the whole windows, AUJ and PJ over the filled frames (a PJ near the ground truth's is better); 95 % bootstrap intervals over the cases ({} resamples).\n\n| method | FID ↓ | AUJ ↓ | PJ (GT = {gt_pj:.4}) |\n|---|---|---|---|\n",
             self.seed, self.gap, self.bootstrap
         );
         for r in rows {

@@ -447,6 +447,85 @@ mod tests {
     use super::*;
 
     #[test]
+    fn clips_keep_their_frames_outside_the_transitions_and_the_blend_replaces_the_line() {
+        let device = Device::flex();
+        device.seed(3);
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let config =
+            crate::config::ExperimentConfig::read(&root.join("configs/micro.toml")).unwrap();
+        let frame = |action: &str, joint: &str| {
+            serde_json::json!({
+                "action": action, "canvas": {"width": 256, "height": 256},
+                "keypose": {"pelvis": [128, 150], "head": [128, 80]},
+                "trajectories": [{"joint": joint, "points": [[100, 150], [160, 140]], "span": {"start": {"frames": 10}}}],
+                "frames": 20
+            })
+        };
+        let text = serde_json::json!({"frames": [frame("walk", "pelvis"), frame("jump", "head"), frame("sit", "pelvis")]});
+        let board = Storyboard::parse(&text.to_string(), Path::new("t.json")).unwrap();
+        let (actions, texts) = texts_of(&board);
+        let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
+        let run = crate::bench::animate::random_run(config, &words, &device);
+        let args = AnimateArgs {
+            storyboard: None,
+            align: PathBuf::new(),
+            control: None,
+            out: PathBuf::new(),
+            transition: 8,
+            half_window: 0,
+            blend_strength: 1.0,
+            no_inference_guidance: false,
+            seed: 0,
+            edit: None,
+            clip: None,
+            moves: Vec::new(),
+        };
+        let clips = args.clips(&run, &board).unwrap();
+        let a = args.assemble(&run, &clips, &texts).unwrap();
+        assert_eq!(a.starts, vec![0, 20, 40]);
+        assert_eq!(a.blended.dims(), [60, motion::FEATURE_DIM]);
+        let rows = |t: &Tensor<2>, r: std::ops::Range<usize>| -> Vec<f32> {
+            t.clone().slice(s![r, ..]).into_data().try_to_vec::<f32>().unwrap()
+        };
+        let transitions: Vec<_> = a.junctions.iter().map(|j| j.frames.clone()).collect();
+        assert_eq!(transitions, vec![16..24, 36..44]);
+        // outside the transitions every frame is its clip's, exactly (cut = the clips joined)
+        for r in [0..16, 24..36, 44..60] {
+            assert_eq!(
+                rows(&a.blended, r.clone()),
+                rows(&a.cut, r.clone()),
+                "{r:?}"
+            );
+            assert_eq!(rows(&a.linear, r.clone()), rows(&a.cut, r.clone()), "{r:?}");
+        }
+        // inside, the blend is not the linear one, and it starts and ends near it
+        for t in &transitions {
+            let (ours, line) = (rows(&a.blended, t.clone()), rows(&a.linear, t.clone()));
+            let diff: f32 = ours
+                .iter()
+                .zip(&line)
+                .map(|(x, y)| (x - y).abs())
+                .sum::<f32>()
+                / ours.len() as f32;
+            assert!(
+                diff > 1e-4,
+                "the decoded transition differs from the line: {diff}"
+            );
+            let edge = |v: &[f32]| v[..motion::FEATURE_DIM].to_vec();
+            let gap: f32 = edge(&ours)
+                .iter()
+                .zip(edge(&line))
+                .map(|(x, y)| (x - y).abs())
+                .sum::<f32>()
+                / motion::FEATURE_DIM as f32;
+            assert!(
+                gap < diff,
+                "faded in from the line at the edge: {gap} vs {diff}"
+            );
+        }
+    }
+
+    #[test]
     fn junction_texts_join_the_actions_in_the_third_person() {
         assert_eq!(junction_text("walk", "jump"), "walks and then jumps");
         assert_eq!(

@@ -38,8 +38,8 @@ fn random_texts(words: &[String]) -> TextTable {
     }
 }
 
-/// The tiny generator and mapper with random weights.
-fn random_run(config: ExperimentConfig, words: &[String], device: &Device) -> AlignRun {
+/// The generator and mapper of `config` with random weights, `words` embedded at random.
+pub(crate) fn random_run(config: ExperimentConfig, words: &[String], device: &Device) -> AlignRun {
     let feature = |v: f32| vec![v; motion::FEATURE_DIM];
     let texts = random_texts(words);
     let denoiser = config.denoiser.init(TEXT_DIM, device).valid();
