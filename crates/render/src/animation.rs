@@ -41,11 +41,7 @@ pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path
         path.display()
     );
     crate::font::ensure_registered()?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp.gif", std::process::id()));
+    let tmp = crate::png::temp_beside(path, "gif");
     let delay_ms = (1000.0 / fps).round() as u32;
     let drawn = (|| -> Result<()> {
         let root = BitMapBackend::gif(&tmp, size, delay_ms)?.into_drawing_area();

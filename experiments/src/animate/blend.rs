@@ -110,6 +110,40 @@ pub fn seam_corrected(
     Tensor::cat(rows, 0)
 }
 
+/// A window in the diffusion's latent space, and the deterministic sampler both blends use.
+struct Encoded {
+    /// Every frame, `[1, W]`.
+    mask: Tensor<2>,
+    /// The VAE's posterior mean as `z₀`.
+    latents: LatentMap,
+    /// `z₀` `[1, k, d]`.
+    z0: Tensor<3>,
+    /// The run's DDIM steps with η = 0.
+    ddim: Ddim,
+}
+
+impl Encoded {
+    /// `window` encoded by `run`'s frozen VAE.
+    fn of(run: &ControlRun, window: &Window) -> Self {
+        let mld = &run.mld;
+        let w = window.features.dims()[1];
+        let mask = Tensor::<2>::ones([1, w], &mld.device);
+        let latents = LatentMap {
+            draw: TrainLatent::Mean,
+            ..mld.diffusion.latents()
+        };
+        let z0 = latents.to_diffusion(mld.vae.encode(window.features.clone(), mask.clone()));
+        let c = &mld.diffusion;
+        let ddim = Ddim::new(c.schedule(), c.sample_steps, c.steps_offset, 0.0);
+        Self {
+            mask,
+            latents,
+            z0,
+            ddim,
+        }
+    }
+}
+
 /// What a blend did.
 #[derive(Debug, Clone)]
 pub struct Blended {
@@ -130,22 +164,13 @@ pub fn blend(
     text: Tensor<2>,
     guidance: &InferenceGuidanceConfig,
 ) -> Result<Blended> {
-    let mld = &run.mld;
-    let device = &mld.device;
-    let w = window.features.dims()[1];
-    let mask = Tensor::<2>::ones([1, w], device);
-    let latents = LatentMap {
-        draw: TrainLatent::Mean,
-        ..mld.diffusion.latents()
-    };
-    let z0 = latents.to_diffusion(mld.vae.encode(window.features.clone(), mask.clone()));
-    let config = &mld.diffusion;
-    let ddim = Ddim::new(
-        config.schedule(),
-        config.sample_steps,
-        config.steps_offset,
-        0.0,
-    );
+    let Encoded {
+        mask,
+        latents,
+        z0,
+        ddim,
+    } = Encoded::of(run, window);
+    let (mld, device, config) = (&run.mld, &run.mld.device, &run.mld.diffusion);
     let empty = run.texts.empty(device);
     let steps = 0..ddim.timesteps.len();
     let denoiser = &run.model.base;
@@ -169,6 +194,7 @@ pub fn blend(
         frame_mask: mask.clone(),
     };
     let joints = mld.norm.joints(window.features.clone());
+    let w = window.features.dims()[1];
     let mut outside = vec![1.0f32; w * motion::JOINTS];
     for f in window.transition.clone() {
         outside[f * motion::JOINTS..(f + 1) * motion::JOINTS].fill(0.0);
@@ -217,22 +243,13 @@ pub fn second_take(
     from: usize,
     seed: u64,
 ) -> Result<Tensor<3>> {
-    let mld = &run.mld;
-    let device = &mld.device;
-    let w = window.features.dims()[1];
-    let mask = Tensor::<2>::ones([1, w], device);
-    let latents = LatentMap {
-        draw: TrainLatent::Mean,
-        ..mld.diffusion.latents()
-    };
-    let z0 = latents.to_diffusion(mld.vae.encode(window.features.clone(), mask.clone()));
-    let config = &mld.diffusion;
-    let ddim = Ddim::new(
-        config.schedule(),
-        config.sample_steps,
-        config.steps_offset,
-        0.0,
-    );
+    let Encoded {
+        mask,
+        latents,
+        z0,
+        ddim,
+    } = Encoded::of(run, window);
+    let (mld, device, config) = (&run.mld, &run.mld.device, &run.mld.diffusion);
     let len = ddim.timesteps.len();
     if from >= len {
         bail!("second take: step {from} of {len} DDIM steps");

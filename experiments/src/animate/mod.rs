@@ -160,6 +160,27 @@ fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
+impl AnimateArgs {
+    /// The command's defaults with `transition` frames, reading and writing nothing
+    /// (benchmarks and tests call [`AnimateArgs::clips`] and [`AnimateArgs::assemble`]).
+    pub fn defaults(transition: usize) -> Self {
+        Self {
+            storyboard: None,
+            align: PathBuf::new(),
+            control: None,
+            out: PathBuf::new(),
+            transition,
+            half_window: 0,
+            blend_strength: 1.0,
+            no_inference_guidance: false,
+            seed: 0,
+            edit: None,
+            clip: None,
+            moves: Vec::new(),
+        }
+    }
+}
+
 /// The actions of `board`'s frames and the texts of its junctions.
 pub fn texts_of(board: &Storyboard) -> (Vec<String>, Vec<String>) {
     let actions: Vec<String> = board
@@ -466,26 +487,17 @@ mod tests {
         let (actions, texts) = texts_of(&board);
         let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
         let run = crate::bench::animate::random_run(config, &words, &device);
-        let args = AnimateArgs {
-            storyboard: None,
-            align: PathBuf::new(),
-            control: None,
-            out: PathBuf::new(),
-            transition: 8,
-            half_window: 0,
-            blend_strength: 1.0,
-            no_inference_guidance: false,
-            seed: 0,
-            edit: None,
-            clip: None,
-            moves: Vec::new(),
-        };
+        let args = AnimateArgs::defaults(8);
         let clips = args.clips(&run, &board).unwrap();
         let a = args.assemble(&run, &clips, &texts).unwrap();
         assert_eq!(a.starts, vec![0, 20, 40]);
         assert_eq!(a.blended.dims(), [60, motion::FEATURE_DIM]);
         let rows = |t: &Tensor<2>, r: std::ops::Range<usize>| -> Vec<f32> {
-            t.clone().slice(s![r, ..]).into_data().try_to_vec::<f32>().unwrap()
+            t.clone()
+                .slice(s![r, ..])
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
         };
         let transitions: Vec<_> = a.junctions.iter().map(|j| j.frames.clone()).collect();
         assert_eq!(transitions, vec![16..24, 36..44]);

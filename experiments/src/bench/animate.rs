@@ -90,19 +90,9 @@ pub fn bench_animate() -> Result<Vec<Measurement>> {
     let board = Storyboard::read(&storyboard)?;
     let args = AnimateArgs {
         storyboard: Some(storyboard),
-        align: PathBuf::new(),
-        control: None,
-        out: PathBuf::new(),
-        transition: 20,
-        half_window: 0,
-        blend_strength: 1.0,
-        no_inference_guidance: false,
-        seed: 0,
-        edit: None,
-        clip: None,
-        moves: Vec::new(),
+        ..AnimateArgs::defaults(20)
     };
-    let (actions, texts) = super::super::animate::texts_of(&board);
+    let (actions, texts) = crate::animate::texts_of(&board);
     let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
     let run = random_run(config, &words, &device);
     let clips = args.clips(&run, &board)?;
