@@ -65,6 +65,8 @@ enum Command {
     /// Table A4: blending methods (SQUAD, linear, DoubleTake-style, ours) filling the middle
     /// of held-out synth composites, scored by FID, AUJ and PJ against the ground truth.
     Blending(experiments::blending::BlendingArgs),
+    /// The storyboard editor in the browser: a local page and API over `animate`.
+    Serve(editor::ServeArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
@@ -105,6 +107,7 @@ fn main() -> Result<()> {
         Command::SelectKeyposes(args) => args.run(),
         Command::Animate(args) => args.run(),
         Command::Blending(args) => args.run(),
+        Command::Serve(args) => editor::serve(&args),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),
         Command::Evaluate(args) => args.run(),

@@ -760,6 +760,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     );
     let retrieval = motion_retrieval(dir.path(), &config, root_s, &align);
     animate_storyboards(dir.path(), &align);
+    serve_api(dir.path(), &align);
     blending_table(dir.path(), &align, &evaluator);
     let runs = Table1Runs {
         align: &align,
@@ -1828,4 +1829,193 @@ fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &st
     assert!(e.contains("longer than the VAE's"), "{e}");
     let e = failure(run("10", "2"));
     assert!(e.contains("--gap 2"), "{e}");
+}
+
+/// One HTTP/1.1 exchange with `Connection: close`: the status code and the body.
+fn http(addr: &str, method: &str, path: &str, body: &[u8]) -> (u16, Vec<u8>) {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    let head = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    );
+    stream.write_all(head.as_bytes()).unwrap();
+    // a server may answer (413) before reading a large body: a failed write is fine then
+    let _ = stream.write_all(body);
+    let mut response = Vec::new();
+    let _ = stream.read_to_end(&mut response);
+    let split = response
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .expect("an HTTP response");
+    let status_line = String::from_utf8_lossy(&response[..split]).to_string();
+    let code = status_line
+        .split_whitespace()
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let mut payload = response[split + 4..].to_vec();
+    if status_line
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked")
+    {
+        payload = dechunk(&payload);
+    }
+    (code, payload)
+}
+
+/// The body of a chunked transfer.
+fn dechunk(mut data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    loop {
+        let line_end = data.windows(2).position(|w| w == b"\r\n").unwrap();
+        let size =
+            usize::from_str_radix(std::str::from_utf8(&data[..line_end]).unwrap().trim(), 16)
+                .unwrap();
+        if size == 0 {
+            return out;
+        }
+        out.extend_from_slice(&data[line_end + 2..line_end + 2 + size]);
+        data = &data[line_end + 4 + size..];
+    }
+}
+
+/// `s2a serve` on the micro mapper `align`: the page, the words, a storyboard animated end to
+/// end through the queue, the editing loop, and the refusals (bad JSON and fields named, an
+/// oversized body, paths that would leave their folders).
+fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
+    use std::io::BufRead;
+    let mut server = common::command(&[
+        "serve",
+        "--align",
+        align.to_str().unwrap(),
+        "--port",
+        "0",
+        "--jobs",
+        dir.join("jobs").to_str().unwrap(),
+    ])
+    .stdout(std::process::Stdio::piped())
+    .stderr(std::process::Stdio::null())
+    .spawn()
+    .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line
+        .split("http://")
+        .nth(1)
+        .and_then(|s| s.split('/').next())
+        .unwrap_or_else(|| panic!("{line}"))
+        .to_string();
+    assert!(
+        addr.starts_with("127.0.0.1:"),
+        "loopback by default: {addr}"
+    );
+    let text = |(code, body): (u16, Vec<u8>)| (code, String::from_utf8_lossy(&body).to_string());
+    let (code, page) = text(http(&addr, "GET", "/", b""));
+    assert!(
+        code == 200 && page.contains("Storyboard editor"),
+        "{code} {page}"
+    );
+    assert_eq!(http(&addr, "GET", "/static/editor.js", b"").0, 200);
+    let (code, words) = text(http(&addr, "GET", "/api/words", b""));
+    assert!(code == 200 && words.contains("\"walk\""), "{words}");
+    // refusals
+    let (code, e) = text(http(
+        &addr,
+        "POST",
+        "/api/animate",
+        b"{\"frames\": [\n {\"action\": NaN}]}",
+    ));
+    assert!(code == 400 && e.contains("storyboard:2:"), "{code} {e}");
+    let mut bad = micro_storyboard();
+    bad["frames"][1]["keypose"]["left_hnad"] = serde_json::json!([1, 1]);
+    let (code, e) = text(http(
+        &addr,
+        "POST",
+        "/api/animate",
+        bad.to_string().as_bytes(),
+    ));
+    assert!(
+        code == 400 && e.contains("frame 1") && e.contains("keypose.left_hnad"),
+        "{code} {e}"
+    );
+    let huge = vec![b' '; 2 << 20];
+    assert_eq!(http(&addr, "POST", "/api/animate", &huge).0, 413);
+    for path in [
+        "/static/..%2F..%2FCargo.toml",
+        "/static/../Cargo.toml",
+        "/api/jobs/0/files/..%2F..%2FCargo.toml",
+        "/api/jobs/0/files/board.json",
+    ] {
+        assert_eq!(http(&addr, "GET", path, b"").0, 404, "{path}");
+    }
+    // two jobs: one runs, the other queues; both finish
+    let submit = |body: &serde_json::Value| -> u64 {
+        let (code, r) = text(http(
+            &addr,
+            "POST",
+            "/api/animate",
+            body.to_string().as_bytes(),
+        ));
+        assert_eq!(code, 200, "{r}");
+        serde_json::from_str::<serde_json::Value>(&r).unwrap()["job"]
+            .as_u64()
+            .unwrap()
+    };
+    let status = |id: u64| -> serde_json::Value {
+        serde_json::from_str(&text(http(&addr, "GET", &format!("/api/jobs/{id}"), b"")).1).unwrap()
+    };
+    let (first, second) = (submit(&micro_storyboard()), submit(&micro_storyboard()));
+    let early = status(second);
+    assert!(
+        early["state"] == "queued" || status(first)["state"] == "done",
+        "{early}"
+    );
+    let wait = |id: u64| -> serde_json::Value {
+        for _ in 0..1200 {
+            let s = status(id);
+            match s["state"].as_str() {
+                Some("done") => return s,
+                Some("failed") => panic!("job {id}: {s}"),
+                _ => std::thread::sleep(std::time::Duration::from_millis(100)),
+            }
+        }
+        panic!("job {id} did not finish");
+    };
+    let done = wait(first);
+    assert_eq!(done["record"]["frames"], 58);
+    wait(second);
+    let (code, gif) = http(
+        &addr,
+        "GET",
+        &format!("/api/jobs/{first}/files/animation.gif"),
+        b"",
+    );
+    assert!(code == 200 && gif.starts_with(b"GIF89a"), "{code}");
+    // the editing loop through the API
+    let edit = serde_json::json!({"clip": 0, "moves": ["pelvis:10:0.2,0,0"]});
+    let (code, r) = text(http(
+        &addr,
+        "POST",
+        &format!("/api/jobs/{first}/edit"),
+        edit.to_string().as_bytes(),
+    ));
+    assert_eq!(code, 200, "{r}");
+    let id = serde_json::from_str::<serde_json::Value>(&r).unwrap()["job"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(wait(id)["record"]["edited_clip"], 0);
+    let bad_move = serde_json::json!({"clip": 0, "moves": ["tail:1:0,0,0"]});
+    let (code, e) = text(http(
+        &addr,
+        "POST",
+        &format!("/api/jobs/{first}/edit"),
+        bad_move.to_string().as_bytes(),
+    ));
+    assert!(code == 400 && e.contains("unknown joint"), "{code} {e}");
+    let _ = server.kill();
+    let _ = server.wait();
 }

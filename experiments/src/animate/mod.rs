@@ -75,6 +75,26 @@ pub struct AnimateArgs {
 /// The editing loop's clip and its joints before the edit, in its canonical frame.
 pub type EditedClip = (usize, Vec<motion::Pose>);
 
+/// Progress of an animation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Step {
+    /// `done` of `of` clips generated.
+    Clip {
+        /// Clips done.
+        done: usize,
+        /// Clips in all.
+        of: usize,
+    },
+    /// `done` of `of` junctions blended.
+    Junction {
+        /// Junctions done.
+        done: usize,
+        /// Junctions in all.
+        of: usize,
+    },
+}
+
 /// One generated clip.
 pub struct Clip {
     /// Its frame's conditions.
@@ -132,9 +152,22 @@ fn bar(len: usize, what: &str) -> ProgressBar {
 /// The words the generator was trained on (for the free-text warning); `None` where its
 /// training split cannot be read.
 fn trained_words(run: &AlignRun) -> Option<Vec<String>> {
-    let c = &run.control.config;
-    let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, &c.reader).ok()?;
-    Some(crate::texts::action_words(&[&train]))
+    words_of(&run.control.config).ok()
+}
+
+/// The action words of the training split `config` names.
+fn words_of(config: &crate::config::ExperimentConfig) -> Result<Vec<String>> {
+    let c = config;
+    let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, &c.reader)?;
+    Ok(crate::texts::action_words(&[&train]))
+}
+
+/// The action words the generator of the align run `align` was trained on, read without
+/// loading any network (what an editor suggests).
+pub fn known_words(align: &Path) -> Result<Vec<String>> {
+    check_control(align, None)?;
+    let control = linked_run(align, CONTROL_LINK)?;
+    words_of(&crate::artifacts::read_config(&control, "train-control")?)
 }
 
 fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
@@ -217,6 +250,14 @@ impl AnimateArgs {
 
     /// Runs `s2a animate`.
     pub fn run(&self) -> Result<()> {
+        let record = self.run_with(&|_| {})?;
+        println!("{}", record.summary());
+        Ok(())
+    }
+
+    /// `s2a animate` with `report` told of every clip and junction done; the record of what
+    /// was written.
+    pub fn run_with(&self, report: &dyn Fn(Step)) -> Result<export::AnimationRecord> {
         let (board, before) = self.storyboard()?;
         check_control(&self.align, self.control.as_deref())?;
         let (actions, texts) = texts_of(&board);
@@ -235,12 +276,12 @@ impl AnimateArgs {
                 "the control run's training split cannot be read: actions not checked".into(),
             ),
         }
-        let clips = self.clips(&run, &board)?;
+        let clips = self.clips(&run, &board, report)?;
         warnings.extend(clips.iter().flat_map(|c| c.conditions.warnings.clone()));
         for w in &warnings {
             eprintln!("warning: {w}");
         }
-        let assembled = self.assemble(&run, &clips, &texts)?;
+        let assembled = self.assemble(&run, &clips, &texts, report)?;
         let record = export::write(&export::Export {
             args: self,
             board: &board,
@@ -250,8 +291,7 @@ impl AnimateArgs {
             warnings,
             before,
         })?;
-        println!("{}", record.summary());
-        Ok(())
+        Ok(record)
     }
 
     /// Inference guidance of generation from the sketches.
@@ -264,7 +304,12 @@ impl AnimateArgs {
     }
 
     /// One clip per storyboard frame.
-    pub fn clips(&self, run: &AlignRun, board: &Storyboard) -> Result<Vec<Clip>> {
+    pub fn clips(
+        &self,
+        run: &AlignRun,
+        board: &Storyboard,
+        report: &dyn Fn(Step),
+    ) -> Result<Vec<Clip>> {
         let control = &run.control;
         let device = &control.mld.device;
         let batcher = ConditionBatcher::new(control.stats.clone());
@@ -355,13 +400,23 @@ impl AnimateArgs {
                 seconds: started.elapsed().as_secs_f64(),
             });
             progress.inc(1);
+            report(Step::Clip {
+                done: i + 1,
+                of: board.frames.len(),
+            });
         }
         progress.finish_and_clear();
         Ok(clips)
     }
 
     /// The clips joined: cut, linearly blended, and blended by inversion at every junction.
-    pub fn assemble(&self, run: &AlignRun, clips: &[Clip], texts: &[String]) -> Result<Assembled> {
+    pub fn assemble(
+        &self,
+        run: &AlignRun,
+        clips: &[Clip],
+        texts: &[String],
+        report: &dyn Fn(Step),
+    ) -> Result<Assembled> {
         let control = &run.control;
         let device = &control.mld.device;
         let l = self.transition;
@@ -418,6 +473,10 @@ impl AnimateArgs {
                 seconds: started.elapsed().as_secs_f64(),
             });
             progress.inc(1);
+            report(Step::Junction {
+                done: k,
+                of: clips.len() - 1,
+            });
         }
         progress.finish_and_clear();
         Ok(Assembled {
@@ -488,8 +547,8 @@ mod tests {
         let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
         let run = crate::bench::animate::random_run(config, &words, &device);
         let args = AnimateArgs::defaults(8);
-        let clips = args.clips(&run, &board).unwrap();
-        let a = args.assemble(&run, &clips, &texts).unwrap();
+        let clips = args.clips(&run, &board, &|_| {}).unwrap();
+        let a = args.assemble(&run, &clips, &texts, &|_| {}).unwrap();
         assert_eq!(a.starts, vec![0, 20, 40]);
         assert_eq!(a.blended.dims(), [60, motion::FEATURE_DIM]);
         let rows = |t: &Tensor<2>, r: std::ops::Range<usize>| -> Vec<f32> {

@@ -95,8 +95,8 @@ pub fn bench_animate() -> Result<Vec<Measurement>> {
     let (actions, texts) = crate::animate::texts_of(&board);
     let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
     let run = random_run(config, &words, &device);
-    let clips = args.clips(&run, &board)?;
-    let assembled = args.assemble(&run, &clips, &texts)?;
+    let clips = args.clips(&run, &board, &|_| {})?;
+    let assembled = args.assemble(&run, &clips, &texts, &|_| {})?;
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]

@@ -1,0 +1,191 @@
+//! `s2a serve`: the storyboard editor in the browser. A local HTTP server (axum) serves one
+//! static page ([`assets`]) and an API over `s2a animate` ([`jobs`]):
+//!
+//! - `GET /api/words`: the action words the generator was trained on;
+//! - `POST /api/animate`: a storyboard JSON → `{"job": ID}` (400 naming the frame and field
+//!   of a bad storyboard; 413 above [`BODY_LIMIT`] bytes);
+//! - `POST /api/jobs/ID/edit`: `{"clip": K, "moves": ["pelvis:20:0.3,0,0.5", …]}` → a new job
+//!   regenerating clip `K` of job `ID` from its moved 3D trajectory;
+//! - `GET /api/jobs/ID`: its state (queued with its place, running with its progress, done
+//!   with `animation.json`, failed with the error);
+//! - `GET /api/jobs/ID/files/NAME`: one of the job's exports ([`jobs::EXPORTS`]).
+//!
+//! One animation runs at a time; the others queue. Static files are compiled in and result
+//! files are looked up by name in a fixed list, so no path can leave their folders.
+
+pub mod assets;
+pub mod jobs;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::{DefaultBodyLimit, Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use serde::Deserialize;
+
+use jobs::{JobId, Jobs};
+
+/// The largest request body, bytes (a storyboard of dozens of frames is far below it).
+pub const BODY_LIMIT: usize = 1 << 20;
+
+/// `s2a serve` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeArgs {
+    /// A `train-align` run: its mapper reads the sketches, its control run generates.
+    #[arg(long)]
+    pub align: PathBuf,
+    /// The align run's control run (checked against its link).
+    #[arg(long)]
+    pub control: Option<PathBuf>,
+    /// Port (0: any free one; the address is printed).
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+    /// Address to bind; loopback unless told otherwise.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: std::net::IpAddr,
+    /// Folder of the jobs' outputs (a temporary one by default).
+    #[arg(long)]
+    pub jobs: Option<PathBuf>,
+}
+
+/// What the handlers share.
+struct App {
+    jobs: Jobs,
+    words: Vec<String>,
+}
+
+type Shared = State<Arc<App>>;
+
+/// A response with `status` and a plain-text `message`.
+fn error(status: StatusCode, message: impl Into<String>) -> Response {
+    (
+        status,
+        [(header::CONTENT_TYPE, "text/plain; charset=utf-8")],
+        message.into(),
+    )
+        .into_response()
+}
+
+/// The router over `jobs`, with `words` for `/api/words`.
+pub fn router(jobs: Jobs, words: Vec<String>) -> Router {
+    let app = Arc::new(App { jobs, words });
+    Router::new()
+        .route("/", get(|| async { assets::page("index.html") }))
+        .route(
+            "/static/{name}",
+            get(|Path(name): Path<String>| async move { assets::page(&name) }),
+        )
+        .route(
+            "/api/words",
+            get(|State(app): Shared| async move { axum::Json(app.words.clone()) }),
+        )
+        .route("/api/animate", post(animate))
+        .route("/api/jobs/{id}", get(status))
+        .route("/api/jobs/{id}/edit", post(edit))
+        .route("/api/jobs/{id}/files/{name}", get(file))
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .with_state(app)
+}
+
+async fn animate(State(app): Shared, body: Bytes) -> Response {
+    let text = String::from_utf8_lossy(&body);
+    match data::storyboard::Storyboard::parse(&text, std::path::Path::new("storyboard")) {
+        Ok(board) => match app.jobs.submit(jobs::Request::Animate(board)) {
+            Ok(id) => axum::Json(serde_json::json!({ "job": id })).into_response(),
+            Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
+        },
+        Err(e) => error(StatusCode::BAD_REQUEST, e.to_string()),
+    }
+}
+
+/// The body of `POST /api/jobs/ID/edit`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EditBody {
+    clip: usize,
+    moves: Vec<String>,
+}
+
+async fn edit(State(app): Shared, Path(id): Path<JobId>, body: Bytes) -> Response {
+    let parsed: Result<EditBody, _> = serde_json::from_slice(&body);
+    let body = match parsed {
+        Ok(b) => b,
+        Err(e) => return error(StatusCode::BAD_REQUEST, format!("edit: {e}")),
+    };
+    let moves: Result<Vec<experiments::animate::edit::Move>, String> =
+        body.moves.iter().map(|m| m.parse()).collect();
+    let moves = match moves {
+        Ok(m) if !m.is_empty() => m,
+        Ok(_) => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                "edit: moves: expected at least one move",
+            );
+        }
+        Err(e) => return error(StatusCode::BAD_REQUEST, format!("edit: moves: {e}")),
+    };
+    let Some(dir) = app.jobs.finished_dir(id) else {
+        return error(
+            StatusCode::NOT_FOUND,
+            format!("job {id}: no finished animation to edit"),
+        );
+    };
+    match app.jobs.submit(jobs::Request::Edit {
+        dir,
+        clip: body.clip,
+        moves,
+    }) {
+        Ok(id) => axum::Json(serde_json::json!({ "job": id })).into_response(),
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
+    }
+}
+
+async fn status(State(app): Shared, Path(id): Path<JobId>) -> Response {
+    match app.jobs.status(id) {
+        Some(s) => axum::Json(s).into_response(),
+        None => error(StatusCode::NOT_FOUND, format!("no job {id}")),
+    }
+}
+
+async fn file(State(app): Shared, Path((id, name)): Path<(JobId, String)>) -> Response {
+    let Some(kind) = jobs::EXPORTS.iter().find(|(n, _)| *n == name) else {
+        return error(StatusCode::NOT_FOUND, format!("{name:?} is not an export"));
+    };
+    let Some(dir) = app.jobs.finished_dir(id) else {
+        return error(StatusCode::NOT_FOUND, format!("job {id} has no results"));
+    };
+    match tokio::fs::read(dir.join(kind.0)).await {
+        Ok(bytes) => ([(header::CONTENT_TYPE, kind.1)], bytes).into_response(),
+        Err(e) => error(StatusCode::NOT_FOUND, format!("{name}: {e}")),
+    }
+}
+
+/// Runs `s2a serve` until interrupted.
+pub fn serve(args: &ServeArgs) -> Result<()> {
+    let words = experiments::animate::known_words(&args.align)?;
+    let root = match &args.jobs {
+        Some(dir) => dir.clone(),
+        None => std::env::temp_dir().join(format!("s2a-serve-{}", std::process::id())),
+    };
+    let jobs = Jobs::start(args.align.clone(), args.control.clone(), root.clone())?;
+    let runtime = tokio::runtime::Runtime::new().context("starting the HTTP runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(SocketAddr::new(args.host, args.port))
+            .await
+            .with_context(|| format!("cannot listen on {}:{}", args.host, args.port))?;
+        let addr = listener.local_addr()?;
+        println!("s2a serve: http://{addr}/ (jobs in {})", root.display());
+        axum::serve(listener, router(jobs, words))
+            .with_graceful_shutdown(async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await
+            .context("serving")
+    })
+}
