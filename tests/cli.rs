@@ -1,5 +1,7 @@
 //! End-to-end: the `s2a` binary as a user runs it.
 
+#[path = "common/browser.rs"]
+mod browser;
 mod common;
 
 use common::{assert_ok, command, mirrored_dataset, repo, s2a};
@@ -2008,6 +2010,19 @@ fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
         .as_u64()
         .unwrap();
     assert_eq!(wait(id)["record"]["edited_clip"], 0);
+    // a real browser: drag a joint, draw a stroke, Animate, the player's frame count
+    if let Some(b) = browser::Browser::start() {
+        let png = dir.join("editor.png");
+        let started = std::time::Instant::now();
+        let (count, latency) =
+            browser::drive_editor(&b, &format!("http://{addr}/"), Some(20), &png);
+        assert_eq!(count, 60, "three 20-frame clips");
+        assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+        eprintln!(
+            "browser test: {count} frames, Animate to first frame {latency} ms, {:.1} s in all",
+            started.elapsed().as_secs_f64()
+        );
+    }
     let bad_move = serde_json::json!({"clip": 0, "moves": ["tail:1:0,0,0"]});
     let (code, e) = text(http(
         &addr,
@@ -2018,4 +2033,23 @@ fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
     assert!(code == 400 && e.contains("unknown joint"), "{code} {e}");
     let _ = server.kill();
     let _ = server.wait();
+}
+
+/// The README's editor screenshot against a server already running (`S2A_EDITOR_URL`, e.g.
+/// `s2a serve --align runs/tiny-align`), written to `S2A_EDITOR_PNG` (default
+/// `docs/editor.png`): `S2A_EDITOR_URL=http://127.0.0.1:8080/ cargo test --test cli
+/// editor_screenshot -- --ignored --nocapture`.
+#[test]
+#[ignore = "needs a running s2a serve (S2A_EDITOR_URL)"]
+fn editor_screenshot() {
+    let Ok(url) = std::env::var("S2A_EDITOR_URL") else {
+        eprintln!("SKIPPED: set S2A_EDITOR_URL to a running s2a serve");
+        return;
+    };
+    let png = std::env::var("S2A_EDITOR_PNG").unwrap_or_else(|_| "docs/editor.png".into());
+    let Some(b) = browser::Browser::start() else {
+        return;
+    };
+    let (count, latency) = browser::drive_editor(&b, &url, None, std::path::Path::new(&png));
+    eprintln!("editor: {count} frames, Animate to first frame {latency} ms → {png}");
 }

@@ -173,12 +173,16 @@ async function showResult(job, record) {
 }
 
 async function submit(url, body) {
+  const started = performance.now();
   $("status").textContent = "sending";
   const r = await fetch(url, { method: "POST", body: JSON.stringify(body) });
   if (!r.ok) { $("status").textContent = `refused: ${await r.text()}`; return; }
   const { job } = await r.json();
   const record = await poll(job);
-  if (record) await showResult(job, record);
+  if (record) {
+    await showResult(job, record);
+    $("latency").textContent = String(Math.round(performance.now() - started));
+  }
 }
 
 // ---- the player ------------------------------------------------------------------------
@@ -229,6 +233,26 @@ function drawPlayer() {
   }
   const h = project(pose[15]);
   ctx.fillStyle = "#333"; ctx.beginPath(); ctx.arc(h[0], h[1], 6, 0, 2 * Math.PI); ctx.fill();
+  if (k >= 0) drawInset(ctx, k);
+}
+
+// the current clip's sketch, as it was drawn, in the player's top-left corner
+function drawInset(ctx, k) {
+  const board = state.record.storyboard, fr = board.frames[k];
+  const s = 110 / Math.max(fr.canvas.width, fr.canvas.height);
+  ctx.strokeStyle = "#bbb"; ctx.lineWidth = 1; ctx.strokeRect(4, 4, fr.canvas.width * s, fr.canvas.height * s);
+  ctx.strokeStyle = "#3a3"; ctx.lineWidth = 2;
+  for (const t of fr.trajectories || []) {
+    ctx.beginPath();
+    t.points.forEach((p, i) => i ? ctx.lineTo(4 + p[0] * s, 4 + p[1] * s) : ctx.moveTo(4 + p[0] * s, 4 + p[1] * s));
+    ctx.stroke();
+  }
+  ctx.strokeStyle = "#8a8"; ctx.lineWidth = 1.5;
+  for (let j = 1; j < JOINTS.length; j++) {
+    const a = (fr.keypose || {})[JOINTS[PARENTS[j]]], b = (fr.keypose || {})[JOINTS[j]];
+    if (!a || !b) continue;
+    ctx.beginPath(); ctx.moveTo(4 + a[0] * s, 4 + a[1] * s); ctx.lineTo(4 + b[0] * s, 4 + b[1] * s); ctx.stroke();
+  }
 }
 
 function setupPlayer() {
@@ -300,7 +324,12 @@ async function main() {
     if (!state.moved || state.job === null) { $("status").textContent = "drag a point of the orange path first"; return; }
     const clip = Number($("edit-clip").value), c = state.record.clips[clip];
     const o = state.joints[state.moved.frame][0], t = state.moved.to;
-    const move = `pelvis:${state.moved.frame - c.frames[0]}:${(t[0] - o[0]).toFixed(3)},0,${(t[2] - o[2]).toFixed(3)}`;
+    // the move in the clip's own frame (its first frame faces +z, its left along +x)
+    const p = state.joints[c.frames[0]];
+    const theta = Math.atan2(p[1][2] - p[2][2] + p[16][2] - p[17][2], p[1][0] - p[2][0] + p[16][0] - p[17][0]);
+    const dx = t[0] - o[0], dz = t[2] - o[2];
+    const cx = Math.cos(theta) * dx + Math.sin(theta) * dz, cz = -Math.sin(theta) * dx + Math.cos(theta) * dz;
+    const move = `pelvis:${state.moved.frame - c.frames[0]}:${cx.toFixed(3)},0,${cz.toFixed(3)}`;
     submit(`/api/jobs/${state.job}/edit`, { clip, moves: [move] });
   };
   refresh();

@@ -1,0 +1,304 @@
+//! A W3C WebDriver session on Debian's headless Chromium through ChromeDriver, spoken as JSON
+//! over plain HTTP (the protocol is small enough not to need a client crate).
+
+use std::io::{Read, Write};
+use std::process::{Child, Command, Stdio};
+
+use serde_json::{Value, json};
+
+/// The W3C element reference key.
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+/// A running ChromeDriver with one browser session.
+pub struct Browser {
+    driver: Child,
+    addr: String,
+    session: String,
+    _profile: tempfile::TempDir,
+}
+
+/// One HTTP exchange with the driver: the JSON body of its answer.
+fn call(addr: &str, method: &str, path: &str, body: &Value) -> Value {
+    let payload = if method == "GET" {
+        String::new()
+    } else {
+        body.to_string()
+    };
+    let mut stream = std::net::TcpStream::connect(addr).expect("ChromeDriver listens");
+    let head = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        payload.len()
+    );
+    stream.write_all(head.as_bytes()).unwrap();
+    stream.write_all(payload.as_bytes()).unwrap();
+    // ChromeDriver keeps the connection open: read the headers, then Content-Length bytes
+    let mut response = Vec::new();
+    let mut buf = [0u8; 65536];
+    let split = loop {
+        if let Some(p) = response.windows(4).position(|w| w == b"\r\n\r\n") {
+            break p;
+        }
+        let n = stream.read(&mut buf).unwrap();
+        assert!(n > 0, "ChromeDriver closed the connection");
+        response.extend_from_slice(&buf[..n]);
+    };
+    let headers = String::from_utf8_lossy(&response[..split]).to_ascii_lowercase();
+    let length: usize = headers
+        .lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0);
+    while response.len() < split + 4 + length {
+        let n = stream.read(&mut buf).unwrap();
+        assert!(n > 0, "ChromeDriver closed the connection");
+        response.extend_from_slice(&buf[..n]);
+    }
+    serde_json::from_slice(&response[split + 4..split + 4 + length]).unwrap_or(Value::Null)
+}
+
+impl Browser {
+    /// A headless Chromium, or `None` (with the reason printed) where ChromeDriver or
+    /// Chromium is not installed.
+    pub fn start() -> Option<Self> {
+        let found = |exe: &str| {
+            Command::new("which")
+                .arg(exe)
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        if !found("chromedriver") || !found("chromium") {
+            eprintln!(
+                "SKIPPED: the browser test needs chromium and chromedriver (scripts/setup.sh installs them)"
+            );
+            return None;
+        }
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let driver = Command::new("chromedriver")
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let addr = format!("127.0.0.1:{port}");
+        for _ in 0..100 {
+            if std::net::TcpStream::connect(&addr).is_ok() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        let profile = tempfile::tempdir().unwrap();
+        let args = [
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-dev-shm-usage",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--window-size=1280,900",
+            &format!("--user-data-dir={}", profile.path().display()),
+        ];
+        let caps = json!({"capabilities": {"alwaysMatch": {
+            "browserName": "chrome",
+            "goog:chromeOptions": {"binary": "/usr/bin/chromium", "args": args}
+        }}});
+        let answer = call(&addr, "POST", "/session", &caps);
+        let session = answer["value"]["sessionId"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no session: {answer}"))
+            .to_string();
+        Some(Self {
+            driver,
+            addr,
+            session,
+            _profile: profile,
+        })
+    }
+
+    /// A command of this session: `path` below `/session/ID`.
+    pub fn cmd(&self, method: &str, path: &str, body: Value) -> Value {
+        if std::env::var_os("S2A_BROWSER_TRACE").is_some() {
+            eprintln!("webdriver: {method} {path}");
+        }
+        let answer = call(
+            &self.addr,
+            method,
+            &format!("/session/{}{path}", self.session),
+            &body,
+        );
+        assert!(
+            answer["value"]["error"].is_null(),
+            "{method} {path}: {answer}"
+        );
+        answer["value"].clone()
+    }
+
+    /// Opens `url`.
+    pub fn goto(&self, url: &str) {
+        self.cmd("POST", "/url", json!({ "url": url }));
+    }
+
+    /// The first element matching the CSS `selector`.
+    pub fn find(&self, selector: &str) -> Value {
+        let e = self.cmd(
+            "POST",
+            "/element",
+            json!({"using": "css selector", "value": selector}),
+        );
+        let id = e[ELEMENT]
+            .as_str()
+            .unwrap_or_else(|| panic!("{selector}: {e}"))
+            .to_string();
+        let mut reference = serde_json::Map::new();
+        reference.insert(ELEMENT.to_string(), Value::String(id));
+        Value::Object(reference)
+    }
+
+    /// Clicks the element of `selector`.
+    pub fn click(&self, selector: &str) {
+        let e = self.find(selector);
+        self.cmd(
+            "POST",
+            &format!("/element/{}/click", e[ELEMENT].as_str().unwrap()),
+            json!({}),
+        );
+    }
+
+    /// Replaces the text of the input of `selector` with `text`.
+    pub fn type_into(&self, selector: &str, text: &str) {
+        let e = self.find(selector);
+        let id = e[ELEMENT].as_str().unwrap().to_string();
+        self.cmd("POST", &format!("/element/{id}/clear"), json!({}));
+        self.cmd(
+            "POST",
+            &format!("/element/{id}/value"),
+            json!({ "text": text }),
+        );
+    }
+
+    /// A synthetic pointer stroke on the element of `selector` through `points` (CSS pixels
+    /// from its centre): press at the first, move through the rest, release.
+    pub fn stroke(&self, selector: &str, points: &[(i64, i64)]) {
+        let origin = self.find(selector);
+        let mut actions = vec![
+            json!({"type": "pointerMove", "origin": origin, "x": points[0].0, "y": points[0].1}),
+        ];
+        actions.push(json!({"type": "pointerDown", "button": 0}));
+        for &(x, y) in &points[1..] {
+            actions.push(
+                json!({"type": "pointerMove", "duration": 50, "origin": origin, "x": x, "y": y}),
+            );
+        }
+        actions.push(json!({"type": "pointerUp", "button": 0}));
+        let body = json!({"actions": [{"type": "pointer", "id": "mouse", "parameters": {"pointerType": "mouse"}, "actions": actions}]});
+        self.cmd("POST", "/actions", body);
+    }
+
+    /// The value of the script `body` (a function body; `return` its result).
+    pub fn script(&self, body: &str) -> Value {
+        self.cmd("POST", "/execute/sync", json!({"script": body, "args": []}))
+    }
+
+    /// A PNG of the viewport.
+    pub fn screenshot(&self) -> Vec<u8> {
+        let b64 = self.cmd("GET", "/screenshot", json!({}));
+        use base64::Engine;
+        base64::engine::general_purpose::STANDARD
+            .decode(b64.as_str().unwrap())
+            .unwrap()
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = call(
+            &self.addr,
+            "DELETE",
+            &format!("/session/{}", self.session),
+            &json!({}),
+        );
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+/// Drives the editor at `url` as a user would: drags the first frame's left wrist, draws a
+/// pelvis stroke, adds a third frame, sets every frame's length to `frames` (when given),
+/// clicks Animate, waits for the player, saves a screenshot to `png`. Returns the player's frame count and the
+/// page's Animate-to-first-frame latency in milliseconds.
+pub fn drive_editor(
+    browser: &Browser,
+    url: &str,
+    frames: Option<u32>,
+    png: &std::path::Path,
+) -> (u64, u64) {
+    browser.goto(url);
+    // the page is up when the words arrived
+    for _ in 0..100 {
+        if browser
+            .script("return document.getElementById('words').children.length")
+            .as_u64()
+            .unwrap_or(0)
+            > 0
+        {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // the left wrist rests at (236, 208) of the 400 × 400 canvas: (36, 8) from its centre
+    browser.stroke("#sketch", &[(36, 8), (60, -20), (80, -60)]);
+    let wrist = browser.script("return state.frames[0].pose[20]");
+    assert!(
+        wrist[1].as_f64().unwrap() < 160.0,
+        "the wrist was dragged up: {wrist}"
+    );
+    browser.click("input[name=mode][value=pen]");
+    browser.stroke(
+        "#sketch",
+        &[(-80, 10), (-40, 10), (0, 10), (40, 10), (80, 10)],
+    );
+    let strokes = browser.script("return state.frames[0].strokes.length");
+    assert_eq!(strokes, 1, "one pen stroke");
+    // a third frame, after the first
+    browser.click("#add");
+    if let Some(n) = frames {
+        for k in 0..3 {
+            browser.click(&format!("#strip button:nth-child({})", k + 1));
+            browser.type_into("#frames", &n.to_string());
+        }
+    }
+    browser.click("#animate");
+    for _ in 0..1200 {
+        let count = browser.script("return document.getElementById('frame-count').textContent");
+        if count.as_str().is_some_and(|c| c != "0") {
+            break;
+        }
+        let status = browser.script("return document.getElementById('status').textContent");
+        assert!(
+            !status.as_str().unwrap_or("").starts_with("failed")
+                && !status.as_str().unwrap_or("").starts_with("refused"),
+            "{status}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // play a little, then show a frame in the middle
+    browser.click("#play");
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    browser.click("#play");
+    let number = |id: &str| -> u64 {
+        let v = browser.script(&format!(
+            "return document.getElementById('{id}').textContent"
+        ));
+        v.as_str()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("#{id}: {v}"))
+    };
+    std::fs::write(png, browser.screenshot()).unwrap();
+    (number("frame-count"), number("latency"))
+}
