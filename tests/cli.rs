@@ -1833,60 +1833,11 @@ fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &st
     assert!(e.contains("--gap 2"), "{e}");
 }
 
-/// One HTTP/1.1 exchange with `Connection: close`: the status code and the body.
-fn http(addr: &str, method: &str, path: &str, body: &[u8]) -> (u16, Vec<u8>) {
-    use std::io::{Read, Write};
-    let mut stream = std::net::TcpStream::connect(addr).unwrap();
-    let head = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
-        body.len()
-    );
-    stream.write_all(head.as_bytes()).unwrap();
-    // a server may answer (413) before reading a large body: a failed write is fine then
-    let _ = stream.write_all(body);
-    let mut response = Vec::new();
-    let _ = stream.read_to_end(&mut response);
-    let split = response
-        .windows(4)
-        .position(|w| w == b"\r\n\r\n")
-        .expect("an HTTP response");
-    let status_line = String::from_utf8_lossy(&response[..split]).to_string();
-    let code = status_line
-        .split_whitespace()
-        .nth(1)
-        .unwrap()
-        .parse()
-        .unwrap();
-    let mut payload = response[split + 4..].to_vec();
-    if status_line
-        .to_ascii_lowercase()
-        .contains("transfer-encoding: chunked")
-    {
-        payload = dechunk(&payload);
-    }
-    (code, payload)
-}
-
-/// The body of a chunked transfer.
-fn dechunk(mut data: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    loop {
-        let line_end = data.windows(2).position(|w| w == b"\r\n").unwrap();
-        let size =
-            usize::from_str_radix(std::str::from_utf8(&data[..line_end]).unwrap().trim(), 16)
-                .unwrap();
-        if size == 0 {
-            return out;
-        }
-        out.extend_from_slice(&data[line_end + 2..line_end + 2 + size]);
-        data = &data[line_end + 4 + size..];
-    }
-}
-
 /// `s2a serve` on the micro mapper `align`: the page, the words, a storyboard animated end to
 /// end through the queue, the editing loop, and the refusals (bad JSON and fields named, an
 /// oversized body, paths that would leave their folders).
 fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
+    use browser::http;
     use std::io::BufRead;
     let mut server = common::command(&[
         "serve",

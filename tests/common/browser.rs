@@ -17,43 +17,83 @@ pub struct Browser {
     _profile: tempfile::TempDir,
 }
 
-/// One HTTP exchange with the driver: the JSON body of its answer.
+/// One HTTP/1.1 exchange: the status code and the body (read by its `Content-Length`, or
+/// de-chunked, or to the close), for ChromeDriver and for `s2a serve` alike. A server may
+/// answer (413) before reading a large body: a failed write of it is fine then.
+pub fn http(addr: &str, method: &str, path: &str, body: &[u8]) -> (u16, Vec<u8>) {
+    let mut stream = std::net::TcpStream::connect(addr).unwrap_or_else(|e| panic!("{addr}: {e}"));
+    let head = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    );
+    stream.write_all(head.as_bytes()).unwrap();
+    let _ = stream.write_all(body);
+    let mut response = Vec::new();
+    let mut buf = [0u8; 65536];
+    let mut read = |response: &mut Vec<u8>| {
+        let n = stream.read(&mut buf).unwrap_or(0);
+        response.extend_from_slice(&buf[..n]);
+        n
+    };
+    let split = loop {
+        if let Some(p) = response.windows(4).position(|w| w == b"\r\n\r\n") {
+            break p;
+        }
+        assert!(
+            read(&mut response) > 0,
+            "{addr} closed the connection before answering"
+        );
+    };
+    let headers = String::from_utf8_lossy(&response[..split]).to_ascii_lowercase();
+    let code = headers
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .expect("a status line");
+    let length: Option<usize> = headers
+        .lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|v| v.trim().parse().ok());
+    // ChromeDriver keeps the connection open: stop at Content-Length where there is one
+    while length.is_none_or(|n| response.len() < split + 4 + n) {
+        if read(&mut response) == 0 {
+            break;
+        }
+    }
+    let payload = response[split + 4..].to_vec();
+    match length {
+        Some(n) => (code, payload[..n.min(payload.len())].to_vec()),
+        None if headers.contains("transfer-encoding: chunked") => (code, dechunk(&payload)),
+        None => (code, payload),
+    }
+}
+
+/// The body of a chunked transfer.
+fn dechunk(mut data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    while let Some(end) = data.windows(2).position(|w| w == b"\r\n") {
+        let size = std::str::from_utf8(&data[..end])
+            .ok()
+            .and_then(|s| usize::from_str_radix(s.trim(), 16).ok())
+            .unwrap_or(0);
+        if size == 0 || data.len() < end + 2 + size {
+            break;
+        }
+        out.extend_from_slice(&data[end + 2..end + 2 + size]);
+        data = &data[(end + 4 + size).min(data.len())..];
+    }
+    out
+}
+
+/// One WebDriver command: the JSON body of the driver's answer.
 fn call(addr: &str, method: &str, path: &str, body: &Value) -> Value {
     let payload = if method == "GET" {
         String::new()
     } else {
         body.to_string()
     };
-    let mut stream = std::net::TcpStream::connect(addr).expect("ChromeDriver listens");
-    let head = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
-        payload.len()
-    );
-    stream.write_all(head.as_bytes()).unwrap();
-    stream.write_all(payload.as_bytes()).unwrap();
-    // ChromeDriver keeps the connection open: read the headers, then Content-Length bytes
-    let mut response = Vec::new();
-    let mut buf = [0u8; 65536];
-    let split = loop {
-        if let Some(p) = response.windows(4).position(|w| w == b"\r\n\r\n") {
-            break p;
-        }
-        let n = stream.read(&mut buf).unwrap();
-        assert!(n > 0, "ChromeDriver closed the connection");
-        response.extend_from_slice(&buf[..n]);
-    };
-    let headers = String::from_utf8_lossy(&response[..split]).to_ascii_lowercase();
-    let length: usize = headers
-        .lines()
-        .find_map(|l| l.strip_prefix("content-length:"))
-        .and_then(|v| v.trim().parse().ok())
-        .unwrap_or(0);
-    while response.len() < split + 4 + length {
-        let n = stream.read(&mut buf).unwrap();
-        assert!(n > 0, "ChromeDriver closed the connection");
-        response.extend_from_slice(&buf[..n]);
-    }
-    serde_json::from_slice(&response[split + 4..split + 4 + length]).unwrap_or(Value::Null)
+    let (_, answer) = http(addr, method, path, payload.as_bytes());
+    serde_json::from_slice(&answer).unwrap_or(Value::Null)
 }
 
 impl Browser {

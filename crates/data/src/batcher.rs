@@ -328,7 +328,7 @@ impl Batcher<ConditionItem, ConditionBatch> for ConditionBatcher {
                 }
             }
             let kf = c.keypose_frame;
-            for j in 0..JOINTS {
+            for j in (0..JOINTS).filter(|&j| c.keypose_joints[j]) {
                 k3.set(i, kf, j, ks.normalize_3d(j, c.keypose[j]));
                 kmask.set(i, kf, j, [1.0]);
                 k2.set(i, kf, j, ks.normalize_2d(j, item.view.keypose[j]));
@@ -391,5 +391,75 @@ pub fn dataloader(
     match shuffle {
         Some(seed) => builder.shuffle(seed).build(dataset),
         None => builder.build(dataset),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conditions::{ConditionSpec, Conditions3d, View2d};
+    use crate::stats::PositionStats;
+
+    #[test]
+    fn keypose_joints_not_given_are_masked_out_with_zero_values() {
+        let stats = PositionStats {
+            mean: [[0.5; 3]; JOINTS],
+            std: [[1.0; 3]; JOINTS],
+        };
+        let batcher = ConditionBatcher::new(ConditionStats {
+            trajectory: stats.clone(),
+            keypose: stats,
+        });
+        let mut given = [false; JOINTS];
+        given[0] = true;
+        given[15] = true;
+        let n = 4;
+        let item = ConditionItem {
+            name: "sketch".into(),
+            caption: "a person waves".into(),
+            action_word: "wave".into(),
+            features: vec![[0.0; FEATURE_DIM]; n],
+            spec: ConditionSpec {
+                start: 0,
+                frames: n,
+                keypose: 3,
+                trajectory: vec![],
+                anchor: None,
+            },
+            conditions: Conditions3d {
+                joints: vec![[[0.0; 3]; JOINTS]; n],
+                keypose_frame: 3,
+                keypose: [[2.0; 3]; JOINTS],
+                keypose_joints: given,
+                trajectory: vec![[[0.0; 3]; JOINTS]; n],
+                trajectory_mask: vec![[false; JOINTS]; n],
+            },
+            view: View2d {
+                camera: motion::OrthoCamera::FRONT,
+                keypose: [[2.0; 2]; JOINTS],
+                trajectory: vec![[[0.0; 2]; JOINTS]; n],
+                keypose_clean: [[2.0; 2]; JOINTS],
+                trajectory_clean: vec![[[0.0; 2]; JOINTS]; n],
+            },
+        };
+        let b = batcher.batch(vec![item], &Device::flex());
+        let mask: Vec<f32> = b
+            .keypose_mask
+            .slice(s![0, 3, ..])
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        let want: Vec<f32> = given.iter().map(|&g| if g { 1.0 } else { 0.0 }).collect();
+        assert_eq!(mask, want);
+        let k2: Vec<f32> = b
+            .keypose_2d
+            .slice(s![0, 3, .., ..])
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        for (j, xy) in k2.chunks(2).enumerate() {
+            let want = if given[j] { 1.5 } else { 0.0 };
+            assert_eq!(xy, [want, want], "joint {j}");
+        }
     }
 }

@@ -196,6 +196,9 @@ pub struct Conditions3d {
     pub keypose_frame: usize,
     /// The keypose: root-relative (paper) or global (official) positions, metres.
     pub keypose: Pose,
+    /// Which keypose joints are given (all of them in the dataset; a sketch may draw fewer):
+    /// the batcher masks the others out.
+    pub keypose_joints: [bool; JOINTS],
     /// Positions the trajectory condition reads, `[N]` poses (the joints, or their stick-figure
     /// version), metres.
     pub trajectory: Vec<Pose>,
@@ -421,6 +424,7 @@ pub fn build_conditions(
         joints,
         keypose_frame: spec.keypose,
         keypose,
+        keypose_joints: [true; JOINTS],
         trajectory: source,
         trajectory_mask: mask,
     }

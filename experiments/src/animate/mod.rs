@@ -348,36 +348,15 @@ impl AnimateArgs {
             let conditions = frame_conditions(frame, i, camera, pelvis_height);
             let seed = frame.seed.unwrap_or(self.seed.wrapping_add(i as u64));
             let started = Instant::now();
-            let mut batch = batcher_batch(&batcher, &conditions, device);
-            let given: Vec<f32> = conditions
-                .keypose_given
-                .iter()
-                .map(|&g| f32::from(u8::from(g)))
-                .collect();
-            let given = Tensor::<1>::from_data(TensorData::new(given, [motion::JOINTS]), device)
-                .reshape([1, 1, motion::JOINTS]);
-            batch.keypose_mask = batch.keypose_mask * given.clone();
-            let given4 = given.unsqueeze_dim::<4>(3);
-            batch.keypose_2d = batch.keypose_2d * given4.clone();
-            batch.keypose_3d = batch.keypose_3d * given4;
+            let batch = batcher_batch(&batcher, &conditions, device);
             let has_trajectory = batch.trajectory_mask.clone().sum().into_scalar::<f32>() > 0.0;
-            let (mapper, inference) = match conditions.source {
-                ConditionSource::TwoD if has_trajectory => (Some(&run.mapper), self.inference(run)),
-                ConditionSource::TwoD => (
-                    Some(&run.mapper),
-                    InferenceGuidanceConfig {
-                        order: GuidanceOrder::None,
-                        ..Default::default()
-                    },
-                ),
-                ConditionSource::ThreeD => (
-                    None,
-                    InferenceGuidanceConfig {
-                        order: GuidanceOrder::None,
-                        ..Default::default()
-                    },
-                ),
-            };
+            // inference guidance follows 2D strokes: none on the 3D path or without a stroke
+            let two_d = conditions.source == ConditionSource::TwoD;
+            let mapper = two_d.then_some(&run.mapper);
+            let mut inference = self.inference(run);
+            if !(two_d && has_trajectory) {
+                inference.order = GuidanceOrder::None;
+            }
             let features = conditioned_motion(
                 control,
                 mapper,

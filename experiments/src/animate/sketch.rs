@@ -62,8 +62,6 @@ impl CanvasMap {
 pub struct FrameConditions {
     /// The sample the batcher pads and normalises (zero features: only the length counts).
     pub item: ConditionItem,
-    /// Which keypose joints were given (the others are masked out after batching).
-    pub keypose_given: [bool; JOINTS],
     /// 2D (through the mapper) or 3D (the editing loop's overrides).
     pub source: ConditionSource,
     /// The frame's camera.
@@ -249,6 +247,7 @@ pub fn frame_conditions(
             joints: vec![[[0.0; 3]; JOINTS]; n],
             keypose_frame: kf,
             keypose: keypose_3d,
+            keypose_joints: given,
             trajectory: space,
             trajectory_mask,
         },
@@ -256,7 +255,6 @@ pub fn frame_conditions(
     };
     FrameConditions {
         item,
-        keypose_given: given,
         source: if three_d {
             ConditionSource::ThreeD
         } else {
@@ -329,7 +327,11 @@ mod tests {
             "{:?}",
             k[15]
         );
-        assert!(c.keypose_given[6] && c.keypose_given[9] && !c.keypose_given[20]);
+        assert!(
+            c.item.conditions.keypose_joints[6]
+                && c.item.conditions.keypose_joints[9]
+                && !c.item.conditions.keypose_joints[20]
+        );
         assert!(
             (k[9][1] - (0.2 + 2.0 / 3.0 * 0.4)).abs() < 1e-5,
             "{:?}",
@@ -365,6 +367,9 @@ mod tests {
         assert_eq!(c.source, ConditionSource::ThreeD);
         assert_eq!(c.item.conditions.trajectory[1][4], [0.1, 0.6, 0.1]);
         assert!(c.warnings[0].contains("left_knee"), "{:?}", c.warnings);
-        assert!(c.keypose_given.iter().all(|g| !g), "no 3D keypose given");
+        assert!(
+            c.item.conditions.keypose_joints.iter().all(|g| !g),
+            "no 3D keypose given"
+        );
     }
 }
