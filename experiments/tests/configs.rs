@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use experiments::config::ExperimentConfig;
-use model::{BranchDepth, TransformerShape};
+use model::{BranchDepth, NormPlacement, TransformerShape};
 
 fn configs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
@@ -51,13 +51,19 @@ fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
         heads: 4,
         layers: 3,
         dropout: 0.1,
+        norm: NormPlacement::Post,
     };
-    assert_eq!(tiny.denoiser.transformer, shape);
+    let pre = NormPlacement::Pre;
+    assert_eq!(
+        tiny.denoiser.transformer,
+        TransformerShape { norm: pre, ..shape }
+    );
     assert_eq!(tiny.control.trajectory_encoder.transformer, shape);
     assert_eq!(
         tiny.vae.transformer,
         TransformerShape {
             dropout: 0.0,
+            norm: pre,
             ..shape
         }
     );

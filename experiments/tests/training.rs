@@ -13,7 +13,9 @@ use experiments::config::{DataSection, TrainConfig};
 use experiments::motions::MotionSampler;
 use experiments::train::{Objective, RunDir, StepLoss, Trainer, clip_global_norm, learning_rate};
 use experiments::train_vae::VaeObjective;
-use model::{FeatureNorm, MotionVae, MotionVaeConfig, TransformerShape, VaeLossConfig};
+use model::{
+    FeatureNorm, MotionVae, MotionVaeConfig, NormPlacement, TransformerShape, VaeLossConfig,
+};
 
 /// The device generator is process-wide: tests that check exact numbers run one at a time.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -55,6 +57,7 @@ fn vae_config() -> MotionVaeConfig {
             heads: 2,
             layers: 3,
             dropout: 0.1,
+            norm: NormPlacement::Post,
         },
         ..MotionVaeConfig::default()
     }

@@ -59,7 +59,9 @@ pub use losses::{
 pub use mapper::{AlignLossConfig, AlignmentScores, Mapper, MapperConfig, MapperInit};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
 pub use sampling::{ConditionGuidance, Guidance, GuidedEps, TextScale};
-pub use skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
+pub use skip::{
+    NormPlacement, PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape,
+};
 pub use t2m::{T2mEvaluator, T2mShape};
 pub use tmr::{SketchTmr, Tmr, TmrBatch, TmrConfig, TmrLossConfig, TmrLossTerms};
 pub use vae::{LatentDistribution, LogVarHead, MotionVae, MotionVaeConfig};

@@ -25,13 +25,14 @@ use serde::{Deserialize, Serialize};
 use crate::control::Conditions;
 use crate::error::{ModelError, Result};
 use crate::inference_guidance::project;
-use crate::skip::{TransformerShape, attention, norm, xavier};
+use crate::skip::{NormPlacement, TransformerShape, attention, norm, xavier};
 
 /// The `[lifter]` section: the DSTformer's widths and depth.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LifterConfig {
-    /// Token width, feed-forward width, heads, dual-stream layers and dropout.
+    /// Token width, feed-forward width, heads, dual-stream layers and dropout; the blocks are
+    /// always pre-norm (the DSTformer), whatever `norm` says.
     pub transformer: TransformerShape,
     /// Width of the tanh representation layer before the heads.
     pub d_rep: usize,
@@ -50,6 +51,7 @@ impl Default for LifterConfig {
                 heads: 8,
                 layers: 5,
                 dropout: 0.0,
+                norm: NormPlacement::Post,
             },
             d_rep: 512,
             max_frames: 243,
@@ -446,6 +448,7 @@ mod tests {
                 heads: 2,
                 layers: 2,
                 dropout: 0.0,
+                norm: NormPlacement::Post,
             },
             d_rep: 16,
             max_frames: 8,

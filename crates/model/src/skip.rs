@@ -1,6 +1,6 @@
-//! The skip transformer: a stack of post-norm transformer blocks with U-Net style long skips,
-//! shared by the motion VAE, the denoiser, the ControlNet, the keypose adapter and the
-//! trajectory encoder.
+//! The skip transformer: a stack of transformer blocks (post-norm by default, or pre-norm) with
+//! U-Net style long skips, shared by the motion VAE, the denoiser, the ControlNet, the keypose
+//! adapter and the trajectory encoder.
 //!
 //! With `L = 2n + 1` layers there are `n` input blocks, one middle block and `n` output blocks.
 //! Each output block first merges the current hidden state with the output of its mirror input
@@ -31,6 +31,23 @@ pub struct TransformerShape {
     pub layers: usize,
     /// Dropout on attention weights and residual branches.
     pub dropout: f64,
+    /// Where each block's LayerNorms sit.
+    #[serde(default)]
+    pub norm: NormPlacement,
+}
+
+/// Where a block's LayerNorms sit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NormPlacement {
+    /// After each residual add, `x = LN(x + f(x))` (the official code's default,
+    /// `normalize_before = False`; the paper does not say).
+    #[default]
+    Post,
+    /// Before each sub-layer, `x = x + f(LN(x))` (the official code's `normalize_before =
+    /// True`): the residual stream is never normalised inside the stack, which trains faster
+    /// in short runs.
+    Pre,
 }
 
 impl TransformerShape {
@@ -42,6 +59,7 @@ impl TransformerShape {
             heads: 4,
             layers: 9,
             dropout: 0.1,
+            norm: NormPlacement::Post,
         }
     }
 
@@ -124,26 +142,30 @@ pub(crate) fn xavier() -> Initializer {
 pub struct CrossAttention {
     /// Attention from the tokens (queries) to the memory (keys, values).
     pub attention: MultiHeadAttention,
-    /// Post-norm after the residual add.
+    /// Its LayerNorm (after the residual add, or before the sub-layer).
     pub norm: LayerNorm,
 }
 
-/// One post-norm block: self-attention, optional cross-attention to a memory, feed-forward;
-/// each sub-layer is `x = LN(x + Dropout(f(x)))`.
+/// One block: self-attention, optional cross-attention to a memory, feed-forward; each
+/// sub-layer is `x = LN(x + Dropout(f(x)))` (post-norm) or `x = x + Dropout(f(LN(x)))`
+/// (pre-norm; the memory is not normalised).
 #[derive(Module, Debug)]
 pub struct Block {
     /// Self-attention over the tokens.
     pub self_attention: MultiHeadAttention,
-    /// Norm after self-attention.
+    /// Norm of the self-attention sub-layer.
     pub norm_self: LayerNorm,
     /// Cross-attention (decoder blocks only).
     pub cross: Option<CrossAttention>,
     /// Feed-forward network (GELU).
     pub feed_forward: PositionWiseFeedForward,
-    /// Norm after the feed-forward network.
+    /// Norm of the feed-forward sub-layer.
     pub norm_ff: LayerNorm,
     /// Dropout on the residual branches.
     pub dropout: Dropout,
+    /// Where the norms sit.
+    #[module(skip)]
+    pub placement: NormPlacement,
 }
 
 pub(crate) fn attention(shape: &TransformerShape, device: &Device) -> MultiHeadAttention {
@@ -173,6 +195,20 @@ impl Block {
                 .init(device),
             norm_ff: norm(shape.d_model, device),
             dropout: DropoutConfig::new(shape.dropout).init(),
+            placement: shape.norm,
+        }
+    }
+
+    /// One sub-layer `f` on `x` with its norm and the residual add, in this block's placement.
+    fn sublayer(
+        &self,
+        x: Tensor<3>,
+        norm: &LayerNorm,
+        f: impl FnOnce(Tensor<3>) -> Tensor<3>,
+    ) -> Tensor<3> {
+        match self.placement {
+            NormPlacement::Post => norm.forward(x.clone() + self.dropout.forward(f(x))),
+            NormPlacement::Pre => x.clone() + self.dropout.forward(f(norm.forward(x))),
         }
     }
 
@@ -184,19 +220,21 @@ impl Block {
         mask_pad: Option<&Tensor<2, Bool>>,
         memory: Option<&Tensor<3>>,
     ) -> Tensor<3> {
-        let mut input = MhaInput::self_attn(x.clone());
-        if let Some(mask) = mask_pad {
-            input = input.mask_pad(mask.clone());
-        }
-        let a = self.self_attention.forward(input).context;
-        let mut x = self.norm_self.forward(x + self.dropout.forward(a));
-        if let (Some(cross), Some(memory)) = (&self.cross, memory) {
-            let input = MhaInput::new(x.clone(), memory.clone(), memory.clone());
-            let a = cross.attention.forward(input).context;
-            x = cross.norm.forward(x + self.dropout.forward(a));
-        }
-        let f = self.feed_forward.forward(x.clone());
-        self.norm_ff.forward(x + self.dropout.forward(f))
+        let x = self.sublayer(x, &self.norm_self, |h| {
+            let mut input = MhaInput::self_attn(h);
+            if let Some(mask) = mask_pad {
+                input = input.mask_pad(mask.clone());
+            }
+            self.self_attention.forward(input).context
+        });
+        let x = match (&self.cross, memory) {
+            (Some(cross), Some(memory)) => self.sublayer(x, &cross.norm, |h| {
+                let input = MhaInput::new(h, memory.clone(), memory.clone());
+                cross.attention.forward(input).context
+            }),
+            _ => x,
+        };
+        self.sublayer(x, &self.norm_ff, |h| self.feed_forward.forward(h))
     }
 }
 

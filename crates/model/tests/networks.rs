@@ -1,13 +1,15 @@
 //! The skip stack, the VAE and the denoiser on micro configurations (Flex CPU).
 
 use burn::module::Module;
+use burn::nn::attention::MhaInput;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Tolerance;
 use model::losses::FeatureNorm;
+use model::skip::Block;
 use model::{
-    DenoiserConfig, LogVarHead, MotionVaeConfig, SkipTransformerConfig, TextToken, TrainLatent,
-    VaeLossConfig,
+    DenoiserConfig, LogVarHead, MotionVaeConfig, NormPlacement, SkipTransformerConfig, TextToken,
+    TrainLatent, VaeLossConfig,
 };
 
 mod common;
@@ -75,6 +77,64 @@ fn skip_stack_exposes_blocks_and_adds_residuals_after_each() {
     let f = stack.forward(x, None, None, Some(&first));
     let diff = (f.hidden - plain.hidden).abs().max().into_scalar::<f32>();
     assert!(diff > 1e-3, "block-0 residual did not propagate ({diff})");
+}
+
+/// A decoder block's output computed by hand from its own sub-layers, `x` `[B, S, d]`,
+/// `memory` `[B, M, d]`: post-norm `LN(x + f(x))` or pre-norm `x + f(LN(x))` per sub-layer.
+fn block_by_hand(block: &Block, x: Tensor<3>, memory: Tensor<3>) -> Tensor<3> {
+    let cross = block.cross.as_ref().expect("a decoder block");
+    let attend = |h: Tensor<3>| block.self_attention.forward(MhaInput::self_attn(h)).context;
+    let consult = |h: Tensor<3>| {
+        let input = MhaInput::new(h, memory.clone(), memory.clone());
+        cross.attention.forward(input).context
+    };
+    let feed = |h: Tensor<3>| block.feed_forward.forward(h);
+    match block.placement {
+        NormPlacement::Post => {
+            let x = block.norm_self.forward(x.clone() + attend(x));
+            let x = cross.norm.forward(x.clone() + consult(x));
+            block.norm_ff.forward(x.clone() + feed(x))
+        }
+        NormPlacement::Pre => {
+            let x = x.clone() + attend(block.norm_self.forward(x));
+            let x = x.clone() + consult(cross.norm.forward(x));
+            x.clone() + feed(block.norm_ff.forward(x))
+        }
+    }
+}
+
+#[test]
+fn block_norms_sit_after_or_before_each_sub_layer() {
+    let (dev, _serial) = device();
+    let x = randn([2, 5, 16], &dev).mul_scalar(3.0);
+    let memory = randn([2, 3, 16], &dev);
+    let mut outputs = Vec::new();
+    for norm in [NormPlacement::Post, NormPlacement::Pre] {
+        let block = Block::new(
+            &model::TransformerShape {
+                norm,
+                ..shape(16, 1)
+            },
+            true,
+            &dev,
+        )
+        .valid();
+        let out = block.forward(x.clone(), None, Some(&memory));
+        out.clone().into_data().assert_approx_eq::<f32>(
+            &block_by_hand(&block, x.clone(), memory.clone()).into_data(),
+            Tolerance::absolute(1e-5),
+        );
+        outputs.push(out);
+    }
+    // post-norm rows are normalised (the last LayerNorm's unit weights); pre-norm rows keep
+    // the residual stream's scale
+    let row_sd = |t: &Tensor<3>| t.clone().var(2).sqrt().mean().into_scalar::<f32>();
+    assert!(
+        (row_sd(&outputs[0]) - 1.0).abs() < 0.05,
+        "post {}",
+        row_sd(&outputs[0])
+    );
+    assert!(row_sd(&outputs[1]) > 2.0, "pre {}", row_sd(&outputs[1]));
 }
 
 #[test]

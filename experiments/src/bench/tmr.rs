@@ -6,7 +6,7 @@ use anyhow::Result;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use model::{TmrBatch, TmrConfig, TmrLossConfig, TransformerShape};
+use model::{NormPlacement, TmrBatch, TmrConfig, TmrLossConfig, TransformerShape};
 
 use super::timer::{Measurement, time_per_call};
 
@@ -30,6 +30,7 @@ fn tiny() -> TmrConfig {
             heads: 4,
             layers: 2,
             dropout: 0.1,
+            norm: NormPlacement::Post,
         },
         max_positions: 200,
         ..TmrConfig::default()

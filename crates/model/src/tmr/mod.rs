@@ -26,7 +26,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
-use crate::skip::{Block, TransformerShape, xavier};
+use crate::skip::{Block, NormPlacement, TransformerShape, xavier};
 use crate::vae::LatentDistribution;
 
 pub use loss::{TmrBatch, TmrLossConfig, TmrLossTerms};
@@ -54,6 +54,7 @@ impl Default for TmrConfig {
                 heads: 4,
                 layers: 6,
                 dropout: 0.1,
+                norm: NormPlacement::Post,
             },
             motion_features: motion::features::FEATURE_DIM,
             max_positions: 512,

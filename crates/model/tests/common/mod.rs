@@ -7,7 +7,7 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use model::{
     BranchDepth, ConditionEncoderConfig, Conditions, ControlConfig, ControlVariant, DenoiserConfig,
-    TransformerShape,
+    NormPlacement, TransformerShape,
 };
 
 /// Text width of the micro generators.
@@ -33,6 +33,7 @@ pub fn shape(d: usize, layers: usize) -> TransformerShape {
         heads: 2,
         layers,
         dropout: 0.1,
+        norm: NormPlacement::Post,
     }
 }
 
