@@ -15,17 +15,16 @@
 //! the lifted joints re-projected through the case's camera, all in metres on the masks.
 
 use burn::module::Param;
-use burn::nn::attention::{MhaInput, MultiHeadAttention};
-use burn::nn::{Dropout, DropoutConfig, Initializer, LayerNorm, Linear, LinearConfig};
+use burn::nn::{Initializer, LayerNorm, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{gelu, softmax};
+use burn::tensor::activation::softmax;
 use motion::skeleton::JOINTS;
 use serde::{Deserialize, Serialize};
 
 use crate::control::Conditions;
 use crate::error::{ModelError, Result};
 use crate::inference_guidance::project;
-use crate::skip::{NormPlacement, TransformerShape, attention, norm, xavier};
+use crate::skip::{Block, NormPlacement, TransformerShape, norm, xavier};
 
 /// The `[lifter]` section: the DSTformer's widths and depth.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -105,82 +104,37 @@ impl LifterConfig {
     }
 }
 
-/// A pre-norm transformer block (MotionBERT's): `x + Attn(LN x)`, then `x + MLP(LN x)`.
-#[derive(Module, Debug)]
-pub struct PreNormBlock {
-    /// Norm before attention.
-    pub norm_attention: LayerNorm,
-    /// Self-attention.
-    pub attention: MultiHeadAttention,
-    /// Norm before the MLP.
-    pub norm_mlp: LayerNorm,
-    /// `Linear(d → d_ff)`.
-    pub mlp_in: Linear,
-    /// `Linear(d_ff → d)`.
-    pub mlp_out: Linear,
-    /// Dropout on both residual branches.
-    pub dropout: Dropout,
+/// Attention over the joints of each frame: `x` `[B, N, J, d]` → `[B, N, J, d]`.
+fn spatial(block: &Block, x: Tensor<4>) -> Tensor<4> {
+    let [b, n, j, d] = x.dims();
+    block
+        .forward(x.reshape([b * n, j, d]), None, None)
+        .reshape([b, n, j, d])
 }
 
-impl PreNormBlock {
-    fn new(shape: &TransformerShape, device: &Device) -> Self {
-        let linear = |i: usize, o: usize| {
-            LinearConfig::new(i, o)
-                .with_initializer(xavier())
-                .init(device)
-        };
-        Self {
-            norm_attention: norm(shape.d_model, device),
-            attention: attention(shape, device),
-            norm_mlp: norm(shape.d_model, device),
-            mlp_in: linear(shape.d_model, shape.d_ff),
-            mlp_out: linear(shape.d_ff, shape.d_model),
-            dropout: DropoutConfig::new(shape.dropout).init(),
-        }
-    }
-
-    /// `x` `[S, L, d]`, `pad` `[S, L]` (true on keys to ignore) → `[S, L, d]`.
-    fn forward(&self, x: Tensor<3>, pad: Option<&Tensor<2, Bool>>) -> Tensor<3> {
-        let mut input = MhaInput::self_attn(self.norm_attention.forward(x.clone()));
-        if let Some(pad) = pad {
-            input = input.mask_pad(pad.clone());
-        }
-        let a = self.attention.forward(input).context;
-        let x = x + self.dropout.forward(a);
-        let h = self.norm_mlp.forward(x.clone());
-        let h = self.mlp_out.forward(gelu(self.mlp_in.forward(h)));
-        x + self.dropout.forward(h)
-    }
-
-    /// Attention over the joints of each frame: `x` `[B, N, J, d]` → `[B, N, J, d]`.
-    fn spatial(&self, x: Tensor<4>) -> Tensor<4> {
-        let [b, n, j, d] = x.dims();
-        self.forward(x.reshape([b * n, j, d]), None)
-            .reshape([b, n, j, d])
-    }
-
-    /// Attention over the frames of each joint, padding frames ignored: `x` `[B, N, J, d]`,
-    /// `pad` `[B·J, N]` → `[B, N, J, d]`.
-    fn temporal(&self, x: Tensor<4>, pad: &Tensor<2, Bool>) -> Tensor<4> {
-        let [b, n, j, d] = x.dims();
-        let x = x.swap_dims(1, 2).reshape([b * j, n, d]);
-        self.forward(x, Some(pad))
-            .reshape([b, j, n, d])
-            .swap_dims(1, 2)
-    }
+/// Attention over the frames of each joint, padding frames ignored: `x` `[B, N, J, d]`,
+/// `pad` `[B·J, N]` → `[B, N, J, d]`.
+fn temporal(block: &Block, x: Tensor<4>, pad: &Tensor<2, Bool>) -> Tensor<4> {
+    let [b, n, j, d] = x.dims();
+    let x = x.swap_dims(1, 2).reshape([b * j, n, d]);
+    block
+        .forward(x, Some(pad), None)
+        .reshape([b, j, n, d])
+        .swap_dims(1, 2)
 }
 
 /// One dual-stream layer: spatial→temporal and temporal→spatial, fused per token.
 #[derive(Module, Debug)]
 pub struct DualLayer {
-    /// First block of the spatial-first stream.
-    pub st_spatial: PreNormBlock,
+    /// First block of the spatial-first stream (pre-norm, MotionBERT's: `x + Attn(LN x)`,
+    /// then `x + MLP(LN x)`).
+    pub st_spatial: Block,
     /// Second block of the spatial-first stream.
-    pub st_temporal: PreNormBlock,
+    pub st_temporal: Block,
     /// First block of the temporal-first stream.
-    pub ts_temporal: PreNormBlock,
+    pub ts_temporal: Block,
     /// Second block of the temporal-first stream.
-    pub ts_spatial: PreNormBlock,
+    pub ts_spatial: Block,
     /// `Linear(2d → 2)`, the fusion weights' logits (all zero at the start).
     pub fusion: Linear,
 }
@@ -192,21 +146,24 @@ impl DualLayer {
         let fusion = LinearConfig::new(2 * shape.d_model, 2)
             .with_initializer(Initializer::Zeros)
             .init(device);
+        let pre = TransformerShape {
+            norm: NormPlacement::Pre,
+            ..*shape
+        };
+        let block = || Block::new(&pre, false, device);
         Self {
-            st_spatial: PreNormBlock::new(shape, device),
-            st_temporal: PreNormBlock::new(shape, device),
-            ts_temporal: PreNormBlock::new(shape, device),
-            ts_spatial: PreNormBlock::new(shape, device),
+            st_spatial: block(),
+            st_temporal: block(),
+            ts_temporal: block(),
+            ts_spatial: block(),
             fusion,
         }
     }
 
     /// `x` `[B, N, J, d]`, `pad` `[B·J, N]` → `[B, N, J, d]`.
     fn forward(&self, x: Tensor<4>, pad: &Tensor<2, Bool>) -> Tensor<4> {
-        let st = self
-            .st_temporal
-            .temporal(self.st_spatial.spatial(x.clone()), pad);
-        let ts = self.ts_spatial.spatial(self.ts_temporal.temporal(x, pad));
+        let st = temporal(&self.st_temporal, spatial(&self.st_spatial, x.clone()), pad);
+        let ts = spatial(&self.ts_spatial, temporal(&self.ts_temporal, x, pad));
         let alpha = softmax(
             self.fusion
                 .forward(Tensor::cat(vec![st.clone(), ts.clone()], 3)),
