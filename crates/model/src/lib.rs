@@ -2,6 +2,8 @@
 //!
 //! - [`device`]: the compute backend (Flex by default; `wgpu` and `ndarray` features);
 //! - [`recover`]: `recover_from_ric` on `[B, T, 263]` tensors, differentiable;
+//! - [`attention`]: multi-head attention and the feed-forward network on those kernels;
+//! - [`kernels`]: fused GELU, dropout and softmax (a backend extension; Flex kernels);
 //! - [`skip`]: the skip-transformer stack shared by every network;
 //! - [`vae`]: the motion VAE (`[B, T, 263]` ↔ latent `[B, k, d]`);
 //! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
@@ -18,6 +20,7 @@
 //! - [`t2m`]: the T2M evaluator (Guo et al.) and its official weights;
 //! - [`error`]: the crate's error type.
 
+pub mod attention;
 pub mod control;
 pub mod denoiser;
 pub mod device;
@@ -26,6 +29,7 @@ pub mod encoders;
 pub mod error;
 pub mod generator_loss;
 pub mod inference_guidance;
+pub mod kernels;
 pub mod lifter;
 pub mod losses;
 pub mod mapper;

@@ -7,10 +7,9 @@
 //! block (`Linear(2d → d)` of the concatenation). The forward pass exposes every block's
 //! output and accepts one additive residual per block (ControlNet injection).
 
+use crate::attention::{FeedForward, MultiHeadAttention, drop};
 use crate::error::{ModelError, Result};
 use burn::module::Param;
-use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
-use burn::nn::transformer::{PositionWiseFeedForward, PositionWiseFeedForwardConfig};
 use burn::nn::{
     Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
 };
@@ -158,7 +157,7 @@ pub struct Block {
     /// Cross-attention (decoder blocks only).
     pub cross: Option<CrossAttention>,
     /// Feed-forward network (GELU).
-    pub feed_forward: PositionWiseFeedForward,
+    pub feed_forward: FeedForward,
     /// Norm of the feed-forward sub-layer.
     pub norm_ff: LayerNorm,
     /// Dropout on the residual branches.
@@ -169,10 +168,7 @@ pub struct Block {
 }
 
 pub(crate) fn attention(shape: &TransformerShape, device: &Device) -> MultiHeadAttention {
-    MultiHeadAttentionConfig::new(shape.d_model, shape.heads)
-        .with_dropout(shape.dropout)
-        .with_initializer(xavier())
-        .init(device)
+    MultiHeadAttention::new(shape.d_model, shape.heads, shape.dropout, device)
 }
 
 pub(crate) fn norm(d: usize, device: &Device) -> LayerNorm {
@@ -189,10 +185,7 @@ impl Block {
                 attention: attention(shape, device),
                 norm: norm(shape.d_model, device),
             }),
-            feed_forward: PositionWiseFeedForwardConfig::new(shape.d_model, shape.d_ff)
-                .with_dropout(shape.dropout)
-                .with_initializer(xavier())
-                .init(device),
+            feed_forward: FeedForward::new(shape.d_model, shape.d_ff, shape.dropout, device),
             norm_ff: norm(shape.d_model, device),
             dropout: DropoutConfig::new(shape.dropout).init(),
             placement: shape.norm,
@@ -207,8 +200,8 @@ impl Block {
         f: impl FnOnce(Tensor<3>) -> Tensor<3>,
     ) -> Tensor<3> {
         match self.placement {
-            NormPlacement::Post => norm.forward(x.clone() + self.dropout.forward(f(x))),
-            NormPlacement::Pre => x.clone() + self.dropout.forward(f(norm.forward(x))),
+            NormPlacement::Post => norm.forward(x.clone() + drop(&self.dropout, f(x))),
+            NormPlacement::Pre => x.clone() + drop(&self.dropout, f(norm.forward(x))),
         }
     }
 
@@ -221,16 +214,11 @@ impl Block {
         memory: Option<&Tensor<3>>,
     ) -> Tensor<3> {
         let x = self.sublayer(x, &self.norm_self, |h| {
-            let mut input = MhaInput::self_attn(h);
-            if let Some(mask) = mask_pad {
-                input = input.mask_pad(mask.clone());
-            }
-            self.self_attention.forward(input).context
+            self.self_attention.forward(h, None, mask_pad)
         });
         let x = match (&self.cross, memory) {
             (Some(cross), Some(memory)) => self.sublayer(x, &cross.norm, |h| {
-                let input = MhaInput::new(h, memory.clone(), memory.clone());
-                cross.attention.forward(input).context
+                cross.attention.forward(h, Some(memory), None)
             }),
             _ => x,
         };

@@ -1,7 +1,6 @@
 //! The skip stack, the VAE and the denoiser on micro configurations (Flex CPU).
 
 use burn::module::Module;
-use burn::nn::attention::MhaInput;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Tolerance;
@@ -83,11 +82,8 @@ fn skip_stack_exposes_blocks_and_adds_residuals_after_each() {
 /// `memory` `[B, M, d]`: post-norm `LN(x + f(x))` or pre-norm `x + f(LN(x))` per sub-layer.
 fn block_by_hand(block: &Block, x: Tensor<3>, memory: Tensor<3>) -> Tensor<3> {
     let cross = block.cross.as_ref().expect("a decoder block");
-    let attend = |h: Tensor<3>| block.self_attention.forward(MhaInput::self_attn(h)).context;
-    let consult = |h: Tensor<3>| {
-        let input = MhaInput::new(h, memory.clone(), memory.clone());
-        cross.attention.forward(input).context
-    };
+    let attend = |h: Tensor<3>| block.self_attention.forward(h, None, None);
+    let consult = |h: Tensor<3>| cross.attention.forward(h, Some(&memory), None);
     let feed = |h: Tensor<3>| block.feed_forward.forward(h);
     match block.placement {
         NormPlacement::Post => {

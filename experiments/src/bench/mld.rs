@@ -41,10 +41,15 @@ fn op_breakdown(dev: &Device) -> Vec<Measurement> {
         let _ = x.clone().matmul(w.clone()).into_data();
     });
     let gelu = ms(&mut || {
-        let _ = burn::tensor::activation::gelu(h.clone()).into_data();
+        let _ = model::kernels::gelu(h.clone()).into_data();
     });
     let softmax = ms(&mut || {
-        let _ = burn::tensor::activation::softmax(scores.clone(), 3).into_data();
+        let _ = model::kernels::softmax_last(scores.clone()).into_data();
+    });
+    let ad = dev.clone().autodiff();
+    let h_ad = Tensor::<2>::from_data(h.clone().into_data(), &ad);
+    let dropout = ms(&mut || {
+        let _ = model::kernels::dropout(h_ad.clone(), 0.1).into_data();
     });
     let attn = ms(&mut || {
         let _ = q.clone().matmul(k.clone()).into_data();
@@ -63,6 +68,11 @@ fn op_breakdown(dev: &Device) -> Vec<Measurement> {
         Measurement {
             name: "op_gelu_erf_12672x1024_ms".into(),
             value: gelu,
+            unit: "ms",
+        },
+        Measurement {
+            name: "op_dropout_12672x1024_ms".into(),
+            value: dropout,
             unit: "ms",
         },
         Measurement {

@@ -1,0 +1,97 @@
+//! Fused kernels for the transformer's hot paths, as a Burn backend extension.
+//!
+//! - [`gelu`]: exact GELU (`erf`-based), vectorised, with its own backward;
+//! - [`dropout`]: inverted dropout whose mask is a counter-based hash of the element index and a
+//!   seed drawn from the device RNG, so the backward pass regenerates it instead of storing it;
+//! - [`softmax_last`]: softmax over the last axis with a one-pass fused backward.
+//!
+//! On Flex ([`flex`]) each is one parallel pass over the data. Every other backend runs the
+//! default bodies ([`fallback`]), composed of Burn's own operations, which compute the same
+//! function (the dropout mask is bit-identical everywhere). Under autodiff ([`autodiff`]) each
+//! is a single graph node.
+
+mod autodiff;
+pub mod fallback;
+#[cfg(feature = "flex")]
+mod flex;
+pub mod math;
+
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend as BurnBackend, Dispatch, backend_extension};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+
+/// The fused operations, one implementation per backend.
+#[backend_extension(
+    Flex: cfg(feature = "flex"),
+    NdArray: cfg(feature = "ndarray"),
+    Cube: cfg(feature = "wgpu"),
+    Autodiff
+)]
+pub trait Kernels: BurnBackend {
+    /// Exact GELU, element-wise; any shape.
+    fn gelu_erf(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        fallback::gelu::<Self>(x)
+    }
+
+    /// `grad · GELU'(x)`, element-wise; `x` and `grad` of one shape.
+    fn gelu_erf_grad(x: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
+        fallback::gelu_grad::<Self>(x, grad)
+    }
+
+    /// `x / keep` where the element survives under `seed` (see [`math::kept`]), else 0; any
+    /// shape, elements counted in row-major order.
+    fn dropout_hashed(x: FloatTensor<Self>, keep: f32, seed: u64) -> FloatTensor<Self> {
+        fallback::dropout::<Self>(x, keep, seed)
+    }
+
+    /// Softmax over the last axis; any shape.
+    fn softmax_last(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        fallback::softmax_last::<Self>(x)
+    }
+
+    /// Softmax's backward over the last axis from its output `y`: `y (grad − Σ grad y)`.
+    fn softmax_last_grad(y: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
+        fallback::softmax_last_grad::<Self>(y, grad)
+    }
+}
+
+#[cfg(feature = "ndarray")]
+#[allow(deprecated)]
+impl Kernels for burn::backend::NdArray {}
+
+#[cfg(feature = "wgpu")]
+impl Kernels for burn::backend::Cube {}
+
+/// Exact GELU of `x` (any shape), `x Φ(x)`.
+pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    Tensor::from_dispatch(<Dispatch as Kernels>::gelu_erf(x.into_dispatch()))
+}
+
+/// Inverted dropout with drop probability `p` on `x` (any shape): each element is zeroed with
+/// probability `p` and the rest scaled by `1 / (1 − p)`. The mask's seed comes from the
+/// device's RNG, so seeded runs repeat. `p = 0` returns `x`.
+pub fn dropout<const D: usize>(x: Tensor<D>, p: f64) -> Tensor<D> {
+    if p <= 0.0 {
+        return x;
+    }
+    // four 16-bit draws (an int tensor of any width holds them)
+    let draws = Distribution::Uniform(0.0, 65_536.0);
+    let seed = Tensor::<1, Int>::random([4], draws, &x.device())
+        .into_data()
+        .convert::<i64>()
+        .try_into_vec::<i64>()
+        .map(|w| w.iter().fold(0u64, |s, &w| (s << 16) | (w as u64 & 0xffff)))
+        .unwrap_or(0);
+    let keep = (1.0 - p) as f32;
+    Tensor::from_dispatch(<Dispatch as Kernels>::dropout_hashed(
+        x.into_dispatch(),
+        keep,
+        seed,
+    ))
+}
+
+/// Softmax of `x` over its last axis.
+pub fn softmax_last<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    Tensor::from_dispatch(<Dispatch as Kernels>::softmax_last(x.into_dispatch()))
+}

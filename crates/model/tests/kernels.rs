@@ -1,0 +1,203 @@
+//! The fused kernels against their definitions: `erf` against libm over the whole `f32` range,
+//! GELU and its gradient, the hashed dropout's statistics and backward, the fused softmax's
+//! backward against Burn's composed one, and the attention module against burn-nn's.
+
+use burn::backend::Flex;
+use burn::backend::flex::FlexTensor;
+use burn::nn::attention::{MhaInput, MultiHeadAttentionConfig};
+use burn::prelude::*;
+use burn::tensor::{TensorData, Tolerance};
+use model::attention::MultiHeadAttention;
+use model::kernels::{self, Kernels, fallback, math};
+
+mod common;
+
+use common::randn;
+
+/// Every 97th `f32` bit pattern (both signs, subnormals to infinities), a dense grid on
+/// `[-8, 8]`, and the special values.
+fn f32_sweep() -> Vec<f32> {
+    let patterns = (0..=u32::MAX).step_by(97).map(f32::from_bits);
+    let grid = (-80_000..=80_000).map(|i| i as f32 * 1e-4);
+    let special = [
+        0.0,
+        -0.0,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::MIN_POSITIVE,
+        f32::MAX,
+    ];
+    patterns
+        .chain(grid)
+        .chain(special)
+        .filter(|x| !x.is_nan())
+        .collect()
+}
+
+#[test]
+fn erf_is_within_1e_6_of_libm_over_all_of_f32() {
+    let xs = f32_sweep();
+    let mut worst = (0.0f64, 0.0f32);
+    for &x in &xs {
+        let err = (math::erf(x) as f64 - libm::erf(x as f64)).abs();
+        if err > worst.0 {
+            worst = (err, x);
+        }
+    }
+    assert!(
+        worst.0 <= 1e-6,
+        "erf error {:.3e} at x = {}",
+        worst.0,
+        worst.1
+    );
+    assert!(math::erf(f32::NAN).is_nan());
+    assert_eq!(math::erf(f32::INFINITY), 1.0);
+    assert_eq!(math::erf(f32::NEG_INFINITY), -1.0);
+}
+
+#[test]
+fn exp_is_within_2e_7_relative_on_its_range() {
+    for i in -87_000..88_000 {
+        let x = i as f32 * 1e-3;
+        let want = (x as f64).exp();
+        let rel = ((math::exp(x) as f64 - want) / want).abs();
+        assert!(rel <= 2e-7, "exp({x}) relative error {rel:.3e}");
+    }
+}
+
+/// Exact GELU and its derivative in f64 through libm's `erf`.
+fn gelu_ref(x: f64) -> (f64, f64) {
+    let cdf = 0.5 * (1.0 + libm::erf(x / std::f64::consts::SQRT_2));
+    let pdf = (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    (x * cdf, cdf + x * pdf)
+}
+
+#[test]
+fn gelu_and_its_gradient_match_the_erf_formula() {
+    let (dev, _serial) = common::seeded(3);
+    let xs: Vec<f32> = (-120_000..=120_000).map(|i| i as f32 * 1e-4).collect();
+    let n = xs.len();
+    let x = Tensor::<1>::from_data(TensorData::new(xs.clone(), [n]), &dev.clone().autodiff())
+        .require_grad();
+    let y = kernels::gelu(x.clone());
+    let grads = y.clone().sum().backward();
+    let dy = x
+        .grad(&grads)
+        .expect("a gradient")
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let y = y.into_data().try_to_vec::<f32>().unwrap();
+    for ((&x, &y), &dy) in xs.iter().zip(&y).zip(&dy) {
+        let (want, dwant) = gelu_ref(x as f64);
+        let scale = 1.0 + (x as f64).abs();
+        assert!(
+            (y as f64 - want).abs() <= 1e-6 * scale,
+            "gelu({x}) = {y}, want {want}"
+        );
+        assert!(
+            (dy as f64 - dwant).abs() <= 1e-6 * scale,
+            "gelu'({x}) = {dy}, want {dwant}"
+        );
+    }
+}
+
+#[test]
+fn dropout_drops_its_share_scales_the_rest_and_replays_its_mask_backwards() {
+    let (dev, _serial) = common::seeded(11);
+    let ad = dev.clone().autodiff();
+    let n = 200_000;
+    let x = (Tensor::<1>::ones([n], &ad) + 1.0).require_grad();
+    let y = kernels::dropout(x.clone(), 0.25);
+    let grads = (y.clone() * 3.0).sum().backward();
+    let dx = x
+        .grad(&grads)
+        .expect("a gradient")
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let y = y.into_data().try_to_vec::<f32>().unwrap();
+    let dropped = y.iter().filter(|&&v| v == 0.0).count() as f64 / n as f64;
+    // binomial sd of the share: sqrt(0.25 · 0.75 / n) ≈ 0.001
+    assert!((dropped - 0.25).abs() < 0.005, "dropped {dropped}");
+    for (&y, &dx) in y.iter().zip(&dx) {
+        let on = y != 0.0;
+        assert!(!on || (y - 2.0 / 0.75).abs() < 1e-6, "kept value {y}");
+        assert_eq!(
+            dx,
+            if on { 3.0 / 0.75 } else { 0.0 },
+            "the backward mask differs"
+        );
+    }
+    // a second call draws a new mask; the same device seed replays the first
+    let again = kernels::dropout(Tensor::<1>::ones([n], &dev), 0.25);
+    assert_ne!(again.into_data().try_to_vec::<f32>().unwrap(), y);
+    dev.seed(11);
+    let replay = kernels::dropout((Tensor::<1>::ones([n], &ad) + 1.0).require_grad(), 0.25);
+    assert_eq!(replay.into_data().try_to_vec::<f32>().unwrap(), y);
+}
+
+#[test]
+fn flex_dropout_mask_is_the_composed_backends_bit_for_bit() {
+    let n = 300_007;
+    let x: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+    let prim = || FlexTensor::from_data(TensorData::new(x.clone(), [n]));
+    let fused = <Flex as Kernels>::dropout_hashed(prim(), 0.9, 0x1234_5678_9abc);
+    let composed = fallback::dropout::<Flex>(prim(), 0.9, 0x1234_5678_9abc);
+    assert_eq!(
+        fused.into_data().try_to_vec::<f32>(),
+        composed.into_data().try_to_vec::<f32>()
+    );
+}
+
+#[test]
+fn fused_softmax_backward_matches_the_composed_one() {
+    let (dev, _serial) = common::seeded(5);
+    let ad = dev.clone().autodiff();
+    let scores = randn([3, 4, 7, 33], &dev).mul_scalar(3.0);
+    let weight = randn([3, 4, 7, 33], &dev);
+    let grad_of = |fused: bool| {
+        let x = Tensor::<4>::from_data(scores.clone().into_data(), &ad).require_grad();
+        let y = match fused {
+            true => kernels::softmax_last(x.clone()),
+            false => burn::tensor::activation::softmax(x.clone(), 3),
+        };
+        let w = Tensor::<4>::from_data(weight.clone().into_data(), &ad);
+        let grads = (y.clone() * w).sum().backward();
+        (
+            y.into_data(),
+            x.grad(&grads).expect("a gradient").into_data(),
+        )
+    };
+    let (y, dy) = grad_of(true);
+    let (y_ref, dy_ref) = grad_of(false);
+    y.assert_approx_eq::<f32>(&y_ref, Tolerance::absolute(1e-6));
+    dy.assert_approx_eq::<f32>(&dy_ref, Tolerance::absolute(1e-6));
+}
+
+#[test]
+fn attention_computes_burn_nn_attention_with_the_same_weights() {
+    let (dev, _serial) = common::seeded(9);
+    let reference = MultiHeadAttentionConfig::new(16, 4)
+        .with_dropout(0.0)
+        .init(&dev);
+    let ours = MultiHeadAttention {
+        query: reference.query.clone(),
+        key: reference.key.clone(),
+        value: reference.value.clone(),
+        output: reference.output.clone(),
+        dropout: reference.dropout.clone(),
+        heads: 4,
+    };
+    let x = randn([2, 5, 16], &dev);
+    let memory = randn([2, 3, 16], &dev);
+    let mask = Tensor::<2, Bool>::from_data([[false; 5], [false, false, false, true, true]], &dev);
+    let close = |a: Tensor<3>, b: Tensor<3>| {
+        a.into_data()
+            .assert_approx_eq::<f32>(&b.into_data(), Tolerance::absolute(1e-5));
+    };
+    let want = reference.forward(MhaInput::self_attn(x.clone()).mask_pad(mask.clone()));
+    close(ours.forward(x.clone(), None, Some(&mask)), want.context);
+    let want = reference.forward(MhaInput::new(x.clone(), memory.clone(), memory.clone()));
+    close(ours.forward(x, Some(&memory), None), want.context);
+}
