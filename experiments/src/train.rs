@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId, ParameterValue};
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
@@ -535,12 +535,13 @@ pub struct TrainOutcome<M> {
 impl Trainer {
     fn optimizer(&self) -> ModuleOptimizer {
         let c = &self.config;
-        AdamWConfig::new()
-            .with_beta_1(c.beta1 as f32)
-            .with_beta_2(c.beta2 as f32)
-            .with_epsilon(c.eps as f32)
-            .with_weight_decay(c.weight_decay as f32)
-            .init()
+        model::optim::FusedAdamW {
+            beta_1: c.beta1 as f32,
+            beta_2: c.beta2 as f32,
+            epsilon: c.eps as f32,
+            weight_decay: c.weight_decay as f32,
+        }
+        .init()
     }
 
     /// Trains `model` on `objective` in `run`, writing metrics, plots and checkpoints there.

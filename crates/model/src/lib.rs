@@ -17,6 +17,7 @@
 //! - [`control`]: the trajectory ControlNet, the keypose adapter and the Table 2 variants;
 //! - [`mapper`]: the 2D encoders of the 2D–3D mapper and the terms of `L_align`;
 //! - [`lifter`]: the DSTformer lifting network of the Lift-and-Control baseline and its loss;
+//! - [`optim`]: AdamW with each tensor's update in one fused pass;
 //! - [`t2m`]: the T2M evaluator (Guo et al.) and its official weights;
 //! - [`error`]: the crate's error type.
 
@@ -33,6 +34,7 @@ pub mod kernels;
 pub mod lifter;
 pub mod losses;
 pub mod mapper;
+pub mod optim;
 pub mod recover;
 pub mod sampling;
 pub mod skip;

@@ -201,3 +201,66 @@ fn attention_computes_burn_nn_attention_with_the_same_weights() {
     let want = reference.forward(MhaInput::new(x.clone(), memory.clone(), memory.clone()));
     close(ours.forward(x, Some(&memory), None), want.context);
 }
+
+/// A linear layer's weights after `steps` steps of `optim` on a fixed loss, and `optim`.
+fn train_linear(
+    mut optim: burn::optim::ModuleOptimizer,
+    steps: usize,
+) -> (Vec<f32>, burn::optim::ModuleOptimizer) {
+    use burn::nn::LinearConfig;
+    use burn::optim::GradientsParams;
+    let (dev, _serial) = common::seeded(21);
+    let ad = dev.autodiff();
+    let mut net = LinearConfig::new(8, 300).init(&ad);
+    let x = randn([16, 8], &ad);
+    for step in 0..steps {
+        let loss = net.forward(x.clone()).powi_scalar(2).mean();
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(1e-2 / (1.0 + step as f64), net, grads);
+    }
+    let w = net.weight.val().into_data().try_to_vec::<f32>().unwrap();
+    (w, optim)
+}
+
+#[test]
+fn fused_adamw_is_burns_adamw_and_shares_its_record() {
+    use burn::optim::AdamWConfig;
+    use model::optim::FusedAdamW;
+    let fused = || {
+        FusedAdamW {
+            beta_1: 0.9,
+            beta_2: 0.99,
+            epsilon: 1e-8,
+            weight_decay: 0.05,
+        }
+        .init()
+    };
+    let burns = || {
+        AdamWConfig::new()
+            .with_beta_1(0.9)
+            .with_beta_2(0.99)
+            .with_epsilon(1e-8)
+            .with_weight_decay(0.05)
+            .init()
+    };
+    let (a, fused_optim) = train_linear(fused(), 4);
+    let (b, burn_optim) = train_linear(burns(), 4);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst <= 1e-7, "fused AdamW differs from Burn's by {worst}");
+    // each optimiser's record loads into the other
+    let into_burn = burns()
+        .from_bytes(fused_optim.into_bytes().unwrap())
+        .unwrap();
+    let into_fused = fused()
+        .from_bytes(burn_optim.into_bytes().unwrap())
+        .unwrap();
+    let (n_burn, n_fused) = (into_burn.to_record().len(), into_fused.to_record().len());
+    assert!(
+        n_burn > 0 && n_burn == n_fused,
+        "records of {n_burn} and {n_fused} entries"
+    );
+}

@@ -1,5 +1,6 @@
 //! The wgpu backend on a CPU adapter (Mesa lavapipe in CI): the differentiable
-//! `recover_from_ric` gives the plain result and the same gradients as Flex.
+//! `recover_from_ric` gives the plain result and the same gradients as Flex, and the fused
+//! kernels' composed bodies compute what Flex's fused ones do.
 #![cfg(all(feature = "wgpu", feature = "flex"))]
 
 use burn::prelude::*;
@@ -67,4 +68,76 @@ fn recover_from_ric_runs_on_wgpu_cpu_and_matches_flex() {
         .fold(0.0, f32::max);
     eprintln!("wgpu vs flex gradient: max |Δ| = {gdiff:.3e}");
     assert!(gdiff <= 1e-4 * (1.0 + flex_grad.iter().fold(0.0f32, |m, g| m.max(g.abs()))));
+}
+
+/// `[gelu(x), softmax(x)]` of `x` `[6, 50]` on `device`, and the gradient of
+/// `Σ w · (gelu + softmax)` with respect to `x`.
+fn kernels_and_grad(device: &Device, x: &[f32]) -> (Vec<Vec<f32>>, Vec<f32>) {
+    let ad = device.clone().autodiff();
+    let x = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [6, 50]), &ad).require_grad();
+    let outs = [
+        model::kernels::gelu(x.clone()),
+        model::kernels::softmax_last(x.clone()),
+    ];
+    let w: Vec<f32> = (0..300)
+        .map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1)
+        .collect();
+    let w = Tensor::<2>::from_data(TensorData::new(w, [6, 50]), &ad);
+    let grads = ((outs[0].clone() + outs[1].clone()) * w).sum().backward();
+    let grad = x
+        .grad(&grads)
+        .expect("a gradient")
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+    let vals = outs.map(|t| t.into_data().try_to_vec::<f32>().unwrap());
+    (vals.to_vec(), grad)
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn fused_kernels_match_flex_on_wgpu_cpu() {
+    let x: Vec<f32> = (0..300).map(|i| ((i as f32) * 0.61).sin() * 4.0).collect();
+    let (flex, flex_grad) = kernels_and_grad(&Backend::Flex.device(), &x);
+    let wgpu = Backend::WgpuCpu.device();
+    let (ours, grad) = kernels_and_grad(&wgpu, &x);
+    for (name, (a, b)) in ["gelu", "softmax"].iter().zip(flex.iter().zip(&ours)) {
+        let d = max_diff(a, b);
+        eprintln!("{name}: wgpu vs flex max |Δ| = {d:.3e}");
+        assert!(d <= 1e-5, "{name} differs by {d}");
+    }
+    let d = max_diff(&flex_grad, &grad);
+    eprintln!("kernel gradients: wgpu vs flex max |Δ| = {d:.3e}");
+    assert!(d <= 1e-5);
+    // dropout: what survives is scaled by 1 / keep, and the backward replays the same mask
+    let ad = wgpu.autodiff();
+    let x = Tensor::<1>::from_data(TensorData::new(x, [300]), &ad).require_grad();
+    let y = model::kernels::dropout(x.clone(), 0.3);
+    let grads = y.clone().sum().backward();
+    let mask = x
+        .grad(&grads)
+        .expect("a gradient")
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let (x, y) = (
+        x.into_data().try_to_vec::<f32>().unwrap(),
+        y.into_data().try_to_vec::<f32>().unwrap(),
+    );
+    let kept = mask.iter().filter(|&&m| m != 0.0).count();
+    assert!((150..=270).contains(&kept), "{kept} of 300 kept at p = 0.3");
+    for ((&x, &y), &m) in x.iter().zip(&y).zip(&mask) {
+        assert!(m == 0.0 || (m - 1.0 / 0.7).abs() < 1e-6, "mask value {m}");
+        assert!(
+            (y - x * m).abs() < 1e-5,
+            "dropout output {y} is not x · mask = {}",
+            x * m
+        );
+    }
 }

@@ -2,7 +2,7 @@
 //! guided 50-step DDIM sample plus decoding 40 frames, on the default device.
 
 use anyhow::Result;
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use model::sampling::{Guidance, denoise};
@@ -99,10 +99,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
 
     let vae_cfg = MotionVaeConfig::default();
     let mut vae = vae_cfg.init(&ad);
-    let mut optim = AdamWConfig::new()
-        .with_epsilon(1e-8)
-        .with_weight_decay(0.0)
-        .init();
+    let mut optim = super::timer::adamw(0.0);
     let x = randn([64, 196, 263], &dev).mul_scalar(0.1);
     let mask = Tensor::<2>::ones([64, 196], &dev);
     let loss_cfg = VaeLossConfig::default();
@@ -119,10 +116,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
 
     let den_cfg = DenoiserConfig::default();
     let mut den = den_cfg.init(TEXT_DIM, &ad);
-    let mut optim = AdamWConfig::new()
-        .with_epsilon(1e-8)
-        .with_weight_decay(0.0)
-        .init();
+    let mut optim = super::timer::adamw(0.0);
     let z = randn([64, 1, 256], &ad);
     let eps = randn([64, 1, 256], &ad);
     let t = Tensor::<1>::random([64], Distribution::Uniform(0.0, 999.0), &ad);

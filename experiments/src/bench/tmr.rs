@@ -3,7 +3,7 @@
 //! training step (batch 32 × 196 frames, 20 caption tokens of 384 features, AdamW).
 
 use anyhow::Result;
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use model::{NormPlacement, TmrBatch, TmrConfig, TmrLossConfig, TransformerShape};
@@ -67,7 +67,7 @@ pub fn bench_tmr() -> Result<Vec<Measurement>> {
     };
     let loss = TmrLossConfig::default();
     let mut tmr = Some(TmrConfig::default().init(TEXT, &autodiff));
-    let mut optim = AdamWConfig::new().with_weight_decay(0.01).init();
+    let mut optim = super::timer::adamw(0.01);
     let step = time_per_call(2, 10.0, || {
         let m = tmr.take().expect("the model is put back after each step");
         let terms = loss.loss(&m, &batch);

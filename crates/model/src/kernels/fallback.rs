@@ -4,7 +4,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, TensorMetadata};
 use burn::tensor::TensorData;
 
-use super::math;
+use super::{AdamWStep, math};
 
 /// Exact GELU through the backend's own `gelu`.
 pub fn gelu<B: Backend>(x: FloatTensor<B>) -> FloatTensor<B> {
@@ -43,4 +43,29 @@ pub fn softmax_last_grad<B: Backend>(y: FloatTensor<B>, grad: FloatTensor<B>) ->
     let last = y.shape().num_dims() - 1;
     let dot = B::float_sum_dim(B::float_mul(grad.clone(), y.clone()), last);
     B::float_mul(y, B::float_sub(grad, dot))
+}
+
+/// [`AdamWStep`] in the backend's element-wise operations (Burn's `AdamW`, op for op).
+pub fn adamw<B: Backend>(
+    p: FloatTensor<B>,
+    g: FloatTensor<B>,
+    m: FloatTensor<B>,
+    v: FloatTensor<B>,
+    s: AdamWStep,
+) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    let m = B::float_add(
+        B::float_mul_scalar(m, s.beta_1.into()),
+        B::float_mul_scalar(g.clone(), (1.0 - s.beta_1).into()),
+    );
+    let g2 = B::float_mul(g.clone(), g);
+    let v = B::float_add(
+        B::float_mul_scalar(v, s.beta_2.into()),
+        B::float_mul_scalar(g2, (1.0 - s.beta_2).into()),
+    );
+    let m_hat = B::float_div_scalar(m.clone(), s.correction_1.into());
+    let v_hat = B::float_div_scalar(v.clone(), s.correction_2.into());
+    let denom = B::float_add_scalar(B::float_sqrt(v_hat), s.epsilon.into());
+    let delta = B::float_mul_scalar(B::float_div(m_hat, denom), s.lr.into());
+    let p = B::float_sub(B::float_mul_scalar(p, s.decay.into()), delta);
+    (p, m, v)
 }

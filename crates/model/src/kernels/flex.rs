@@ -5,7 +5,7 @@ use burn::backend::flex::FlexTensor;
 use burn::backend::{DType, Flex, TensorMetadata};
 use burn::tensor::TensorData;
 
-use super::{Kernels, fallback, math};
+use super::{AdamWStep, Kernels, fallback, math};
 
 /// A contiguous `f32` view of `x`'s elements, or `None` for other dtypes.
 fn f32_data(x: &FlexTensor) -> Option<FlexTensor> {
@@ -37,7 +37,7 @@ impl Kernels for Flex {
     fn gelu_erf_grad(x: FlexTensor, grad: FlexTensor) -> FlexTensor {
         match (f32_data(&x), f32_data(&grad)) {
             (Some(x), Some(g)) => filled(x.shape(), |out| {
-                math::zip(elems(&x), elems(&g), out, |x, g| g * math::gelu_grad(x))
+                math::zip(elems(&x), elems(&g), out, math::gelu_grad_times)
             }),
             _ => fallback::gelu_grad::<Flex>(x, grad),
         }
@@ -58,6 +58,29 @@ impl Kernels for Flex {
                 math::softmax_grad(elems(&y), elems(&g), out, n)
             }),
             _ => fallback::softmax_last_grad::<Flex>(y, grad),
+        }
+    }
+
+    fn adamw(
+        p: FlexTensor,
+        g: FlexTensor,
+        m: FlexTensor,
+        v: FlexTensor,
+        step: AdamWStep,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        match (f32_data(&p), f32_data(&g), f32_data(&m), f32_data(&v)) {
+            (Some(p), Some(g), Some(m), Some(v)) => {
+                let shape = p.shape();
+                let n = shape.num_elements();
+                let (mut po, mut mo, mut vo) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+                let inputs = [elems(&p), elems(&g), elems(&m), elems(&v)];
+                math::adamw(inputs, [&mut po, &mut mo, &mut vo], |p, g, m, v| {
+                    step.apply(p, g, m, v)
+                });
+                let wrap = |x: Vec<f32>| FlexTensor::from_data(TensorData::new(x, shape.clone()));
+                (wrap(po), wrap(mo), wrap(vo))
+            }
+            _ => fallback::adamw::<Flex>(p, g, m, v, step),
         }
     }
 }

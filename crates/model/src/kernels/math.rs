@@ -20,7 +20,8 @@ pub fn exp(x: f32) -> f32 {
     // 1.5 · 2^23: adding and subtracting it rounds to the nearest integer.
     const ROUND: f32 = 12_582_912.0;
     let x = x.clamp(-87.3, 88.7);
-    let n = (x * LOG2E + ROUND) - ROUND;
+    let shifted = x * LOG2E + ROUND;
+    let n = shifted - ROUND;
     let r = (x - n * LN2_HI) - n * LN2_LO;
     let p = 1.0 / 5040.0;
     let p = p * r + 1.0 / 720.0;
@@ -30,8 +31,12 @@ pub fn exp(x: f32) -> f32 {
     let p = p * r + 0.5;
     let p = p * r + 1.0;
     let p = p * r + 1.0;
-    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
-    p * scale
+    // n sits in the low mantissa bits of `shifted`: integer arithmetic, no float-to-int cast
+    let biased = shifted
+        .to_bits()
+        .wrapping_sub(ROUND.to_bits())
+        .wrapping_add(127);
+    p * f32::from_bits(biased << 23)
 }
 
 /// `(erf(x), e^{-x²})` for `x ≥ 0` (or NaN): Abramowitz & Stegun 7.1.26,
@@ -72,6 +77,12 @@ pub fn gelu_grad(x: f32) -> f32 {
     let z = x * std::f32::consts::FRAC_1_SQRT_2;
     let (erf_abs, gauss) = erf_positive(z.abs());
     0.5 * (1.0 + erf_abs.copysign(z)) + x * INV_SQRT_2PI * gauss
+}
+
+/// `grad · GELU'(x)`.
+#[inline(always)]
+pub fn gelu_grad_times(x: f32, grad: f32) -> f32 {
+    grad * gelu_grad(x)
 }
 
 /// 32-bit integer mixer (a bijection with full avalanche: xor-shift, multiply, twice over).
@@ -116,47 +127,53 @@ fn simd<R>(body: impl FnOnce() -> R) -> R {
 }
 
 /// `out[i] = f(input[i])`, in parallel chunks.
-pub fn map(input: &[f32], out: &mut [f32], f: impl Fn(f32) -> f32 + Sync) {
+pub fn map(input: &[f32], out: &mut [f32], f: impl Fn(f32) -> f32 + Sync + Copy) {
     out.par_chunks_mut(CHUNK)
         .zip(input.par_chunks(CHUNK))
-        .for_each(|(o, i)| {
-            simd(|| {
-                for (o, &i) in o.iter_mut().zip(i) {
-                    *o = f(i);
-                }
-            })
-        });
+        .for_each(|(o, i)| simd(|| map_chunk(i, o, f)));
+}
+
+#[inline(always)]
+fn map_chunk(input: &[f32], out: &mut [f32], f: impl Fn(f32) -> f32) {
+    for (o, &i) in out.iter_mut().zip(input) {
+        *o = f(i);
+    }
 }
 
 /// `out[i] = f(a[i], b[i])`, in parallel chunks.
-pub fn zip(a: &[f32], b: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32 + Sync) {
+pub fn zip(a: &[f32], b: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32 + Sync + Copy) {
     out.par_chunks_mut(CHUNK)
         .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-        .for_each(|(o, (a, b))| {
-            simd(|| {
-                for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
-                    *o = f(a, b);
-                }
-            })
-        });
+        .for_each(|(o, (a, b))| simd(|| zip_chunk(a, b, o, f)));
 }
 
-/// `out[i] = scale · x[i]` where element `i` survives [`kept`], else 0.
+#[inline(always)]
+fn zip_chunk(a: &[f32], b: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32) {
+    for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
+        *o = f(a, b);
+    }
+}
+
+/// `out[i] = x[i] / keep` where element `i` survives [`kept`], else 0.
 pub fn dropout(input: &[f32], out: &mut [f32], keep: f32, seed: u64) {
     let threshold = keep_threshold(keep);
-    let scale = 1.0 / keep;
     out.par_chunks_mut(CHUNK)
         .zip(input.par_chunks(CHUNK))
         .enumerate()
         .for_each(|(c, (o, x))| {
             let base = (c * CHUNK) as u32;
-            simd(|| {
-                for (k, (o, &x)) in o.iter_mut().zip(x).enumerate() {
-                    let on = kept(base.wrapping_add(k as u32), seed, threshold);
-                    *o = if on { x * scale } else { 0.0 };
-                }
-            })
+            simd(|| dropout_chunk(x, o, base, seed, threshold, 1.0 / keep))
         });
+}
+
+#[inline(always)]
+fn dropout_chunk(x: &[f32], out: &mut [f32], base: u32, seed: u64, threshold: u32, scale: f32) {
+    let n = out.len().min(x.len());
+    let (x, out) = (&x[..n], &mut out[..n]);
+    for k in 0..n {
+        let on = kept(base.wrapping_add(k as u32), seed, threshold);
+        out[k] = if on { x[k] * scale } else { 0.0 };
+    }
 }
 
 /// Softmax's backward on rows of length `n`: `dx = y (g − Σ g y)` per row.
@@ -164,14 +181,67 @@ pub fn softmax_grad(y: &[f32], grad: &[f32], out: &mut [f32], n: usize) {
     let rows = (CHUNK / n.max(1)).max(1) * n;
     out.par_chunks_mut(rows)
         .zip(y.par_chunks(rows).zip(grad.par_chunks(rows)))
-        .for_each(|(o, (y, g))| {
-            simd(|| {
-                for ((o, y), g) in o.chunks_mut(n).zip(y.chunks(n)).zip(g.chunks(n)) {
-                    let dot: f32 = y.iter().zip(g).map(|(y, g)| y * g).sum();
-                    for ((o, &y), &g) in o.iter_mut().zip(y).zip(g) {
-                        *o = y * (g - dot);
-                    }
-                }
-            })
-        });
+        .for_each(|(o, (y, g))| simd(|| softmax_grad_rows(y, g, o, n)));
+}
+
+#[inline(always)]
+fn softmax_grad_rows(y: &[f32], g: &[f32], out: &mut [f32], n: usize) {
+    for ((o, y), g) in out.chunks_mut(n).zip(y.chunks(n)).zip(g.chunks(n)) {
+        let dot = dot(y, g);
+        for ((o, &y), &g) in o.iter_mut().zip(y).zip(g) {
+            *o = y * (g - dot);
+        }
+    }
+}
+
+/// `Σ a b` with eight independent partial sums (so that it vectorises).
+#[inline(always)]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ac
+        .remainder()
+        .iter()
+        .zip(bc.remainder())
+        .map(|(a, b)| a * b)
+        .sum();
+    for (a, b) in ac.zip(bc) {
+        for l in 0..8 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// `(p, m, v)[i] = f(p[i], g[i], m[i], v[i])`, in parallel chunks (the optimiser's update).
+pub fn adamw(
+    inputs: [&[f32]; 4],
+    outputs: [&mut [f32]; 3],
+    f: impl Fn(f32, f32, f32, f32) -> (f32, f32, f32) + Sync + Copy,
+) {
+    let [p, g, m, v] = inputs.map(|x| x.par_chunks(CHUNK));
+    let [po, mo, vo] = outputs.map(|x| x.par_chunks_mut(CHUNK));
+    (po.zip(mo).zip(vo)).zip(p.zip(g).zip(m).zip(v)).for_each(
+        |(((po, mo), vo), (((p, g), m), v))| simd(|| adamw_chunk([p, g, m, v], [po, mo, vo], f)),
+    );
+}
+
+#[inline(always)]
+fn adamw_chunk(
+    [p, g, m, v]: [&[f32]; 4],
+    [po, mo, vo]: [&mut [f32]; 3],
+    f: impl Fn(f32, f32, f32, f32) -> (f32, f32, f32),
+) {
+    let n = po.len();
+    let (p, g, m, v, mo, vo) = (
+        &p[..n],
+        &g[..n],
+        &m[..n],
+        &v[..n],
+        &mut mo[..n],
+        &mut vo[..n],
+    );
+    for i in 0..n {
+        (po[i], mo[i], vo[i]) = f(p[i], g[i], m[i], v[i]);
+    }
 }

@@ -54,6 +54,50 @@ pub trait Kernels: BurnBackend {
     fn softmax_last_grad(y: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
         fallback::softmax_last_grad::<Self>(y, grad)
     }
+
+    /// One AdamW step on a parameter `p`, its gradient `g` and moments `m`, `v` (one shape):
+    /// returns the new `(p, m, v)`.
+    fn adamw(
+        p: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        m: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        step: AdamWStep,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        fallback::adamw::<Self>(p, g, m, v, step)
+    }
+}
+
+/// The scalars of one AdamW step, in the order Burn's `AdamW` applies them:
+/// `m ← β₁ m + (1 − β₁) g`, `v ← β₂ v + (1 − β₂) g²`,
+/// `p ← p · decay − lr · (m / c₁) / (√(v / c₂) + ε)`.
+#[derive(Debug, Clone, Copy)]
+pub struct AdamWStep {
+    /// `β₁`.
+    pub beta_1: f32,
+    /// `β₂`.
+    pub beta_2: f32,
+    /// `1 − β₁ᵗ`.
+    pub correction_1: f32,
+    /// `1 − β₂ᵗ`.
+    pub correction_2: f32,
+    /// `ε`.
+    pub epsilon: f32,
+    /// Learning rate.
+    pub lr: f32,
+    /// `1 − lr · weight decay`.
+    pub decay: f32,
+}
+
+impl AdamWStep {
+    /// `(p, g, m, v)` → `(p, m, v)` for one element.
+    #[inline(always)]
+    pub fn apply(&self, p: f32, g: f32, m: f32, v: f32) -> (f32, f32, f32) {
+        let m = m * self.beta_1 + g * (1.0 - self.beta_1);
+        let v = v * self.beta_2 + (g * g) * (1.0 - self.beta_2);
+        let delta = (m / self.correction_1) / ((v / self.correction_2).sqrt() + self.epsilon);
+        (p * self.decay - delta * self.lr, m, v)
+    }
 }
 
 #[cfg(feature = "ndarray")]
