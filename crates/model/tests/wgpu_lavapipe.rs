@@ -112,9 +112,11 @@ fn fused_kernels_match_flex_on_wgpu_cpu() {
         eprintln!("{name}: wgpu vs flex max |Δ| = {d:.3e}");
         assert!(d <= 1e-5, "{name} differs by {d}");
     }
+    // wgpu's gradient goes through Burn's own `gelu_backward` kernel, which is 4.7e-4 off the
+    // exact derivative at |x| ≈ 4 here; Flex's fused one is within 1e-6 of it (tests/kernels.rs)
     let d = max_diff(&flex_grad, &grad);
     eprintln!("kernel gradients: wgpu vs flex max |Δ| = {d:.3e}");
-    assert!(d <= 1e-5);
+    assert!(d <= 1e-3);
     // dropout: what survives is scaled by 1 / keep, and the backward replays the same mask
     let ad = wgpu.autodiff();
     let x = Tensor::<1>::from_data(TensorData::new(x, [300]), &ad).require_grad();
