@@ -35,15 +35,6 @@ pub struct MultiHeadAttention {
     pub heads: usize,
 }
 
-/// Applies `dropout`'s layer as burn-nn's `Dropout::forward` would (only while training on an
-/// autodiff device), with the fused hashed-mask kernel.
-pub fn drop<const D: usize>(layer: &Dropout, x: Tensor<D>) -> Tensor<D> {
-    match layer.training.is_enabled() && x.device().is_autodiff() {
-        true => kernels::dropout(x, layer.prob),
-        false => x,
-    }
-}
-
 /// `x @ [W₁ … Wₙ] + [b₁ … bₙ]`: several projections of one input `[B, S, d]` as one matmul,
 /// `[B, S, n·d]`.
 fn project(x: Tensor<3>, layers: &[&Linear]) -> Tensor<3> {
@@ -98,7 +89,7 @@ impl MultiHeadAttention {
         mask_pad: Option<&Tensor<2, Bool>>,
     ) -> Tensor<3> {
         let [b, s, d] = x.dims();
-        let mut qkv = match memory {
+        let qkv = match memory {
             None => self.split_heads(project(x, &[&self.query, &self.key, &self.value]), 3),
             Some(m) => {
                 let mut q = self.split_heads(self.query.forward(x), 1);
@@ -106,8 +97,7 @@ impl MultiHeadAttention {
                 q
             }
         };
-        let (v, k, q) = (qkv.pop(), qkv.pop(), qkv.pop());
-        let (q, k, v) = (q.expect("query"), k.expect("key"), v.expect("value"));
+        let [q, k, v]: [Tensor<4>; 3] = qkv.try_into().expect("three projections");
         let dk = d / self.heads;
         let q = q.mul_scalar(1.0 / (dk as f32).sqrt());
         let mut scores = q.matmul(k.swap_dims(2, 3));
@@ -115,7 +105,7 @@ impl MultiHeadAttention {
             let [mb, m] = mask.dims();
             scores = scores.mask_fill(mask.clone().reshape([mb, 1, 1, m]), MASKED);
         }
-        let weights = drop(&self.dropout, kernels::softmax_last(scores));
+        let weights = kernels::dropout_layer(&self.dropout, kernels::softmax_last(scores));
         let context = weights.matmul(v).swap_dims(1, 2).reshape([b, s, d]);
         self.output.forward(context)
     }
@@ -150,6 +140,7 @@ impl FeedForward {
     /// `[B, S, d]` → `[B, S, d]`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let h = kernels::gelu(self.linear_inner.forward(x));
-        self.linear_outer.forward(drop(&self.dropout, h))
+        self.linear_outer
+            .forward(kernels::dropout_layer(&self.dropout, h))
     }
 }

@@ -7,8 +7,9 @@
 //! block (`Linear(2d → d)` of the concatenation). The forward pass exposes every block's
 //! output and accepts one additive residual per block (ControlNet injection).
 
-use crate::attention::{FeedForward, MultiHeadAttention, drop};
+use crate::attention::{FeedForward, MultiHeadAttention};
 use crate::error::{ModelError, Result};
+use crate::kernels::dropout_layer;
 use burn::module::Param;
 use burn::nn::{
     Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
@@ -200,8 +201,8 @@ impl Block {
         f: impl FnOnce(Tensor<3>) -> Tensor<3>,
     ) -> Tensor<3> {
         match self.placement {
-            NormPlacement::Post => norm.forward(x.clone() + drop(&self.dropout, f(x))),
-            NormPlacement::Pre => x.clone() + drop(&self.dropout, f(norm.forward(x))),
+            NormPlacement::Post => norm.forward(x.clone() + dropout_layer(&self.dropout, f(x))),
+            NormPlacement::Pre => x.clone() + dropout_layer(&self.dropout, f(norm.forward(x))),
         }
     }
 

@@ -12,7 +12,7 @@ use model::kernels::{self, Kernels, fallback, math};
 
 mod common;
 
-use common::randn;
+use common::{randn, values};
 
 /// Every 97th `f32` bit pattern (both signs, subnormals to infinities), a dense grid on
 /// `[-8, 8]`, and the special values.
@@ -81,13 +81,8 @@ fn gelu_and_its_gradient_match_the_erf_formula() {
         .require_grad();
     let y = kernels::gelu(x.clone());
     let grads = y.clone().sum().backward();
-    let dy = x
-        .grad(&grads)
-        .expect("a gradient")
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    let y = y.into_data().try_to_vec::<f32>().unwrap();
+    let dy = values(x.grad(&grads).expect("a gradient"));
+    let y = values(y);
     for ((&x, &y), &dy) in xs.iter().zip(&y).zip(&dy) {
         let (want, dwant) = gelu_ref(x as f64);
         let scale = 1.0 + (x as f64).abs();
@@ -110,13 +105,8 @@ fn dropout_drops_its_share_scales_the_rest_and_replays_its_mask_backwards() {
     let x = (Tensor::<1>::ones([n], &ad) + 1.0).require_grad();
     let y = kernels::dropout(x.clone(), 0.25);
     let grads = (y.clone() * 3.0).sum().backward();
-    let dx = x
-        .grad(&grads)
-        .expect("a gradient")
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    let y = y.into_data().try_to_vec::<f32>().unwrap();
+    let dx = values(x.grad(&grads).expect("a gradient"));
+    let y = values(y);
     let dropped = y.iter().filter(|&&v| v == 0.0).count() as f64 / n as f64;
     // binomial sd of the share: sqrt(0.25 · 0.75 / n) ≈ 0.001
     assert!((dropped - 0.25).abs() < 0.005, "dropped {dropped}");
@@ -131,10 +121,10 @@ fn dropout_drops_its_share_scales_the_rest_and_replays_its_mask_backwards() {
     }
     // a second call draws a new mask; the same device seed replays the first
     let again = kernels::dropout(Tensor::<1>::ones([n], &dev), 0.25);
-    assert_ne!(again.into_data().try_to_vec::<f32>().unwrap(), y);
+    assert_ne!(values(again), y);
     dev.seed(11);
     let replay = kernels::dropout((Tensor::<1>::ones([n], &ad) + 1.0).require_grad(), 0.25);
-    assert_eq!(replay.into_data().try_to_vec::<f32>().unwrap(), y);
+    assert_eq!(values(replay), y);
 }
 
 #[test]
@@ -218,7 +208,7 @@ fn train_linear(
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(1e-2 / (1.0 + step as f64), net, grads);
     }
-    let w = net.weight.val().into_data().try_to_vec::<f32>().unwrap();
+    let w = values(net.weight.val());
     (w, optim)
 }
 

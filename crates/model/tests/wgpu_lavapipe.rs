@@ -7,6 +7,10 @@ use burn::prelude::*;
 use model::{Backend, recover_from_ric};
 use motion::features::FEATURE_DIM;
 
+mod common;
+
+use common::values;
+
 fn clip(frames: usize) -> Vec<f32> {
     (0..frames * FEATURE_DIM)
         .map(|i| {
@@ -84,13 +88,8 @@ fn kernels_and_grad(device: &Device, x: &[f32]) -> (Vec<Vec<f32>>, Vec<f32>) {
         .collect();
     let w = Tensor::<2>::from_data(TensorData::new(w, [6, 50]), &ad);
     let grads = ((outs[0].clone() + outs[1].clone()) * w).sum().backward();
-    let grad = x
-        .grad(&grads)
-        .expect("a gradient")
-        .into_data()
-        .try_to_vec()
-        .unwrap();
-    let vals = outs.map(|t| t.into_data().try_to_vec::<f32>().unwrap());
+    let grad = values(x.grad(&grads).expect("a gradient"));
+    let vals = outs.map(values);
     (vals.to_vec(), grad)
 }
 
@@ -112,8 +111,8 @@ fn fused_kernels_match_flex_on_wgpu_cpu() {
         eprintln!("{name}: wgpu vs flex max |Δ| = {d:.3e}");
         assert!(d <= 1e-5, "{name} differs by {d}");
     }
-    // wgpu's gradient goes through Burn's own `gelu_backward` kernel, which is 4.7e-4 off the
-    // exact derivative at |x| ≈ 4 here; Flex's fused one is within 1e-6 of it (tests/kernels.rs)
+    // wgpu's gradient goes through Burn's own `gelu_backward` kernel, 4.7e-4 from Flex's fused
+    // one here, which is within 1e-6 of the exact derivative (tests/kernels.rs)
     let d = max_diff(&flex_grad, &grad);
     eprintln!("kernel gradients: wgpu vs flex max |Δ| = {d:.3e}");
     assert!(d <= 1e-3);
@@ -122,16 +121,8 @@ fn fused_kernels_match_flex_on_wgpu_cpu() {
     let x = Tensor::<1>::from_data(TensorData::new(x, [300]), &ad).require_grad();
     let y = model::kernels::dropout(x.clone(), 0.3);
     let grads = y.clone().sum().backward();
-    let mask = x
-        .grad(&grads)
-        .expect("a gradient")
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    let (x, y) = (
-        x.into_data().try_to_vec::<f32>().unwrap(),
-        y.into_data().try_to_vec::<f32>().unwrap(),
-    );
+    let mask = values(x.grad(&grads).expect("a gradient"));
+    let (x, y) = (values(x), values(y));
     let kept = mask.iter().filter(|&&m| m != 0.0).count();
     assert!((150..=270).contains(&kept), "{kept} of 300 kept at p = 0.3");
     for ((&x, &y), &m) in x.iter().zip(&y).zip(&mask) {

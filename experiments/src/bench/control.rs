@@ -72,7 +72,7 @@ fn train_step(
 ) -> (f64, ControlledDenoiser) {
     let den_cfg = DenoiserConfig::default();
     let mut model = config.init(den_cfg.init(TEXT_DIM, ad), ad);
-    let mut optim = super::timer::adamw(0.0);
+    let mut optim = super::adamw(0.0);
     let dev = loss.vae.positions.device();
     let motion = randn([b, n, 263], &dev).mul_scalar(0.1);
     let frame_mask = Tensor::<2>::ones([b, n], &dev);
@@ -188,7 +188,7 @@ pub fn bench_align() -> Result<Vec<Measurement>> {
         .valid();
     let config = MapperConfig::default();
     let mut mapper = config.init(&control, None, &ad);
-    let mut optim = super::timer::adamw(0.0);
+    let mut optim = super::adamw(0.0);
     let (b, n) = (64, 40);
     let three_d = conditions(b, n, &dev);
     let xy = |t: &Tensor<4>| t.clone().slice(s![.., .., .., 0..2]).to_device(&ad);

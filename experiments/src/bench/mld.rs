@@ -99,7 +99,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
 
     let vae_cfg = MotionVaeConfig::default();
     let mut vae = vae_cfg.init(&ad);
-    let mut optim = super::timer::adamw(0.0);
+    let mut optim = super::adamw(0.0);
     let x = randn([64, 196, 263], &dev).mul_scalar(0.1);
     let mask = Tensor::<2>::ones([64, 196], &dev);
     let loss_cfg = VaeLossConfig::default();
@@ -116,7 +116,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
 
     let den_cfg = DenoiserConfig::default();
     let mut den = den_cfg.init(TEXT_DIM, &ad);
-    let mut optim = super::timer::adamw(0.0);
+    let mut optim = super::adamw(0.0);
     let z = randn([64, 1, 256], &ad);
     let eps = randn([64, 1, 256], &ad);
     let t = Tensor::<1>::random([64], Distribution::Uniform(0.0, 999.0), &ad);

@@ -15,6 +15,18 @@ use anyhow::Result;
 
 pub use timer::Measurement;
 
+/// The training loops' optimiser (fused AdamW, β 0.9 / 0.999, ε 1e-8 as in PyTorch) with
+/// `weight_decay`.
+pub(crate) fn adamw(weight_decay: f32) -> burn::optim::ModuleOptimizer {
+    model::optim::FusedAdamW {
+        beta_1: 0.9,
+        beta_2: 0.999,
+        epsilon: 1e-8,
+        weight_decay,
+    }
+    .init()
+}
+
 /// The benchmarks `s2a bench NAME` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 #[value(rename_all = "snake_case")]

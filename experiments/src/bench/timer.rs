@@ -41,15 +41,3 @@ pub fn time_per_call(min_runs: usize, budget_s: f64, mut f: impl FnMut()) -> Tim
         min: samples[0],
     }
 }
-
-/// The training loops' optimiser (fused AdamW, β 0.9 / 0.999, ε 1e-8 as in PyTorch) with
-/// `weight_decay`.
-pub fn adamw(weight_decay: f32) -> burn::optim::ModuleOptimizer {
-    model::optim::FusedAdamW {
-        beta_1: 0.9,
-        beta_2: 0.999,
-        epsilon: 1e-8,
-        weight_decay,
-    }
-    .init()
-}

@@ -67,7 +67,7 @@ pub fn bench_tmr() -> Result<Vec<Measurement>> {
     };
     let loss = TmrLossConfig::default();
     let mut tmr = Some(TmrConfig::default().init(TEXT, &autodiff));
-    let mut optim = super::timer::adamw(0.01);
+    let mut optim = super::adamw(0.01);
     let step = time_per_call(2, 10.0, || {
         let m = tmr.take().expect("the model is put back after each step");
         let terms = loss.loss(&m, &batch);

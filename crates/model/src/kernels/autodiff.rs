@@ -10,16 +10,52 @@ use burn::backend::tensor::FloatTensor;
 
 use super::Kernels;
 
-/// GELU's node; keeps its input.
-#[derive(Debug)]
-struct Gelu;
+/// `grad ↦ backward(kept, grad)`, with `kept` the tensor the forward pass saved.
+type KeptGrad<B> = fn(FloatTensor<B>, FloatTensor<B>) -> FloatTensor<B>;
 
-impl<B: Kernels> Backward<B, 1> for Gelu {
+/// The node of an element-wise or row-wise operation whose backward needs one tensor: its
+/// input (GELU) or its output (softmax).
+#[derive(Debug)]
+struct KeepsOne<B: Kernels> {
+    backward: KeptGrad<B>,
+}
+
+impl<B: Kernels> Backward<B, 1> for KeepsOne<B> {
     type State = FloatTensor<B>;
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let x = ops.state;
-        unary::<B, _>(ops.parents, ops.node, grads, |g| B::gelu_erf_grad(x, g));
+        let kept = ops.state;
+        unary::<B, _>(ops.parents, ops.node, grads, |g| (self.backward)(kept, g));
+    }
+}
+
+/// Which tensor a [`KeepsOne`] node saves.
+enum Keep {
+    Input,
+    Output,
+}
+
+/// `forward(x)` as a tracked node saving `keep` for `backward`.
+fn keeps_one<B: Kernels, C: CheckpointStrategy>(
+    x: FloatTensor<Autodiff<B, C>>,
+    forward: fn(FloatTensor<B>) -> FloatTensor<B>,
+    keep: Keep,
+    backward: KeptGrad<B>,
+) -> FloatTensor<Autodiff<B, C>> {
+    let node = KeepsOne { backward };
+    match node.prepare::<C>([x.node()]).compute_bound().stateful() {
+        OpsKind::Tracked(prep) => {
+            let input = x.into_primitive();
+            let (kept, out) = match keep {
+                Keep::Input => (input.clone(), forward(input)),
+                Keep::Output => {
+                    let out = forward(input);
+                    (out.clone(), out)
+                }
+            };
+            prep.finish(kept, out)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(forward(x.into_primitive())),
     }
 }
 
@@ -38,50 +74,21 @@ impl<B: Kernels> Backward<B, 1> for Dropout {
     }
 }
 
-/// Softmax's node; keeps its output.
-#[derive(Debug)]
-struct Softmax;
-
-impl<B: Kernels> Backward<B, 1> for Softmax {
-    type State = FloatTensor<B>;
-
-    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let y = ops.state;
-        unary::<B, _>(ops.parents, ops.node, grads, |g| B::softmax_last_grad(y, g));
-    }
-}
-
 impl<B: Kernels, C: CheckpointStrategy> Kernels for Autodiff<B, C> {
     fn gelu_erf(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        match Gelu.prepare::<C>([x.node()]).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => {
-                let input = x.into_primitive();
-                let out = B::gelu_erf(input.clone());
-                prep.finish(input, out)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::gelu_erf(x.into_primitive())),
-        }
-    }
-
-    fn dropout_hashed(x: FloatTensor<Self>, keep: f32, seed: u64) -> FloatTensor<Self> {
-        match Dropout.prepare::<C>([x.node()]).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => prep.finish(
-                (keep, seed),
-                B::dropout_hashed(x.into_primitive(), keep, seed),
-            ),
-            OpsKind::UnTracked(prep) => {
-                prep.finish(B::dropout_hashed(x.into_primitive(), keep, seed))
-            }
-        }
+        keeps_one::<B, C>(x, B::gelu_erf, Keep::Input, B::gelu_erf_grad)
     }
 
     fn softmax_last(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        match Softmax.prepare::<C>([x.node()]).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => {
-                let y = B::softmax_last(x.into_primitive());
-                prep.finish(y.clone(), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::softmax_last(x.into_primitive())),
+        keeps_one::<B, C>(x, B::softmax_last, Keep::Output, B::softmax_last_grad)
+    }
+
+    fn dropout_hashed(x: FloatTensor<Self>, keep: f32, seed: u64) -> FloatTensor<Self> {
+        let prep = Dropout.prepare::<C>([x.node()]).compute_bound().stateful();
+        let out = B::dropout_hashed(x.into_primitive(), keep, seed);
+        match prep {
+            OpsKind::Tracked(prep) => prep.finish((keep, seed), out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
         }
     }
 }

@@ -1,64 +1,62 @@
-//! [`Kernels`] on Flex: one parallel, vectorised pass per operation on `f32` data; other
-//! dtypes take the [`fallback`] bodies.
+//! [`Kernels`] on Flex: one parallel, vectorised pass per operation on `f32` data, written
+//! into the result's own buffer (the input's, when nothing else holds it); other dtypes take
+//! the [`fallback`] bodies.
 
 use burn::backend::flex::FlexTensor;
-use burn::backend::{DType, Flex, TensorMetadata};
-use burn::tensor::TensorData;
+use burn::backend::{DType, Flex};
 
 use super::{AdamWStep, Kernels, fallback, math};
 
-/// A contiguous `f32` view of `x`'s elements, or `None` for other dtypes.
-fn f32_data(x: &FlexTensor) -> Option<FlexTensor> {
-    (x.dtype() == DType::F32).then(|| x.to_contiguous())
+/// Whether every tensor holds `f32`.
+fn f32s(xs: &[&FlexTensor]) -> bool {
+    xs.iter().all(|x| x.dtype() == DType::F32)
 }
 
-/// A new `f32` tensor of `shape` whose elements `fill` writes.
-fn filled(shape: burn::tensor::Shape, fill: impl FnOnce(&mut [f32])) -> FlexTensor {
-    let mut out = vec![0.0f32; shape.num_elements()];
-    fill(&mut out);
-    FlexTensor::from_data(TensorData::new(out, shape))
+/// `x` contiguous over its whole buffer (Flex copies strided or partial views). Taking `x` by
+/// value drops it here, so an unshared buffer stays unshared.
+fn contiguous(x: FlexTensor) -> FlexTensor {
+    x.to_contiguous()
 }
 
-/// `x`'s elements as a slice (`x` contiguous `f32` from [`f32_data`]).
-fn elems(x: &FlexTensor) -> &[f32] {
-    let n = x.layout().num_elements();
-    let start = x.layout().start_offset();
-    &x.storage::<f32>()[start..start + n]
+/// Rewrites `x`'s `f32` elements in place with `f`; the buffer is copied first only when
+/// something else holds it.
+fn rewrite(x: FlexTensor, f: impl FnOnce(&mut [f32])) -> FlexTensor {
+    let mut x = contiguous(x);
+    f(x.storage_mut::<f32>());
+    x
 }
 
 impl Kernels for Flex {
     fn gelu_erf(x: FlexTensor) -> FlexTensor {
-        match f32_data(&x) {
-            Some(x) => filled(x.shape(), |out| math::map(elems(&x), out, math::gelu)),
-            None => fallback::gelu::<Flex>(x),
+        match f32s(&[&x]) {
+            true => rewrite(x, |x| math::map(x, math::gelu)),
+            false => fallback::gelu::<Flex>(x),
         }
     }
 
     fn gelu_erf_grad(x: FlexTensor, grad: FlexTensor) -> FlexTensor {
-        match (f32_data(&x), f32_data(&grad)) {
-            (Some(x), Some(g)) => filled(x.shape(), |out| {
-                math::zip(elems(&x), elems(&g), out, math::gelu_grad_times)
-            }),
-            _ => fallback::gelu_grad::<Flex>(x, grad),
+        if !f32s(&[&x, &grad]) {
+            return fallback::gelu_grad::<Flex>(x, grad);
         }
+        let x = contiguous(x);
+        rewrite(grad, |g| math::zip(g, x.storage(), math::gelu_grad_times))
     }
 
     fn dropout_hashed(x: FlexTensor, keep: f32, seed: u64) -> FlexTensor {
-        match f32_data(&x) {
-            Some(x) => filled(x.shape(), |out| math::dropout(elems(&x), out, keep, seed)),
-            None => fallback::dropout::<Flex>(x, keep, seed),
+        match f32s(&[&x]) {
+            true => rewrite(x, |x| math::dropout(x, keep, seed)),
+            false => fallback::dropout::<Flex>(x, keep, seed),
         }
     }
 
     fn softmax_last_grad(y: FlexTensor, grad: FlexTensor) -> FlexTensor {
-        let shape = y.shape();
-        let n = shape[shape.num_dims() - 1];
-        match (f32_data(&y), f32_data(&grad)) {
-            (Some(y), Some(g)) => filled(y.shape(), |out| {
-                math::softmax_grad(elems(&y), elems(&g), out, n)
-            }),
-            _ => fallback::softmax_last_grad::<Flex>(y, grad),
+        if !f32s(&[&y, &grad]) {
+            return fallback::softmax_last_grad::<Flex>(y, grad);
         }
+        let shape = y.layout().shape();
+        let n = shape[shape.num_dims() - 1];
+        let y = contiguous(y);
+        rewrite(grad, |g| math::softmax_grad(y.storage(), g, n))
     }
 
     fn adamw(
@@ -68,19 +66,12 @@ impl Kernels for Flex {
         v: FlexTensor,
         step: AdamWStep,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
-        match (f32_data(&p), f32_data(&g), f32_data(&m), f32_data(&v)) {
-            (Some(p), Some(g), Some(m), Some(v)) => {
-                let shape = p.shape();
-                let n = shape.num_elements();
-                let (mut po, mut mo, mut vo) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-                let inputs = [elems(&p), elems(&g), elems(&m), elems(&v)];
-                math::adamw(inputs, [&mut po, &mut mo, &mut vo], |p, g, m, v| {
-                    step.apply(p, g, m, v)
-                });
-                let wrap = |x: Vec<f32>| FlexTensor::from_data(TensorData::new(x, shape.clone()));
-                (wrap(po), wrap(mo), wrap(vo))
-            }
-            _ => fallback::adamw::<Flex>(p, g, m, v, step),
+        if !f32s(&[&p, &g, &m, &v]) {
+            return fallback::adamw::<Flex>(p, g, m, v, step);
         }
+        let [mut p, g, mut m, mut v] = [p, g, m, v].map(contiguous);
+        let moments = [p.storage_mut(), m.storage_mut(), v.storage_mut()];
+        math::adamw(moments, g.storage(), |p, g, m, v| step.apply(p, g, m, v));
+        (p, m, v)
     }
 }

@@ -81,7 +81,7 @@ pub fn gelu_grad(x: f32) -> f32 {
 
 /// `grad · GELU'(x)`.
 #[inline(always)]
-pub fn gelu_grad_times(x: f32, grad: f32) -> f32 {
+pub fn gelu_grad_times(grad: f32, x: f32) -> f32 {
     grad * gelu_grad(x)
 }
 
@@ -126,70 +126,65 @@ fn simd<R>(body: impl FnOnce() -> R) -> R {
     body()
 }
 
-/// `out[i] = f(input[i])`, in parallel chunks.
-pub fn map(input: &[f32], out: &mut [f32], f: impl Fn(f32) -> f32 + Sync + Copy) {
-    out.par_chunks_mut(CHUNK)
-        .zip(input.par_chunks(CHUNK))
-        .for_each(|(o, i)| simd(|| map_chunk(i, o, f)));
+/// `x[i] = f(x[i])`, in place, in parallel chunks.
+pub fn map(x: &mut [f32], f: impl Fn(f32) -> f32 + Sync + Copy) {
+    x.par_chunks_mut(CHUNK)
+        .for_each(|x| simd(|| map_chunk(x, f)));
 }
 
 #[inline(always)]
-fn map_chunk(input: &[f32], out: &mut [f32], f: impl Fn(f32) -> f32) {
-    for (o, &i) in out.iter_mut().zip(input) {
-        *o = f(i);
+fn map_chunk(x: &mut [f32], f: impl Fn(f32) -> f32) {
+    for x in x {
+        *x = f(*x);
     }
 }
 
-/// `out[i] = f(a[i], b[i])`, in parallel chunks.
-pub fn zip(a: &[f32], b: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32 + Sync + Copy) {
-    out.par_chunks_mut(CHUNK)
-        .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-        .for_each(|(o, (a, b))| simd(|| zip_chunk(a, b, o, f)));
+/// `a[i] = f(a[i], b[i])`, in place, in parallel chunks.
+pub fn zip(a: &mut [f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Sync + Copy) {
+    a.par_chunks_mut(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .for_each(|(a, b)| simd(|| zip_chunk(a, b, f)));
 }
 
 #[inline(always)]
-fn zip_chunk(a: &[f32], b: &[f32], out: &mut [f32], f: impl Fn(f32, f32) -> f32) {
-    for ((o, &a), &b) in out.iter_mut().zip(a).zip(b) {
-        *o = f(a, b);
+fn zip_chunk(a: &mut [f32], b: &[f32], f: impl Fn(f32, f32) -> f32) {
+    for (a, &b) in a.iter_mut().zip(b) {
+        *a = f(*a, b);
     }
 }
 
-/// `out[i] = x[i] / keep` where element `i` survives [`kept`], else 0.
-pub fn dropout(input: &[f32], out: &mut [f32], keep: f32, seed: u64) {
+/// `x[i] ← x[i] / keep` where element `i` survives [`kept`], else 0; in place.
+pub fn dropout(x: &mut [f32], keep: f32, seed: u64) {
     let threshold = keep_threshold(keep);
-    out.par_chunks_mut(CHUNK)
-        .zip(input.par_chunks(CHUNK))
-        .enumerate()
-        .for_each(|(c, (o, x))| {
-            let base = (c * CHUNK) as u32;
-            simd(|| dropout_chunk(x, o, base, seed, threshold, 1.0 / keep))
-        });
+    x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, x)| {
+        let base = (c * CHUNK) as u32;
+        simd(|| dropout_chunk(x, base, seed, threshold, 1.0 / keep))
+    });
 }
 
 #[inline(always)]
-fn dropout_chunk(x: &[f32], out: &mut [f32], base: u32, seed: u64, threshold: u32, scale: f32) {
-    let n = out.len().min(x.len());
-    let (x, out) = (&x[..n], &mut out[..n]);
-    for k in 0..n {
+fn dropout_chunk(x: &mut [f32], base: u32, seed: u64, threshold: u32, scale: f32) {
+    for (k, x) in x.iter_mut().enumerate() {
         let on = kept(base.wrapping_add(k as u32), seed, threshold);
-        out[k] = if on { x[k] * scale } else { 0.0 };
+        *x = if on { *x * scale } else { 0.0 };
     }
 }
 
-/// Softmax's backward on rows of length `n`: `dx = y (g − Σ g y)` per row.
-pub fn softmax_grad(y: &[f32], grad: &[f32], out: &mut [f32], n: usize) {
+/// Softmax's backward on rows of length `n`, in place on the gradient:
+/// `g ← y (g − Σ g y)` per row.
+pub fn softmax_grad(y: &[f32], g: &mut [f32], n: usize) {
     let rows = (CHUNK / n.max(1)).max(1) * n;
-    out.par_chunks_mut(rows)
-        .zip(y.par_chunks(rows).zip(grad.par_chunks(rows)))
-        .for_each(|(o, (y, g))| simd(|| softmax_grad_rows(y, g, o, n)));
+    g.par_chunks_mut(rows)
+        .zip(y.par_chunks(rows))
+        .for_each(|(g, y)| simd(|| softmax_grad_rows(y, g, n)));
 }
 
 #[inline(always)]
-fn softmax_grad_rows(y: &[f32], g: &[f32], out: &mut [f32], n: usize) {
-    for ((o, y), g) in out.chunks_mut(n).zip(y.chunks(n)).zip(g.chunks(n)) {
+fn softmax_grad_rows(y: &[f32], g: &mut [f32], n: usize) {
+    for (g, y) in g.chunks_mut(n).zip(y.chunks(n)) {
         let dot = dot(y, g);
-        for ((o, &y), &g) in o.iter_mut().zip(y).zip(g) {
-            *o = y * (g - dot);
+        for (g, &y) in g.iter_mut().zip(y) {
+            *g = y * (*g - dot);
         }
     }
 }
@@ -213,35 +208,28 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
-/// `(p, m, v)[i] = f(p[i], g[i], m[i], v[i])`, in parallel chunks (the optimiser's update).
+/// `(p, m, v)[i] ← f(p[i], g[i], m[i], v[i])`, in place, in parallel chunks (the optimiser's
+/// update).
 pub fn adamw(
-    inputs: [&[f32]; 4],
-    outputs: [&mut [f32]; 3],
+    [p, m, v]: [&mut [f32]; 3],
+    g: &[f32],
     f: impl Fn(f32, f32, f32, f32) -> (f32, f32, f32) + Sync + Copy,
 ) {
-    let [p, g, m, v] = inputs.map(|x| x.par_chunks(CHUNK));
-    let [po, mo, vo] = outputs.map(|x| x.par_chunks_mut(CHUNK));
-    (po.zip(mo).zip(vo)).zip(p.zip(g).zip(m).zip(v)).for_each(
-        |(((po, mo), vo), (((p, g), m), v))| simd(|| adamw_chunk([p, g, m, v], [po, mo, vo], f)),
-    );
+    let [p, m, v] = [p, m, v].map(|x| x.par_chunks_mut(CHUNK));
+    (p.zip(m).zip(v))
+        .zip(g.par_chunks(CHUNK))
+        .for_each(|(((p, m), v), g)| simd(|| adamw_chunk([p, m, v], g, f)));
 }
 
 #[inline(always)]
 fn adamw_chunk(
-    [p, g, m, v]: [&[f32]; 4],
-    [po, mo, vo]: [&mut [f32]; 3],
+    [p, m, v]: [&mut [f32]; 3],
+    g: &[f32],
     f: impl Fn(f32, f32, f32, f32) -> (f32, f32, f32),
 ) {
-    let n = po.len();
-    let (p, g, m, v, mo, vo) = (
-        &p[..n],
-        &g[..n],
-        &m[..n],
-        &v[..n],
-        &mut mo[..n],
-        &mut vo[..n],
-    );
+    let n = p.len();
+    let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
     for i in 0..n {
-        (po[i], mo[i], vo[i]) = f(p[i], g[i], m[i], v[i]);
+        (p[i], m[i], v[i]) = f(p[i], g[i], m[i], v[i]);
     }
 }

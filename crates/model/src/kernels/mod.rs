@@ -135,6 +135,16 @@ pub fn dropout<const D: usize>(x: Tensor<D>, p: f64) -> Tensor<D> {
     ))
 }
 
+/// burn-nn's `Dropout` layer with the hashed-mask kernel: [`dropout`] with the layer's
+/// probability while the layer trains on an autodiff device, the identity otherwise (as
+/// `Dropout::forward` decides).
+pub fn dropout_layer<const D: usize>(layer: &burn::nn::Dropout, x: Tensor<D>) -> Tensor<D> {
+    match layer.training.is_enabled() && x.device().is_autodiff() {
+        true => dropout(x, layer.prob),
+        false => x,
+    }
+}
+
 /// Softmax of `x` over its last axis.
 pub fn softmax_last<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     Tensor::from_dispatch(<Dispatch as Kernels>::softmax_last(x.into_dispatch()))

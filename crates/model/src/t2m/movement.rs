@@ -7,6 +7,8 @@ use burn::nn::{Dropout, DropoutConfig, Linear, LinearConfig, PaddingConfig1d};
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
 
+use crate::kernels::dropout_layer;
+
 /// Slope of every LeakyReLU in the evaluator.
 pub const LEAKY_SLOPE: f64 = 0.2;
 
@@ -62,8 +64,14 @@ impl MovementEncoder {
     /// Movement codes `[B, T/4, O]` of normalised features `[B, T, D]` (T a multiple of 4).
     pub fn forward(&self, features: Tensor<3>) -> Tensor<3> {
         let x = features.swap_dims(1, 2);
-        let x = leaky_relu(self.dropout.forward(self.conv1.forward(x)), LEAKY_SLOPE);
-        let x = leaky_relu(self.dropout.forward(self.conv2.forward(x)), LEAKY_SLOPE);
+        let x = leaky_relu(
+            dropout_layer(&self.dropout, self.conv1.forward(x)),
+            LEAKY_SLOPE,
+        );
+        let x = leaky_relu(
+            dropout_layer(&self.dropout, self.conv2.forward(x)),
+            LEAKY_SLOPE,
+        );
         self.out_net.forward(x.swap_dims(1, 2))
     }
 }

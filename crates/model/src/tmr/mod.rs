@@ -151,7 +151,7 @@ impl ActorEncoder {
         let d = self.tokens.dims()[1];
         let tokens = self.tokens.val().unsqueeze::<3>().expand([b, 2, d]);
         let h = Tensor::cat(vec![tokens, self.projection.forward(x)], 1);
-        let mut h = self.dropout.forward(self.positions.forward(h));
+        let mut h = crate::kernels::dropout_layer(&self.dropout, self.positions.forward(h));
         let keep = Tensor::cat(vec![Tensor::ones([b, 2], &device), valid], 1);
         let pad = keep.lower_elem(0.5);
         for block in &self.blocks {
@@ -183,7 +183,7 @@ impl MotionDecoder {
         let [b, t] = valid.dims();
         let d = z.dims()[2];
         let queries = Tensor::zeros([b, t, d], &z.device());
-        let mut h = self.dropout.forward(self.positions.forward(queries));
+        let mut h = crate::kernels::dropout_layer(&self.dropout, self.positions.forward(queries));
         let pad = valid.clone().lower_elem(0.5);
         for block in &self.blocks {
             h = block.forward(h, Some(&pad), Some(&z));

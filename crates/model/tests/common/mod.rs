@@ -42,6 +42,11 @@ pub fn randn<const D: usize>(s: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::random(s, Distribution::Normal(0.0, 1.0), device)
 }
 
+/// A tensor's values in row-major order.
+pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().expect("f32 values")
+}
+
 /// Every float parameter of `m`, in visiting order.
 pub fn flat<M: Module>(m: &M) -> Vec<f32> {
     struct Collect(Vec<f32>);
