@@ -2004,3 +2004,160 @@ fn editor_screenshot() {
     let (count, latency) = browser::drive_editor(&b, &url, None, std::path::Path::new(&png));
     eprintln!("editor: {count} frames, Animate to first frame {latency} ms → {png}");
 }
+
+/// Every float parameter of `module` with its path (`encoder.blocks.0.self_attn.key.bias`).
+fn parameters<M: burn::module::Module>(module: &M) -> Vec<(String, Vec<f32>)> {
+    #[derive(Default)]
+    struct Collect {
+        path: Vec<String>,
+        out: Vec<(String, Vec<f32>)>,
+    }
+    impl burn::module::ModuleVisitor for Collect {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(
+            &mut self,
+            param: &burn::module::Param<burn::prelude::Tensor<D>>,
+        ) {
+            let v = param.val().into_data().convert::<f32>();
+            let values = v.as_slice::<f32>().unwrap().to_vec();
+            self.out.push((self.path.join("."), values));
+        }
+    }
+    let mut c = Collect::default();
+    module.visit(&mut c);
+    c.out
+}
+
+#[test]
+fn train_mld_on_two_devices_gives_the_weights_of_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = mirrored_dataset(dir.path(), "24", "5");
+    let root_s = root.to_str().unwrap();
+    // no dropout: its masks are drawn per device; every other draw is per sample
+    let (config, _) = micro_config(dir.path(), "micro.toml", |m| {
+        let m = m
+            .replacen("dropout = 0.1", "dropout = 0.0", 1)
+            .replace("[train_vae]\nsteps = 200\n", "[train_vae]\nsteps = 4\n");
+        assert!(m.contains("layers = 3\ndropout = 0.0\n") && m.contains("steps = 4\n"));
+        m
+    });
+    let cfg = config.to_str().unwrap();
+    let vae = dir.path().join("vae");
+    let vae_s = vae.to_str().unwrap();
+    assert_ok(&s2a(&[
+        "train-vae",
+        "--config",
+        cfg,
+        "--data",
+        root_s,
+        "--run",
+        vae_s,
+    ]));
+    // (weights with their paths, the logged losses), or stderr where the run failed
+    let train = |name: &str, devices: &[&str]| {
+        let run = dir.path().join(name);
+        let mut a = vec![
+            "train-mld",
+            "--config",
+            cfg,
+            "--data",
+            root_s,
+            "--run",
+            run.to_str().unwrap(),
+            "--vae",
+            vae_s,
+            "--samples-per-word",
+            "1",
+        ];
+        a.extend_from_slice(devices);
+        let out = s2a(&a);
+        if !out.status.success() {
+            return Err(String::from_utf8_lossy(&out.stderr).to_string());
+        }
+        let weights = experiments::artifacts::MldRun::load(&run, &[]).unwrap();
+        let losses: Vec<f64> = std::fs::read_to_string(run.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+            .collect();
+        Ok((parameters(&weights.denoiser), losses))
+    };
+    let (one, one_losses) = train("one", &[]).unwrap();
+    assert_eq!(one_losses.len(), 6);
+    let same = |(two, two_losses): (Vec<(String, Vec<f32>)>, Vec<f64>), bound: f32| {
+        assert_eq!(one.len(), two.len());
+        // attention key biases get a zero gradient in exact arithmetic (softmax ignores a
+        // shift shared by every key), so AdamW's first steps move them by ±lr on rounding
+        // noise in either run: for them, at most 2 · lr · steps apart
+        let (mut worst, mut worst_key_bias, mut key_biases) = (0.0f32, 0.0f32, 0);
+        let mut worst_at = String::new();
+        for ((path, a), (path_b, b)) in one.iter().zip(&two) {
+            assert_eq!(path, path_b);
+            let d = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            if path.ends_with("key.bias") {
+                key_biases += 1;
+                worst_key_bias = worst_key_bias.max(d);
+            } else if d > worst {
+                (worst, worst_at) = (d, path.clone());
+            }
+        }
+        assert!(key_biases > 0 && one.len() > 2 * key_biases);
+        assert!(
+            worst <= bound,
+            "weights differ by up to {worst}, in {worst_at}"
+        );
+        assert!(
+            worst_key_bias <= 2.0 * 1e-4 * 6.0,
+            "key biases: {worst_key_bias}"
+        );
+        for (a, b) in one_losses.iter().zip(&two_losses) {
+            assert!(
+                (a - b).abs() <= 1e-5 * a.abs().max(1.0),
+                "losses {a} and {b}"
+            );
+        }
+    };
+    // two shards on the CPU, one after the other
+    same(train("two", &["--devices", "flex,flex"]).unwrap(), 1e-5);
+    // two devices at once, in two threads: Flex and wgpu on lavapipe (where compiled in).
+    // wgpu's gradients run through Burn's composed GELU backward (4.7e-4 from the exact
+    // derivative that Flex's fused kernel computes), and AdamW's normalised steps turn that
+    // into weight differences of a few 1e-5 (6.7e-5 measured): bound 2e-4 there
+    match train("mixed", &["--devices", "flex,wgpu-cpu"]) {
+        Ok(run) => same(run, 2e-4),
+        Err(e) if e.contains("unknown or disabled backend") => {
+            eprintln!("skipping flex + wgpu-cpu: this build has no wgpu ({e})")
+        }
+        Err(e) => panic!("{e}"),
+    }
+    // a CPU backend has one device
+    let bad = s2a(&[
+        "train-mld",
+        "--config",
+        cfg,
+        "--data",
+        root_s,
+        "--run",
+        dir.path().join("bad").to_str().unwrap(),
+        "--vae",
+        vae_s,
+        "--devices",
+        "flex:1",
+    ]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("flex:1") && err.contains("takes no index"),
+        "{err}"
+    );
+}

@@ -7,6 +7,7 @@
 //! - [`motions`]: deterministic batches of motion crops;
 //! - [`texts`]: action-word embeddings through the text cache;
 //! - [`train`]: the shared training loop (AdamW, schedule, clipping, checkpoints, resume);
+//! - [`parallel`]: data-parallel steps over several devices (`--devices`);
 //! - [`stage`]: run setup shared by the training stages;
 //! - [`recognition`]: the nearest-neighbour action recogniser for generated motions;
 //! - [`evaluator`]: the T2M evaluator (ours or the official one) and its embeddings;
@@ -38,6 +39,7 @@ pub mod lifting;
 pub mod metrics;
 pub mod motions;
 pub mod overlays;
+pub mod parallel;
 pub mod recognition;
 pub mod retrieval;
 pub mod sample;

@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use burn::prelude::*;
 use data::{ConditionBatch, ConditionBatcher, ConditionDataset, KeyposeTable, MotionDataset};
 use model::Backend;
+use model::device::DeviceSpec;
 use motion::skeleton::{JOINTS, Pose};
 
 use crate::artifacts::{CONFIG, write_file};
@@ -60,6 +61,11 @@ pub struct StageArgs {
     /// Override the config's seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Data-parallel devices, comma separated (`cuda:0,cuda:1`; `wgpu:0,wgpu:1` for discrete
+    /// GPUs; `flex,flex` runs two shards on the CPU): each computes a shard of every batch and
+    /// the first also holds the model and the optimiser. Default: `$S2A_BACKEND`'s device.
+    #[arg(long, value_delimiter = ',')]
+    pub devices: Vec<DeviceSpec>,
 }
 
 /// A prepared stage: config, run directory and devices.
@@ -72,6 +78,8 @@ pub struct Stage {
     pub device: Device,
     /// The same device with autodiff (trained models).
     pub autodiff: Device,
+    /// The `--devices` of data-parallel training (plain), the first being `device`.
+    pub devices: Vec<Device>,
 }
 
 impl Stage {
@@ -118,7 +126,11 @@ impl Stage {
             }
         }
         write_file(&recorded, config.to_toml().as_bytes())?;
-        let device = Backend::from_env()?.device();
+        let devices: Vec<Device> = args.devices.iter().map(|d| d.device()).collect();
+        let device = match devices.first() {
+            Some(d) => d.clone(),
+            None => Backend::from_env()?.device(),
+        };
         device.seed(config.seed);
         let autodiff = device.clone().autodiff();
         Ok(Self {
@@ -126,6 +138,7 @@ impl Stage {
             run,
             device,
             autodiff,
+            devices,
         })
     }
 
@@ -138,12 +151,13 @@ impl Stage {
             stop_after: args.stop_after,
             progress: true,
             device: self.autodiff.clone(),
+            devices: self.devices.clone(),
         }
     }
 
     /// Trains `model` in the run under `name`, after printing `intro` with its parameter
     /// count; `None` when the run stopped before its configured steps (`--stop-after`).
-    pub fn train<O: Objective>(
+    pub fn train<O: Objective + Sync>(
         &self,
         trainer: &Trainer,
         objective: &O,

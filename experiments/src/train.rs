@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::artifacts::write_file;
 use crate::config::{LrDecay, TrainConfig};
 use crate::faults::{NanAt, fault, nan_at};
+use crate::parallel::{Shard, step_gradients};
 
 /// A training loss and the terms worth logging, each `[1]`.
 #[derive(Debug, Clone)]
@@ -45,9 +46,21 @@ pub trait Objective {
     fn loss(&self, model: &Self::Model, step: usize) -> Result<StepLoss>;
     /// Validation metrics of `model` (already in evaluation mode) after `done` steps.
     fn validate(&self, model: &Self::Model, done: usize) -> Result<Vec<f64>>;
-    /// Samples per step (for the rate).
+    /// Samples per step (for the rate, and the batch that `--devices` splits).
     fn samples_per_step(&self) -> usize;
+    /// Whether [`Self::shard_loss`] is implemented, so that `--devices` can split batches.
+    const SPLITS: bool = false;
+    /// [`Self::loss`] of `shard`'s rows of step `step`, weighted by [`Shard::weight`], its
+    /// random draws per sample, so that the shards of a step sum to the step's loss.
+    fn shard_loss(&self, _model: &Self::Model, _step: usize, _shard: &Shard) -> Result<StepLoss> {
+        bail!(ONE_DEVICE)
+    }
 }
+
+/// Why a stage without [`Objective::shard_loss`] refuses `--devices`.
+const ONE_DEVICE: &str = "this stage trains on one device (its loss is a masked mean over frames or \
+     contrastive over the whole batch, which a split by rows would change); --devices applies \
+     to train-mld";
 
 /// The host generator of step `step`.
 pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
@@ -73,7 +86,7 @@ pub fn diffusion_draws(
 }
 
 /// Seed of the device generator before step `step`.
-fn device_seed(seed: u64, step: usize) -> u64 {
+pub(crate) fn device_seed(seed: u64, step: usize) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (step as u64).wrapping_add(0x5DEE_CE66)
 }
 
@@ -207,6 +220,17 @@ impl ModuleMapper for SequentialIds {
 /// ordered by these ids).
 fn sequential_ids<M: Module>(module: M) -> M {
     module.map(&mut SequentialIds(0))
+}
+
+/// Initialises every lazily initialised parameter (Burn draws a parameter's initial values
+/// when it is first read), so that the draws happen at the start of training, not in whichever
+/// step or `--devices` fork reads the parameter first.
+struct Materialise;
+
+impl ModuleVisitor for Materialise {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        drop(param.val());
+    }
 }
 
 /// Writes the optimiser's state to `path` with its tensors in name order (Burn writes them in
@@ -517,6 +541,9 @@ pub struct Trainer {
     pub progress: bool,
     /// The autodiff device the model lives on.
     pub device: Device,
+    /// Plain devices of a data-parallel run, one batch shard each (the first is `device`'s);
+    /// empty or one: `device` alone.
+    pub devices: Vec<Device>,
 }
 
 /// The result of [`Trainer::run`].
@@ -545,7 +572,7 @@ impl Trainer {
     }
 
     /// Trains `model` on `objective` in `run`, writing metrics, plots and checkpoints there.
-    pub fn run<O: Objective>(
+    pub fn run<O: Objective + Sync>(
         &self,
         objective: &O,
         model: O::Model,
@@ -563,7 +590,11 @@ impl Trainer {
             run.path.join("validation.csv"),
         );
 
+        if self.devices.len() > 1 && !O::SPLITS {
+            bail!("{title}: --devices: {ONE_DEVICE}");
+        }
         let mut model = sequential_ids(model);
+        model.visit(&mut Materialise);
         let mut optim = self.optimizer();
         let mut start = 0;
         run.settle()?;
@@ -618,17 +649,46 @@ impl Trainer {
             if nan == Some(NanAt::Weights) {
                 model = model.map(&mut Poison(false));
             }
-            let mut out = objective.loss(&model, step)?;
-            if nan == Some(NanAt::Loss) {
-                out.total = out.total.mul_scalar(f32::NAN);
-            }
-            let loss = out.total.clone().into_scalar::<f32>() as f64;
-            let terms: Vec<f64> = out
-                .terms
-                .iter()
-                .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
-                .collect();
-            let mut grads = GradientsParams::from_grads(out.total.backward(), &model);
+            let (loss, terms, mut grads) = if self.devices.len() > 1 {
+                let seed_of = |k: usize| device_seed(self.seed, step).wrapping_add(k as u64);
+                let (loss, terms, grads) = step_gradients(
+                    objective,
+                    &model,
+                    step,
+                    &self.devices,
+                    &self.device,
+                    seed_of,
+                )
+                .with_context(|| {
+                    format!(
+                        "{title}: step {} on {} devices",
+                        step + 1,
+                        self.devices.len()
+                    )
+                })?;
+                let loss = if nan == Some(NanAt::Loss) {
+                    f64::NAN
+                } else {
+                    loss
+                };
+                (loss, terms, grads)
+            } else {
+                let mut out = objective.loss(&model, step)?;
+                if nan == Some(NanAt::Loss) {
+                    out.total = out.total.mul_scalar(f32::NAN);
+                }
+                let loss = out.total.clone().into_scalar::<f32>() as f64;
+                let terms: Vec<f64> = out
+                    .terms
+                    .iter()
+                    .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
+                    .collect();
+                (
+                    loss,
+                    terms,
+                    GradientsParams::from_grads(out.total.backward(), &model),
+                )
+            };
             let norm = clip_global_norm(&model, &mut grads, c.clip_norm);
             if !loss.is_finite() || !norm.is_finite() {
                 let msg = format!(

@@ -14,6 +14,7 @@ use crate::artifacts::{MldRun, VAE_LINK, VaeRun, save_stats, write_json, write_l
 use crate::config::StageKind;
 use crate::generation::generate_labelled;
 use crate::motions::{MotionBatch, MotionSampler};
+use crate::parallel::{Shard, normal_tensor};
 use crate::recognition::{Labelled, recognise};
 use crate::stage::{Stage, StageArgs, poses};
 use crate::texts::{TextTable, action_words};
@@ -132,25 +133,42 @@ impl Objective for MldObjective {
         vec![self.schedule.prediction.mse_name()]
     }
 
+    const SPLITS: bool = true;
+
     fn loss(&self, model: &Denoiser, step: usize) -> Result<StepLoss> {
+        self.shard_loss(model, step, &Shard::whole(self.batch_size, &self.device))
+    }
+
+    fn shard_loss(&self, model: &Denoiser, step: usize, shard: &Shard) -> Result<StepLoss> {
         let crops = self.train.train_crops(step, self.batch_size);
-        let batch = self.train.batch(&crops, &self.device);
-        let z0 = self
-            .latent
-            .to_diffusion(self.vae.encode(batch.motion, batch.frame_mask))
-            .autodiff();
-        let b = crops.len();
-        let (t, dropped) =
-            diffusion_draws(self.seed, step, b, self.schedule.len(), self.text_dropout);
+        let rows = shard.rows.clone();
+        let device = &shard.device;
+        let batch = self.train.batch(&crops[rows.clone()], device);
+        let vae = if *device == self.device {
+            self.vae.clone()
+        } else {
+            self.vae.clone().to_device(device)
+        };
+        let dist = vae.encode(batch.motion, batch.frame_mask);
+        let dims = dist.mean.dims();
+        let draw = |stream| normal_tensor(self.seed, step, stream, rows.clone(), dims, device);
+        let z0 = self.latent.to_diffusion_with(dist, draw(1)).autodiff();
+        let (t, dropped) = diffusion_draws(
+            self.seed,
+            step,
+            crops.len(),
+            self.schedule.len(),
+            self.text_dropout,
+        );
+        let (t, dropped) = (&t[rows.clone()], &dropped[rows.clone()]);
         let ad = z0.device();
-        let noise = Tensor::random(z0.dims(), Distribution::Normal(0.0, 1.0), &ad);
-        let text = self.texts.batch(&batch.action_words, &dropped, &ad)?;
-        let loss = self.prediction_loss(model, z0, noise, &t, text);
-        let frac = dropped.iter().filter(|&&d| d).count() as f32 / b as f32;
-        Ok(StepLoss {
+        let text = self.texts.batch(&batch.action_words, dropped, &ad)?;
+        let loss = self.prediction_loss(model, z0, draw(2).autodiff(), t, text);
+        let frac = dropped.iter().filter(|&&d| d).count() as f32 / rows.len().max(1) as f32;
+        Ok(shard.weighted(StepLoss {
             total: loss,
             terms: vec![("text_dropped", Tensor::<1>::from_floats([frac], &ad))],
-        })
+        }))
     }
 
     fn validate(&self, model: &Denoiser, _done: usize) -> Result<Vec<f64>> {

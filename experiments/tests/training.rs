@@ -102,6 +102,7 @@ fn trainer(steps: usize, ad: &Device) -> Trainer {
         stop_after: None,
         progress: false,
         device: ad.clone(),
+        devices: Vec::new(),
     }
 }
 
@@ -436,6 +437,7 @@ fn a_resumed_stage_accepts_the_same_data_by_another_path_and_names_a_changed_sec
         resume,
         stop_after: None,
         seed: None,
+        devices: Vec::new(),
     };
     drop(Stage::open(&args(&data, false), StageKind::Vae).unwrap());
     drop(Stage::open(&args(&link, true), StageKind::Vae).unwrap());

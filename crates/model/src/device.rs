@@ -1,5 +1,7 @@
-//! Choice of the compute device. Flex (pure-Rust CPU) is the default; `wgpu` and `ndarray`
-//! are cargo features of this crate.
+//! Choice of the compute device. Flex (pure-Rust CPU) is the default; `wgpu`, `cuda` and
+//! `ndarray` are cargo features of this crate.
+
+use std::str::FromStr;
 
 use burn::prelude::Device;
 
@@ -18,6 +20,9 @@ pub enum Backend {
     /// The deprecated NdArray CPU backend.
     #[cfg(feature = "ndarray")]
     NdArray,
+    /// NVIDIA GPUs through CubeCL's CUDA runtime (driver and NVRTC loaded at run time).
+    #[cfg(feature = "cuda")]
+    Cuda,
 }
 
 /// The backend named `name` is not compiled into this build.
@@ -42,10 +47,12 @@ impl Backend {
             ("wgpu-cpu", Backend::WgpuCpu),
             #[cfg(feature = "ndarray")]
             ("ndarray", Backend::NdArray),
+            #[cfg(feature = "cuda")]
+            ("cuda", Backend::Cuda),
         ]
     }
 
-    /// The backend called `name` (`flex`, `wgpu`, `wgpu-cpu`, `ndarray`).
+    /// The backend called `name` (`flex`, `wgpu`, `wgpu-cpu`, `ndarray`, `cuda`).
     pub fn from_name(name: &str) -> Result<Self, UnknownBackend> {
         let available = Self::available();
         available
@@ -73,18 +80,103 @@ impl Backend {
         }
     }
 
-    /// A device of this backend.
+    /// The default device of this backend.
     pub fn device(self) -> Device {
+        DeviceSpec {
+            backend: self,
+            index: None,
+        }
+        .device()
+    }
+
+    /// Whether the backend addresses several devices by index (GPUs), not the one CPU.
+    fn indexed(self) -> bool {
         match self {
+            #[cfg(feature = "wgpu")]
+            Backend::Wgpu => true,
+            #[cfg(feature = "cuda")]
+            Backend::Cuda => true,
+            _ => false,
+        }
+    }
+}
+
+/// A device named on the command line: a backend name (see [`Backend::from_name`]) with an
+/// optional `:index` for GPUs: `cuda:1`, or `wgpu:0` for the first discrete GPU. CPU backends
+/// take no index: `flex,flex` names the one CPU twice (two shards computed one after the
+/// other, which is what the data-parallel equivalence test runs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DeviceSpec {
+    /// The backend.
+    pub backend: Backend,
+    /// Which of the backend's devices; `None` for its default one.
+    pub index: Option<usize>,
+}
+
+/// A `--devices` entry that names no device of this build.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceSpecError {
+    /// The backend part is unknown or not compiled in.
+    #[error(transparent)]
+    Backend(#[from] UnknownBackend),
+    /// The index is not a number, or the backend takes none.
+    #[error("device {spec:?}: {why}")]
+    Index {
+        /// The entry as given.
+        spec: String,
+        /// What was expected.
+        why: &'static str,
+    },
+}
+
+impl FromStr for DeviceSpec {
+    type Err = DeviceSpecError;
+
+    fn from_str(spec: &str) -> Result<Self, Self::Err> {
+        let (name, index) = match spec.split_once(':') {
+            Some((name, index)) => (name, Some(index)),
+            None => (spec, None),
+        };
+        let backend = Backend::from_name(name.trim())?;
+        let bad = |why| DeviceSpecError::Index {
+            spec: spec.to_string(),
+            why,
+        };
+        let index = match index {
+            None => None,
+            Some(_) if !backend.indexed() => {
+                return Err(bad("a CPU backend has one device and takes no index"));
+            }
+            Some(i) => Some(
+                i.trim()
+                    .parse::<usize>()
+                    .map_err(|_| bad("expected a device index such as cuda:0"))?,
+            ),
+        };
+        Ok(Self { backend, index })
+    }
+}
+
+impl DeviceSpec {
+    /// The device (plain; call `.autodiff()` for training).
+    pub fn device(self) -> Device {
+        #[cfg_attr(not(any(feature = "wgpu", feature = "cuda")), allow(unused_variables))]
+        let index = self.index;
+        match self.backend {
             #[cfg(feature = "flex")]
             Backend::Flex => Device::flex(),
             #[cfg(feature = "wgpu")]
-            Backend::Wgpu => Device::wgpu(burn::prelude::DeviceKind::DefaultDevice),
+            Backend::Wgpu => Device::wgpu(match index {
+                Some(i) => burn::prelude::DeviceKind::DiscreteGpu(i),
+                None => burn::prelude::DeviceKind::DefaultDevice,
+            }),
             #[cfg(feature = "wgpu")]
             Backend::WgpuCpu => Device::wgpu(burn::prelude::DeviceKind::Cpu),
             #[cfg(feature = "ndarray")]
             #[allow(deprecated)]
             Backend::NdArray => Device::ndarray(),
+            #[cfg(feature = "cuda")]
+            Backend::Cuda => Device::cuda(index.unwrap_or(0)),
         }
     }
 }

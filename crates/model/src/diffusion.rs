@@ -57,6 +57,14 @@ impl TrainLatent {
             TrainLatent::Mean => dist.mean,
         }
     }
+
+    /// This latent of `dist`, `[B, k, d]`, a draw taking the standard-normal `noise` `[B, k, d]`.
+    pub fn with_noise(self, dist: crate::vae::LatentDistribution, noise: Tensor<3>) -> Tensor<3> {
+        match self {
+            TrainLatent::Sample => dist.sample(noise),
+            TrainLatent::Mean => dist.mean,
+        }
+    }
 }
 
 /// What the denoiser predicts from `z_t`: the noise (MLD, Stable Diffusion) or the clean
@@ -99,6 +107,15 @@ impl LatentMap {
     /// The diffusion's `z₀` `[B, k, d]` of a VAE posterior.
     pub fn to_diffusion(self, dist: crate::vae::LatentDistribution) -> Tensor<3> {
         self.draw.of(dist).mul_scalar(self.scale)
+    }
+
+    /// [`Self::to_diffusion`] with the posterior draw's standard-normal `noise` `[B, k, d]`.
+    pub fn to_diffusion_with(
+        self,
+        dist: crate::vae::LatentDistribution,
+        noise: Tensor<3>,
+    ) -> Tensor<3> {
+        self.draw.with_noise(dist, noise).mul_scalar(self.scale)
     }
 
     /// The VAE latent `[B, k, d]` of a diffusion latent `z₀`.

@@ -459,3 +459,29 @@ fn the_foot_contact_loss_penalises_grounded_feet_that_move() {
     let always = labels([[0.0, 1.0, 0.0, 0.0]; 4]);
     assert!((loss(always, &all) - 0.5 / 3.0).abs() < 1e-6);
 }
+
+#[test]
+fn each_sample_of_a_batch_is_denoised_on_its_own() {
+    // data-parallel training splits batches by rows: no sample may see another
+    let (dev, _serial) = device();
+    let dev = dev.autodiff();
+    let mut cfg = denoiser_config();
+    cfg.transformer.dropout = 0.0;
+    let den = cfg.init(TEXT_DIM, &dev);
+    let z = randn([4, 1, 16], &dev);
+    let t = Tensor::<1>::from_floats([5., 300., 700., 999.], &dev);
+    let text = randn([4, 12], &dev);
+    let whole = den.forward(z.clone(), t.clone(), text.clone(), None);
+    for rows in [0..2, 2..4, 1..2] {
+        let part = den.forward(
+            z.clone().slice(s![rows.clone(), .., ..]),
+            t.clone().slice(s![rows.clone()]),
+            text.clone().slice(s![rows.clone(), ..]),
+            None,
+        );
+        part.into_data().assert_approx_eq::<f32>(
+            &whole.clone().slice(s![rows, .., ..]).into_data(),
+            Tolerance::absolute(1e-5),
+        );
+    }
+}

@@ -3,6 +3,7 @@
 //! name → function registry ([`run`]).
 
 pub mod animate;
+pub mod candle;
 pub mod control;
 pub mod eval;
 pub mod guidance;
@@ -57,6 +58,8 @@ pub enum BenchName {
     Tmr,
     /// `s2a animate` per clip and per junction on a three-frame storyboard (tiny shapes).
     Animate,
+    /// The MLD breakdown's operations and a feed-forward step on candle's CPU backend, beside ours.
+    Candle,
 }
 
 impl BenchName {
@@ -76,6 +79,7 @@ impl BenchName {
             BenchName::Guidance => guidance::bench_guidance,
             BenchName::Tmr => tmr::bench_tmr,
             BenchName::Animate => animate::bench_animate,
+            BenchName::Candle => candle::bench_candle,
         }
     }
 }

@@ -25,7 +25,7 @@ use burn::tensor::Distribution;
 #[backend_extension(
     Flex: cfg(feature = "flex"),
     NdArray: cfg(feature = "ndarray"),
-    Cube: cfg(feature = "wgpu"),
+    Cube: cfg(any(feature = "wgpu", feature = "cuda")),
     Autodiff
 )]
 pub trait Kernels: BurnBackend {
@@ -104,7 +104,7 @@ impl AdamWStep {
 #[allow(deprecated)]
 impl Kernels for burn::backend::NdArray {}
 
-#[cfg(feature = "wgpu")]
+#[cfg(any(feature = "wgpu", feature = "cuda"))]
 impl Kernels for burn::backend::Cube {}
 
 /// Exact GELU of `x` (any shape), `x Φ(x)`.
