@@ -5,7 +5,9 @@
 # comes from PyPI into a venv (VENV, default .venv-torch) on the first run; it is never a test
 # dependency. Prints every measurement of both sides and, per
 # shared name, `<name>_ours_over_pytorch`: PyTorch's time over ours (above 1: we are faster),
-# or our GFLOP/s over PyTorch's, all as JSON lines {"name", "value", "unit"}.
+# or our GFLOP/s over PyTorch's, all as JSON lines {"name", "value", "unit"}. PyTorch runs with the
+# glibc heap settings that `s2a` gives itself (src/heap.rs: no mmap, no trimming), so both sides
+# reuse freed memory alike.
 #   scripts/bench_vs_pytorch.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +23,8 @@ theirs="$(mktemp)"
 trap 'rm -f "$ours" "$theirs"' EXIT
 for bench in mld control; do
   "$S2A" bench "$bench" >> "$ours"
-  "$VENV/bin/python" "scripts/torch_reference/bench_$bench.py" --threads "${THREADS:-2}" >> "$theirs"
+  MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=2147483647 MALLOC_TOP_PAD_=268435456 \
+    "$VENV/bin/python" "scripts/torch_reference/bench_$bench.py" --threads "${THREADS:-2}" >> "$theirs"
 done
 python3 - "$ours" "$theirs" <<'PY'
 import json

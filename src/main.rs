@@ -1,6 +1,8 @@
 //! `s2a`: the sketch2anim-rs front door. One subcommand per workflow; names and flags are a
 //! stable interface.
 
+mod heap;
+
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
@@ -91,6 +93,7 @@ enum Command {
 }
 
 fn main() -> Result<()> {
+    heap::keep_freed_memory();
     match Cli::parse().command {
         Command::Synth(args) => args.run(),
         Command::Prepare(args) => args.run(),

@@ -4,7 +4,8 @@
 //! NaN/inf guard.
 //!
 //! Exactness: before step `s` the device generator is re-seeded from `(seed, s)` and every
-//! host-side draw of an objective uses [`step_rng`]`(seed, s)`, so a run resumed from the
+//! host-side draw of an objective uses [`step_rng`]`(seed, s)` or a per-sample generator of
+//! `(seed, s, sample)` ([`crate::parallel::sample_normals`]), so a run resumed from the
 //! checkpoint of step `n` repeats the losses of an uninterrupted run bit for bit.
 
 use std::fmt::Write as _;
@@ -571,6 +572,51 @@ impl Trainer {
         .init()
     }
 
+    /// The loss, logged terms and gradients of step `step`: on `device`, or split over
+    /// `devices`; `nan` is the fault injection of the tests (`S2A_NAN_AT`).
+    fn gradients<O: Objective + Sync>(
+        &self,
+        objective: &O,
+        model: &O::Model,
+        step: usize,
+        nan: Option<NanAt>,
+        title: &str,
+    ) -> Result<(f64, Vec<f64>, GradientsParams)> {
+        if self.devices.len() > 1 {
+            let seed_of = |k: usize| device_seed(self.seed, step).wrapping_add(k as u64);
+            let (loss, terms, grads) =
+                step_gradients(objective, model, step, &self.devices, &self.device, seed_of)
+                    .with_context(|| {
+                        format!(
+                            "{title}: step {} on {} devices",
+                            step + 1,
+                            self.devices.len()
+                        )
+                    })?;
+            let loss = if nan == Some(NanAt::Loss) {
+                f64::NAN
+            } else {
+                loss
+            };
+            return Ok((loss, terms, grads));
+        }
+        let mut out = objective.loss(model, step)?;
+        if nan == Some(NanAt::Loss) {
+            out.total = out.total.mul_scalar(f32::NAN);
+        }
+        let loss = out.total.clone().into_scalar::<f32>() as f64;
+        let terms: Vec<f64> = out
+            .terms
+            .iter()
+            .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
+            .collect();
+        Ok((
+            loss,
+            terms,
+            GradientsParams::from_grads(out.total.backward(), model),
+        ))
+    }
+
     /// Trains `model` on `objective` in `run`, writing metrics, plots and checkpoints there.
     pub fn run<O: Objective + Sync>(
         &self,
@@ -617,7 +663,11 @@ impl Trainer {
             (model, optim, start) = (m, o, state.step);
             run.log(&format!("resumed at step {start}"))?;
         } else {
-            run.log(&format!("started: {} steps", c.steps))?;
+            let on = match self.devices.len() {
+                0 | 1 => String::new(),
+                n => format!(" on {n} devices"),
+            };
+            run.log(&format!("started: {} steps{on}", c.steps))?;
         }
         let mut metrics = Table::read_until(&metrics_path, header, start)?;
         let mut validation = Table::read_until(&val_path, val_header, start)?;
@@ -649,46 +699,7 @@ impl Trainer {
             if nan == Some(NanAt::Weights) {
                 model = model.map(&mut Poison(false));
             }
-            let (loss, terms, mut grads) = if self.devices.len() > 1 {
-                let seed_of = |k: usize| device_seed(self.seed, step).wrapping_add(k as u64);
-                let (loss, terms, grads) = step_gradients(
-                    objective,
-                    &model,
-                    step,
-                    &self.devices,
-                    &self.device,
-                    seed_of,
-                )
-                .with_context(|| {
-                    format!(
-                        "{title}: step {} on {} devices",
-                        step + 1,
-                        self.devices.len()
-                    )
-                })?;
-                let loss = if nan == Some(NanAt::Loss) {
-                    f64::NAN
-                } else {
-                    loss
-                };
-                (loss, terms, grads)
-            } else {
-                let mut out = objective.loss(&model, step)?;
-                if nan == Some(NanAt::Loss) {
-                    out.total = out.total.mul_scalar(f32::NAN);
-                }
-                let loss = out.total.clone().into_scalar::<f32>() as f64;
-                let terms: Vec<f64> = out
-                    .terms
-                    .iter()
-                    .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
-                    .collect();
-                (
-                    loss,
-                    terms,
-                    GradientsParams::from_grads(out.total.backward(), &model),
-                )
-            };
+            let (loss, terms, mut grads) = self.gradients(objective, &model, step, nan, title)?;
             let norm = clip_global_norm(&model, &mut grads, c.clip_norm);
             if !loss.is_finite() || !norm.is_finite() {
                 let msg = format!(

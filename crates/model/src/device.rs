@@ -180,3 +180,28 @@ impl DeviceSpec {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_specs_parse_and_name_what_is_wrong() {
+        let flex: DeviceSpec = "flex".parse().unwrap();
+        assert_eq!((flex.backend, flex.index), (Backend::Flex, None));
+        let err = "flex:1".parse::<DeviceSpec>().unwrap_err().to_string();
+        assert!(
+            err.contains("\"flex:1\"") && err.contains("takes no index"),
+            "{err}"
+        );
+        let err = "tpu:0".parse::<DeviceSpec>().unwrap_err().to_string();
+        assert!(err.contains("\"tpu\"") && err.contains("flex"), "{err}");
+        #[cfg(feature = "wgpu")]
+        {
+            let gpu: DeviceSpec = "wgpu:1".parse().unwrap();
+            assert_eq!((gpu.backend, gpu.index), (Backend::Wgpu, Some(1)));
+            let err = "wgpu:x".parse::<DeviceSpec>().unwrap_err().to_string();
+            assert!(err.contains("expected a device index"), "{err}");
+        }
+    }
+}
