@@ -40,7 +40,7 @@ pub struct MultiHeadAttention {
 fn project(x: Tensor<3>, layers: &[&Linear]) -> Tensor<3> {
     let [b, s, d] = x.dims();
     let weight = Tensor::cat(layers.iter().map(|l| l.weight.val()).collect(), 1);
-    let out = x.reshape([b * s, d]).matmul(weight);
+    let out = kernels::matmul(x.reshape([b * s, d]), weight);
     let bias: Vec<_> = layers
         .iter()
         .filter_map(|l| l.bias.as_ref())
@@ -92,7 +92,7 @@ impl MultiHeadAttention {
         let qkv = match memory {
             None => self.split_heads(project(x, &[&self.query, &self.key, &self.value]), 3),
             Some(m) => {
-                let mut q = self.split_heads(self.query.forward(x), 1);
+                let mut q = self.split_heads(kernels::linear(&self.query, x), 1);
                 q.extend(self.split_heads(project(m.clone(), &[&self.key, &self.value]), 2));
                 q
             }
@@ -100,14 +100,16 @@ impl MultiHeadAttention {
         let [q, k, v]: [Tensor<4>; 3] = qkv.try_into().expect("three projections");
         let dk = d / self.heads;
         let q = q.mul_scalar(1.0 / (dk as f32).sqrt());
-        let mut scores = q.matmul(k.swap_dims(2, 3));
+        let mut scores = kernels::matmul(q, k.swap_dims(2, 3));
         if let Some(mask) = mask_pad {
             let [mb, m] = mask.dims();
             scores = scores.mask_fill(mask.clone().reshape([mb, 1, 1, m]), MASKED);
         }
         let weights = kernels::dropout_layer(&self.dropout, kernels::softmax_last(scores));
-        let context = weights.matmul(v).swap_dims(1, 2).reshape([b, s, d]);
-        self.output.forward(context)
+        let context = kernels::matmul(weights, v)
+            .swap_dims(1, 2)
+            .reshape([b, s, d]);
+        kernels::linear(&self.output, context)
     }
 }
 
@@ -139,8 +141,7 @@ impl FeedForward {
 
     /// `[B, S, d]` → `[B, S, d]`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let h = kernels::gelu(self.linear_inner.forward(x));
-        self.linear_outer
-            .forward(kernels::dropout_layer(&self.dropout, h))
+        let h = kernels::gelu(kernels::linear(&self.linear_inner, x));
+        kernels::linear(&self.linear_outer, kernels::dropout_layer(&self.dropout, h))
     }
 }

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::denoiser::Denoiser;
 use crate::encoders::{ConditionEncoder, ConditionEncoderConfig};
+use crate::kernels;
 use crate::skip::xavier;
 
 /// Which generator of the paper's Table 2 (and Table A1) is built (`--variant`, with the
@@ -233,7 +234,7 @@ impl ControlBranch {
 
     /// `z_t + cond(token)` (the token `[B, 1, d]` broadcast over the latent tokens).
     pub fn condition_latent(&self, z_t: Tensor<3>, token: Tensor<3>) -> Tensor<3> {
-        let c = self.cond.iter().fold(token, |x, l| l.forward(x));
+        let c = self.cond.iter().fold(token, |x, l| kernels::linear(l, x));
         z_t + c
     }
 
@@ -250,7 +251,7 @@ impl ControlBranch {
         out.blocks
             .into_iter()
             .zip(&self.heads)
-            .map(|(b, h)| h.forward(b))
+            .map(|(b, h)| kernels::linear(h, b))
             .collect()
     }
 }

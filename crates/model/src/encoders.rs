@@ -11,6 +11,7 @@ use motion::skeleton::JOINTS;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::kernels;
 use crate::skip::{Block, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// Architecture of a [`ConditionEncoder`] (`[trajectory_encoder]`, `[keypose_encoder]`).
@@ -135,7 +136,7 @@ impl ConditionEncoder {
         let [b, n, j, c] = values.dims();
         let d = self.token.dims()[1];
         let x = (values * mask.clone().unsqueeze_dim::<4>(3)).reshape([b, n, j * c]);
-        let x = self.embedding.forward(x); // [B, N, d]
+        let x = kernels::linear(&self.embedding, x); // [B, N, d]
         let token: Tensor<3> = self.token.val().unsqueeze::<3>().expand([b, 1, d]);
         let x = Tensor::cat(vec![token, x], 1);
         let x = x + self

@@ -9,7 +9,7 @@
 
 use crate::attention::{FeedForward, MultiHeadAttention};
 use crate::error::{ModelError, Result};
-use crate::kernels::dropout_layer;
+use crate::kernels::{self, dropout_layer};
 use burn::module::Param;
 use burn::nn::{
     Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
@@ -357,7 +357,7 @@ impl SkipTransformer {
         let n = self.input_blocks.len();
         for (k, (block, merge)) in self.output_blocks.iter().zip(&self.merges).enumerate() {
             let skip = blocks[n - 1 - k].clone();
-            h = merge.forward(Tensor::cat(vec![h, skip], 2));
+            h = kernels::linear(merge, Tensor::cat(vec![h, skip], 2));
             h = add(blocks.len(), block.forward(h, mask_pad, memory));
             blocks.push(h.clone());
         }

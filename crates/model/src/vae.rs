@@ -10,6 +10,7 @@ use motion::FEATURE_DIM;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::kernels;
 use crate::skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// Architecture of [`MotionVae`] (the `[vae]` config section).
@@ -203,7 +204,7 @@ impl MotionVae {
         let [b, t, _] = motion.dims();
         let k2 = 2 * self.latent_tokens;
         let d = self.distribution_tokens.dims()[1];
-        let x = self.embedding.forward(motion); // [B, T, d]
+        let x = kernels::linear(&self.embedding, motion); // [B, T, d]
         let tokens: Tensor<3> = self
             .distribution_tokens
             .val()
@@ -224,7 +225,7 @@ impl MotionVae {
         LatentDistribution {
             mean: h.slice(s![.., 0..k, ..]),
             log_var: match &self.log_var_head {
-                Some(head) => head.forward(log_var),
+                Some(head) => kernels::linear(head, log_var),
                 None => log_var,
             },
         }
@@ -246,7 +247,7 @@ impl MotionVae {
             .decoder
             .forward(queries, Some(&mask), Some(&z), None)
             .hidden;
-        self.head.forward(h) * frame_mask.unsqueeze_dim::<3>(2)
+        kernels::linear(&self.head, h) * frame_mask.unsqueeze_dim::<3>(2)
     }
 
     /// Encode, sample with `noise` `[B, k, d]`, decode: `(reconstruction [B, T, 263],

@@ -1,6 +1,7 @@
 //! The fused kernels against their definitions: `erf` against libm over the whole `f32` range,
 //! GELU and its gradient, the hashed dropout's statistics and backward, the fused softmax's
-//! backward against Burn's composed one, and the attention module against burn-nn's.
+//! backward against Burn's composed one, the in-place matmul and its gradients against Burn's
+//! matmul, and the attention module against burn-nn's.
 
 use burn::backend::Flex;
 use burn::backend::flex::FlexTensor;
@@ -163,6 +164,53 @@ fn fused_softmax_backward_matches_the_composed_one() {
     let (y_ref, dy_ref) = grad_of(false);
     y.assert_approx_eq::<f32>(&y_ref, Tolerance::absolute(1e-6));
     dy.assert_approx_eq::<f32>(&dy_ref, Tolerance::absolute(1e-6));
+}
+
+/// `(lhs @ rhs, ∂/∂lhs, ∂/∂rhs)` of `Σ (lhs @ rhs) ⊙ w` with `kernels::matmul` (`ours`) or
+/// `Tensor::matmul`; `view` takes `rhs` as the transpose of a `[…, N, K]` tensor.
+fn matmul_and_grads(lhs: &Tensor<4>, rhs: &Tensor<4>, view: bool, ours: bool) -> [TensorData; 3] {
+    let ad = lhs.device().autodiff();
+    let leaf = |t: &Tensor<4>| Tensor::<4>::from_data(t.clone().into_data(), &ad).require_grad();
+    let (a, b) = (leaf(lhs), leaf(rhs));
+    let b_in = match view {
+        true => b.clone().swap_dims(2, 3),
+        false => b.clone(),
+    };
+    let y = match ours {
+        true => kernels::matmul(a.clone(), b_in),
+        false => a.clone().matmul(b_in),
+    };
+    let w = y.ones_like().mul_scalar(0.5) + y.clone().detach();
+    let grads = (y.clone() * w).sum().backward();
+    [
+        y.into_data(),
+        a.grad(&grads).expect("lhs gradient").into_data(),
+        b.grad(&grads).expect("rhs gradient").into_data(),
+    ]
+}
+
+#[test]
+fn in_place_matmul_and_its_gradients_are_burns() {
+    let (dev, _serial) = common::seeded(12);
+    // (lhs, rhs, rhs given transposed): plain, batched, a broadcast weight (small and over
+    // gemm's threading size), a broadcast batch on the left, attention's kᵀ view
+    let cases: [([usize; 4], [usize; 4], bool); 6] = [
+        ([1, 1, 7, 5], [1, 1, 5, 3], false),
+        ([2, 3, 4, 6], [2, 3, 6, 5], false),
+        ([3, 2, 9, 16], [1, 1, 16, 11], false),
+        ([1, 2, 300, 200], [1, 1, 200, 250], false),
+        ([1, 4, 3, 8], [5, 4, 8, 6], false),
+        ([2, 4, 41, 16], [2, 4, 41, 16], true),
+    ];
+    for (ls, rs, view) in cases {
+        let (lhs, rhs) = (randn(ls, &dev), randn(rs, &dev));
+        let ours = matmul_and_grads(&lhs, &rhs, view, true);
+        let burn = matmul_and_grads(&lhs, &rhs, view, false);
+        for (o, b) in ours.iter().zip(&burn) {
+            assert_eq!(o.shape(), b.shape(), "{ls:?} × {rs:?}");
+            o.assert_approx_eq::<f32>(b, Tolerance::absolute(1e-4));
+        }
+    }
 }
 
 #[test]

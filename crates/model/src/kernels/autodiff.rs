@@ -5,8 +5,9 @@ use burn::backend::Autodiff;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, binary, unary};
 use burn::backend::tensor::FloatTensor;
+use burn::backend::{Shape, TensorMetadata};
 
 use super::Kernels;
 
@@ -74,7 +75,76 @@ impl<B: Kernels> Backward<B, 1> for Dropout {
     }
 }
 
+/// The matmul's node: each operand kept where the other one's gradient needs it, and both
+/// shapes, to sum a broadcast operand's gradient over the batch dimensions it was spread on.
+#[derive(Debug)]
+struct Matmul;
+
+/// `grad` (of the product's shape) summed to `shape` over the batch dimensions where `shape`
+/// is 1.
+fn unbroadcast<B: Kernels>(mut grad: FloatTensor<B>, shape: &Shape) -> FloatTensor<B> {
+    let out = grad.shape();
+    for i in 0..shape.num_dims() - 2 {
+        if shape[i] == 1 && out[i] != 1 {
+            grad = B::float_sum_dim(grad, i);
+        }
+    }
+    grad
+}
+
+/// `x` with its last two dimensions swapped (a view on Flex).
+fn transposed<B: Kernels>(x: FloatTensor<B>) -> FloatTensor<B> {
+    let r = x.shape().num_dims();
+    B::float_swap_dims(x, r - 2, r - 1)
+}
+
+impl<B: Kernels> Backward<B, 2> for Matmul {
+    type State = (Option<FloatTensor<B>>, Option<FloatTensor<B>>, Shape, Shape);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let (lhs, rhs, lhs_shape, rhs_shape) = ops.state;
+        binary::<B, _, _>(
+            ops.parents,
+            ops.node,
+            grads,
+            |g| {
+                unbroadcast::<B>(
+                    B::matmul(g, transposed::<B>(rhs.expect("rhs kept"))),
+                    &lhs_shape,
+                )
+            },
+            |g| {
+                unbroadcast::<B>(
+                    B::matmul(transposed::<B>(lhs.expect("lhs kept")), g),
+                    &rhs_shape,
+                )
+            },
+        );
+    }
+}
+
 impl<B: Kernels, C: CheckpointStrategy> Kernels for Autodiff<B, C> {
+    fn matmul(lhs: FloatTensor<Self>, rhs: FloatTensor<Self>) -> FloatTensor<Self> {
+        let (lhs_tracked, rhs_tracked) = (lhs.is_tracked(), rhs.is_tracked());
+        let prep = Matmul
+            .prepare::<C>([lhs.node(), rhs.node()])
+            .compute_bound()
+            .stateful();
+        let (lhs, rhs) = (lhs.into_primitive(), rhs.into_primitive());
+        match prep {
+            OpsKind::Tracked(prep) => {
+                let shapes = (lhs.shape(), rhs.shape());
+                let kept = (
+                    rhs_tracked.then(|| lhs.clone()),
+                    lhs_tracked.then(|| rhs.clone()),
+                );
+                let out = B::matmul(lhs, rhs);
+                prep.finish((kept.0, kept.1, shapes.0, shapes.1), out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::matmul(lhs, rhs)),
+        }
+    }
+
     fn gelu_erf(x: FloatTensor<Self>) -> FloatTensor<Self> {
         keeps_one::<B, C>(x, B::gelu_erf, Keep::Input, B::gelu_erf_grad)
     }

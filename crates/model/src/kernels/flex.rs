@@ -5,7 +5,9 @@
 use burn::backend::flex::FlexTensor;
 use burn::backend::{DType, Flex};
 
-use super::{AdamWStep, Kernels, fallback, math};
+use burn::backend::ops::FloatTensorOps;
+
+use super::{AdamWStep, Kernels, fallback, gemm, math};
 
 /// Whether every tensor holds `f32`.
 fn f32s(xs: &[&FlexTensor]) -> bool {
@@ -57,6 +59,13 @@ impl Kernels for Flex {
         let n = shape[shape.num_dims() - 1];
         let y = contiguous(y);
         rewrite(grad, |g| math::softmax_grad(y.storage(), g, n))
+    }
+
+    fn matmul(lhs: FlexTensor, rhs: FlexTensor) -> FlexTensor {
+        match gemm::supported(&lhs, &rhs) {
+            true => gemm::matmul(&lhs, &rhs),
+            false => Flex::float_matmul(lhs, rhs),
+        }
     }
 
     fn adamw(

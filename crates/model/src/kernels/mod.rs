@@ -3,7 +3,8 @@
 //! - [`gelu`]: exact GELU (`erf`-based), vectorised, with its own backward;
 //! - [`dropout`]: inverted dropout whose mask is a counter-based hash of the element index and a
 //!   seed drawn from the device RNG, so the backward pass regenerates it instead of storing it;
-//! - [`softmax_last`]: softmax over the last axis with a one-pass fused backward.
+//! - [`softmax_last`]: softmax over the last axis with a one-pass fused backward;
+//! - [`matmul`] and [`linear`]: products whose results `gemm` writes in place (see [`gemm`]).
 //!
 //! On Flex ([`flex`]) each is one parallel pass over the data. Every other backend runs the
 //! default bodies ([`fallback`]), composed of Burn's own operations, which compute the same
@@ -14,6 +15,8 @@ mod autodiff;
 pub mod fallback;
 #[cfg(feature = "flex")]
 mod flex;
+#[cfg(feature = "flex")]
+pub mod gemm;
 pub mod math;
 
 use burn::backend::tensor::FloatTensor;
@@ -53,6 +56,12 @@ pub trait Kernels: BurnBackend {
     /// Softmax's backward over the last axis from its output `y`: `y (grad − Σ grad y)`.
     fn softmax_last_grad(y: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
         fallback::softmax_last_grad::<Self>(y, grad)
+    }
+
+    /// `lhs @ rhs`: `[…, M, K] × […, K, N] → […, M, N]`, one rank, batch dimensions equal
+    /// or 1 (broadcast).
+    fn matmul(lhs: FloatTensor<Self>, rhs: FloatTensor<Self>) -> FloatTensor<Self> {
+        Self::float_matmul(lhs, rhs)
     }
 
     /// One AdamW step on a parameter `p`, its gradient `g` and moments `m`, `v` (one shape):
@@ -143,6 +152,32 @@ pub fn dropout_layer<const D: usize>(layer: &burn::nn::Dropout, x: Tensor<D>) ->
         true => dropout(x, layer.prob),
         false => x,
     }
+}
+
+/// `lhs @ rhs` (`[…, M, K] × […, K, N] → […, M, N]`, batch dimensions equal or 1), the
+/// same product as `Tensor::matmul`.
+pub fn matmul<const D: usize>(lhs: Tensor<D>, rhs: Tensor<D>) -> Tensor<D> {
+    Tensor::from_dispatch(<Dispatch as Kernels>::matmul(
+        lhs.into_dispatch(),
+        rhs.into_dispatch(),
+    ))
+}
+
+/// `layer` applied to `x` `[…, d_in]` → `[…, d_out]`: every leading dimension folded into
+/// the rows of one [`matmul`], then the bias.
+pub fn linear<const D: usize>(layer: &burn::nn::Linear, x: Tensor<D>) -> Tensor<D> {
+    let mut dims = x.dims();
+    let d_in = dims[D - 1];
+    let weight = layer.weight.val();
+    let d_out = weight.dims()[1];
+    let rows = x.shape().num_elements() / d_in.max(1);
+    let out = matmul(x.reshape([rows, d_in]), weight);
+    let out = match &layer.bias {
+        Some(bias) => out + bias.val().unsqueeze::<2>(),
+        None => out,
+    };
+    dims[D - 1] = d_out;
+    out.reshape(dims)
 }
 
 /// Softmax of `x` over its last axis.
