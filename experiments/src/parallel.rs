@@ -150,15 +150,8 @@ where
                             device.seed(seed_of(k));
                             device.clone().autodiff().seed(seed_of(k));
                             let out = objective.shard_loss(&local, step, &shard)?;
-                            let loss = out.total.clone().into_scalar::<f32>() as f64;
-                            let terms = out
-                                .terms
-                                .iter()
-                                .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
-                                .collect();
-                            let grads = GradientsParams::from_grads(out.total.backward(), &local)
-                                .to_device(main, &local);
-                            Ok((k, loss, terms, grads))
+                            let (loss, terms, grads) = out.backward(&local);
+                            Ok((k, loss, terms, grads.to_device(main, &local)))
                         })
                         .collect()
                 })

@@ -35,6 +35,23 @@ pub struct StepLoss {
     pub terms: Vec<(&'static str, Tensor<1>)>,
 }
 
+impl StepLoss {
+    /// The loss and terms read back as numbers, and the gradients of `model`'s parameters.
+    pub fn backward<M: Module>(self, model: &M) -> (f64, Vec<f64>, GradientsParams) {
+        let loss = self.total.clone().into_scalar::<f32>() as f64;
+        let terms = self
+            .terms
+            .iter()
+            .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
+            .collect();
+        (
+            loss,
+            terms,
+            GradientsParams::from_grads(self.total.backward(), model),
+        )
+    }
+}
+
 /// What a stage trains and how it is scored.
 pub trait Objective {
     /// The trained module.
@@ -604,17 +621,7 @@ impl Trainer {
         if nan == Some(NanAt::Loss) {
             out.total = out.total.mul_scalar(f32::NAN);
         }
-        let loss = out.total.clone().into_scalar::<f32>() as f64;
-        let terms: Vec<f64> = out
-            .terms
-            .iter()
-            .map(|(_, t)| t.clone().into_scalar::<f32>() as f64)
-            .collect();
-        Ok((
-            loss,
-            terms,
-            GradientsParams::from_grads(out.total.backward(), model),
-        ))
+        Ok(out.backward(model))
     }
 
     /// Trains `model` on `objective` in `run`, writing metrics, plots and checkpoints there.

@@ -52,6 +52,8 @@ pub struct MldObjective {
     pub train: MotionSampler,
     /// The frozen VAE (plain device).
     pub vae: MotionVae,
+    /// Copies of it on the other `--devices`, made once.
+    pub vae_copies: Vec<(Device, MotionVae)>,
     /// Action-word embeddings.
     pub texts: TextTable,
     /// The DDPM schedule.
@@ -144,11 +146,11 @@ impl Objective for MldObjective {
         let rows = shard.rows.clone();
         let device = &shard.device;
         let batch = self.train.batch(&crops[rows.clone()], device);
-        let vae = if *device == self.device {
-            self.vae.clone()
-        } else {
-            self.vae.clone().to_device(device)
-        };
+        let vae = self
+            .vae_copies
+            .iter()
+            .find(|(d, _)| d == device)
+            .map_or(&self.vae, |(_, v)| v);
         let dist = vae.encode(batch.motion, batch.frame_mask);
         let dims = dist.mean.dims();
         let draw = |stream| normal_tensor(self.seed, step, stream, rows.clone(), dims, device);
@@ -228,6 +230,12 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
             &stage.device,
         ),
         train: sampler.clone(),
+        vae_copies: stage
+            .devices
+            .iter()
+            .filter(|d| **d != stage.device)
+            .map(|d| (d.clone(), vae.clone().to_device(d)))
+            .collect(),
         vae: vae.clone(),
         texts: texts.clone(),
         schedule: c.diffusion.schedule(),

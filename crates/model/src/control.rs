@@ -458,7 +458,8 @@ impl ControlledDenoiser {
                     .keypose_proj
                     .as_ref()
                     .expect("full variant has a projection");
-                let grounded = text + proj.forward(self.relu.forward(k)).squeeze_dim::<2>(1);
+                let grounded =
+                    text + kernels::linear(proj, self.relu.forward(k)).squeeze_dim::<2>(1);
                 let out = adapter.residuals(z_t, t, grounded.clone(), Some(&r));
                 (out, Some(grounded))
             }

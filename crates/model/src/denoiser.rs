@@ -9,6 +9,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::kernels;
 use crate::skip::{SkipOutput, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
 
 /// How the action-word embedding enters the token sequence.
@@ -154,17 +155,16 @@ impl Denoiser {
     /// The time token, `[B] → [B, 1, d]`.
     pub fn time_token(&self, t: Tensor<1>) -> Tensor<3> {
         let x = timestep_features(t, self.time_features);
-        let x = self
-            .time_out
-            .forward(self.silu.forward(self.time_in.forward(x)));
+        let x = kernels::linear(
+            &self.time_out,
+            self.silu.forward(kernels::linear(&self.time_in, x)),
+        );
         x.unsqueeze_dim(1)
     }
 
     /// The text token, `[B, text_dim] → [B, 1, d]`.
     pub fn text_token(&self, text: Tensor<2>) -> Tensor<3> {
-        self.text_proj
-            .forward(self.relu.forward(text))
-            .unsqueeze_dim(1)
+        kernels::linear(&self.text_proj, self.relu.forward(text)).unsqueeze_dim(1)
     }
 
     /// The token sequence with positions: `z_t` `[B, k, d]`, `t` `[B]`, `text` `[B, D]` →
