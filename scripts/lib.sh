@@ -8,13 +8,21 @@ use_s2a() {
   export S2A
 }
 # scaled_control_config STEPS OUT: configs/tiny.toml with [train_control] steps = STEPS and
-# the ControlNet-first half scaled with it, written to OUT.
+# the ControlNet-first phase scaled with it (the same share of the steps), written to OUT.
 scaled_control_config() {
   awk -v n="$1" '
     /^\[/ { section = $0 }
-    section == "[train_control]" && /^steps = / { print "steps = " n; next }
-    section == "[control]" && /^controlnet_first_steps = / { print "controlnet_first_steps = " int(n / 2); next }
-    { print }' configs/tiny.toml > "$2"
+    section == "[train_control]" && /^steps = / { steps = $3 }
+    section == "[control]" && /^controlnet_first_steps = / { first = $3 }
+    { lines[NR] = $0; sections[NR] = section }
+    END {
+      for (i = 1; i <= NR; i++) {
+        if (sections[i] == "[train_control]" && lines[i] ~ /^steps = /) print "steps = " n
+        else if (sections[i] == "[control]" && lines[i] ~ /^controlnet_first_steps = /)
+          print "controlnet_first_steps = " int(n * first / steps)
+        else print lines[i]
+      }
+    }' configs/tiny.toml > "$2"
 }
 # tiny_tmr DATA RUNS: the tiny TMR in RUNS/tiny-tmr, trained (or resumed) unless it has finished.
 tiny_tmr() {
