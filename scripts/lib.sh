@@ -11,18 +11,15 @@ use_s2a() {
 # the ControlNet-first phase scaled with it (the same share of the steps), written to OUT.
 scaled_control_config() {
   awk -v n="$1" '
+    FNR == 1 { section = "" }
     /^\[/ { section = $0 }
-    section == "[train_control]" && /^steps = / { steps = $3 }
-    section == "[control]" && /^controlnet_first_steps = / { first = $3 }
-    { lines[NR] = $0; sections[NR] = section }
-    END {
-      for (i = 1; i <= NR; i++) {
-        if (sections[i] == "[train_control]" && lines[i] ~ /^steps = /) print "steps = " n
-        else if (sections[i] == "[control]" && lines[i] ~ /^controlnet_first_steps = /)
-          print "controlnet_first_steps = " int(n * first / steps)
-        else print lines[i]
-      }
-    }' configs/tiny.toml > "$2"
+    # first reading: the step count and the phase
+    FNR == NR && section == "[train_control]" && /^steps = / { steps = $3 }
+    FNR == NR && section == "[control]" && /^controlnet_first_steps = / { first = $3 }
+    FNR == NR { next }
+    section == "[train_control]" && /^steps = / { print "steps = " n; next }
+    section == "[control]" && /^controlnet_first_steps = / { print "controlnet_first_steps = " int(n * first / steps); next }
+    { print }' configs/tiny.toml configs/tiny.toml > "$2"
 }
 # tiny_tmr DATA RUNS: the tiny TMR in RUNS/tiny-tmr, trained (or resumed) unless it has finished.
 tiny_tmr() {

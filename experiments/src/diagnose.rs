@@ -479,8 +479,7 @@ impl DiagnoseArgs {
         })
     }
 
-    /// `diagnose_<split>_guidance.png`, joint speed against the guidance scale (when more
-    /// than one is sampled), and
+    /// `diagnose_<split>_guidance.png`, joint speed against the guidance scale, and
     /// `diagnose_<split>_x0.png`, against the timestep of `x̂₀`; the real and reconstructed
     /// speeds as flat lines.
     fn plot(&self, report: &DiagnoseReport) -> Result<()> {
@@ -517,15 +516,12 @@ impl DiagnoseArgs {
             g.extend(flat(stage, &self.guidance));
         }
         let split = &self.split;
-        // one scale gives no curve to draw
-        if self.guidance.len() > 1 {
-            render::curves(
-                &g,
-                "root-relative joint speed of samples (m/s)",
-                "guidance scale w",
-                &self.run.join(format!("diagnose_{split}_guidance.png")),
-            )?;
-        }
+        render::curves(
+            &g,
+            "root-relative joint speed of samples (m/s)",
+            "guidance scale w",
+            &self.run.join(format!("diagnose_{split}_guidance.png")),
+        )?;
         let ts: Vec<f64> = self.timesteps.iter().map(|&t| t as f64).collect();
         let mut x: Vec<render::Series> = [1.0, report.run_guidance]
             .into_iter()

@@ -23,7 +23,11 @@ const PALETTE: [RGBColor; 6] = [
     RGBColor(60, 60, 60),
 ];
 
-/// Draws `series` on one log-y chart titled `title` into a PNG at `path` (atomic).
+/// Radius in pixels of the dot that stands for a series of one point (no line to draw).
+const DOT: i32 = 5;
+
+/// Draws `series` on one log-y chart titled `title` into a PNG at `path` (atomic); a series
+/// of one point is drawn as a dot.
 pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Result<()> {
     let kept: Vec<Vec<(f64, f64)>> = series
         .iter()
@@ -62,8 +66,12 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
             .draw()?;
         for (i, (s, pts)) in series.iter().zip(&kept).enumerate() {
             let colour = PALETTE[i % PALETTE.len()];
-            chart
-                .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))?
+            let drawn = match pts.as_slice() {
+                [p] => chart.draw_series(std::iter::once(Circle::new(*p, DOT, colour.filled())))?,
+                _ => chart
+                    .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))?,
+            };
+            drawn
                 .label(s.name.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
         }
@@ -75,4 +83,31 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
             .draw()?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Pixels of `PALETTE[0]` in a chart of `points` alone.
+    fn coloured_pixels(points: Vec<(f64, f64)>) -> usize {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("curves.png");
+        let series = Series {
+            name: "s".into(),
+            points,
+        };
+        curves(&[series], "t", "x", &path).unwrap();
+        let c = PALETTE[0];
+        let img = image::open(&path).unwrap().to_rgb8();
+        img.pixels().filter(|p| p.0 == [c.0, c.1, c.2]).count()
+    }
+
+    #[test]
+    fn a_lone_point_is_drawn_like_a_line() {
+        // the legend draws a short line of the colour in every chart
+        let legend = coloured_pixels(vec![]);
+        assert!(coloured_pixels(vec![(0.0, 0.5), (2.0, 0.2)]) > legend + 100);
+        assert!(coloured_pixels(vec![(2.0, 0.25)]) > legend + 40);
+    }
 }
