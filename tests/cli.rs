@@ -592,8 +592,13 @@ fn synth_prepare_train_vae_train_mld_sample() {
     // real windows, VAE twice, x̂₀ at 2 timesteps × 2 scales, the still pose, 2 scales at
     // micro's 10 steps + 4 steps at its w
     assert_eq!(stages.len(), 3 + 4 + 1 + 3, "{report}");
-    // each real window is its own nearest neighbour; the still pose does not move
-    assert_eq!(column("real windows", "recognition"), 1.0);
+    // a real window is recognised among the other clips' windows, far better than the still
+    // pose, which does not move
+    let real = column("real windows", "recognition");
+    assert!(
+        real <= 1.0 && real > column("mean pose, still", "recognition") + 0.2,
+        "{real}"
+    );
     assert!(column("real windows", "fid").abs() < 1e-6);
     assert_eq!(column("mean pose, still", "joint_speed"), 0.0);
     assert!(column("real windows", "joint_speed") > 0.05);

@@ -2,7 +2,8 @@
 //!
 //! The stages, each scored like a row of `evaluate` ([`crate::columns`]) and by the
 //! nearest-neighbour recogniser against the real windows:
-//! - the real windows (`frames` long, every `stride` frames of each segment);
+//! - the real windows (`frames` long, every `stride` frames of each segment), each recognised
+//!   against the windows of the other clips: the recogniser's ceiling;
 //! - the VAE's reconstructions from the posterior mean and from a posterior draw;
 //! - the denoiser's one-step `x̂₀` from the windows' latents noised to each of `timesteps`,
 //!   with the text alone (w = 1) and guided at the run's scale;
@@ -28,7 +29,7 @@ use crate::evaluate::{Collected, host_motions};
 use crate::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::generation::text_to_motion;
 use crate::motions::{Crop, MotionBatch, MotionSampler};
-use crate::recognition::{Labelled, recognise};
+use crate::recognition::{Labelled, recognise_excluding};
 use crate::texts::action_words;
 
 /// `s2a diagnose` arguments.
@@ -176,6 +177,8 @@ struct Reals {
     set: MotionSet,
     /// Their words.
     words: Vec<String>,
+    /// The segment each window was cut from.
+    segments: Vec<usize>,
     /// Embeddings of "a person [word]" by word (empty without an evaluator).
     texts: BTreeMap<String, Vec<f32>>,
 }
@@ -277,7 +280,8 @@ impl DiagnoseArgs {
             .flat_map(|w| std::iter::repeat_n(w.clone(), self.per_window))
             .collect();
         stages.extend(self.sampling_stages(&mut run, &sample_words)?);
-        let reals = self.reals(real, evaluator.as_ref())?;
+        let segments = crops.iter().map(|c| c.segment).collect();
+        let reals = self.reals(real, segments, evaluator.as_ref())?;
         let bar = indicatif::ProgressBar::new(stages.len() as u64 + 1);
         let mut scored = vec![self.score(Stage::Real, reals.set.clone(), &reals.words, &reals)?];
         for s in stages {
@@ -407,8 +411,13 @@ impl DiagnoseArgs {
         Ok(out)
     }
 
-    /// The real windows, embedded, as the reference of every stage.
-    fn reals(&self, windows: StageMotions, evaluator: Option<&Evaluator>) -> Result<Reals> {
+    /// The real windows, cut from `segments`, embedded, as the reference of every stage.
+    fn reals(
+        &self,
+        windows: StageMotions,
+        segments: Vec<usize>,
+        evaluator: Option<&Evaluator>,
+    ) -> Result<Reals> {
         let set = windows.motions.embed(evaluator)?;
         let mut texts = BTreeMap::new();
         if let Some(e) = evaluator {
@@ -424,6 +433,7 @@ impl DiagnoseArgs {
         Ok(Reals {
             set,
             words: windows.words,
+            segments,
             texts,
         })
     }
@@ -448,7 +458,12 @@ impl DiagnoseArgs {
                 .collect()
         };
         let queries = labelled(&set.joints, words);
-        let recognition = recognise(&queries, &labelled(&reals.set.joints, &reals.words));
+        // a real window against the windows of the other clips, not against itself
+        let same_clip = |q: usize, r: usize| {
+            stage == Stage::Real && reals.segments.get(q) == reals.segments.get(r)
+        };
+        let references = labelled(&reals.set.joints, &reals.words);
+        let recognition = recognise_excluding(&queries, &references, same_clip);
         // "a person [word]" for each motion, where there is an evaluator
         let texts: Vec<Vec<f32>> = if reals.texts.is_empty() {
             Vec::new()

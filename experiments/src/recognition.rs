@@ -61,6 +61,16 @@ pub struct RecognitionReport {
 
 /// Classifies each of `queries` by its nearest neighbour in `references`.
 pub fn recognise(queries: &[Labelled], references: &[Labelled]) -> RecognitionReport {
+    recognise_excluding(queries, references, |_, _| false)
+}
+
+/// [`recognise`], where query `q` may not take reference `r` when `excluded(q, r)` (a real
+/// window scored against the other clips, not against itself).
+pub fn recognise_excluding(
+    queries: &[Labelled],
+    references: &[Labelled],
+    excluded: impl Fn(usize, usize) -> bool,
+) -> RecognitionReport {
     let refs: Vec<(String, Vec<f32>)> = references
         .iter()
         .map(|r| (r.word.clone(), descriptor(&r.joints)))
@@ -73,11 +83,13 @@ pub fn recognise(queries: &[Labelled], references: &[Labelled]) -> RecognitionRe
     let mut per_word: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let mut confusions: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
     let mut correct = 0;
-    for q in queries {
+    for (qi, q) in queries.iter().enumerate() {
         let d = descriptor(&q.joints);
         let best = refs
             .iter()
-            .map(|(w, r)| {
+            .enumerate()
+            .filter(|(ri, _)| !excluded(qi, *ri))
+            .map(|(_, (w, r))| {
                 let dist: f32 = r.iter().zip(&d).map(|(a, b)| (a - b) * (a - b)).sum();
                 (dist, w)
             })
@@ -154,5 +166,24 @@ mod tests {
             descriptor(&clip(0.0, 7)).len(),
             DESCRIPTOR_FRAMES * JOINTS * 3
         );
+    }
+
+    #[test]
+    fn an_excluded_reference_is_never_the_answer() {
+        let refs = vec![
+            Labelled {
+                word: "walk".into(),
+                joints: clip(0.05, 40),
+            },
+            Labelled {
+                word: "stand".into(),
+                joints: clip(0.0, 40),
+            },
+        ];
+        // itself, then the other one once it may not match itself
+        assert_eq!(recognise(&refs, &refs).accuracy, 1.0);
+        let r = recognise_excluding(&refs, &refs, |q, r| q == r);
+        assert_eq!(r.accuracy, 0.0);
+        assert_eq!(r.confusions["walk"]["stand"], 1);
     }
 }

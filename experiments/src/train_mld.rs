@@ -73,24 +73,20 @@ pub struct MldObjective {
 }
 
 impl MldObjective {
-    /// The MSE `[1]` of the denoiser's output at `z0` `[B, k, d]` noised by `noise` at `t`
-    /// against its target (ε, or `z0` under `prediction = "sample"`).
-    fn prediction_loss(
+    /// The denoiser's output `[B, k, d]` at `z0` `[B, k, d]` noised by `noise` at `t`.
+    fn predict(
         &self,
         model: &Denoiser,
         z0: Tensor<3>,
         noise: Tensor<3>,
         t: &[usize],
         text: Tensor<2>,
-    ) -> Tensor<1> {
+    ) -> Tensor<3> {
         let device = noise.device();
-        let z_t = self.schedule.add_noise(z0.clone(), noise.clone(), t);
+        let z_t = self.schedule.add_noise(z0, noise, t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
         let ts = Tensor::<1>::from_data(TensorData::new(tf, [t.len()]), &device);
-        let out = model.forward(z_t, ts, text, None);
-        (out - self.schedule.target(z0, noise, t))
-            .powi_scalar(2)
-            .mean()
+        model.forward(z_t, ts, text, None)
     }
 
     /// Fixed validation inputs for `batches`: timesteps spread over the schedule, noise and
@@ -165,7 +161,9 @@ impl Objective for MldObjective {
         let (t, dropped) = (&t[rows.clone()], &dropped[rows.clone()]);
         let ad = z0.device();
         let text = self.texts.batch(&batch.action_words, dropped, &ad)?;
-        let loss = self.prediction_loss(model, z0, draw(2).autodiff(), t, text);
+        let noise = draw(2).autodiff();
+        let out = self.predict(model, z0.clone(), noise.clone(), t, text);
+        let loss = self.schedule.training_loss(out, z0, noise, t);
         let frac = dropped.iter().filter(|&&d| d).count() as f32 / rows.len().max(1) as f32;
         Ok(shard.weighted(StepLoss {
             total: loss,
@@ -181,8 +179,10 @@ impl Objective for MldObjective {
             let text = self
                 .texts
                 .batch(&v.batch.action_words, &none, &self.device)?;
-            let l = self.prediction_loss(model, v.z0.clone(), v.noise.clone(), t, text);
-            sum += l.into_scalar::<f32>() as f64;
+            // the plain MSE of the target, whatever the training weights
+            let out = self.predict(model, v.z0.clone(), v.noise.clone(), t, text);
+            let l = (out - self.schedule.target(v.z0.clone(), v.noise.clone(), t)).powi_scalar(2);
+            sum += l.mean().into_scalar::<f32>() as f64;
         }
         Ok(vec![sum / self.val.len().max(1) as f64])
     }

@@ -36,6 +36,11 @@ pub struct DiffusionConfig {
     /// The diffusion runs on `latent_scale · z` of the VAE's latents `z` (Stable Diffusion's
     /// scale factor; 1 in MLD), so that a value near `1 / RMS(z)` gives them unit scale.
     pub latent_scale: f64,
+    /// Training-loss weight per timestep, in `z₀` space: `clamp(SNR_t, lo, hi)` with
+    /// `SNR_t = ᾱ_t / (1 − ᾱ_t)`, converted to the prediction's own space (÷ SNR for ε,
+    /// ÷ (SNR + 1) for v). Min-SNR-γ (Hang et al., 2023) is `[0, γ]`; `[1, 1]` is the plain
+    /// `z₀` MSE under any prediction. Absent: the plain MSE of the prediction's target (MLD).
+    pub snr_clamp: Option<[f64; 2]>,
 }
 
 /// The latent `z₀` a training motion gives the denoiser.
@@ -139,6 +144,7 @@ impl Default for DiffusionConfig {
             train_latent: TrainLatent::Sample,
             prediction: Prediction::Epsilon,
             latent_scale: 1.0,
+            snr_clamp: None,
         }
     }
 }
@@ -181,6 +187,13 @@ impl DiffusionConfig {
                 self.train_steps
             )));
         }
+        if let Some([lo, hi]) = self.snr_clamp
+            && !(0.0 <= lo && lo <= hi && hi.is_finite())
+        {
+            return Err(ModelError::Config(format!(
+                "diffusion.snr_clamp [{lo}, {hi}]: expected 0 ≤ lo ≤ hi < ∞"
+            )));
+        }
         if self.eta < 0.0 {
             return Err(ModelError::Config("diffusion.eta must be ≥ 0".into()));
         }
@@ -207,6 +220,7 @@ impl DiffusionConfig {
     pub fn schedule(&self) -> NoiseSchedule {
         NoiseSchedule {
             prediction: self.prediction,
+            snr_clamp: self.snr_clamp,
             ..NoiseSchedule::scaled_linear(self.train_steps, self.beta_start, self.beta_end)
         }
     }
@@ -231,6 +245,8 @@ pub struct NoiseSchedule {
     pub alphas_cumprod: Vec<f64>,
     /// The denoiser's output.
     pub prediction: Prediction,
+    /// The training loss's `z₀`-space SNR clamp ([`DiffusionConfig::snr_clamp`]).
+    pub snr_clamp: Option<[f64; 2]>,
 }
 
 /// A per-sample coefficient as `[B, 1, 1]`.
@@ -261,6 +277,7 @@ impl NoiseSchedule {
             betas,
             alphas_cumprod,
             prediction: Prediction::Epsilon,
+            snr_clamp: None,
         }
     }
 
@@ -309,6 +326,43 @@ impl NoiseSchedule {
                 noise * self.coefficient(t, f64::sqrt, &device)
                     - z0 * self.coefficient(t, |a| (1.0 - a).sqrt(), &device)
             }
+        }
+    }
+
+    /// The training loss `[1]` of a denoiser `output` at `z0` noised by `noise` (all
+    /// `[B, k, d]`) at timesteps `t`: the mean squared error against [`Self::target`],
+    /// each sample weighted by [`Self::loss_weight`].
+    pub fn training_loss(
+        &self,
+        output: Tensor<3>,
+        z0: Tensor<3>,
+        noise: Tensor<3>,
+        t: &[usize],
+    ) -> Tensor<1> {
+        let device = output.device();
+        let squared = (output - self.target(z0, noise, t)).powi_scalar(2);
+        match self.snr_clamp {
+            None => squared.mean(),
+            Some(_) => {
+                let w = t.iter().map(|&t| self.loss_weight(t) as f32).collect();
+                (squared * per_sample(w, &device)).mean()
+            }
+        }
+    }
+
+    /// The loss weight at timestep `t` in the prediction's own space: 1 without a clamp,
+    /// else `clamp(SNR_t, lo, hi)` divided by SNR_t (ε) or SNR_t + 1 (v).
+    pub fn loss_weight(&self, t: usize) -> f64 {
+        let Some([lo, hi]) = self.snr_clamp else {
+            return 1.0;
+        };
+        let a = self.alphas_cumprod[t];
+        let snr = a / (1.0 - a);
+        let in_z0 = snr.clamp(lo, hi);
+        match self.prediction {
+            Prediction::Sample => in_z0,
+            Prediction::Epsilon => in_z0 / snr,
+            Prediction::Velocity => in_z0 / (snr + 1.0),
         }
     }
 

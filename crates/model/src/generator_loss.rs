@@ -79,11 +79,11 @@ pub struct Noised {
 }
 
 impl Noised {
-    /// `L_recon`: the MSE of the network's `out` `[B, k, d]` against the schedule's target
-    /// (ε, z₀ under `prediction = "sample"`, v under `"velocity"`) → `[1]`.
+    /// `L_recon`: the schedule's training loss of the network's `out` `[B, k, d]` (the MSE
+    /// against ε, z₀ under `prediction = "sample"` or v under `"velocity"`, SNR-weighted
+    /// under `snr_clamp`) → `[1]`.
     pub fn recon(&self, schedule: &NoiseSchedule, out: Tensor<3>) -> Tensor<1> {
-        let target = schedule.target(self.z0.clone(), self.noise.clone(), &self.steps);
-        (out - target).powi_scalar(2).mean()
+        schedule.training_loss(out, self.z0.clone(), self.noise.clone(), &self.steps)
     }
 }
 

@@ -270,3 +270,60 @@ fn guidance_in_an_interval_is_one_outside_it() {
         assert!(e.contains("diffusion.guidance_interval"), "{e}");
     }
 }
+
+/// Under `snr_clamp = [1, 1]` every prediction's training loss is the MSE of the clean latent
+/// it implies: the weights undo the change of space from z₀ to ε or v.
+#[test]
+fn a_unit_snr_clamp_is_the_clean_latent_error_under_every_prediction() {
+    let dev = Device::flex();
+    let z0 = Tensor::<3>::from_floats([[[0.3, -1.0]], [[2.0, 0.5]]], &dev);
+    let eps = Tensor::<3>::from_floats([[[1.0, 0.2]], [[-0.7, 0.1]]], &dev);
+    let out = Tensor::<3>::from_floats([[[0.1, 0.4]], [[-0.2, 0.9]]], &dev);
+    let t = [40, 700];
+    for prediction in [
+        Prediction::Epsilon,
+        Prediction::Sample,
+        Prediction::Velocity,
+    ] {
+        let s = NoiseSchedule {
+            prediction,
+            snr_clamp: Some([1.0, 1.0]),
+            ..NoiseSchedule::scaled_linear(1000, 0.00085, 0.012)
+        };
+        let z_t = s.add_noise(z0.clone(), eps.clone(), &t);
+        let x0 = s.origin_of(out.clone(), z_t, &t);
+        let expect = (x0 - z0.clone()).powi_scalar(2).mean().into_scalar::<f32>();
+        let got = s
+            .training_loss(out.clone(), z0.clone(), eps.clone(), &t)
+            .into_scalar::<f32>();
+        assert!(
+            (got - expect).abs() < 1e-4 * expect.max(1.0),
+            "{prediction:?}: {got} against {expect}"
+        );
+    }
+}
+
+/// Min-SNR-γ (`[0, γ]`) caps the low-noise weights at γ and keeps SNR itself at high noise;
+/// without a clamp every weight is 1.
+#[test]
+fn min_snr_weights_follow_their_definition() {
+    let plain = NoiseSchedule {
+        prediction: Prediction::Sample,
+        ..NoiseSchedule::scaled_linear(1000, 0.00085, 0.012)
+    };
+    assert_eq!(plain.loss_weight(0), 1.0);
+    assert_eq!(plain.loss_weight(999), 1.0);
+    let s = NoiseSchedule {
+        snr_clamp: Some([0.0, 5.0]),
+        ..plain
+    };
+    let snr = |t: usize| s.alphas_cumprod[t] / (1.0 - s.alphas_cumprod[t]);
+    assert_eq!(s.loss_weight(10), 5.0);
+    assert!((s.loss_weight(900) - snr(900)).abs() < 1e-12);
+    let eps = NoiseSchedule {
+        prediction: Prediction::Epsilon,
+        ..s.clone()
+    };
+    assert!((eps.loss_weight(10) - 5.0 / snr(10)).abs() < 1e-12);
+    assert!((eps.loss_weight(900) - 1.0).abs() < 1e-12);
+}
