@@ -77,6 +77,18 @@ pub enum TextUpdate {
     InPlace,
 }
 
+/// Where the Double ControlNet's keypose branch reads `E_k(K)` (`control.double_keypose`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DoubleKeypose {
+    /// The paper: "the keypose feature is still combined with the action word", the branch
+    /// reading `a' = a + P(E_k(K))` on the plain latent `z_t`.
+    #[default]
+    ActionWord,
+    /// On the latent, `z_t + Z(E_k(K))`, as the trajectory ControlNet reads its condition.
+    Latent,
+}
+
 impl ControlVariant {
     /// Whether the second branch reads the ControlNet's residuals (full method, global
     /// keypose), so that the trajectory reaches the denoiser through both branches.
@@ -114,6 +126,8 @@ pub struct ControlConfig {
     /// emitting one residual for the block of the same index (the paper's supplementary:
     /// four), or `"full"`, the whole stack (the official code).
     pub branch_blocks: BranchDepth,
+    /// Where the Double ControlNet's keypose branch reads the keypose (other variants: unused).
+    pub double_keypose: DoubleKeypose,
 }
 
 /// How much of the denoiser a control branch copies (`control.branch_blocks`: a block count
@@ -177,6 +191,7 @@ impl Default for ControlConfig {
             controlnet_first_steps: 0,
             condition_guidance: None,
             branch_blocks: BranchDepth::Blocks(4),
+            double_keypose: DoubleKeypose::ActionWord,
         }
     }
 }
@@ -330,12 +345,16 @@ pub struct ControlledDenoiser {
     pub controlnet: ControlBranch,
     /// `F_k` (the adapter, or the parallel keypose ControlNet).
     pub adapter: Option<ControlBranch>,
-    /// `P`: keypose token → text width (full method only).
+    /// `P`: keypose token → text width (the full method, and the Double ControlNet on the
+    /// action word).
     pub keypose_proj: Option<Linear>,
     relu: Relu,
     /// The variant.
     #[module(skip)]
     pub variant: ControlVariant,
+    /// Where the Double ControlNet's keypose branch reads the keypose.
+    #[module(skip)]
+    pub double_keypose: DoubleKeypose,
     /// Residual scale.
     pub control_scale: f64,
     /// Whether the keypose term is added in place (see [`TextUpdate::InPlace`]).
@@ -359,7 +378,7 @@ impl ControlConfig {
             controlnet: ControlBranch::from_denoiser(&base, self.branch_blocks, device),
             adapter: (!single)
                 .then(|| ControlBranch::from_denoiser(&base, self.branch_blocks, device)),
-            keypose_proj: (self.variant == ControlVariant::Full).then(|| {
+            keypose_proj: self.keypose_on_action_word().then(|| {
                 LinearConfig::new(d, text_dim)
                     .with_initializer(xavier())
                     .init(device)
@@ -367,6 +386,7 @@ impl ControlConfig {
             base: base.freeze(),
             relu: Relu::new(),
             variant: self.variant,
+            double_keypose: self.double_keypose,
             control_scale: self.control_scale,
             text_in_place: self.text_update == TextUpdate::InPlace,
             controlnet_only: false,
@@ -375,6 +395,15 @@ impl ControlConfig {
 }
 
 impl ControlConfig {
+    /// Whether the keypose reaches a branch through the action embedding (`P` exists).
+    fn keypose_on_action_word(&self) -> bool {
+        match self.variant {
+            ControlVariant::Full => true,
+            ControlVariant::DoubleControlNet => self.double_keypose == DoubleKeypose::ActionWord,
+            _ => false,
+        }
+    }
+
     /// Fresh condition encoders of the variant: `E_tr` (reading trajectory and keypose
     /// channels in the single-ControlNet variant) and `E_k` where the variant has one.
     pub fn init_encoders(&self, device: &Device) -> (ConditionEncoder, Option<ConditionEncoder>) {
@@ -452,27 +481,39 @@ impl ControlledDenoiser {
             Some(k) => k,
             None => kenc.forward(c.keypose.clone(), c.keypose_mask.clone()),
         };
-        match self.variant {
-            ControlVariant::Full => {
-                let proj = self
-                    .keypose_proj
-                    .as_ref()
-                    .expect("full variant has a projection");
-                let grounded =
-                    text + kernels::linear(proj, self.relu.forward(k)).squeeze_dim::<2>(1);
+        match (self.variant, self.double_keypose) {
+            (ControlVariant::Full, _) => {
+                let grounded = self.grounded(text, k);
                 let out = adapter.residuals(z_t, t, grounded.clone(), Some(&r));
                 (out, Some(grounded))
             }
-            ControlVariant::GlobalKeypose => {
+            (ControlVariant::GlobalKeypose, _) => {
                 let z_k = adapter.condition_latent(z_t, k);
                 (adapter.residuals(z_k, t, text, Some(&r)), None)
             }
-            _ => {
-                let z_k = adapter.condition_latent(z_t, k);
-                let rk = adapter.residuals(z_k, t, text, None);
+            (_, keypose) => {
+                let rk = match keypose {
+                    DoubleKeypose::ActionWord => {
+                        adapter.residuals(z_t, t, self.grounded(text, k), None)
+                    }
+                    DoubleKeypose::Latent => {
+                        let z_k = adapter.condition_latent(z_t, k);
+                        adapter.residuals(z_k, t, text, None)
+                    }
+                };
                 (r.into_iter().zip(rk).map(|(a, b)| a + b).collect(), None)
             }
         }
+    }
+
+    /// The action embedding grounded by the keypose token `k` `[B, 1, d]`:
+    /// `a' = a + P(ReLU(k))`, `[B, D]`.
+    fn grounded(&self, text: Tensor<2>, k: Tensor<3>) -> Tensor<2> {
+        let proj = self
+            .keypose_proj
+            .as_ref()
+            .expect("a variant with the keypose on the action word has P");
+        text + kernels::linear(proj, self.relu.forward(k)).squeeze_dim::<2>(1)
     }
 
     /// Predicted noise `[B, k, d]` under the conditions `c` (optionally already encoded, see

@@ -44,7 +44,7 @@ pub mod vae;
 
 pub use control::{
     BranchDepth, ConditionSource, ConditionTokens, Conditions, ControlConfig, ControlVariant,
-    ControlledDenoiser, TextUpdate,
+    ControlledDenoiser, DoubleKeypose, TextUpdate,
 };
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;

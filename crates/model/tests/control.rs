@@ -2,7 +2,9 @@
 
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
-use model::{BranchDepth, Conditions, ControlVariant, ControlledDenoiser};
+use model::{
+    BranchDepth, Conditions, ControlConfig, ControlVariant, ControlledDenoiser, DoubleKeypose,
+};
 
 mod common;
 
@@ -44,15 +46,24 @@ fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
     let plain = base
         .valid()
         .forward(z.clone(), t.clone(), text.clone(), None);
-    for v in [
-        ControlVariant::Full,
-        ControlVariant::SingleControlNet,
-        ControlVariant::DoubleControlNet,
-        ControlVariant::GlobalKeypose,
+    for (v, double_keypose) in [
+        (ControlVariant::Full, DoubleKeypose::ActionWord),
+        (ControlVariant::SingleControlNet, DoubleKeypose::ActionWord),
+        (ControlVariant::DoubleControlNet, DoubleKeypose::ActionWord),
+        (ControlVariant::DoubleControlNet, DoubleKeypose::Latent),
+        (ControlVariant::GlobalKeypose, DoubleKeypose::ActionWord),
     ] {
-        let g = config(v).init(base.clone(), &dev).valid();
+        let cfg = ControlConfig {
+            double_keypose,
+            ..config(v)
+        };
+        let g = cfg.init(base.clone(), &dev).valid();
         let out = g.forward(z.clone(), t.clone(), text.clone(), &c);
-        assert_eq!(out.into_data(), plain.clone().into_data(), "{v:?}");
+        assert_eq!(
+            out.into_data(),
+            plain.clone().into_data(),
+            "{v:?} {double_keypose:?}"
+        );
     }
 }
 
@@ -238,14 +249,35 @@ fn sensitivity(
 
 #[test]
 fn every_variant_trains_its_own_branches_and_reads_both_conditions() {
-    for (seed, variant) in [
-        (11, ControlVariant::SingleControlNet),
-        (12, ControlVariant::DoubleControlNet),
-        (13, ControlVariant::GlobalKeypose),
+    for (seed, variant, double_keypose) in [
+        (
+            11,
+            ControlVariant::SingleControlNet,
+            DoubleKeypose::ActionWord,
+        ),
+        (
+            12,
+            ControlVariant::DoubleControlNet,
+            DoubleKeypose::ActionWord,
+        ),
+        (15, ControlVariant::DoubleControlNet, DoubleKeypose::Latent),
+        (13, ControlVariant::GlobalKeypose, DoubleKeypose::ActionWord),
     ] {
         let (dev, _serial) = seeded(seed);
         let ad = dev.clone().autodiff();
-        let g = config(variant).init(denoiser_config().init(common::TEXT_DIM, &ad), &ad);
+        let cfg = ControlConfig {
+            double_keypose,
+            ..config(variant)
+        };
+        let g = cfg.init(denoiser_config().init(common::TEXT_DIM, &ad), &ad);
+        // the paper's Double ControlNet grounds the action word as the full method does
+        let on_word = variant == ControlVariant::DoubleControlNet
+            && double_keypose == DoubleKeypose::ActionWord;
+        assert_eq!(
+            g.keypose_proj.is_some(),
+            on_word,
+            "{variant:?} {double_keypose:?}"
+        );
         let c = conditions(&ad);
         let (z, t, text) = inputs(&ad);
         let target = randn([2, 1, 16], &ad);
