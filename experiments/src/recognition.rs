@@ -129,31 +129,21 @@ mod tests {
             .collect()
     }
 
+    /// A `word` motion travelling `dx` per frame.
+    fn labelled(word: &str, dx: f32, frames: usize) -> Labelled {
+        Labelled {
+            word: word.into(),
+            joints: clip(dx, frames),
+        }
+    }
+
     #[test]
     fn nearest_neighbour_takes_the_closest_label() {
-        let refs = vec![
-            Labelled {
-                word: "walk".into(),
-                joints: clip(0.05, 40),
-            },
-            Labelled {
-                word: "stand".into(),
-                joints: clip(0.0, 60),
-            },
-        ];
+        let refs = vec![labelled("walk", 0.05, 40), labelled("stand", 0.0, 60)];
         let queries = vec![
-            Labelled {
-                word: "walk".into(),
-                joints: clip(0.045, 40),
-            },
-            Labelled {
-                word: "stand".into(),
-                joints: clip(0.004, 40),
-            },
-            Labelled {
-                word: "stand".into(),
-                joints: clip(0.06, 40),
-            },
+            labelled("walk", 0.045, 40),
+            labelled("stand", 0.004, 40),
+            labelled("stand", 0.06, 40),
         ];
         let r = recognise(&queries, &refs);
         assert_eq!(r.classes, 2);
@@ -170,16 +160,7 @@ mod tests {
 
     #[test]
     fn an_excluded_reference_is_never_the_answer() {
-        let refs = vec![
-            Labelled {
-                word: "walk".into(),
-                joints: clip(0.05, 40),
-            },
-            Labelled {
-                word: "stand".into(),
-                joints: clip(0.0, 40),
-            },
-        ];
+        let refs = vec![labelled("walk", 0.05, 40), labelled("stand", 0.0, 40)];
         // itself, then the other one once it may not match itself
         assert_eq!(recognise(&refs, &refs).accuracy, 1.0);
         let r = recognise_excluding(&refs, &refs, |q, r| q == r);
