@@ -176,13 +176,14 @@ pub fn read_condition_stats(run: &Path) -> Result<ConditionStats> {
 }
 
 /// Weights of `module` from `file`, with the file named in the error.
-fn load_weights<M: Module>(module: M, file: &Path, what: &str) -> Result<M> {
+pub(crate) fn load_weights<M: Module>(module: M, file: &Path, what: &str) -> Result<M> {
     if !file.exists() {
         bail!("{}: no {what} checkpoint", file.display());
     }
+    // burn's `RecordError` can display as nothing; its debug form names the mismatch
     module
         .try_load_file(file)
-        .with_context(|| format!("{}: cannot load the {what}", file.display()))
+        .map_err(|e| anyhow::anyhow!("{}: cannot load the {what}: {e:?}", file.display()))
 }
 
 /// The denoiser of `config` reading `text_dim`-wide embeddings, with the weights of the
@@ -717,5 +718,33 @@ impl RetrievalRun {
             align,
             model,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::nn::{Linear, LinearConfig};
+
+    use super::*;
+
+    #[test]
+    fn weights_of_another_shape_are_refused_naming_the_file_and_the_tensor() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("model.bpk");
+        let device = Device::flex();
+        let saved: Linear = LinearConfig::new(3, 2).init(&device);
+        saved.clone().save_file(&file).unwrap();
+        let wider: Linear = LinearConfig::new(3, 4).init(&device);
+        let err = format!("{:#}", load_weights(wider, &file, "layer").unwrap_err());
+        assert!(err.contains("model.bpk: cannot load the layer: "), "{err}");
+        assert!(err.contains("weight"), "{err}");
+        let missing = format!(
+            "{:#}",
+            load_weights(saved, &dir.path().join("none.bpk"), "layer").unwrap_err()
+        );
+        assert!(
+            missing.contains("none.bpk: no layer checkpoint"),
+            "{missing}"
+        );
     }
 }

@@ -22,7 +22,7 @@ use model::t2m::UNIT_LENGTH;
 use motion::FEATURE_DIM;
 use motion::FeatureRow;
 
-use crate::artifacts::{model_file, read_config};
+use crate::artifacts::{load_weights, model_file, read_config};
 
 /// The evaluator's meta folder in a run of ours.
 pub const META: &str = "meta";
@@ -83,10 +83,12 @@ impl Evaluator {
                 format!("{}: neither a train-evaluator run nor the official folder (text_mot_match/model/finest.tar)", dir.display())
             })?;
             let file = model_file(dir);
-            let net = T2mTraining::init(config.evaluator.shape, device)
-                .try_load_file(&file)
-                .with_context(|| format!("{}: cannot load the evaluator", file.display()))?
-                .evaluator;
+            let net = load_weights(
+                T2mTraining::init(config.evaluator.shape, device),
+                &file,
+                "evaluator",
+            )?
+            .evaluator;
             let words =
                 WordVectors::load_glove(&glove.map_or_else(|| dir.join(GLOVE), PathBuf::from))?;
             (net, read_meta(&dir.join(META))?, words)

@@ -21,7 +21,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::artifacts::write_file;
+use crate::artifacts::{load_weights, write_file};
 use crate::config::{LrDecay, TrainConfig};
 use crate::faults::{NanAt, fault, nan_at};
 use crate::parallel::{Shard, step_gradients};
@@ -470,11 +470,7 @@ impl RunDir {
         optim: ModuleOptimizer,
     ) -> Result<(M, ModuleOptimizer, CheckpointState)> {
         let state = CheckpointState::read(&dir.join("state.json"))?;
-        let model = model
-            .try_load_file(dir.join("model.bpk"))
-            .with_context(|| {
-                format!("{}: cannot load the model", dir.join("model.bpk").display())
-            })?;
+        let model = load_weights(model, &dir.join("model.bpk"), "model")?;
         let optim = optim.load(dir.join("optim.bpk")).with_context(|| {
             format!(
                 "{}: cannot load the optimiser",

@@ -181,7 +181,9 @@ impl Objective for MldObjective {
                 .batch(&v.batch.action_words, &none, &self.device)?;
             // the plain MSE of the target, whatever the training weights
             let out = self.predict(model, v.z0.clone(), v.noise.clone(), t, text);
-            let l = (out - self.schedule.target(v.z0.clone(), v.noise.clone(), t)).powi_scalar(2);
+            let l = self
+                .schedule
+                .squared_error(out, v.z0.clone(), v.noise.clone(), t);
             sum += l.mean().into_scalar::<f32>() as f64;
         }
         Ok(vec![sum / self.val.len().max(1) as f64])

@@ -329,9 +329,20 @@ impl NoiseSchedule {
         }
     }
 
-    /// The training loss `[1]` of a denoiser `output` at `z0` noised by `noise` (all
-    /// `[B, k, d]`) at timesteps `t`: the mean squared error against [`Self::target`],
-    /// each sample weighted by [`Self::loss_weight`].
+    /// The squared error `[B, k, d]` of a denoiser `output` at `z0` noised by `noise` (all
+    /// `[B, k, d]`) at timesteps `t` against [`Self::target`], unweighted.
+    pub fn squared_error(
+        &self,
+        output: Tensor<3>,
+        z0: Tensor<3>,
+        noise: Tensor<3>,
+        t: &[usize],
+    ) -> Tensor<3> {
+        (output - self.target(z0, noise, t)).powi_scalar(2)
+    }
+
+    /// The training loss `[1]`: the mean of [`Self::squared_error`], each sample weighted by
+    /// [`Self::loss_weight`].
     pub fn training_loss(
         &self,
         output: Tensor<3>,
@@ -340,7 +351,7 @@ impl NoiseSchedule {
         t: &[usize],
     ) -> Tensor<1> {
         let device = output.device();
-        let squared = (output - self.target(z0, noise, t)).powi_scalar(2);
+        let squared = self.squared_error(output, z0, noise, t);
         match self.snr_clamp {
             None => squared.mean(),
             Some(_) => {
