@@ -16,7 +16,8 @@ use data::{ConditionStats, FeatureStats, PositionStats, Protocol};
 use model::generator_loss::ConditionNorm;
 use model::{
     AlignmentScores, Backend, ConditionGuidance, ConditionSource, ControlledDenoiser, Denoiser,
-    DenoiserConfig, DiffusionConfig, FeatureNorm, Mapper, MotionVae, PositionNorm,
+    DenoiserConfig, DiffusionConfig, FeatureNorm, LatentMap, LatentNorm, LatentStats, Mapper,
+    MotionVae, PositionNorm,
 };
 use motion::Pose;
 use serde::{Deserialize, Serialize};
@@ -42,6 +43,9 @@ pub const TMR_LINK: &str = "tmr_run.txt";
 pub const ALIGN_LINK: &str = "align_run.txt";
 /// File in a `train-control` run holding the condition statistics it normalised with.
 pub const CONDITION_STATS: &str = "condition_stats.json";
+
+/// File in a `train-mld` run holding the latent statistics of `diffusion.latent_norm`.
+pub const LATENT_STATS: &str = "latent_stats.json";
 
 /// The checkpointed weights of `run`.
 pub fn model_file(run: &Path) -> PathBuf {
@@ -101,6 +105,35 @@ pub fn read_stats(run: &Path) -> Result<FeatureStats> {
         &run.join("Mean.npy"),
         &run.join("Std.npy"),
     )?)
+}
+
+/// How the `train-mld` run `run` (configured with `diffusion`) maps VAE latents of shape
+/// `[k, d]` onto `z₀`: with the statistics it recorded in [`LATENT_STATS`] where its
+/// `latent_norm` needs them.
+pub fn mld_latents(
+    run: &Path,
+    diffusion: &DiffusionConfig,
+    shape: [usize; 2],
+) -> Result<LatentMap> {
+    let stats = match diffusion.latent_norm {
+        LatentNorm::None => None,
+        LatentNorm::PerElement => {
+            let path = run.join(LATENT_STATS);
+            let bytes = std::fs::read(&path).with_context(|| {
+                format!("{}: cannot read (diffusion.latent_norm = \"per_element\" needs the statistics train-mld writes)", path.display())
+            })?;
+            let stats: LatentStats = serde_json::from_slice(&bytes).with_context(|| {
+                format!(
+                    "{}: not a latent-statistics file (shape, mean, std)",
+                    path.display()
+                )
+            })?;
+            Some(stats)
+        }
+    };
+    diffusion
+        .latents(stats, shape)
+        .with_context(|| format!("{}: latent statistics", run.join(LATENT_STATS).display()))
 }
 
 /// Row-major `22 × 3` values of a pose.
@@ -223,6 +256,8 @@ pub struct MldRun {
     pub vae: MotionVae,
     /// Sampler settings (steps, η, guidance).
     pub diffusion: DiffusionConfig,
+    /// How the VAE's latents map onto the diffusion's `z₀`.
+    pub latents: LatentMap,
     /// Action-word embeddings (and the empty prompt).
     pub texts: TextTable,
     /// Feature statistics of the training data.
@@ -237,7 +272,11 @@ impl MldRun {
     pub fn load(run: &Path, words: &[String]) -> Result<Self> {
         let config = read_config(run, "train-mld")?;
         let device = Backend::from_env()?.device();
-        let vae = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?.vae;
+        let VaeRun {
+            config: vae_config,
+            vae,
+        } = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?;
+        let latents = mld_latents(run, &config.diffusion, vae_config.vae.latent_shape())?;
         let texts = TextTable::load(&config.data.text_model, run, words)?;
         let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)?.valid();
         let stats = read_stats(run)?;
@@ -245,6 +284,7 @@ impl MldRun {
             denoiser,
             vae,
             diffusion: config.diffusion,
+            latents,
             texts,
             norm: FeatureNorm::new(&stats.mean, &stats.std, &device),
             device,

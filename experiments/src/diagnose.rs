@@ -335,7 +335,7 @@ impl DiagnoseArgs {
         let (mut squares, mut count) = (0.0f64, 0usize);
         run.device.seed(self.seed);
         let schedule = run.diffusion.schedule();
-        let latents = run.diffusion.latents();
+        let latents = &run.latents;
         for batch in batches {
             let mask = batch.frame_mask.clone();
             let dist = run.vae.encode(batch.motion.clone(), mask.clone());
@@ -357,7 +357,7 @@ impl DiagnoseArgs {
                 );
                 let ts = vec![t; b];
                 // from the posterior means, whatever the run trained on
-                let z0 = dist.mean.clone().mul_scalar(latents.scale);
+                let z0 = latents.of_mean(dist.clone());
                 let z_t = schedule.add_noise(z0, noise, &ts);
                 for w in [1.0, run.diffusion.guidance] {
                     let guidance = Guidance::Text {

@@ -48,7 +48,7 @@ fn generate_with(
     device.seed(seed);
     let z = Tensor::<3>::random(shape, Distribution::Normal(0.0, 1.0), &device);
     let z0 = denoise_with(&mld.diffusion.ddim(), guidance, z, text, empty, hook);
-    vae.decode(mld.diffusion.latents().to_vae(z0), frame_mask)
+    vae.decode(mld.latents.to_vae(z0), frame_mask)
 }
 
 /// Motions for `words` (one each) of `frames` frames from noise seeded by `seed`, guided by
@@ -244,7 +244,7 @@ pub fn conditioned_motion(
     }
     let decoder = LatentDecoder {
         vae: mld.vae.valid(),
-        latents: mld.diffusion.latents(),
+        latents: mld.latents.clone(),
         norm: mld.norm.clone(),
         frame_mask: mask.clone(),
     };

@@ -287,7 +287,7 @@ pub fn run(args: &TrainAlignArgs) -> Result<()> {
     let loss = GeneratorLoss {
         vae,
         schedule: mld_config.diffusion.schedule(),
-        latent: mld_config.diffusion.latents(),
+        latent: control.mld.latents.clone(),
         config: control_config.control_loss.clone(),
         norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
         cond_norm: condition_norm(&stats, &stage.device),

@@ -14,8 +14,8 @@ use model::generator_loss::{GeneratorBatch, GeneratorLoss, GeneratorTerms};
 use model::{ConditionSource, ControlVariant, ControlledDenoiser, FeatureNorm};
 
 use crate::artifacts::{
-    MLD_LINK, VAE_LINK, VaeRun, condition_norm, linked_run, load_denoiser, read_config,
-    save_condition_stats, save_stats, write_link,
+    MLD_LINK, VAE_LINK, VaeRun, condition_norm, linked_run, load_denoiser, mld_latents,
+    read_config, save_condition_stats, save_stats, write_link,
 };
 use crate::config::StageKind;
 use crate::generation::conditions;
@@ -199,7 +199,8 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
     stage.config.validate_control()?;
     let c = &stage.config;
     let mld_config = read_config(&args.mld, "train-mld")?;
-    let vae = VaeRun::load(&linked_run(&args.mld, VAE_LINK)?, &stage.device)?.vae;
+    let vae_run = VaeRun::load(&linked_run(&args.mld, VAE_LINK)?, &stage.device)?;
+    let (vae, vae_shape) = (vae_run.vae, vae_run.config.vae.latent_shape());
     let train = stage.split(&c.data.train_split)?;
     let val = stage.split(&c.data.val_split)?;
     let keyposes = Arc::new(KeyposeTable::of_root(&c.data.root)?);
@@ -217,7 +218,7 @@ pub fn run(args: &TrainControlArgs) -> Result<()> {
         loss: GeneratorLoss {
             vae,
             schedule: mld_config.diffusion.schedule(),
-            latent: mld_config.diffusion.latents(),
+            latent: mld_latents(&args.mld, &mld_config.diffusion, vae_shape)?,
             config: c.control_loss.clone(),
             norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, &stage.device),
             cond_norm: condition_norm(&stats, &stage.device),

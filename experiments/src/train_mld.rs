@@ -8,9 +8,11 @@ use anyhow::{Result, bail};
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use model::diffusion::{LatentMap, NoiseSchedule};
-use model::{Denoiser, FeatureNorm, MotionVae};
+use model::{Denoiser, FeatureNorm, LatentNorm, LatentStats, MotionVae};
 
-use crate::artifacts::{MldRun, VAE_LINK, VaeRun, save_stats, write_json, write_link};
+use crate::artifacts::{
+    LATENT_STATS, MldRun, VAE_LINK, VaeRun, save_stats, write_json, write_link,
+};
 use crate::config::StageKind;
 use crate::generation::generate_labelled;
 use crate::motions::{MotionBatch, MotionSampler};
@@ -221,11 +223,16 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     let words = action_words(&[&sampler.data, &val_sampler.data, &test_sampler.data]);
     let texts = TextTable::load(&c.data.text_model, &c.data.root, &words)?;
     let bs = c.train_mld.batch_size;
+    let stats = latent_stats(c.diffusion.latent_norm, &vae, &sampler, bs, &stage.device)?;
+    if let Some(s) = &stats {
+        write_json(&stage.run.path.join(LATENT_STATS), s)?;
+    }
+    let latents = c.diffusion.latents(stats, latent)?;
     let val_batches = val_sampler.fixed_batches(c.train_mld.val_batches * bs, bs, &stage.device);
     let objective = MldObjective {
         val: MldObjective::validation_set(
             &vae,
-            c.diffusion.latents(),
+            latents.clone(),
             val_batches,
             c.diffusion.train_steps,
             c.seed,
@@ -242,7 +249,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         texts: texts.clone(),
         schedule: c.diffusion.schedule(),
         text_dropout: c.diffusion.text_dropout,
-        latent: c.diffusion.latents(),
+        latent: latents.clone(),
         batch_size: bs,
         seed: c.seed,
         device: stage.device.clone(),
@@ -263,6 +270,7 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         denoiser: trained.valid(),
         vae,
         diffusion: c.diffusion.clone(),
+        latents,
         texts,
         norm: FeatureNorm::new(
             &sampler.data.stats.mean,
@@ -298,4 +306,38 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
         report.samples, report.accuracy, report.chance, report.classes
     );
     Ok(())
+}
+
+/// The per-element statistics of the training segments' posterior means (one fixed crop each,
+/// in batches of `batch`) where `norm` asks for them; their spread is printed.
+fn latent_stats(
+    norm: LatentNorm,
+    vae: &MotionVae,
+    sampler: &MotionSampler,
+    batch: usize,
+    device: &Device,
+) -> Result<Option<LatentStats>> {
+    if norm == LatentNorm::None {
+        return Ok(None);
+    }
+    let vae = vae.clone().valid();
+    let means: Vec<Tensor<3>> = sampler
+        .fixed_batches(sampler.len(), batch, device)
+        .into_iter()
+        .map(|b| vae.encode(b.motion, b.frame_mask).mean)
+        .collect();
+    let stats = LatentStats::of(Tensor::cat(means, 0))?;
+    let mut sd = stats.std.clone();
+    sd.sort_by(f32::total_cmp);
+    let at = |q: f64| sd[((sd.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "train-mld: per-element latent sd over {} segments: min {:.3}, quartiles {:.3} / {:.3} / {:.3}, max {:.3}",
+        sampler.len(),
+        at(0.0),
+        at(0.25),
+        at(0.5),
+        at(0.75),
+        at(1.0)
+    );
+    Ok(Some(stats))
 }

@@ -1,6 +1,8 @@
 //! Latent diffusion maths: the DDPM noise schedule and training targets, the DDPM posterior,
 //! and the DDIM step and its inverse. The guided loop over them is [`crate::sampling`].
 
+use std::sync::Arc;
+
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +38,8 @@ pub struct DiffusionConfig {
     /// The diffusion runs on `latent_scale · z` of the VAE's latents `z` (Stable Diffusion's
     /// scale factor; 1 in MLD), so that a value near `1 / RMS(z)` gives them unit scale.
     pub latent_scale: f64,
+    /// How each element of the VAE's `[k, d]` latent is standardised before `latent_scale`.
+    pub latent_norm: LatentNorm,
     /// Training-loss weight per timestep, in `z₀` space: `clamp(SNR_t, lo, hi)` with
     /// `SNR_t = ᾱ_t / (1 − ᾱ_t)`, converted to the prediction's own space (÷ SNR for ε,
     /// ÷ (SNR + 1) for v). Min-SNR-γ (Hang et al., 2023) is `[0, γ]`; `[1, 1]` is the plain
@@ -99,33 +103,135 @@ impl Prediction {
     }
 }
 
-/// How the VAE's latents and the diffusion's `z₀` map onto each other.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Whether the diffusion standardises each element of the VAE's `[k, d]` latent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LatentNorm {
+    /// The latents as they are (MLD).
+    #[default]
+    None,
+    /// Each element minus its mean, over its standard deviation, both over the training
+    /// split's posterior means ([`LatentStats`], computed by `train-mld` and kept in its run),
+    /// so that every element reaches the noise schedule at unit scale.
+    PerElement,
+}
+
+/// Mean and standard deviation of each element of a `[k, d]` latent over a set of latents.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LatentStats {
+    /// `[k, d]`.
+    pub shape: [usize; 2],
+    /// `k · d` means, row-major.
+    pub mean: Vec<f32>,
+    /// `k · d` standard deviations (population), row-major; each at least [`Self::MIN_STD`].
+    pub std: Vec<f32>,
+}
+
+impl LatentStats {
+    /// The floor of a standard deviation, so that a constant element does not divide by 0.
+    pub const MIN_STD: f32 = 1e-4;
+
+    /// The statistics of `latents` `[N, k, d]`, `N ≥ 2`.
+    pub fn of(latents: Tensor<3>) -> Result<Self> {
+        let [n, k, d] = latents.dims();
+        if n < 2 {
+            return Err(ModelError::Config(format!(
+                "latent statistics need at least 2 latents, got {n}"
+            )));
+        }
+        let mean = latents.clone().mean_dim(0);
+        let var = (latents - mean.clone()).powi_scalar(2).mean_dim(0);
+        let host = |t: Tensor<3>| {
+            t.into_data()
+                .convert::<f32>()
+                .try_to_vec::<f32>()
+                .map_err(|e| ModelError::Config(format!("latent statistics: {e:?}")))
+        };
+        let mean = host(mean)?;
+        let std = host(var.sqrt())?
+            .into_iter()
+            .map(|s| s.max(Self::MIN_STD))
+            .collect();
+        Ok(Self {
+            shape: [k, d],
+            mean,
+            std,
+        })
+    }
+
+    /// Mean 0 and standard deviation 1 for every element of a `[k, d]` latent (what a
+    /// randomly initialised model, as in the benches, standardises with).
+    pub fn identity(shape: [usize; 2]) -> Self {
+        let n = shape[0] * shape[1];
+        Self {
+            shape,
+            mean: vec![0.0; n],
+            std: vec![1.0; n],
+        }
+    }
+
+    /// Mean and standard deviation as `[1, k, d]` tensors on `device`.
+    fn tensors(&self, device: &Device) -> (Tensor<3>, Tensor<3>) {
+        let [k, d] = self.shape;
+        let of = |v: &[f32]| Tensor::<1>::from_floats(v, device).reshape([1, k, d]);
+        (of(&self.mean), of(&self.std))
+    }
+}
+
+/// How the VAE's latents and the diffusion's `z₀` map onto each other:
+/// `z₀ = scale · (z − μ) / σ`, with `μ = 0`, `σ = 1` unless per-element statistics are given.
+#[derive(Debug, Clone, PartialEq)]
 pub struct LatentMap {
     /// Which latent of a posterior is `z₀`.
     pub draw: TrainLatent,
     /// `z₀ = scale · z`.
     pub scale: f64,
+    /// Per-element `μ` and `σ` ([`LatentNorm::PerElement`]).
+    pub stats: Option<Arc<LatentStats>>,
 }
 
 impl LatentMap {
     /// The diffusion's `z₀` `[B, k, d]` of a VAE posterior.
-    pub fn to_diffusion(self, dist: crate::vae::LatentDistribution) -> Tensor<3> {
-        self.draw.of(dist).mul_scalar(self.scale)
+    pub fn to_diffusion(&self, dist: crate::vae::LatentDistribution) -> Tensor<3> {
+        self.of_latent(self.draw.of(dist))
     }
 
     /// [`Self::to_diffusion`] with the posterior draw's standard-normal `noise` `[B, k, d]`.
     pub fn to_diffusion_with(
-        self,
+        &self,
         dist: crate::vae::LatentDistribution,
         noise: Tensor<3>,
     ) -> Tensor<3> {
-        self.draw.with_noise(dist, noise).mul_scalar(self.scale)
+        self.of_latent(self.draw.with_noise(dist, noise))
+    }
+
+    /// The diffusion's `z₀` `[B, k, d]` of a posterior's mean, whatever [`Self::draw`] is.
+    pub fn of_mean(&self, dist: crate::vae::LatentDistribution) -> Tensor<3> {
+        self.of_latent(dist.mean)
+    }
+
+    /// The diffusion's `z₀` `[B, k, d]` of a VAE latent `z` `[B, k, d]`.
+    fn of_latent(&self, z: Tensor<3>) -> Tensor<3> {
+        let z = match &self.stats {
+            Some(stats) => {
+                let (mean, std) = stats.tensors(&z.device());
+                (z - mean) / std
+            }
+            None => z,
+        };
+        z.mul_scalar(self.scale)
     }
 
     /// The VAE latent `[B, k, d]` of a diffusion latent `z₀`.
-    pub fn to_vae(self, z0: Tensor<3>) -> Tensor<3> {
-        z0.div_scalar(self.scale)
+    pub fn to_vae(&self, z0: Tensor<3>) -> Tensor<3> {
+        let z = z0.div_scalar(self.scale);
+        match &self.stats {
+            Some(stats) => {
+                let (mean, std) = stats.tensors(&z.device());
+                z * std + mean
+            }
+            None => z,
+        }
     }
 }
 
@@ -144,6 +250,7 @@ impl Default for DiffusionConfig {
             train_latent: TrainLatent::Sample,
             prediction: Prediction::Epsilon,
             latent_scale: 1.0,
+            latent_norm: LatentNorm::None,
             snr_clamp: None,
         }
     }
@@ -208,12 +315,35 @@ impl DiffusionConfig {
         }
     }
 
-    /// How VAE latents become `z₀` and back.
-    pub fn latents(&self) -> LatentMap {
-        LatentMap {
+    /// How VAE latents of shape `[k, d]` become `z₀` and back, given the training split's
+    /// `stats` where [`Self::latent_norm`] needs them; an error names what is missing or
+    /// mismatched.
+    pub fn latents(&self, stats: Option<LatentStats>, shape: [usize; 2]) -> Result<LatentMap> {
+        let stats = match (self.latent_norm, stats) {
+            (LatentNorm::None, _) => None,
+            (LatentNorm::PerElement, None) => {
+                return Err(ModelError::Config(
+                    "diffusion.latent_norm = \"per_element\" needs the latent statistics of train-mld".into(),
+                ));
+            }
+            (LatentNorm::PerElement, Some(s)) => {
+                let n = shape[0] * shape[1];
+                if s.shape != shape || s.mean.len() != n || s.std.len() != n {
+                    return Err(ModelError::Config(format!(
+                        "latent statistics of shape {:?} ({} means, {} deviations) do not fit the latent {shape:?}",
+                        s.shape,
+                        s.mean.len(),
+                        s.std.len()
+                    )));
+                }
+                Some(Arc::new(s))
+            }
+        };
+        Ok(LatentMap {
             draw: self.train_latent,
             scale: self.latent_scale,
-        }
+            stats,
+        })
     }
 
     /// The noise schedule, with the denoiser's parameterisation.

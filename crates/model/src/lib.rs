@@ -49,7 +49,8 @@ pub use control::{
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
 pub use diffusion::{
-    Ddim, DdimStep, DiffusionConfig, LatentMap, NoiseSchedule, Prediction, TrainLatent,
+    Ddim, DdimStep, DiffusionConfig, LatentMap, LatentNorm, LatentStats, NoiseSchedule, Prediction,
+    TrainLatent,
 };
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;

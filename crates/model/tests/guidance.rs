@@ -30,7 +30,7 @@ fn setup(dev: &Device) -> (LatentDecoder, TrajectoryTarget) {
     .valid();
     let decoder = LatentDecoder {
         vae,
-        latents: DiffusionConfig::default().latents(),
+        latents: DiffusionConfig::default().latents(None, [1, 16]).unwrap(),
         norm: FeatureNorm::new(&[0.0; 263], &[0.1; 263], dev),
         frame_mask: Tensor::ones([2, FRAMES], dev),
     };

@@ -7,8 +7,8 @@ use burn::tensor::Tolerance;
 use model::losses::FeatureNorm;
 use model::skip::Block;
 use model::{
-    DenoiserConfig, LogVarHead, MotionVaeConfig, NormPlacement, SkipTransformerConfig, TextToken,
-    TrainLatent, VaeLossConfig,
+    DenoiserConfig, DiffusionConfig, LogVarHead, MotionVaeConfig, NormPlacement,
+    SkipTransformerConfig, TextToken, TrainLatent, VaeLossConfig,
 };
 
 mod common;
@@ -237,6 +237,7 @@ fn the_denoiser_learns_the_posterior_mean_or_a_draw_of_the_posterior() {
     let map = model::LatentMap {
         draw: TrainLatent::Mean,
         scale: 0.5,
+        stats: None,
     };
     let z0 = map.to_diffusion(dist.clone());
     z0.clone().into_data().assert_approx_eq::<f32>(
@@ -247,6 +248,50 @@ fn the_denoiser_learns_the_posterior_mean_or_a_draw_of_the_posterior() {
         .into_data()
         .assert_approx_eq::<f32>(&dist.mean.into_data(), Tolerance::absolute(1e-6));
 }
+#[test]
+fn per_element_statistics_give_every_latent_element_unit_scale_and_map_back() {
+    let (dev, _serial) = device();
+    // element e of 64 latents [4, 2] spreads with sd 0.1 · (e + 1) around e
+    let n = 64;
+    let spread: Vec<f32> = (0..8).map(|e| 0.1 * (e + 1) as f32).collect();
+    let centre: Vec<f32> = (0..8).map(|e| e as f32).collect();
+    let sd = Tensor::<1>::from_floats(spread.as_slice(), &dev).reshape([1, 4, 2]);
+    let mu = Tensor::<1>::from_floats(centre.as_slice(), &dev).reshape([1, 4, 2]);
+    let latents = randn([n, 4, 2], &dev) * sd + mu;
+    let stats = model::LatentStats::of(latents.clone()).unwrap();
+    let config = DiffusionConfig {
+        latent_norm: model::LatentNorm::PerElement,
+        latent_scale: 2.0,
+        ..DiffusionConfig::default()
+    };
+    // the statistics are required and must fit the latent
+    assert!(config.latents(None, [4, 2]).is_err());
+    assert!(config.latents(Some(stats.clone()), [2, 4]).is_err());
+    let map = config.latents(Some(stats), [4, 2]).unwrap();
+    let dist = model::LatentDistribution {
+        mean: latents.clone(),
+        log_var: Tensor::<3>::zeros([n, 4, 2], &dev),
+    };
+    let z0 = map.of_mean(dist);
+    // every element: mean 0 and sd = the scale, whatever its own spread
+    let mean = z0.clone().mean_dim(0);
+    let var = (z0.clone() - mean.clone()).powi_scalar(2).mean_dim(0);
+    mean.into_data().assert_approx_eq::<f32>(
+        &Tensor::<3>::zeros([1, 4, 2], &dev).into_data(),
+        Tolerance::absolute(1e-4),
+    );
+    var.sqrt().into_data().assert_approx_eq::<f32>(
+        &Tensor::<3>::full([1, 4, 2], 2.0, &dev).into_data(),
+        Tolerance::absolute(1e-4),
+    );
+    map.to_vae(z0)
+        .into_data()
+        .assert_approx_eq::<f32>(&latents.into_data(), Tolerance::absolute(1e-4));
+    // without per-element statistics the latents keep their spread
+    let plain = DiffusionConfig::default().latents(None, [4, 2]).unwrap();
+    assert!(plain.stats.is_none());
+}
+
 #[test]
 fn padding_frames_do_not_change_the_vae_loss() {
     let (dev, _serial) = device();

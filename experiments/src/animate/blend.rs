@@ -15,7 +15,7 @@ use std::ops::Range;
 
 use anyhow::{Result, bail};
 use burn::prelude::*;
-use model::diffusion::{Ddim, LatentMap, TrainLatent};
+use model::diffusion::{Ddim, LatentMap};
 use model::sampling::{Direction, Guidance, GuidedEps, NoHook, run as run_steps};
 use model::{InferenceGuidance, InferenceGuidanceConfig, LatentDecoder, TrajectoryTarget};
 
@@ -128,11 +128,8 @@ impl Encoded {
         let mld = &run.mld;
         let w = window.features.dims()[1];
         let mask = Tensor::<2>::ones([1, w], &mld.device);
-        let latents = LatentMap {
-            draw: TrainLatent::Mean,
-            ..mld.diffusion.latents()
-        };
-        let z0 = latents.to_diffusion(mld.vae.encode(window.features.clone(), mask.clone()));
+        let latents = mld.latents.clone();
+        let z0 = latents.of_mean(mld.vae.encode(window.features.clone(), mask.clone()));
         let c = &mld.diffusion;
         let ddim = Ddim::new(c.schedule(), c.sample_steps, c.steps_offset, 0.0);
         Self {
@@ -189,7 +186,7 @@ pub fn blend(
     )?;
     let decoder = LatentDecoder {
         vae: mld.vae.clone(),
-        latents,
+        latents: latents.clone(),
         norm: mld.norm.clone(),
         frame_mask: mask.clone(),
     };

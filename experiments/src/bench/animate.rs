@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use burn::prelude::*;
 use data::storyboard::Storyboard;
 use data::{ConditionStats, PositionStats};
-use model::Backend;
+use model::{Backend, LatentStats};
 
 use super::mld::TEXT_DIM;
 use super::timer::Measurement;
@@ -43,10 +43,15 @@ pub(crate) fn random_run(config: ExperimentConfig, words: &[String], device: &De
     let feature = |v: f32| vec![v; motion::FEATURE_DIM];
     let texts = random_texts(words);
     let denoiser = config.denoiser.init(TEXT_DIM, device).valid();
+    let shape = config.vae.latent_shape();
     let mld = MldRun {
         denoiser: denoiser.clone(),
         vae: config.vae.init(device).valid(),
         diffusion: config.diffusion.clone(),
+        latents: config
+            .diffusion
+            .latents(Some(LatentStats::identity(shape)), shape)
+            .expect("identity statistics fit the latent"),
         texts: texts.clone(),
         norm: model::FeatureNorm::new(&feature(0.0), &feature(1.0), device),
         device: device.clone(),

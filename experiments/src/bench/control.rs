@@ -52,7 +52,9 @@ fn loss(dev: &Device) -> GeneratorLoss {
     GeneratorLoss {
         vae: MotionVaeConfig::default().init(dev),
         schedule: DiffusionConfig::default().schedule(),
-        latent: DiffusionConfig::default().latents(),
+        latent: DiffusionConfig::default()
+            .latents(None, MotionVaeConfig::default().latent_shape())
+            .expect("the default latent map needs no statistics"),
         config: ControlLossConfig::default(),
         norm: FeatureNorm::new(&unit(0.0, 263), &unit(1.0, 263), dev),
         cond_norm: ConditionNorm {

@@ -12,7 +12,7 @@ use data::TRAJECTORY_JOINTS;
 use model::sampling::{ConditionGuidance, Guidance, NoHook, StepHook, denoise_with};
 use model::{
     Backend, Conditions, ControlledDenoiser, GuidanceOrder, InferenceGuidance,
-    InferenceGuidanceConfig, LatentDecoder, TrajectoryTarget,
+    InferenceGuidanceConfig, LatentDecoder, LatentStats, TrajectoryTarget,
 };
 use motion::camera::OrthoCamera;
 use motion::skeleton::JOINTS;
@@ -40,9 +40,13 @@ impl Setup {
             .init(config.denoiser.init(TEXT_DIM, dev), dev)
             .valid();
         let feature = |v: f32| vec![v; motion::FEATURE_DIM];
+        let shape = config.vae.latent_shape();
         let decoder = LatentDecoder {
             vae: config.vae.init(dev).valid(),
-            latents: config.diffusion.latents(),
+            latents: config
+                .diffusion
+                .latents(Some(LatentStats::identity(shape)), shape)
+                .expect("identity statistics fit the latent"),
             norm: model::FeatureNorm::new(&feature(0.0), &feature(1.0), dev),
             frame_mask: Tensor::ones([1, FRAMES], dev),
         };
