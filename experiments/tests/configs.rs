@@ -56,7 +56,12 @@ fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
     let pre = NormPlacement::Pre;
     assert_eq!(
         tiny.denoiser.transformer,
-        TransformerShape { norm: pre, ..shape }
+        TransformerShape {
+            norm: pre,
+            layers: 7,
+            d_ff: 512,
+            ..shape
+        }
     );
     assert_eq!(tiny.control.trajectory_encoder.transformer, shape);
     assert_eq!(
