@@ -184,9 +184,9 @@ impl LatentStats {
 pub struct LatentMap {
     /// Which latent of a posterior is `z₀`.
     pub draw: TrainLatent,
-    /// `z₀ = scale · z`.
+    /// The factor applied after standardisation (`diffusion.latent_scale`).
     pub scale: f64,
-    /// Per-element `μ` and `σ` ([`LatentNorm::PerElement`]).
+    /// Per-element `μ` and `σ` ([`LatentNorm::PerElement`]); `None`: `μ = 0`, `σ = 1`.
     pub stats: Option<Arc<LatentStats>>,
 }
 
