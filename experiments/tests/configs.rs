@@ -80,7 +80,7 @@ fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
         [tiny.vae.latent_tokens, tiny.denoiser.latent_tokens],
         [4, 4]
     );
-    assert_eq!(tiny.control.branch_blocks, BranchDepth::Full);
+    assert_eq!(tiny.control.branch_blocks, BranchDepth::Blocks(4));
     // the paper's published values
     let paper = ExperimentConfig::read(&configs().join("paper.toml")).unwrap();
     assert_eq!(paper.denoiser.transformer, TransformerShape::paper());

@@ -44,24 +44,24 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
     let x_min = all().map(|p| p.0).fold(x_max, f64::min).min(0.0);
     let y_min = all().map(|p| p.1).fold(f64::INFINITY, f64::min);
     let y_max = all().map(|p| p.1).fold(0.0f64, f64::max);
-    let (y_min, y_max) = if y_min.is_finite() && y_max > y_min {
-        (y_min * 0.8, y_max * 1.25)
-    } else {
-        (1e-3, 1.0)
-    };
+    let (y_min, y_max) = log_y_range(y_min, y_max);
+    let kept: Vec<Vec<(f64, f64)>> = kept
+        .into_iter()
+        .map(|pts| pts.into_iter().map(|(x, y)| (x, y.log10())).collect())
+        .collect();
     crate::png::draw_png(path, (900, 560), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 22))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(70)
-            .build_cartesian_2d(x_min..x_max, (y_min..y_max).log_scale())?;
+            .build_cartesian_2d(x_min..x_max, y_min..y_max)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
             .y_desc("value (log)")
             .y_labels(8)
-            .y_label_formatter(&|v| format!("{v:.3}"))
+            .y_label_formatter(&log_label)
             .label_style(("sans-serif", 14))
             .draw()?;
         for (i, (s, pts)) in series.iter().zip(&kept).enumerate() {
@@ -85,9 +85,38 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
     })
 }
 
+/// The `log10` range of a log chart of values in `[lo, hi]`, with a margin either side;
+/// `(-3, 0)` without positive values. The chart draws `log10(y)` on a linear axis labelled with
+/// `10^v`, so that a range inside one decade still gets its labels (plotters labels its own
+/// log axis at powers of ten only).
+fn log_y_range(lo: f64, hi: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
+        return (-3.0, 0.0);
+    }
+    ((lo * 0.8).log10(), (hi * 1.25).log10())
+}
+
+/// A label for the log axis position `v` (`10^v`, three significant digits).
+fn log_label(v: &f64) -> String {
+    let y = 10f64.powf(*v);
+    let digits = (2 - y.log10().floor() as i32).max(0) as usize;
+    format!("{y:.digits$}")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_log_axis_spans_its_values_and_labels_them_in_their_units() {
+        let (a, b) = log_y_range(0.17, 0.35);
+        assert!(10f64.powf(a) < 0.17 && 10f64.powf(b) > 0.35, "{a}..{b}");
+        assert_eq!(log_y_range(f64::INFINITY, 0.0), (-3.0, 0.0));
+        assert_eq!(log_label(&0.25f64.log10()), "0.250");
+        assert_eq!(log_label(&3f64.log10()), "3.00");
+        assert_eq!(log_label(&1234f64.log10()), "1234");
+        assert_eq!(log_label(&-3.0), "0.00100");
+    }
 
     /// Pixels of `PALETTE[0]` in a chart of `points` alone.
     fn coloured_pixels(points: Vec<(f64, f64)>) -> usize {
