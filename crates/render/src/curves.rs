@@ -36,6 +36,7 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
                 .iter()
                 .copied()
                 .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
+                .map(|(x, y)| (x, y.log10()))
                 .collect()
         })
         .collect();
@@ -43,12 +44,8 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
     let x_max = all().map(|p| p.0).fold(1.0f64, f64::max);
     let x_min = all().map(|p| p.0).fold(x_max, f64::min).min(0.0);
     let y_min = all().map(|p| p.1).fold(f64::INFINITY, f64::min);
-    let y_max = all().map(|p| p.1).fold(0.0f64, f64::max);
+    let y_max = all().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
     let (y_min, y_max) = log_y_range(y_min, y_max);
-    let kept: Vec<Vec<(f64, f64)>> = kept
-        .into_iter()
-        .map(|pts| pts.into_iter().map(|(x, y)| (x, y.log10())).collect())
-        .collect();
     crate::png::draw_png(path, (900, 560), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 22))
@@ -85,15 +82,16 @@ pub fn curves(series: &[Series], title: &str, x_label: &str, path: &Path) -> Res
     })
 }
 
-/// The `log10` range of a log chart of values in `[lo, hi]`, with a margin either side;
-/// `(-3, 0)` without positive values. The chart draws `log10(y)` on a linear axis labelled with
-/// `10^v`, so that a range inside one decade still gets its labels (plotters labels its own
-/// log axis at powers of ten only).
+/// The y range of a log chart whose `log10` values lie in `[lo, hi]`, with a factor of 1.25 of
+/// margin either side; `(-3, 0)` without values. The chart draws `log10(y)` on a linear axis
+/// labelled with `10^v`, so that a range inside one decade still gets its labels (plotters
+/// labels its own log axis at powers of ten only).
 fn log_y_range(lo: f64, hi: f64) -> (f64, f64) {
-    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
+    if !(lo.is_finite() && hi.is_finite() && hi >= lo) {
         return (-3.0, 0.0);
     }
-    ((lo * 0.8).log10(), (hi * 1.25).log10())
+    let margin = 1.25f64.log10();
+    (lo - margin, hi + margin)
 }
 
 /// A label for the log axis position `v` (`10^v`, three significant digits).
@@ -109,9 +107,9 @@ mod tests {
 
     #[test]
     fn the_log_axis_spans_its_values_and_labels_them_in_their_units() {
-        let (a, b) = log_y_range(0.17, 0.35);
+        let (a, b) = log_y_range(0.17f64.log10(), 0.35f64.log10());
         assert!(10f64.powf(a) < 0.17 && 10f64.powf(b) > 0.35, "{a}..{b}");
-        assert_eq!(log_y_range(f64::INFINITY, 0.0), (-3.0, 0.0));
+        assert_eq!(log_y_range(f64::INFINITY, f64::NEG_INFINITY), (-3.0, 0.0));
         assert_eq!(log_label(&0.25f64.log10()), "0.250");
         assert_eq!(log_label(&3f64.log10()), "3.00");
         assert_eq!(log_label(&1234f64.log10()), "1234");
