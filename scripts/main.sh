@@ -15,7 +15,7 @@
 # evaluator beside the VAE, the MLD's samples and diagnosis beside train-control, the 3D scoring
 # beside train-align. A training stage keeps only about 1.2 of the two cores busy (tiny matmuls),
 # so the second process mostly fills the idle one. Each one's output goes to RUNS/logs/NAME.log
-# and is printed when the main line joins it; a failure stops the job with that log.
+# and is printed when the main line reaches it; a failure stops the job with that log.
 # Every stage is seeded, so its reports do not depend on what runs beside it.
 #   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
 set -euo pipefail
