@@ -1,4 +1,4 @@
-# Shared by the table scripts (sourced, not run).
+# Shared by scripts/main.sh and the table scripts (sourced, not run).
 # use_s2a: S2A is the binary the caller named, or a release build of this tree.
 use_s2a() {
   if [[ -z "${S2A:-}" ]]; then

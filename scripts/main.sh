@@ -17,15 +17,15 @@
 # so the second process mostly fills the idle one. Each one's output goes to RUNS/logs/NAME.log
 # and is printed when the main line reaches it; a failure stops the job with that log.
 # Every stage is seeded, so its reports do not depend on what runs beside it.
-#   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]
+#   scripts/main.sh [OUT_DIR] [CLIPS] [SEED] [RUNS_DIR]   (S2A=BINARY skips the release build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-data/mini-humanml3d}"
 CLIPS="${2:-400}"
 SEED="${3:-0}"
 RUNS="${4:-runs}"
-S2A=./target/release/s2a
 LOGS="$RUNS/logs"
+source scripts/lib.sh
 
 # beside NAME CMD...: starts CMD in the background, its output in $LOGS/NAME.log
 declare -A BESIDE=()
@@ -49,35 +49,35 @@ wait_for() {
 }
 # a failure on the main line stops what runs beside it
 trap 'for p in "${BESIDE[@]}"; do kill "$p" 2>/dev/null || true; done' EXIT
-START=$SECONDS
+# at WHAT: the time since the build
 at() { printf 'main.sh: %s at %d min %02d s\n' "$1" $(((SECONDS - START) / 60)) $(((SECONDS - START) % 60)); }
 
 scripts/fetch_models.sh
-cargo build --release --locked -p s2a
+use_s2a
 START=$SECONDS
-$S2A synth --out "$OUT" --clips "$CLIPS" --seed "$SEED"
-$S2A prepare "$OUT" --mirror
-$S2A dataset "$OUT" --split test --samples 6
-$S2A embed --dataset "$OUT"
-beside evaluator $S2A train-evaluator --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-evaluator" --resume
-$S2A train-vae --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-vae" --resume
+"$S2A" synth --out "$OUT" --clips "$CLIPS" --seed "$SEED"
+"$S2A" prepare "$OUT" --mirror
+"$S2A" dataset "$OUT" --split test --samples 6
+"$S2A" embed --dataset "$OUT"
+beside evaluator "$S2A" train-evaluator --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-evaluator" --resume
+"$S2A" train-vae --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-vae" --resume
 at "train-vae done"
-$S2A train-mld --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-mld" --vae "$RUNS/tiny-vae" --resume
+"$S2A" train-mld --config configs/tiny.toml --data "$OUT" --run "$RUNS/tiny-mld" --vae "$RUNS/tiny-vae" --resume
 at "train-mld done"
 wait_for evaluator
 mld_checks() {
-  $S2A sample --run "$RUNS/tiny-mld" --frames 40 --count 2 --out "$RUNS/tiny-samples" kick jump walk sit
-  $S2A diagnose --run "$RUNS/tiny-mld" --split test --evaluator "$RUNS/tiny-evaluator"
+  "$S2A" sample --run "$RUNS/tiny-mld" --frames 40 --count 2 --out "$RUNS/tiny-samples" kick jump walk sit
+  "$S2A" diagnose --run "$RUNS/tiny-mld" --split test --evaluator "$RUNS/tiny-evaluator"
 }
 beside mld-checks mld_checks
-$S2A train-control --config configs/tiny.toml --data "$OUT" --mld "$RUNS/tiny-mld" --run "$RUNS/tiny-control-full" --resume
+"$S2A" train-control --config configs/tiny.toml --data "$OUT" --mld "$RUNS/tiny-mld" --run "$RUNS/tiny-control-full" --resume
 at "train-control done"
 wait_for mld-checks
-beside evaluate-3d $S2A evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"
-$S2A train-align --config configs/tiny.toml --data "$OUT" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-align" --resume
+beside evaluate-3d "$S2A" evaluate --run "$RUNS/tiny-control-full" --evaluator "$RUNS/tiny-evaluator"
+"$S2A" train-align --config configs/tiny.toml --data "$OUT" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-align" --resume
 at "train-align done"
-$S2A evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator" --inference-guidance none
+"$S2A" evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator" --inference-guidance none
 # a three-frame storyboard animated end to end (README, "Storyboards to animation")
-$S2A animate examples/storyboards/walk_jump_sit.json --align "$RUNS/tiny-align" --out "$RUNS/animate-walk_jump_sit"
+"$S2A" animate examples/storyboards/walk_jump_sit.json --align "$RUNS/tiny-align" --out "$RUNS/animate-walk_jump_sit"
 wait_for evaluate-3d
 at "done"
