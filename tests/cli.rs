@@ -2038,6 +2038,80 @@ fn parameters<M: burn::module::Module>(module: &M) -> Vec<(String, Vec<f32>)> {
     c.out
 }
 
+/// `shards = 2` computes every batch of train-vae and train-mld in two shards at once, with
+/// dropout on: a second run repeats the first to the bit, and the VAE learns; train-control
+/// refuses to split.
+#[test]
+fn split_batches_repeat_to_the_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = mirrored_dataset(dir.path(), "24", "5");
+    let root_s = root.to_str().unwrap();
+    let (config, _) = micro_config(dir.path(), "micro.toml", |m| {
+        let m = m
+            .replace(
+                "[train_vae]\nsteps = 200\n",
+                "[train_vae]\nsteps = 30\nshards = 2\n",
+            )
+            .replace("[train_mld]\n", "[train_mld]\nshards = 2\n")
+            .replace("[train_control]\n", "[train_control]\nshards = 2\n");
+        assert_eq!(m.matches("shards = 2").count(), 3);
+        assert!(m.contains("dropout = 0.1"));
+        m
+    });
+    let cfg = config.to_str().unwrap();
+    // trains stage `args[0]` into run `name`; its final weights and losses
+    let train = |name: &str, args: &[&str]| {
+        let run = dir.path().join(name);
+        let mut a = vec![args[0], "--config", cfg, "--data", root_s, "--run"];
+        a.push(run.to_str().unwrap());
+        a.extend_from_slice(&args[1..]);
+        let out = s2a(&a);
+        assert_ok(&out);
+        let log = std::fs::read_to_string(run.join("train.log")).unwrap();
+        assert!(log.contains("in 2 shards"), "{log}");
+        let weights = std::fs::read(run.join("checkpoint/model.bpk")).unwrap();
+        let losses: Vec<f64> = std::fs::read_to_string(run.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+            .collect();
+        (run, weights, losses)
+    };
+    let (vae, vae_weights, vae_losses) = train("vae-a", &["train-vae"]);
+    let (_, again, again_losses) = train("vae-b", &["train-vae"]);
+    assert!(vae_weights == again && vae_losses == again_losses);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (first, last) = (mean(&vae_losses[..5]), mean(&vae_losses[25..]));
+    assert!(
+        last < 0.9 * first,
+        "the VAE's loss went from {first} to {last}"
+    );
+    let vae_s = vae.to_str().unwrap();
+    let mld_args = ["train-mld", "--vae", vae_s, "--samples-per-word", "1"];
+    let (mld, mld_weights, mld_losses) = train("mld-a", &mld_args);
+    let (_, again, again_losses) = train("mld-b", &mld_args);
+    assert!(mld_weights == again && mld_losses == again_losses);
+    // train-control trains its batches whole and says so
+    let run = dir.path().join("control");
+    let out = s2a(&[
+        "train-control",
+        "--config",
+        cfg,
+        "--data",
+        root_s,
+        "--run",
+        run.to_str().unwrap(),
+        "--mld",
+        mld.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("trains its batches whole"),
+        "{err}"
+    );
+}
+
 #[test]
 fn train_mld_on_two_devices_gives_the_weights_of_one() {
     let dir = tempfile::tempdir().unwrap();
@@ -2132,7 +2206,7 @@ fn train_mld_on_two_devices_gives_the_weights_of_one() {
             );
         }
     };
-    // two shards on the CPU, one after the other
+    // two shards on the CPU, at once
     same(train("two", &["--devices", "flex,flex"]).unwrap(), 1e-5);
     // two devices at once, in two threads: Flex and wgpu on lavapipe (where compiled in).
     // wgpu's gradients run through Burn's composed GELU backward (4.7e-4 from the exact

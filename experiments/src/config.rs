@@ -91,6 +91,17 @@ pub struct TrainConfig {
     pub val_batches: usize,
     /// Write a checkpoint every this many steps (and at the end).
     pub checkpoint_every: usize,
+    /// Row shards of every batch, computed at once (one thread each, the CPU's cores shared
+    /// out) and their gradients summed; shard `k` runs on `--devices`' entry `k` modulo their
+    /// count (`train-vae` and `train-mld`). The numbers depend on it (each shard draws its own
+    /// dropout masks and noise), never on the machine. 1: the batch whole.
+    #[serde(skip_serializing_if = "is_one")]
+    pub shards: usize,
+}
+
+/// Whether `n` is 1 (a field left at its default is not written).
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 impl Default for TrainConfig {
@@ -109,6 +120,7 @@ impl Default for TrainConfig {
             val_every: 500,
             val_batches: 4,
             checkpoint_every: 500,
+            shards: 1,
         }
     }
 }
@@ -118,6 +130,13 @@ impl TrainConfig {
     pub fn validate(&self, what: &str) -> Result<()> {
         if self.steps == 0 || self.batch_size == 0 {
             bail!("{what}: steps and batch_size must be positive");
+        }
+        if self.shards == 0 || self.shards > self.batch_size {
+            bail!(
+                "{what}.shards {} must be in 1..={} (the batch size)",
+                self.shards,
+                self.batch_size
+            );
         }
         if !(self.lr > 0.0 && self.lr <= 1.0) {
             bail!("{what}.lr {} must be in (0, 1]", self.lr);

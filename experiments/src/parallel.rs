@@ -1,13 +1,16 @@
-//! Data-parallel training steps (`--devices`): a step's batch is split by rows into one shard
-//! per listed device; each device computes its shard's loss and gradients on a fork of the
-//! model (Burn's `Module::fork`), the gradients move to the first device
-//! (`GradientsParams::to_device`) and are summed there (`GradientsAccumulator`), and the
-//! optimiser steps once on the first device. This is Burn's main-device strategy; it runs on
-//! every backend (Burn's own collective all-reduce is implemented for CUDA only in 0.22.1).
+//! Data-parallel training steps (`shards`, `--devices`): a step's batch is split by rows into
+//! shards, placed on the listed devices in turn and computed at once. Each shard computes its
+//! loss and gradients on a fork of the model (Burn's `Module::fork`), the gradients move to
+//! the first device (`GradientsParams::to_device`) and are summed there
+//! (`GradientsAccumulator`), and the optimiser steps once on the first device. This is Burn's
+//! main-device strategy; it runs on every backend (Burn's own collective all-reduce is
+//! implemented for CUDA only in 0.22.1).
 //!
 //! Exactness: a shard's loss is its rows' mean loss times its share of the batch, and its
-//! random draws are per sample ([`sample_normals`]), so the shards' gradients sum to the
-//! one-device gradient of the same batch up to floating-point rounding.
+//! random draws are per sample ([`sample_normals`]), so where a stage's loss is a mean over
+//! samples (`train-mld`; `train-vae` on crops of one length) the shards' gradients sum to the
+//! one-device gradient of the same batch up to floating-point rounding. Dropout masks are
+//! drawn per shard, so with dropout on the two only agree in distribution.
 
 use std::ops::Range;
 
@@ -17,6 +20,8 @@ use burn::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+
+use model::kernels::with_mask_seeds;
 
 use crate::train::{Objective, StepLoss};
 
@@ -60,17 +65,15 @@ impl Shard {
     }
 }
 
-/// A batch of `of` samples split into `devices.len()` contiguous shards of near-equal size,
-/// shard `k` on `devices[k]`.
-pub fn shards(of: usize, devices: &[Device]) -> Vec<Shard> {
-    let n = devices.len().max(1);
-    devices
-        .iter()
-        .enumerate()
-        .map(|(k, d)| Shard {
+/// A batch of `of` samples split into `count` contiguous shards of near-equal size, shard `k`
+/// on `devices[k % devices.len()]` (`devices` not empty).
+pub fn shards(of: usize, count: usize, devices: &[Device]) -> Vec<Shard> {
+    let n = count.max(1);
+    (0..n)
+        .map(|k| Shard {
             rows: k * of / n..(k + 1) * of / n,
             of,
-            device: d.clone(),
+            device: devices[k % devices.len()].clone(),
         })
         .collect()
 }
@@ -115,48 +118,47 @@ pub fn normal_tensor<const D: usize>(
 type ShardResult = (usize, f64, Vec<f64>, GradientsParams);
 
 /// The loss, terms and summed gradients (on `main`, an autodiff device) of step `step` split
-/// over `devices`. One thread per distinct device runs its shards in order, re-seeding the
-/// device before each with `seed_of(k)`, so repeated runs draw the same dropout masks.
+/// into `count` shards over `devices`. Every shard runs at once on its own thread, with its
+/// dropout masks seeded by `seed_of(k)` ([`model::kernels::with_mask_seeds`]). The shards on
+/// one CPU share its cores out: each gets a thread pool of its share, so that a shard's
+/// operations do not queue behind another's in the global pool.
 pub fn step_gradients<O>(
     objective: &O,
     model: &O::Model,
     step: usize,
-    devices: &[Device],
+    (count, devices): (usize, &[Device]),
     main: &Device,
     seed_of: impl Fn(usize) -> u64 + Sync,
 ) -> Result<(f64, Vec<f64>, GradientsParams)>
 where
     O: Objective + Sync,
 {
-    let mut groups: Vec<(Device, Vec<(usize, Shard)>)> = Vec::new();
-    for (k, s) in shards(objective.samples_per_step(), devices)
-        .into_iter()
-        .enumerate()
-    {
-        match groups.iter_mut().find(|(d, _)| *d == s.device) {
-            Some((_, list)) => list.push((k, s)),
-            None => groups.push((s.device.clone(), vec![(k, s)])),
-        }
-    }
+    let list = shards(objective.samples_per_step(), count, devices);
+    let cores = rayon::current_num_threads();
     let seed_of = &seed_of;
     let mut results: Vec<ShardResult> = std::thread::scope(|scope| {
-        let handles: Vec<_> = groups
-            .into_iter()
-            .map(|(device, list)| {
-                let local = model.clone().fork(&device.clone().autodiff());
-                scope.spawn(move || -> Result<Vec<ShardResult>> {
-                    list.into_iter()
-                        .map(|(k, shard)| {
-                            device.seed(seed_of(k));
-                            device.clone().autodiff().seed(seed_of(k));
+        let handles: Vec<_> = list
+            .iter()
+            .enumerate()
+            .map(|(k, shard)| {
+                let sharing = list.iter().filter(|s| s.device == shard.device).count();
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads((cores / sharing).max(1))
+                    .build()
+                    .map_err(|e| anyhow!("a data-parallel shard's thread pool: {e}"))?;
+                let local = model.clone().fork(&shard.device.clone().autodiff());
+                let shard = shard.clone();
+                Ok(scope.spawn(move || -> Result<ShardResult> {
+                    pool.install(move || {
+                        with_mask_seeds(seed_of(k), || {
                             let out = objective.shard_loss(&local, step, &shard)?;
                             let (loss, terms, grads) = out.backward(&local);
                             Ok((k, loss, terms, grads.to_device(main, &local)))
                         })
-                        .collect()
-                })
+                    })
+                }))
             })
-            .collect();
+            .collect::<Result<_>>()?;
         handles
             .into_iter()
             .map(|h| {
@@ -164,7 +166,6 @@ where
                     .map_err(|_| anyhow!("a data-parallel shard's thread panicked"))?
             })
             .collect::<Result<Vec<_>>>()
-            .map(|v| v.into_iter().flatten().collect())
     })?;
     results.sort_by_key(|r| r.0);
     let mut accumulator = GradientsAccumulator::<O::Model>::new();

@@ -62,8 +62,9 @@ pub struct StageArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Data-parallel devices, comma separated (`cuda:0,cuda:1`; `wgpu:0,wgpu:1` for discrete
-    /// GPUs; `flex,flex` runs two shards on the CPU): each computes a shard of every batch and
-    /// the first also holds the model and the optimiser. Default: `$S2A_BACKEND`'s device.
+    /// GPUs; `flex,flex` runs two shards at once on the CPU, as the config's `shards = 2`
+    /// does): each computes a shard of every batch and the first also holds the model and the
+    /// optimiser. Default: `$S2A_BACKEND`'s device.
     #[arg(long, value_delimiter = ',')]
     pub devices: Vec<DeviceSpec>,
 }

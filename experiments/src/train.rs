@@ -75,10 +75,10 @@ pub trait Objective {
     }
 }
 
-/// Why a stage without [`Objective::shard_loss`] refuses `--devices`.
-const ONE_DEVICE: &str = "this stage trains on one device (its loss is a masked mean over frames or \
-     contrastive over the whole batch, which a split by rows would change); --devices applies \
-     to train-mld";
+/// Why a stage without [`Objective::shard_loss`] refuses shards.
+const ONE_DEVICE: &str = "this stage trains its batches whole (its loss is contrastive over \
+     the batch or normalised over it, which a split by rows would change); shards and --devices \
+     apply to train-vae and train-mld";
 
 /// The host generator of step `step`.
 pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
@@ -595,17 +595,23 @@ impl Trainer {
         nan: Option<NanAt>,
         title: &str,
     ) -> Result<(f64, Vec<f64>, GradientsParams)> {
-        if self.devices.len() > 1 {
+        let count = self.shard_count();
+        if count > 1 {
             let seed_of = |k: usize| device_seed(self.seed, step).wrapping_add(k as u64);
-            let (loss, terms, grads) =
-                step_gradients(objective, model, step, &self.devices, &self.device, seed_of)
-                    .with_context(|| {
-                        format!(
-                            "{title}: step {} on {} devices",
-                            step + 1,
-                            self.devices.len()
-                        )
-                    })?;
+            let plain = [self.device.clone().inner()];
+            let devices = match self.devices.is_empty() {
+                true => &plain[..],
+                false => &self.devices[..],
+            };
+            let (loss, terms, grads) = step_gradients(
+                objective,
+                model,
+                step,
+                (count, devices),
+                &self.device,
+                seed_of,
+            )
+            .with_context(|| format!("{title}: step {} in {count} shards", step + 1))?;
             let loss = if nan == Some(NanAt::Loss) {
                 f64::NAN
             } else {
@@ -618,6 +624,11 @@ impl Trainer {
             out.total = out.total.mul_scalar(f32::NAN);
         }
         Ok(out.backward(model))
+    }
+
+    /// Shards of every batch: the config's, or one per `--devices` entry if they are more.
+    fn shard_count(&self) -> usize {
+        self.config.shards.max(self.devices.len())
     }
 
     /// Trains `model` on `objective` in `run`, writing metrics, plots and checkpoints there.
@@ -639,8 +650,8 @@ impl Trainer {
             run.path.join("validation.csv"),
         );
 
-        if self.devices.len() > 1 && !O::SPLITS {
-            bail!("{title}: --devices: {ONE_DEVICE}");
+        if self.shard_count() > 1 && !O::SPLITS {
+            bail!("{title}: shards or --devices: {ONE_DEVICE}");
         }
         let mut model = sequential_ids(model);
         model.visit(&mut Materialise);
@@ -666,9 +677,10 @@ impl Trainer {
             (model, optim, start) = (m, o, state.step);
             run.log(&format!("resumed at step {start}"))?;
         } else {
-            let on = match self.devices.len() {
-                0 | 1 => String::new(),
-                n => format!(" on {n} devices"),
+            let on = match (self.shard_count(), self.devices.len()) {
+                (1, _) => String::new(),
+                (n, 0 | 1) => format!(" in {n} shards"),
+                (n, d) => format!(" in {n} shards on {d} devices"),
             };
             run.log(&format!("started: {} steps{on}", c.steps))?;
         }

@@ -3,7 +3,7 @@
 
 use anyhow::Result;
 use burn::prelude::*;
-use model::{FeatureNorm, MotionVae, VaeLossConfig};
+use model::{FeatureNorm, LatentDistribution, MotionVae, VaeLossConfig};
 use motion::Pose;
 use render::FilmstripRow;
 use serde::Serialize;
@@ -11,6 +11,7 @@ use serde::Serialize;
 use crate::artifacts::{save_stats, write_json};
 use crate::config::StageKind;
 use crate::motions::{MotionBatch, MotionSampler};
+use crate::parallel::{Shard, normal_tensor};
 use crate::stage::{Stage, StageArgs, poses};
 use crate::train::{Objective, StepLoss};
 
@@ -28,6 +29,8 @@ pub struct VaeObjective {
     pub batch_size: usize,
     /// Device of the training batches (the model's autodiff device).
     pub device: Device,
+    /// Run seed (the posterior draws of split batches).
+    pub seed: u64,
 }
 
 /// Reconstruction of `batch` from the latent mean (no sampling): `(features, joints, target
@@ -41,6 +44,31 @@ pub fn reconstruct_mean(
     let rec = vae.decode(dist.mean, batch.frame_mask.clone());
     let joints = norm.joints(rec.clone());
     (rec, joints, norm.joints(batch.motion.clone()))
+}
+
+impl VaeObjective {
+    /// The loss of reconstruction `rec` of `batch` from the posterior `dist`.
+    fn step_loss(
+        &self,
+        rec: Tensor<3>,
+        batch: MotionBatch,
+        dist: &LatentDistribution,
+        norm: &FeatureNorm,
+    ) -> StepLoss {
+        let l = self
+            .loss
+            .loss(rec, batch.motion, &batch.frame_mask, dist, norm);
+        StepLoss {
+            total: l.total,
+            terms: vec![
+                ("features", l.features),
+                ("joints", l.joints),
+                ("kl", l.kl),
+                ("velocity", l.velocity),
+                ("foot_contact", l.foot_contact),
+            ],
+        }
+    }
 }
 
 impl Objective for VaeObjective {
@@ -68,19 +96,24 @@ impl Objective for VaeObjective {
         let batch = self.train.batch(&crops, &self.device);
         let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
         let rec = model.decode(dist.rsample(), batch.frame_mask.clone());
-        let l = self
-            .loss
-            .loss(rec, batch.motion, &batch.frame_mask, &dist, &self.norm);
-        Ok(StepLoss {
-            total: l.total,
-            terms: vec![
-                ("features", l.features),
-                ("joints", l.joints),
-                ("kl", l.kl),
-                ("velocity", l.velocity),
-                ("foot_contact", l.foot_contact),
-            ],
-        })
+        Ok(self.step_loss(rec, batch, &dist, &self.norm))
+    }
+
+    const SPLITS: bool = true;
+
+    /// The posterior draws are per sample here ([`normal_tensor`]), not the device's as in
+    /// [`Self::loss`]; the loss's frame means are the shard's own, the batch's where every crop
+    /// has one length.
+    fn shard_loss(&self, model: &MotionVae, step: usize, shard: &Shard) -> Result<StepLoss> {
+        let crops = self.train.train_crops(step, self.batch_size);
+        let rows = shard.rows.clone();
+        let device = shard.device.clone().autodiff();
+        let batch = self.train.batch(&crops[rows.clone()], &device);
+        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
+        let noise = normal_tensor(self.seed, step, 1, rows, dist.mean.dims(), &device);
+        let rec = model.decode(dist.sample(noise), batch.frame_mask.clone());
+        let norm = self.norm.to_device(&device);
+        Ok(shard.weighted(self.step_loss(rec, batch, &dist, &norm)))
     }
 
     fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
@@ -243,6 +276,7 @@ pub fn run(args: &StageArgs) -> Result<()> {
         loss: c.vae_loss.clone(),
         batch_size: bs,
         device: stage.autodiff.clone(),
+        seed: c.seed,
     };
     let trainer = stage.trainer(&c.train_vae, args);
     let intro = format!(

@@ -91,6 +91,7 @@ fn objective(
         loss: VaeLossConfig::default(),
         batch_size: 4,
         device: ad.clone(),
+        seed: 11,
     }
 }
 

@@ -144,10 +144,15 @@ impl ConditionDataset {
         &self.cases
     }
 
-    /// Builds item `index` (an error names the segment).
+    /// Builds item `index` for the epoch [`Self::epoch`] selects (an error names the segment).
     pub fn item(&self, index: usize) -> Result<ConditionItem> {
+        self.item_in(index, self.epoch.get())
+    }
+
+    /// Builds item `index` as drawn in training epoch `epoch` (evaluation cases: always epoch 0).
+    fn item_in(&self, index: usize, epoch: u64) -> Result<ConditionItem> {
         let case = &self.cases[index];
-        let epoch = if self.eval { 0 } else { self.epoch.get() };
+        let epoch = if self.eval { 0 } else { epoch };
         let mut rng = item_rng(self.seed, epoch, index);
         let joints = (!case.joints.is_empty()).then_some(case.joints.as_slice());
         build_item(
@@ -165,7 +170,8 @@ impl ConditionDataset {
 impl ConditionDataset {
     /// The items of training step `step` (`batch_size` each): the cases in an order reshuffled
     /// every epoch from `seed`, each item drawn for its epoch, so a step's batch depends only
-    /// on the seed and the step.
+    /// on the seed and the step (not on [`Self::epoch`], which it leaves as it is: batch
+    /// shards build their items at once).
     pub fn step_items(
         &self,
         step: usize,
@@ -184,9 +190,8 @@ impl ConditionDataset {
                 p.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0xC0DE ^ epoch));
                 cached = Some((epoch, p));
             }
-            self.epoch.set(epoch);
             let index = cached.as_ref().expect("set above").1[g % n];
-            items.push(self.item(index)?);
+            items.push(self.item_in(index, epoch)?);
         }
         Ok(items)
     }

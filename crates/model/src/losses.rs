@@ -27,6 +27,14 @@ impl FeatureNorm {
         }
     }
 
+    /// The same statistics on `device`.
+    pub fn to_device(&self, device: &Device) -> Self {
+        Self {
+            mean: self.mean.clone().to_device(device),
+            std: self.std.clone().to_device(device),
+        }
+    }
+
     /// `x · std + mean`; `[B, T, C]`.
     pub fn denormalize(&self, x: Tensor<3>) -> Tensor<3> {
         x * self.std.clone() + self.mean.clone()

@@ -128,6 +128,41 @@ fn dropout_drops_its_share_scales_the_rest_and_replays_its_mask_backwards() {
     assert_eq!(values(replay), y);
 }
 
+/// Masks under `with_mask_seeds` follow the thread's stream, whatever another thread draws
+/// from the device meanwhile: the same seed replays them, another seed gives others.
+#[test]
+fn mask_seed_streams_are_per_thread() {
+    let (dev, _serial) = common::seeded(5);
+    let n = 4096;
+    let masks = |seed: u64| {
+        std::thread::scope(|scope| {
+            // a thread drawing from the shared device RNG all the while
+            let noisy = scope.spawn(|| {
+                for _ in 0..50 {
+                    kernels::dropout(Tensor::<1>::ones([64], &dev), 0.5);
+                }
+            });
+            let mine = scope.spawn(|| {
+                kernels::with_mask_seeds(seed, || {
+                    let first = values(kernels::dropout(Tensor::<1>::ones([n], &dev), 0.5));
+                    let second = values(kernels::dropout(Tensor::<1>::ones([n], &dev), 0.5));
+                    (first, second)
+                })
+            });
+            noisy.join().unwrap();
+            mine.join().unwrap()
+        })
+    };
+    let (a1, a2) = masks(7);
+    let (b1, b2) = masks(7);
+    assert!(a1 == b1 && a2 == b2, "the same stream gave other masks");
+    assert_ne!(a1, a2, "two masks of one stream are equal");
+    let (c1, _) = masks(8);
+    assert_ne!(a1, c1, "two streams gave one mask");
+    let dropped = a1.iter().filter(|&&v| v == 0.0).count() as f64 / n as f64;
+    assert!((dropped - 0.5).abs() < 0.05, "dropped {dropped}");
+}
+
 #[test]
 fn flex_dropout_mask_is_the_composed_backends_bit_for_bit() {
     let n = 300_007;

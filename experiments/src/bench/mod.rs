@@ -9,6 +9,7 @@ pub mod eval;
 pub mod guidance;
 pub mod mld;
 pub mod pipeline;
+pub mod shards;
 pub mod timer;
 pub mod tmr;
 
@@ -60,6 +61,8 @@ pub enum BenchName {
     Animate,
     /// The MLD breakdown's operations and a feed-forward step on candle's CPU backend, beside ours.
     Candle,
+    /// A tiny VAE step (batch 32) whole and in two shards computed at once (`shards = 2`).
+    Shards,
 }
 
 impl BenchName {
@@ -80,6 +83,7 @@ impl BenchName {
             BenchName::Tmr => tmr::bench_tmr,
             BenchName::Animate => animate::bench_animate,
             BenchName::Candle => candle::bench_candle,
+            BenchName::Shards => shards::bench_shards,
         }
     }
 }

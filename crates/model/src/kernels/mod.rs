@@ -19,6 +19,8 @@ mod flex;
 pub mod gemm;
 pub mod math;
 
+use std::cell::Cell;
+
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend as BurnBackend, Dispatch, backend_extension};
 use burn::prelude::*;
@@ -123,25 +125,56 @@ pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 
 /// Inverted dropout with drop probability `p` on `x` (any shape): each element is zeroed with
 /// probability `p` and the rest scaled by `1 / (1 − p)`. The mask's seed comes from the
-/// device's RNG, so seeded runs repeat. `p = 0` returns `x`.
+/// device's RNG, or from this thread's stream inside [`with_mask_seeds`], so seeded runs
+/// repeat. `p = 0` returns `x`.
 pub fn dropout<const D: usize>(x: Tensor<D>, p: f64) -> Tensor<D> {
     if p <= 0.0 {
         return x;
     }
-    // four 16-bit draws (an int tensor of any width holds them)
-    let draws = Distribution::Uniform(0.0, 65_536.0);
-    let seed = Tensor::<1, Int>::random([4], draws, &x.device())
-        .into_data()
-        .convert::<i64>()
-        .try_into_vec::<i64>()
-        .map(|w| w.iter().fold(0u64, |s, &w| (s << 16) | (w as u64 & 0xffff)))
-        .unwrap_or(0);
+    let seed = next_mask_seed().unwrap_or_else(|| device_mask_seed(&x.device()));
     let keep = (1.0 - p) as f32;
     Tensor::from_dispatch(<Dispatch as Kernels>::dropout_hashed(
         x.into_dispatch(),
         keep,
         seed,
     ))
+}
+
+/// A mask seed from `device`'s RNG: four 16-bit draws (an int tensor of any width holds them).
+fn device_mask_seed(device: &Device) -> u64 {
+    let draws = Distribution::Uniform(0.0, 65_536.0);
+    Tensor::<1, Int>::random([4], draws, device)
+        .into_data()
+        .convert::<i64>()
+        .try_into_vec::<i64>()
+        .map(|w| w.iter().fold(0u64, |s, &w| (s << 16) | (w as u64 & 0xffff)))
+        .unwrap_or(0)
+}
+
+thread_local! {
+    /// The state of this thread's mask-seed stream while [`with_mask_seeds`] runs.
+    static MASK_SEEDS: Cell<Option<u64>> = const { Cell::new(None) };
+}
+
+/// Runs `f` with the [`dropout`] masks drawn on this thread seeded from a stream of `seed`
+/// (SplitMix64) instead of the device's RNG, which every thread of a device shares: batch
+/// shards computed at once on one device then draw their own masks, the same in every run.
+pub fn with_mask_seeds<R>(seed: u64, f: impl FnOnce() -> R) -> R {
+    let previous = MASK_SEEDS.replace(Some(seed));
+    let out = f();
+    MASK_SEEDS.set(previous);
+    out
+}
+
+/// The next seed of this thread's [`with_mask_seeds`] stream, if one runs.
+fn next_mask_seed() -> Option<u64> {
+    MASK_SEEDS.with(|state| {
+        let s = state.get()?.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        state.set(Some(s));
+        let z = (s ^ (s >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        let z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        Some(z ^ (z >> 31))
+    })
 }
 
 /// burn-nn's `Dropout` layer with the hashed-mask kernel: [`dropout`] with the layer's
