@@ -64,9 +64,9 @@ pub trait Objective {
     fn loss(&self, model: &Self::Model, step: usize) -> Result<StepLoss>;
     /// Validation metrics of `model` (already in evaluation mode) after `done` steps.
     fn validate(&self, model: &Self::Model, done: usize) -> Result<Vec<f64>>;
-    /// Samples per step (for the rate, and the batch that `--devices` splits).
+    /// Samples per step (for the rate, and the batch that shards split).
     fn samples_per_step(&self) -> usize;
-    /// Whether [`Self::shard_loss`] is implemented, so that `--devices` can split batches.
+    /// Whether [`Self::shard_loss`] is implemented, so that shards can split batches.
     const SPLITS: bool = false;
     /// [`Self::loss`] of `shard`'s rows of step `step`, weighted by [`Shard::weight`], its
     /// random draws per sample, so that the shards of a step sum to the step's loss.

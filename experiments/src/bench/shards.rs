@@ -1,17 +1,18 @@
-//! `s2a bench shards`: one training step of the tiny VAE (`configs/tiny.toml`'s shape, batch
-//! 32 of 40 frames) with its batch whole, as one shard computes it, and split in two shards
-//! computed at once (`shards = 2`, [`crate::parallel::step_gradients`]).
+//! `s2a bench shards`: one training step of the tiny VAE (`configs/tiny.toml`'s shape and
+//! loss, batch 32 of 40 frames) with its batch whole, as one shard computes it, and split in
+//! two shards computed at once (`shards = 2`, [`crate::parallel::step_gradients`]).
 
 use anyhow::Result;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use model::{
-    Backend, FeatureNorm, LogVarHead, MotionVae, MotionVaeConfig, NormPlacement, PositionInit,
-    TransformerShape, VaeLossConfig,
-};
+use std::path::Path;
+
+use anyhow::Context;
+use model::{Backend, FeatureNorm, MotionVae, VaeLossConfig};
 
 use super::mld::{randn, seconds};
 use super::timer::Measurement;
+use crate::config::ExperimentConfig;
 use crate::parallel::{Shard, step_gradients};
 use crate::train::{Objective, StepLoss};
 
@@ -66,36 +67,24 @@ impl Objective for Reconstruction {
     }
 }
 
-/// The tiny VAE's shape.
-fn tiny_vae() -> MotionVaeConfig {
-    MotionVaeConfig {
-        latent_tokens: 4,
-        max_positions: 64,
-        position_init: PositionInit::Sinusoidal,
-        transformer: TransformerShape {
-            d_model: 64,
-            d_ff: 128,
-            heads: 4,
-            layers: 3,
-            dropout: 0.0,
-            norm: NormPlacement::Pre,
-        },
-        log_var: LogVarHead::Linear,
-        ..MotionVaeConfig::default()
-    }
-}
-
 /// Milliseconds per step, whole and in two shards, and the speed-up.
 pub fn bench_shards() -> Result<Vec<Measurement>> {
+    let path = Path::new("configs/tiny.toml");
+    let config = ExperimentConfig::read(path).with_context(|| {
+        format!(
+            "bench shards reads {} (run it from the repository root)",
+            path.display()
+        )
+    })?;
     let dev = Backend::from_env()?.device();
     dev.seed(0);
     let ad = dev.clone().autodiff();
     let objective = Reconstruction {
         motion: randn([BATCH[0], BATCH[1], 263], &dev).mul_scalar(0.5),
         norm: FeatureNorm::new(&[0.0; 263], &[1.0; 263], &dev),
-        loss: VaeLossConfig::default(),
+        loss: config.vae_loss.clone(),
     };
-    let model = tiny_vae().init(&ad);
+    let model = config.vae.init(&ad);
     let mut optim = super::adamw(0.0);
     let mut whole = model.clone();
     let one = seconds(20, || {
