@@ -2038,9 +2038,9 @@ fn parameters<M: burn::module::Module>(module: &M) -> Vec<(String, Vec<f32>)> {
     c.out
 }
 
-/// `shards = 2` computes every batch of train-vae and train-mld in two shards at once, with
-/// dropout on: a second run repeats the first to the bit, and the VAE learns; train-control
-/// refuses to split.
+/// `shards = 2` computes every batch of train-vae, train-mld and train-control (both of its
+/// phases) in two shards at once, with dropout on: a second run repeats the first to the bit,
+/// and the VAE learns; train-align, whose loss is contrastive over the batch, refuses to split.
 #[test]
 fn split_batches_repeat_to_the_bit() {
     let dir = tempfile::tempdir().unwrap();
@@ -2053,8 +2053,12 @@ fn split_batches_repeat_to_the_bit() {
                 "[train_vae]\nsteps = 30\nshards = 2\n",
             )
             .replace("[train_mld]\n", "[train_mld]\nshards = 2\n")
-            .replace("[train_control]\n", "[train_control]\nshards = 2\n");
-        assert_eq!(m.matches("shards = 2").count(), 3);
+            .replace("[train_control]\n", "[train_control]\nshards = 2\n")
+            .replace("[train_align]\n", "[train_align]\nshards = 2\n")
+            // both phases of the control training: ControlNet alone, then every branch
+            .replace("[control]\n", "[control]\ncontrolnet_first_steps = 2\n");
+        assert_eq!(m.matches("shards = 2").count(), 4);
+        assert_eq!(m.matches("controlnet_first_steps = 2").count(), 1);
         assert!(m.contains("dropout = 0.1"));
         m
     });
@@ -2092,18 +2096,24 @@ fn split_batches_repeat_to_the_bit() {
     let (mld, mld_weights, mld_losses) = train("mld-a", &mld_args);
     let (_, again, again_losses) = train("mld-b", &mld_args);
     assert!(mld_weights == again && mld_losses == again_losses);
-    // train-control trains its batches whole and says so
-    let run = dir.path().join("control");
+    let mld_s = mld.to_str().unwrap();
+    let control_args = ["train-control", "--mld", mld_s];
+    let (control, control_weights, control_losses) = train("control-a", &control_args);
+    let (_, again, again_losses) = train("control-b", &control_args);
+    assert!(control_weights == again && control_losses == again_losses);
+    assert!(control_losses.iter().all(|l| l.is_finite()));
+    // train-align's contrastive loss is over the whole batch: it refuses to split it
+    let run = dir.path().join("align");
     let out = s2a(&[
-        "train-control",
+        "train-align",
         "--config",
         cfg,
         "--data",
         root_s,
         "--run",
         run.to_str().unwrap(),
-        "--mld",
-        mld.to_str().unwrap(),
+        "--control",
+        control.to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

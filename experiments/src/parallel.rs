@@ -1,6 +1,7 @@
 //! Data-parallel training steps (`shards`, `--devices`): a step's batch is split by rows into
 //! shards, placed on the listed devices in turn and computed at once. Each shard computes its
-//! loss and gradients on a fork of the model (Burn's `Module::fork`), the gradients move to
+//! loss and gradients on a fork of the model's trainable parameters ([`fork_trainable`]:
+//! fresh leaves of the same values; the frozen ones are shared), the gradients move to
 //! the first device (`GradientsParams::to_device`) and are summed there
 //! (`GradientsAccumulator`), and the optimiser steps once on the first device. This is Burn's
 //! main-device strategy; it runs on every backend (Burn's own collective all-reduce is
@@ -15,6 +16,7 @@
 use std::ops::Range;
 
 use anyhow::{Result, anyhow};
+use burn::module::{ModuleMapper, Param};
 use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::prelude::*;
 use rand::SeedableRng;
@@ -114,6 +116,28 @@ pub fn normal_tensor<const D: usize>(
     Tensor::from_data(TensorData::new(values, dims), device)
 }
 
+/// Moves a module to an autodiff device, each trainable tensor a fresh leaf (its graph is the
+/// shard's alone), each frozen one as it is (no copy where the device is the same).
+struct ForkTrainable(Device);
+
+impl ModuleMapper for ForkTrainable {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let device = self.0.clone();
+        param.map(move |t| match t.is_require_grad() {
+            true => t.to_device(&device).detach().require_grad(),
+            false => t.to_device(&device),
+        })
+    }
+}
+
+/// `model` on the autodiff device `device` for one shard's step: like `Module::fork`, but
+/// frozen tensors are not re-created. Forking a frozen model part every step leaves a trace
+/// of each copy in Burn 0.22's autodiff graph registry, so steps slow down as a run goes on
+/// (train-control's frozen MLD: 15-18 s per 100 steps at the start, 37-39 s after 2,300).
+pub fn fork_trainable<M: Module>(model: M, device: &Device) -> M {
+    model.map(&mut ForkTrainable(device.clone()))
+}
+
 /// One shard's result: its index, loss, logged terms and gradients (on the first device).
 type ShardResult = (usize, f64, Vec<f64>, GradientsParams);
 
@@ -146,7 +170,7 @@ where
                     .num_threads((cores / sharing).max(1))
                     .build()
                     .map_err(|e| anyhow!("a data-parallel shard's thread pool: {e}"))?;
-                let local = model.clone().fork(&shard.device.clone().autodiff());
+                let local = fork_trainable(model.clone(), &shard.device.clone().autodiff());
                 let shard = shard.clone();
                 Ok(scope.spawn(move || -> Result<ShardResult> {
                     pool.install(move || {

@@ -60,6 +60,12 @@ pub trait Objective {
     fn term_names(&self) -> Vec<&'static str>;
     /// Names of the validation metrics, in order; the first is the validation loss.
     fn validation_names(&self) -> Vec<&'static str>;
+    /// `model` as step `step` trains it: `model` itself, unless the stage trains in phases, when
+    /// what the step's phase leaves out is untracked (it takes no part in the step's graph).
+    /// [`Self::loss`] and [`Self::shard_loss`] are given this model.
+    fn step_model(&self, model: &Self::Model, _step: usize) -> Self::Model {
+        model.clone()
+    }
     /// The loss of step `step` (its batch and noise depend only on the seed and the step).
     fn loss(&self, model: &Self::Model, step: usize) -> Result<StepLoss>;
     /// Validation metrics of `model` (already in evaluation mode) after `done` steps.
@@ -78,7 +84,7 @@ pub trait Objective {
 /// Why a stage without [`Objective::shard_loss`] refuses shards.
 const ONE_DEVICE: &str = "this stage trains its batches whole (its loss is contrastive over \
      the batch or normalised over it, which a split by rows would change); shards and --devices \
-     apply to train-vae and train-mld";
+     apply to train-vae, train-mld and train-control";
 
 /// The host generator of step `step`.
 pub fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
@@ -596,6 +602,7 @@ impl Trainer {
         title: &str,
     ) -> Result<(f64, Vec<f64>, GradientsParams)> {
         let count = self.shard_count();
+        let model = &objective.step_model(model, step);
         if count > 1 {
             let seed_of = |k: usize| device_seed(self.seed, step).wrapping_add(k as u64);
             let plain = [self.device.clone().inner()];

@@ -93,7 +93,7 @@ impl AlignObjective {
             .texts
             .batch(&batch.action_words, dropped, &device)?;
         let (motion, mask) = (batch.motion.clone(), batch.frame_mask.clone());
-        let noised = self.loss.noised(motion, mask, t, noise);
+        let noised = self.loss.noised(motion, mask, t, noise, None);
         let batch = AlignBatch {
             three_d: &three_d,
             two_d: &two_d,

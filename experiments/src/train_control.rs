@@ -2,10 +2,11 @@
 //! frozen `train-mld` run (VAE and denoiser frozen), with `L_recon + λ_tr L_tr + λ_key L_key`
 //! on the one-step clean estimate decoded by the frozen VAE.
 
+use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use burn::data::dataloader::batcher::Batcher;
 use burn::prelude::*;
 use data::conditions::condition_stats;
@@ -19,6 +20,7 @@ use crate::artifacts::{
 };
 use crate::config::StageKind;
 use crate::generation::conditions;
+use crate::parallel::{Shard, normal_tensor};
 use crate::stage::{Stage, StageArgs};
 use crate::texts::{TextTable, action_words};
 use crate::train::{Objective, StepLoss, diffusion_draws};
@@ -73,29 +75,39 @@ pub struct ControlObjective {
 impl ControlObjective {
     /// The training batch of `step` (items depend only on the seed and the step).
     pub fn batch(&self, step: usize) -> Result<ConditionBatch> {
-        let items = self.train.step_items(step, self.batch_size, self.seed)?;
+        self.rows(step, 0..self.batch_size)
+    }
+
+    /// Rows `rows` of [`Self::batch`]`(step)`, built alone.
+    fn rows(&self, step: usize, rows: Range<usize>) -> Result<ConditionBatch> {
+        let items = self
+            .train
+            .step_rows(step, self.batch_size, rows, self.seed)?;
         Ok(self.batcher.batch(items, &self.device))
     }
 
     /// In the ControlNet-first phase (`first`) of a chaining variant: a copy of `model` (the
-    /// same parameters) with the second branch skipped.
+    /// same parameters) with the second branch skipped and untracked.
     fn phase_model(&self, model: &ControlledDenoiser, first: bool) -> Option<ControlledDenoiser> {
         (first && model.chains_controlnet()).then(|| {
             let mut m = model.clone();
             m.controlnet_only = true;
+            m.adapter = m.adapter.map(|a| a.no_grad());
+            m.keypose_encoder = m.keypose_encoder.map(|e| e.no_grad());
+            m.keypose_proj = m.keypose_proj.map(|p| p.no_grad());
             m
         })
     }
 
     /// Loss terms of `batch` at timesteps `t` with `noise` (`dropped` marks samples whose
-    /// text is dropped).
+    /// text is dropped; `posterior` is [`GeneratorBatch::posterior_noise`]).
     fn terms(
         &self,
         model: &ControlledDenoiser,
         batch: &ConditionBatch,
-        t: &[usize],
+        (t, dropped): (&[usize], &[bool]),
         noise: Tensor<3>,
-        dropped: &[bool],
+        posterior: Option<Tensor<3>>,
     ) -> Result<GeneratorTerms> {
         let device = noise.device();
         let text = self.texts.batch(&batch.action_words, dropped, &device)?;
@@ -113,10 +125,15 @@ impl ControlObjective {
             targets,
             timesteps: t.to_vec(),
             noise,
+            posterior_noise: posterior,
         };
         Ok(self.loss.terms(model, batch))
     }
 }
+
+/// Why `train-control` refuses a shard on another device.
+const ONE_DEVICE: &str = "train-control splits its batches on its one device (shards = N); \
+     --devices with other devices applies to train-vae and train-mld";
 
 impl Objective for ControlObjective {
     type Model = ControlledDenoiser;
@@ -129,28 +146,52 @@ impl Objective for ControlObjective {
         vec!["loss", "recon", "trajectory", "keypose"]
     }
 
+    const SPLITS: bool = true;
+
+    fn step_model(&self, model: &ControlledDenoiser, step: usize) -> ControlledDenoiser {
+        self.phase_model(model, step < self.controlnet_first_steps)
+            .unwrap_or_else(|| model.clone())
+    }
+
     fn loss(&self, model: &ControlledDenoiser, step: usize) -> Result<StepLoss> {
-        let phase = self.phase_model(model, step < self.controlnet_first_steps);
-        let model = phase.as_ref().unwrap_or(model);
-        let batch = self.batch(step)?;
-        let b = batch.lengths.len();
+        self.shard_loss(model, step, &Shard::whole(self.batch_size, &self.device))
+    }
+
+    /// The shard's rows with their own noise and posterior draws. `L_recon` is a mean over
+    /// samples, so the shards sum to the whole batch's; `L_tr` and `L_key` are means over the
+    /// shard's conditioned frames, so the sum weights each shard's mean by its rows, not by
+    /// its frames (equal where the shards' condition masks hold as many frames).
+    fn shard_loss(
+        &self,
+        model: &ControlledDenoiser,
+        step: usize,
+        shard: &Shard,
+    ) -> Result<StepLoss> {
+        if shard.device != self.device {
+            bail!(ONE_DEVICE);
+        }
+        let rows = shard.rows.clone();
+        let batch = self.rows(step, rows.clone())?;
         let (t, dropped) = diffusion_draws(
             self.seed,
             step,
-            b,
+            self.batch_size,
             self.loss.schedule.len(),
             self.text_dropout,
         );
-        let noise = model.base.latent_noise(b, &model.base.positions.device());
-        let terms = self.terms(model, &batch, &t, noise, &dropped)?;
-        Ok(StepLoss {
+        let shape = model.base.latent_shape(rows.len());
+        let draw =
+            |stream| normal_tensor(self.seed, step, stream, rows.clone(), shape, &self.device);
+        let draws = (&t[rows.clone()], &dropped[rows.clone()]);
+        let terms = self.terms(model, &batch, draws, draw(2).autodiff(), Some(draw(1)))?;
+        Ok(shard.weighted(StepLoss {
             total: terms.total,
             terms: vec![
                 ("recon", terms.recon),
                 ("trajectory", terms.trajectory),
                 ("keypose", terms.keypose),
             ],
-        })
+        }))
     }
 
     fn validate(&self, model: &ControlledDenoiser, done: usize) -> Result<Vec<f64>> {
@@ -163,7 +204,7 @@ impl Objective for ControlObjective {
             let b = batch.lengths.len();
             let t = model::diffusion::spread_timesteps(i * b, b, self.loss.schedule.len());
             let noise = model.base.latent_noise(b, &self.device);
-            let terms = self.terms(model, batch, &t, noise, &vec![false; b])?;
+            let terms = self.terms(model, batch, (&t, &vec![false; b]), noise, None)?;
             for (s, v) in sums.iter_mut().zip(terms.values()) {
                 *s += v;
             }

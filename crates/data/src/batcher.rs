@@ -178,11 +178,23 @@ impl ConditionDataset {
         batch_size: usize,
         seed: u64,
     ) -> Result<Vec<ConditionItem>> {
+        self.step_rows(step, batch_size, 0..batch_size, seed)
+    }
+
+    /// Items `rows` of [`Self::step_items`]`(step, batch_size, seed)`, built alone (a batch
+    /// shard's rows).
+    pub fn step_rows(
+        &self,
+        step: usize,
+        batch_size: usize,
+        rows: std::ops::Range<usize>,
+        seed: u64,
+    ) -> Result<Vec<ConditionItem>> {
         use rand::seq::SliceRandom;
         let n = self.cases.len();
         let mut cached: Option<(u64, Vec<usize>)> = None;
-        let mut items = Vec::with_capacity(batch_size);
-        for i in 0..batch_size {
+        let mut items = Vec::with_capacity(rows.len());
+        for i in rows {
             let g = step * batch_size + i;
             let epoch = (g / n) as u64;
             if cached.as_ref().is_none_or(|(e, _)| *e != epoch) {

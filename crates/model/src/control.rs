@@ -227,13 +227,19 @@ pub struct ControlBranch {
 }
 
 impl ControlBranch {
-    /// A branch initialised from `base`, copying as much of it as `depth` says.
+    /// A branch initialised from `base`, copying as much of it as `depth` says. A whole copy
+    /// keeps the stack's final norm frozen: the branch reads its blocks' outputs, never the
+    /// normed output, and a parameter without a gradient does not train.
     pub fn from_denoiser(base: &Denoiser, depth: BranchDepth, device: &Device) -> Self {
         let d = base.positions.dims()[1];
         let mut copy = base.clone().map(&mut FreshIds).train();
-        if let BranchDepth::Blocks(n) = depth {
-            copy.encoder = copy.encoder.truncated(n);
-        }
+        copy.encoder = match depth {
+            BranchDepth::Blocks(n) => copy.encoder.truncated(n),
+            BranchDepth::Full => {
+                copy.encoder.norm = copy.encoder.norm.map(|n| n.freeze());
+                copy.encoder
+            }
+        };
         let layers = copy.encoder.layers();
         let lin = |i, o| {
             LinearConfig::new(i, o)
@@ -245,6 +251,15 @@ impl ControlBranch {
             cond: vec![lin(d, d), lin(d, d), zero_linear(d, d, device)],
             heads: (0..layers).map(|_| zero_linear(d, d, device)).collect(),
         }
+    }
+
+    /// The branch with `cond` frozen, for a branch that reads its condition through the action
+    /// embedding and never calls [`Self::condition_latent`]: parameters that get no gradient
+    /// are not trained (a batch shard's fork of them would be a graph leaf that no backward
+    /// pass consumes).
+    pub fn without_condition_latent(mut self) -> Self {
+        self.cond = self.cond.into_iter().map(|l| l.freeze()).collect();
+        self
     }
 
     /// `z_t + cond(token)` (the token `[B, 1, d]` broadcast over the latent tokens).
@@ -376,8 +391,13 @@ impl ControlConfig {
             trajectory_encoder,
             keypose_encoder,
             controlnet: ControlBranch::from_denoiser(&base, self.branch_blocks, device),
-            adapter: (!single)
-                .then(|| ControlBranch::from_denoiser(&base, self.branch_blocks, device)),
+            adapter: (!single).then(|| {
+                let adapter = ControlBranch::from_denoiser(&base, self.branch_blocks, device);
+                match self.keypose_on_action_word() {
+                    true => adapter.without_condition_latent(),
+                    false => adapter,
+                }
+            }),
             keypose_proj: self.keypose_on_action_word().then(|| {
                 LinearConfig::new(d, text_dim)
                     .with_initializer(xavier())

@@ -148,8 +148,13 @@ impl Denoiser {
     /// Standard-normal noise of the latent's shape for `b` samples, `[b, k, d]`, on `device`
     /// (from its seeded generator).
     pub fn latent_noise(&self, b: usize, device: &Device) -> Tensor<3> {
-        let shape = [b, self.latent_tokens, self.positions.dims()[1]];
+        let shape = self.latent_shape(b);
         Tensor::random(shape, burn::tensor::Distribution::Normal(0.0, 1.0), device)
+    }
+
+    /// The latent's shape for `b` samples, `[b, k, d]`.
+    pub fn latent_shape(&self, b: usize) -> [usize; 3] {
+        [b, self.latent_tokens, self.positions.dims()[1]]
     }
 
     /// The time token, `[B] → [B, 1, d]`.

@@ -60,6 +60,9 @@ pub struct GeneratorBatch {
     pub timesteps: Vec<usize>,
     /// The noise `[B, k, d]` (the model's device).
     pub noise: Tensor<3>,
+    /// The standard-normal draw `[B, k, d]` of the posterior sample under
+    /// `train_latent = "sample"` (the VAE's device); `None`: drawn from the device generator.
+    pub posterior_noise: Option<Tensor<3>>,
 }
 
 /// A motion's latent noised for training: `z₀`, `z_t` and the noise `[B, k, d]`, and the
@@ -114,9 +117,10 @@ impl GeneratorLoss {
             targets: c,
             timesteps: t,
             noise,
+            posterior_noise,
         } = batch;
         let device = noise.device();
-        let noised = self.noised(motion, frame_mask.clone(), &t, noise);
+        let noised = self.noised(motion, frame_mask.clone(), &t, noise, posterior_noise);
         let out = model.forward(noised.z_t.clone(), noised.timesteps.clone(), text, &inputs);
         let recon = noised.recon(&self.schedule, out.clone());
         let x0 = self.schedule.origin_of(out, noised.z_t, &t);
@@ -137,19 +141,24 @@ impl GeneratorLoss {
     }
 
     /// The diffusion input of `motion` `[B, N, 263]` (mask `frame_mask` `[B, N]`, on the
-    /// VAE's device) at timesteps `t` with `noise` `[B, k, d]`, on `noise`'s device.
+    /// VAE's device) at timesteps `t` with `noise` `[B, k, d]`, on `noise`'s device; the
+    /// posterior's draw takes `posterior_noise` `[B, k, d]` if given (see
+    /// [`GeneratorBatch::posterior_noise`]).
     pub fn noised(
         &self,
         motion: Tensor<3>,
         frame_mask: Tensor<2>,
         t: &[usize],
         noise: Tensor<3>,
+        posterior_noise: Option<Tensor<3>>,
     ) -> Noised {
         let device = noise.device();
-        let z0 = self
-            .latent
-            .to_diffusion(self.vae.encode(motion, frame_mask))
-            .to_device(&device);
+        let dist = self.vae.encode(motion, frame_mask);
+        let z0 = match posterior_noise {
+            Some(draw) => self.latent.to_diffusion_with(dist, draw),
+            None => self.latent.to_diffusion(dist),
+        }
+        .to_device(&device);
         let z_t = self.schedule.add_noise(z0.clone(), noise.clone(), t);
         let tf: Vec<f32> = t.iter().map(|&v| v as f32).collect();
         Noised {

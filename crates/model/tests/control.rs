@@ -10,6 +10,15 @@ mod common;
 
 use common::{conditions, control_config as config, flat, inner, inputs, randn, seeded};
 
+/// Every variant, with both keypose wirings of the Double ControlNet.
+const VARIANTS: [(ControlVariant, DoubleKeypose); 5] = [
+    (ControlVariant::Full, DoubleKeypose::ActionWord),
+    (ControlVariant::SingleControlNet, DoubleKeypose::ActionWord),
+    (ControlVariant::DoubleControlNet, DoubleKeypose::ActionWord),
+    (ControlVariant::DoubleControlNet, DoubleKeypose::Latent),
+    (ControlVariant::GlobalKeypose, DoubleKeypose::ActionWord),
+];
+
 /// The micro denoiser of these tests (3 blocks).
 fn denoiser_config() -> model::DenoiserConfig {
     common::denoiser_config(3)
@@ -46,13 +55,7 @@ fn at_initialisation_every_variant_equals_the_frozen_denoiser() {
     let plain = base
         .valid()
         .forward(z.clone(), t.clone(), text.clone(), None);
-    for (v, double_keypose) in [
-        (ControlVariant::Full, DoubleKeypose::ActionWord),
-        (ControlVariant::SingleControlNet, DoubleKeypose::ActionWord),
-        (ControlVariant::DoubleControlNet, DoubleKeypose::ActionWord),
-        (ControlVariant::DoubleControlNet, DoubleKeypose::Latent),
-        (ControlVariant::GlobalKeypose, DoubleKeypose::ActionWord),
-    ] {
+    for (v, double_keypose) in VARIANTS {
         let cfg = ControlConfig {
             double_keypose,
             ..config(v)
@@ -233,6 +236,54 @@ fn in_the_controlnet_first_phase_only_the_trajectory_branch_trains() {
 
 /// The largest change of the output of `g` at `(z, t, text)` when `change` replaces parts
 /// of the conditions `c` by fresh random values.
+/// Names of `g`'s trainable parameters that `grads` has no gradient for.
+fn untouched(g: &ControlledDenoiser, grads: &GradientsParams) -> Vec<String> {
+    struct Find<'a>(&'a GradientsParams, Vec<String>, Vec<String>);
+    impl burn::module::ModuleVisitor for Find<'_> {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.1.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.1.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+            if p.val().is_require_grad() && self.0.get::<D>(p.id).is_none() {
+                self.2.push(self.1.join("."));
+            }
+        }
+    }
+    let mut find = Find(grads, Vec::new(), Vec::new());
+    g.visit(&mut find);
+    find.2
+}
+
+/// A trainable parameter outside the graph is dead weight, and a batch shard's fork of it is
+/// a graph leaf no backward pass consumes (steps slow down as a split run goes on).
+#[test]
+fn every_trainable_parameter_of_every_variant_gets_a_gradient() {
+    let (dev, _serial) = seeded(21);
+    let ad = dev.clone().autodiff();
+    let base = denoiser_config().init(common::TEXT_DIM, &ad);
+    for (variant, double_keypose) in VARIANTS {
+        let cfg = ControlConfig {
+            double_keypose,
+            ..config(variant)
+        };
+        let g = cfg.init(base.clone(), &ad);
+        let (z, t, text) = inputs(&ad);
+        let loss = g
+            .forward(z, t, text, &conditions(&ad))
+            .powi_scalar(2)
+            .mean();
+        let grads = GradientsParams::from_grads(loss.backward(), &g);
+        let missing = untouched(&g, &grads);
+        assert!(
+            missing.is_empty(),
+            "{variant:?} {double_keypose:?}: {missing:?}"
+        );
+    }
+}
+
 fn sensitivity(
     g: &ControlledDenoiser,
     (z, t, text): (&Tensor<3>, &Tensor<1>, &Tensor<2>),

@@ -91,6 +91,7 @@ fn train_step(
             targets: c.clone(),
             timesteps: t.clone(),
             noise: randn([b, k, d], ad),
+            posterior_noise: None,
         };
         let total = loss.terms(&model, batch).total;
         let g = GradientsParams::from_grads(total.backward(), &model);
@@ -203,13 +204,9 @@ pub fn bench_align() -> Result<Vec<Measurement>> {
     let motion = randn([b, n, 263], &dev).mul_scalar(0.1);
     let mask = Tensor::<2>::ones([b, n], &dev);
     let t = model::diffusion::spread_timesteps(0, b, 1000);
-    let latent = [
-        b,
-        generator.base.latent_tokens,
-        generator.base.positions.dims()[1],
-    ];
+    let latent = generator.base.latent_shape(b);
     let step = seconds(3, || {
-        let noised = loss.noised(motion.clone(), mask.clone(), &t, randn(latent, &ad));
+        let noised = loss.noised(motion.clone(), mask.clone(), &t, randn(latent, &ad), None);
         let batch = AlignBatch {
             three_d: &three_d,
             two_d: &two_d,
