@@ -92,9 +92,10 @@ pub struct TrainConfig {
     /// Write a checkpoint every this many steps (and at the end).
     pub checkpoint_every: usize,
     /// Row shards of every batch, computed at once (one thread each, the CPU's cores shared
-    /// out) and their gradients summed; shard `k` runs on `--devices`' entry `k` modulo their
-    /// count (`train-vae` and `train-mld`). The numbers depend on it (each shard draws its own
-    /// dropout masks and noise), never on the machine. 1: the batch whole.
+    /// out) and their gradients summed (`train-vae`, `train-mld`, `train-control`); shard `k`
+    /// runs on `--devices`' entry `k` modulo their count (the first two). The numbers depend on
+    /// it (each shard draws its own dropout masks, and the VAE's posterior draws are per sample
+    /// only when split), never on the machine. 1: the batch whole.
     #[serde(skip_serializing_if = "is_one")]
     pub shards: usize,
 }

@@ -73,12 +73,8 @@ pub struct ControlObjective {
 }
 
 impl ControlObjective {
-    /// The training batch of `step` (items depend only on the seed and the step).
-    pub fn batch(&self, step: usize) -> Result<ConditionBatch> {
-        self.rows(step, 0..self.batch_size)
-    }
-
-    /// Rows `rows` of [`Self::batch`]`(step)`, built alone.
+    /// Rows `rows` of the training batch of `step`, built alone (items depend only on the seed
+    /// and the step).
     fn rows(&self, step: usize, rows: Range<usize>) -> Result<ConditionBatch> {
         let items = self
             .train
@@ -132,7 +128,7 @@ impl ControlObjective {
 }
 
 /// Why `train-control` refuses a shard on another device.
-const ONE_DEVICE: &str = "train-control splits its batches on its one device (shards = N); \
+const OTHER_DEVICE: &str = "train-control splits its batches on its one device (shards = N); \
      --devices with other devices applies to train-vae and train-mld";
 
 impl Objective for ControlObjective {
@@ -168,7 +164,7 @@ impl Objective for ControlObjective {
         shard: &Shard,
     ) -> Result<StepLoss> {
         if shard.device != self.device {
-            bail!(ONE_DEVICE);
+            bail!(OTHER_DEVICE);
         }
         let rows = shard.rows.clone();
         let batch = self.rows(step, rows.clone())?;

@@ -47,17 +47,19 @@ pub fn reconstruct_mean(
 }
 
 impl VaeObjective {
-    /// The loss of reconstruction `rec` of `batch` from the posterior `dist`.
-    fn step_loss(
+    /// The loss of `model` reconstructing `batch` from the posterior sample `draw` takes.
+    fn reconstruction(
         &self,
-        rec: Tensor<3>,
+        model: &MotionVae,
         batch: MotionBatch,
-        dist: &LatentDistribution,
+        draw: impl FnOnce(&LatentDistribution) -> Tensor<3>,
         norm: &FeatureNorm,
     ) -> StepLoss {
+        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
+        let rec = model.decode(draw(&dist), batch.frame_mask.clone());
         let l = self
             .loss
-            .loss(rec, batch.motion, &batch.frame_mask, dist, norm);
+            .loss(rec, batch.motion, &batch.frame_mask, &dist, norm);
         StepLoss {
             total: l.total,
             terms: vec![
@@ -94,9 +96,7 @@ impl Objective for VaeObjective {
     fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
         let crops = self.train.train_crops(step, self.batch_size);
         let batch = self.train.batch(&crops, &self.device);
-        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
-        let rec = model.decode(dist.rsample(), batch.frame_mask.clone());
-        Ok(self.step_loss(rec, batch, &dist, &self.norm))
+        Ok(self.reconstruction(model, batch, |d| d.rsample(), &self.norm))
     }
 
     const SPLITS: bool = true;
@@ -109,11 +109,18 @@ impl Objective for VaeObjective {
         let rows = shard.rows.clone();
         let device = shard.device.clone().autodiff();
         let batch = self.train.batch(&crops[rows.clone()], &device);
-        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
-        let noise = normal_tensor(self.seed, step, 1, rows, dist.mean.dims(), &device);
-        let rec = model.decode(dist.sample(noise), batch.frame_mask.clone());
         let norm = self.norm.to_device(&device);
-        Ok(shard.weighted(self.step_loss(rec, batch, &dist, &norm)))
+        let draw = |d: &LatentDistribution| {
+            d.sample(normal_tensor(
+                self.seed,
+                step,
+                1,
+                rows,
+                d.mean.dims(),
+                &device,
+            ))
+        };
+        Ok(shard.weighted(self.reconstruction(model, batch, draw, &norm)))
     }
 
     fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
