@@ -6,7 +6,8 @@
 # baseline (train-lift on the tiny control run), the Direct 2D-to-Motion baseline (from
 # Table A2) and the mapper with second-order inference guidance (from Table A3), Average and
 # Cross protocols, every column, with the paper's values beside ours. Writes
-# docs/tables_tiny.md (or $DOC) with the time each stage took.
+# docs/tables_tiny.md (or $DOC) with the time each stage took, and Table 1's own page,
+# docs/table_1_tiny.md.
 # Resumable: training resumes from the last checkpoint and finished reports are kept, so the
 # command can be stopped and started again; a stage that is already done takes seconds.
 #   scripts/tables.sh [DATA_DIR] [RUNS_DIR]
@@ -99,6 +100,17 @@ blending() {
   cp "$RUNS/table-a4/table_a4.md" docs/table_a4_tiny.md
 }
 stage "Table A4 (s2a blending)" blending
+table1_page() { # Table 1's own page, docs/table_1_tiny.md, from the report tables writes below
+  local CASES="every test case of each protocol"
+  (( MAX_CASES > 0 )) && CASES="the first $MAX_CASES cases of each protocol (all of a protocol with fewer)"
+  {
+    echo "# Table 1 on the embedded data, every column"
+    echo
+    echo "Written by \`s2a tables --table 1 $FIRST/tiny-retrieval $FIRST/tiny-lift $FIRST/tiny-control-direct $FIRST/tiny-align\` (the last stage of \`scripts/tables.sh\`): Motion Retrieval (the tiny TMR of \`train-tmr\` with the sketch query of \`train-retrieval\`, its 2D encoders started from the tiny mapper's; each case gets the nearest 40-frame window of the training split, 5,966 windows: every fifth start and each segment's last window), Lift-and-Control (the tiny DSTformer lifter of \`configs/tiny.toml\` feeding the tiny 3D-conditioned generator of \`scripts/main.sh\`), Direct 2D-to-Motion (the same generator trained on the 2D views) and the tiny mapper with second-order inference guidance (\`configs/tiny.toml [guidance]\`: one L-BFGS per case, Table A3's row), all from the 2D views of the test cases (each case's evaluation camera), scored with \`runs/tiny-evaluator\`: mean ± 95 % CI over the replications (2 for the guided rows, the config's 5 for the others), $CASES. Retrieval is deterministic, so its columns that do not draw a real set or pairs have a CI of 0 over replications; that says nothing about the spread over cases. 2D errors are in picture-plane metres. The MLD without control and real motion come from the first report. The paper's rows are its HumanML3D values (no CI)."
+    echo
+    sed 's/^### /## /' "$FIRST/table_1.md"
+  } > docs/table_1_tiny.md
+}
 DOC="${DOC:-docs/tables_tiny.md}"
 {
   echo "# Every table on the embedded data"
@@ -119,4 +131,5 @@ DOC="${DOC:-docs/tables_tiny.md}"
   echo
   for t in "${TIMES[@]}"; do echo "- $t"; done
 } > "$DOC"
+table1_page
 cat "$DOC"
