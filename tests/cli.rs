@@ -2074,12 +2074,7 @@ fn split_batches_repeat_to_the_bit() {
         let log = std::fs::read_to_string(run.join("train.log")).unwrap();
         assert!(log.contains("in 2 shards"), "{log}");
         let weights = std::fs::read(run.join("checkpoint/model.bpk")).unwrap();
-        let losses: Vec<f64> = std::fs::read_to_string(run.join("metrics.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
-            .collect();
+        let losses = logged_losses(&run);
         (run, weights, losses)
     };
     let (vae, vae_weights, vae_losses) = train("vae-a", &["train-vae"]);
@@ -2120,6 +2115,93 @@ fn split_batches_repeat_to_the_bit() {
         !out.status.success() && err.contains("trains its batches whole"),
         "{err}"
     );
+}
+
+/// Weights with their paths and the logged losses of a training run.
+type Trained = (Vec<(String, Vec<f32>)>, Vec<f64>);
+
+/// Asserts that `two` trained the weights of `one` within `bound` and logged its losses within
+/// 1e-5 relative. Attention key biases get a zero gradient in exact arithmetic (softmax ignores
+/// a shift shared by every key), so AdamW's first steps move them by ±lr on rounding noise in
+/// either run: for them, at most 2 · `lr` · `steps` apart.
+fn assert_trained_alike(one: &Trained, two: &Trained, bound: f32, lr: f32, steps: usize) {
+    let ((one, one_losses), (two, two_losses)) = (one, two);
+    assert_eq!(one.len(), two.len());
+    assert_eq!(one_losses.len(), two_losses.len());
+    let (mut worst, mut worst_key_bias, mut key_biases) = (0.0f32, 0.0f32, 0);
+    let mut worst_at = String::new();
+    for ((path, a), (path_b, b)) in one.iter().zip(two) {
+        assert_eq!(path, path_b);
+        let d = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        if path.ends_with("key.bias") {
+            key_biases += 1;
+            worst_key_bias = worst_key_bias.max(d);
+        } else if d > worst {
+            (worst, worst_at) = (d, path.clone());
+        }
+    }
+    assert!(key_biases > 0 && one.len() > 2 * key_biases);
+    assert!(
+        worst <= bound,
+        "weights differ by up to {worst}, in {worst_at}"
+    );
+    assert!(
+        worst_key_bias <= 2.0 * lr * steps as f32,
+        "key biases: {worst_key_bias}"
+    );
+    for (a, b) in one_losses.iter().zip(two_losses) {
+        assert!(
+            (a - b).abs() <= 1e-5 * a.abs().max(1.0),
+            "losses {a} and {b}"
+        );
+    }
+}
+
+/// The losses column of a run's `metrics.csv`.
+fn logged_losses(run: &std::path::Path) -> Vec<f64> {
+    std::fs::read_to_string(run.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// With dropout off and crops of one length, train-vae in two shards trains the weights of
+/// one shard: every posterior draw is per sample, whole or split.
+#[test]
+fn train_vae_in_two_shards_gives_the_weights_of_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = mirrored_dataset(dir.path(), "24", "5");
+    let root_s = root.to_str().unwrap();
+    let (config, _) = micro_config(dir.path(), "micro.toml", |m| {
+        let m = m
+            .replacen("dropout = 0.1", "dropout = 0.0", 1)
+            .replace("crop_min_frames = 20\n", "crop_min_frames = 24\n")
+            .replace("[train_vae]\nsteps = 200\n", "[train_vae]\nsteps = 4\n");
+        assert!(m.contains("layers = 3\ndropout = 0.0\n") && m.contains("steps = 4\n"));
+        assert!(m.contains("crop_min_frames = 24\ncrop_max_frames = 24\n"));
+        m
+    });
+    let cfg = config.to_str().unwrap();
+    let train = |name: &str, devices: &[&str]| {
+        let run = dir.path().join(name);
+        let mut a = vec!["train-vae", "--config", cfg, "--data", root_s, "--run"];
+        a.push(run.to_str().unwrap());
+        a.extend_from_slice(devices);
+        assert_ok(&s2a(&a));
+        let device = model::Backend::Flex.device();
+        let vae = experiments::artifacts::VaeRun::load(&run, &device).unwrap();
+        (parameters(&vae.vae), logged_losses(&run))
+    };
+    let one = train("one", &[]);
+    assert_eq!(one.1.len(), 4);
+    let two = train("two", &["--devices", "flex,flex"]);
+    assert_trained_alike(&one, &two, 1e-5, 2e-3, 4);
 }
 
 #[test]
@@ -2169,53 +2251,11 @@ fn train_mld_on_two_devices_gives_the_weights_of_one() {
             return Err(String::from_utf8_lossy(&out.stderr).to_string());
         }
         let weights = experiments::artifacts::MldRun::load(&run, &[]).unwrap();
-        let losses: Vec<f64> = std::fs::read_to_string(run.join("metrics.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
-            .collect();
-        Ok((parameters(&weights.denoiser), losses))
+        Ok((parameters(&weights.denoiser), logged_losses(&run)))
     };
-    let (one, one_losses) = train("one", &[]).unwrap();
-    assert_eq!(one_losses.len(), 6);
-    let same = |(two, two_losses): (Vec<(String, Vec<f32>)>, Vec<f64>), bound: f32| {
-        assert_eq!(one.len(), two.len());
-        // attention key biases get a zero gradient in exact arithmetic (softmax ignores a
-        // shift shared by every key), so AdamW's first steps move them by ±lr on rounding
-        // noise in either run: for them, at most 2 · lr · steps apart
-        let (mut worst, mut worst_key_bias, mut key_biases) = (0.0f32, 0.0f32, 0);
-        let mut worst_at = String::new();
-        for ((path, a), (path_b, b)) in one.iter().zip(&two) {
-            assert_eq!(path, path_b);
-            let d = a
-                .iter()
-                .zip(b)
-                .map(|(x, y)| (x - y).abs())
-                .fold(0.0f32, f32::max);
-            if path.ends_with("key.bias") {
-                key_biases += 1;
-                worst_key_bias = worst_key_bias.max(d);
-            } else if d > worst {
-                (worst, worst_at) = (d, path.clone());
-            }
-        }
-        assert!(key_biases > 0 && one.len() > 2 * key_biases);
-        assert!(
-            worst <= bound,
-            "weights differ by up to {worst}, in {worst_at}"
-        );
-        assert!(
-            worst_key_bias <= 2.0 * 1e-4 * 6.0,
-            "key biases: {worst_key_bias}"
-        );
-        for (a, b) in one_losses.iter().zip(&two_losses) {
-            assert!(
-                (a - b).abs() <= 1e-5 * a.abs().max(1.0),
-                "losses {a} and {b}"
-            );
-        }
-    };
+    let one = train("one", &[]).unwrap();
+    assert_eq!(one.1.len(), 6);
+    let same = |two: Trained, bound: f32| assert_trained_alike(&one, &two, bound, 1e-4, 6);
     // two shards on the CPU, at once
     same(train("two", &["--devices", "flex,flex"]).unwrap(), 1e-5);
     // two devices at once, in two threads: Flex and wgpu on lavapipe (where compiled in).

@@ -94,8 +94,8 @@ pub struct TrainConfig {
     /// Row shards of every batch, computed at once (one thread each, the CPU's cores shared
     /// out) and their gradients summed (`train-vae`, `train-mld`, `train-control`); shard `k`
     /// runs on `--devices`' entry `k` modulo their count (the first two). The numbers depend on
-    /// it (each shard draws its own dropout masks, and the VAE's posterior draws are per sample
-    /// only when split), never on the machine. 1: the batch whole.
+    /// it (each shard draws its own dropout masks; the posterior and noise draws are per
+    /// sample, whole or split), never on the machine. 1: the batch whole.
     #[serde(skip_serializing_if = "is_one")]
     pub shards: usize,
 }

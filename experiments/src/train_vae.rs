@@ -93,17 +93,16 @@ impl Objective for VaeObjective {
         ]
     }
 
+    /// The whole batch as one shard, so one shard draws what split runs draw.
     fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
-        let crops = self.train.train_crops(step, self.batch_size);
-        let batch = self.train.batch(&crops, &self.device);
-        Ok(self.reconstruction(model, batch, |d| d.rsample(), &self.norm))
+        self.shard_loss(model, step, &Shard::whole(self.batch_size, &self.device))
     }
 
     const SPLITS: bool = true;
 
-    /// The posterior draws are per sample here ([`normal_tensor`]), not the device's as in
-    /// [`Self::loss`]; the loss's frame means are the shard's own, the batch's where every crop
-    /// has one length.
+    /// The posterior draws are per sample ([`normal_tensor`]), so a sample's draw does not
+    /// depend on the shard it falls in; the loss's frame means are the shard's own, the batch's
+    /// where every crop has one length.
     fn shard_loss(&self, model: &MotionVae, step: usize, shard: &Shard) -> Result<StepLoss> {
         let crops = self.train.train_crops(step, self.batch_size);
         let rows = shard.rows.clone();
