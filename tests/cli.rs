@@ -2171,23 +2171,35 @@ fn logged_losses(run: &std::path::Path) -> Vec<f64> {
         .collect()
 }
 
+/// A micro dataset in `dir` and `micro.toml` with dropout off (its masks are drawn per shard
+/// and per device; every other draw is per sample) and four VAE steps, edited further by
+/// `more`: the dataset's root and the config's path.
+fn micro_without_dropout(
+    dir: &std::path::Path,
+    more: impl FnOnce(String) -> String,
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    let root = mirrored_dataset(dir, "24", "5");
+    let (config, _) = micro_config(dir, "micro.toml", |m| {
+        let m = m
+            .replacen("dropout = 0.1", "dropout = 0.0", 1)
+            .replace("[train_vae]\nsteps = 200\n", "[train_vae]\nsteps = 4\n");
+        assert!(m.contains("layers = 3\ndropout = 0.0\n") && m.contains("steps = 4\n"));
+        more(m)
+    });
+    (root, config)
+}
+
 /// With dropout off and crops of one length, train-vae in two shards trains the weights of
 /// one shard: every posterior draw is per sample, whole or split.
 #[test]
 fn train_vae_in_two_shards_gives_the_weights_of_one() {
     let dir = tempfile::tempdir().unwrap();
-    let root = mirrored_dataset(dir.path(), "24", "5");
-    let root_s = root.to_str().unwrap();
-    let (config, _) = micro_config(dir.path(), "micro.toml", |m| {
-        let m = m
-            .replacen("dropout = 0.1", "dropout = 0.0", 1)
-            .replace("crop_min_frames = 20\n", "crop_min_frames = 24\n")
-            .replace("[train_vae]\nsteps = 200\n", "[train_vae]\nsteps = 4\n");
-        assert!(m.contains("layers = 3\ndropout = 0.0\n") && m.contains("steps = 4\n"));
+    let (root, config) = micro_without_dropout(dir.path(), |m| {
+        let m = m.replace("crop_min_frames = 20\n", "crop_min_frames = 24\n");
         assert!(m.contains("crop_min_frames = 24\ncrop_max_frames = 24\n"));
         m
     });
-    let cfg = config.to_str().unwrap();
+    let (root_s, cfg) = (root.to_str().unwrap(), config.to_str().unwrap());
     let train = |name: &str, devices: &[&str]| {
         let run = dir.path().join(name);
         let mut a = vec!["train-vae", "--config", cfg, "--data", root_s, "--run"];
@@ -2207,17 +2219,8 @@ fn train_vae_in_two_shards_gives_the_weights_of_one() {
 #[test]
 fn train_mld_on_two_devices_gives_the_weights_of_one() {
     let dir = tempfile::tempdir().unwrap();
-    let root = mirrored_dataset(dir.path(), "24", "5");
-    let root_s = root.to_str().unwrap();
-    // no dropout: its masks are drawn per device; every other draw is per sample
-    let (config, _) = micro_config(dir.path(), "micro.toml", |m| {
-        let m = m
-            .replacen("dropout = 0.1", "dropout = 0.0", 1)
-            .replace("[train_vae]\nsteps = 200\n", "[train_vae]\nsteps = 4\n");
-        assert!(m.contains("layers = 3\ndropout = 0.0\n") && m.contains("steps = 4\n"));
-        m
-    });
-    let cfg = config.to_str().unwrap();
+    let (root, config) = micro_without_dropout(dir.path(), |m| m);
+    let (root_s, cfg) = (root.to_str().unwrap(), config.to_str().unwrap());
     let vae = dir.path().join("vae");
     let vae_s = vae.to_str().unwrap();
     assert_ok(&s2a(&[
