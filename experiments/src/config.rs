@@ -95,7 +95,9 @@ pub struct TrainConfig {
     /// out) and their gradients summed (`train-vae`, `train-mld`, `train-control`); shard `k`
     /// runs on `--devices`' entry `k` modulo their count (the first two). The numbers depend on
     /// it (each shard draws its own dropout masks; the posterior and noise draws are per
-    /// sample, whole or split), never on the machine. 1: the batch whole.
+    /// sample, whole or split), not on the thread timing: one CPU repeats a run to the bit.
+    /// CPUs with other vector units round differently, and long runs then drift apart (README,
+    /// "Training spread"). 1: the batch whole.
     #[serde(skip_serializing_if = "is_one")]
     pub shards: usize,
 }
