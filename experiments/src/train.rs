@@ -66,8 +66,20 @@ pub trait Objective {
     fn step_model(&self, model: &Self::Model, _step: usize) -> Self::Model {
         model.clone()
     }
-    /// The loss of step `step` (its batch and noise depend only on the seed and the step).
-    fn loss(&self, model: &Self::Model, step: usize) -> Result<StepLoss>;
+    /// The loss of step `step` (its batch and noise depend only on the seed and the step), for
+    /// an objective that does not split; one that does leaves it out ([`Self::whole_loss`]).
+    fn loss(&self, _model: &Self::Model, _step: usize) -> Result<StepLoss> {
+        bail!(NO_LOSS)
+    }
+    /// The loss of step `step` over the whole batch, on the plain device `device`:
+    /// [`Self::shard_loss`] of one shard holding every row where the objective splits (so one
+    /// shard draws what split runs draw), [`Self::loss`] otherwise.
+    fn whole_loss(&self, model: &Self::Model, step: usize, device: &Device) -> Result<StepLoss> {
+        match Self::SPLITS {
+            true => self.shard_loss(model, step, &Shard::whole(self.samples_per_step(), device)),
+            false => self.loss(model, step),
+        }
+    }
     /// Validation metrics of `model` (already in evaluation mode) after `done` steps.
     fn validate(&self, model: &Self::Model, done: usize) -> Result<Vec<f64>>;
     /// Samples per step (for the rate, and the batch that shards split).
@@ -80,6 +92,9 @@ pub trait Objective {
         bail!(ONE_DEVICE)
     }
 }
+
+/// Why an objective that does not split must implement [`Objective::loss`].
+const NO_LOSS: &str = "an objective implements loss, or shard_loss with SPLITS = true";
 
 /// Why a stage without [`Objective::shard_loss`] refuses shards.
 const ONE_DEVICE: &str = "this stage trains its batches whole (its loss is contrastive over \
@@ -626,7 +641,7 @@ impl Trainer {
             };
             return Ok((loss, terms, grads));
         }
-        let mut out = objective.loss(model, step)?;
+        let mut out = objective.whole_loss(model, step, &self.device.clone().inner())?;
         if nan == Some(NanAt::Loss) {
             out.total = out.total.mul_scalar(f32::NAN);
         }

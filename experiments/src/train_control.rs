@@ -149,10 +149,6 @@ impl Objective for ControlObjective {
             .unwrap_or_else(|| model.clone())
     }
 
-    fn loss(&self, model: &ControlledDenoiser, step: usize) -> Result<StepLoss> {
-        self.shard_loss(model, step, &Shard::whole(self.batch_size, &self.device))
-    }
-
     /// The shard's rows with their own noise and posterior draws. `L_recon` is a mean over
     /// samples, so the shards sum to the whole batch's; `L_tr` and `L_key` are means over the
     /// shard's conditioned frames, so the sum weights each shard's mean by its rows, not by

@@ -135,10 +135,6 @@ impl Objective for MldObjective {
 
     const SPLITS: bool = true;
 
-    fn loss(&self, model: &Denoiser, step: usize) -> Result<StepLoss> {
-        self.shard_loss(model, step, &Shard::whole(self.batch_size, &self.device))
-    }
-
     fn shard_loss(&self, model: &Denoiser, step: usize, shard: &Shard) -> Result<StepLoss> {
         let crops = self.train.train_crops(step, self.batch_size);
         let rows = shard.rows.clone();

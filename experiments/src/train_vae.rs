@@ -27,9 +27,7 @@ pub struct VaeObjective {
     pub loss: VaeLossConfig,
     /// Samples per step.
     pub batch_size: usize,
-    /// Device of the training batches (the model's autodiff device).
-    pub device: Device,
-    /// Run seed (the posterior draws of split batches).
+    /// Run seed (the posterior draws).
     pub seed: u64,
 }
 
@@ -47,19 +45,17 @@ pub fn reconstruct_mean(
 }
 
 impl VaeObjective {
-    /// The loss of `model` reconstructing `batch` from the posterior sample `draw` takes.
-    fn reconstruction(
+    /// The loss of reconstruction `rec` of `batch` from the posterior `dist`.
+    fn step_loss(
         &self,
-        model: &MotionVae,
+        rec: Tensor<3>,
         batch: MotionBatch,
-        draw: impl FnOnce(&LatentDistribution) -> Tensor<3>,
+        dist: &LatentDistribution,
         norm: &FeatureNorm,
     ) -> StepLoss {
-        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
-        let rec = model.decode(draw(&dist), batch.frame_mask.clone());
         let l = self
             .loss
-            .loss(rec, batch.motion, &batch.frame_mask, &dist, norm);
+            .loss(rec, batch.motion, &batch.frame_mask, dist, norm);
         StepLoss {
             total: l.total,
             terms: vec![
@@ -93,11 +89,6 @@ impl Objective for VaeObjective {
         ]
     }
 
-    /// The whole batch as one shard, so one shard draws what split runs draw.
-    fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
-        self.shard_loss(model, step, &Shard::whole(self.batch_size, &self.device))
-    }
-
     const SPLITS: bool = true;
 
     /// The posterior draws are per sample ([`normal_tensor`]), so a sample's draw does not
@@ -108,18 +99,11 @@ impl Objective for VaeObjective {
         let rows = shard.rows.clone();
         let device = shard.device.clone().autodiff();
         let batch = self.train.batch(&crops[rows.clone()], &device);
+        let dist = model.encode(batch.motion.clone(), batch.frame_mask.clone());
+        let noise = normal_tensor(self.seed, step, 1, rows, dist.mean.dims(), &device);
+        let rec = model.decode(dist.sample(noise), batch.frame_mask.clone());
         let norm = self.norm.to_device(&device);
-        let draw = |d: &LatentDistribution| {
-            d.sample(normal_tensor(
-                self.seed,
-                step,
-                1,
-                rows,
-                d.mean.dims(),
-                &device,
-            ))
-        };
-        Ok(shard.weighted(self.reconstruction(model, batch, draw, &norm)))
+        Ok(shard.weighted(self.step_loss(rec, batch, &dist, &norm)))
     }
 
     fn validate(&self, model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
@@ -281,7 +265,6 @@ pub fn run(args: &StageArgs) -> Result<()> {
         norm: norm.clone(),
         loss: c.vae_loss.clone(),
         batch_size: bs,
-        device: stage.autodiff.clone(),
         seed: c.seed,
     };
     let trainer = stage.trainer(&c.train_vae, args);

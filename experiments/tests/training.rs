@@ -76,12 +76,7 @@ fn train_config(steps: usize) -> TrainConfig {
     }
 }
 
-fn objective(
-    train: &Arc<MotionDataset>,
-    val: &Arc<MotionDataset>,
-    dev: &Device,
-    ad: &Device,
-) -> VaeObjective {
+fn objective(train: &Arc<MotionDataset>, val: &Arc<MotionDataset>, dev: &Device) -> VaeObjective {
     let sampler = MotionSampler::new(train.clone(), &section(), 11);
     let val_sampler = MotionSampler::new(val.clone(), &section(), 11);
     VaeObjective {
@@ -90,7 +85,6 @@ fn objective(
         norm: FeatureNorm::new(&train.stats.mean, &train.stats.std, dev),
         loss: VaeLossConfig::default(),
         batch_size: 4,
-        device: ad.clone(),
         seed: 11,
     }
 }
@@ -132,7 +126,7 @@ fn setup() -> Setup {
     let (data, train, val) = dataset();
     let dev = Device::flex();
     let ad = dev.clone().autodiff();
-    let obj = objective(&train, &val, &dev, &ad);
+    let obj = objective(&train, &val, &dev);
     Setup {
         _data: data,
         dev,
@@ -212,7 +206,7 @@ fn training_lowers_the_validation_loss() {
     let dev = Device::flex();
     let ad = dev.clone().autodiff();
     dev.seed(5);
-    let obj = objective(&train, &val, &dev, &ad);
+    let obj = objective(&train, &val, &dev);
     let runs = tempfile::tempdir().unwrap();
     let run = RunDir::create(runs.path()).unwrap();
     let mut t = trainer(60, &ad);
@@ -241,7 +235,7 @@ impl Objective for Poisoned {
         self.inner.validation_names()
     }
     fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
-        let mut l = self.inner.loss(model, step)?;
+        let mut l = self.inner.whole_loss(model, step, &Device::flex())?;
         if step >= self.bad {
             l.total = l.total.mul_scalar(f32::NAN);
         }
@@ -262,7 +256,7 @@ fn a_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
     let dev = Device::flex();
     let ad = dev.clone().autodiff();
     let obj = Poisoned {
-        inner: objective(&train, &val, &dev, &ad),
+        inner: objective(&train, &val, &dev),
         bad: 4,
     };
     let runs = tempfile::tempdir().unwrap();

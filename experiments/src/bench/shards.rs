@@ -38,11 +38,6 @@ impl Objective for Reconstruction {
         vec!["loss"]
     }
 
-    fn loss(&self, model: &MotionVae, step: usize) -> Result<StepLoss> {
-        let whole = Shard::whole(BATCH[0], &self.motion.device());
-        self.shard_loss(model, step, &whole)
-    }
-
     fn validate(&self, _model: &MotionVae, _done: usize) -> Result<Vec<f64>> {
         Ok(vec![0.0])
     }
@@ -88,7 +83,9 @@ pub fn bench_shards() -> Result<Vec<Measurement>> {
     let mut optim = super::adamw(0.0);
     let mut whole = model.clone();
     let one = seconds(20, || {
-        let out = objective.loss(&whole, 0).expect("the benchmark's loss");
+        let out = objective
+            .whole_loss(&whole, 0, &dev)
+            .expect("the benchmark's loss");
         let grads = GradientsParams::from_grads(out.total.backward(), &whole);
         whole = optim.step(1e-4, whole.clone(), grads);
     });
