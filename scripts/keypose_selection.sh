@@ -11,10 +11,8 @@
 #   CONTROL_STEPS=N   the generators' steps (default 1200, Table 2's runs of scripts/tables.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA="${1:-data/mini-humanml3d}"
-RUNS="${2:-runs}"
 source scripts/lib.sh
-use_s2a
+table_script_args "$@"
 STEPS="${CONTROL_STEPS:-1200}"
 TMR="$RUNS/tiny-tmr"
 tiny_tmr "$DATA" "$RUNS"

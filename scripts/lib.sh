@@ -1,4 +1,15 @@
 # Shared by scripts/main.sh and the table scripts (sourced, not run).
+# table_script_args "$@": the arguments of a script called as `SCRIPT [DATA_DIR] [RUNS_DIR]`:
+# DATA (default data/mini-humanml3d) and RUNS (default runs), the arguments kept in SCRIPT_ARGS
+# for `invocation`, CONFIG (configs/tiny.toml, what the tables train with), then the binary
+# (use_s2a).
+table_script_args() {
+  DATA="${1:-data/mini-humanml3d}"
+  RUNS="${2:-runs}"
+  CONFIG=configs/tiny.toml
+  SCRIPT_ARGS=("$@")
+  use_s2a
+}
 # use_s2a: S2A is the binary the caller named, or a release build of this tree.
 use_s2a() {
   if [[ -z "${S2A:-}" ]]; then
@@ -25,4 +36,35 @@ scaled_control_config() {
 tiny_tmr() {
   [[ -f "$2/tiny-tmr/retrieval_test.json" ]] ||
     "$S2A" train-tmr --config configs/tiny.toml --data "$1" --run "$2/tiny-tmr" --resume
+}
+# config_value CONFIG SECTION KEY DEFAULT: KEY's value in CONFIG's [SECTION], or DEFAULT.
+config_value() {
+  awk -v section="[$2]" -v key="$3" -v fallback="$4" '
+    /^\[/ { inside = ($0 == section) }
+    inside && $1 == key { value = $3 }
+    END { print (value == "" ? fallback : value) }' "$1"
+}
+# invocation VAR...: the command line that ran this script, as it would be typed again: the
+# named environment settings that are set, the script, and its arguments (SCRIPT_ARGS, or none).
+invocation() {
+  local words=() var
+  for var in "$@"; do
+    [[ -n "${!var:-}" ]] && words+=("$var=${!var}")
+  done
+  words+=("scripts/$(basename "$0")" ${SCRIPT_ARGS[@]+"${SCRIPT_ARGS[@]}"})
+  echo "${words[*]}"
+}
+# provenance COMMAND CONFIG REPLICATIONS: the header block every results page in docs/results/
+# starts with: the command that wrote it (and the scripts/tables.sh invocation it is a stage of,
+# from PROVENANCE_PARENT), the commit (+dirty when the tree has uncommitted changes outside
+# docs/results/, which the table scripts themselves rewrite), the config,
+# the replications and the machine (cores and CPU model).
+provenance() {
+  local commit cpu parent=""
+  commit=$(git rev-parse --short HEAD 2>/dev/null || echo "unknown")
+  [[ -n "$(git status --porcelain -- . ':!docs/results' 2>/dev/null)" ]] && commit+="+dirty"
+  cpu=$(awk -F': *' '/^model name/ { print $2; exit }' /proc/cpuinfo 2>/dev/null || true)
+  [[ -n "$cpu" ]] || cpu=$(lscpu 2>/dev/null | awk -F': *' '/^Model name/ { print $2; exit }' || true)
+  [[ -n "${PROVENANCE_PARENT:-}" ]] && parent=" (a stage of \`$PROVENANCE_PARENT\`)"
+  echo "> Produced by \`$1\`$parent at commit $commit with $2, $3, on $(nproc) cores of ${cpu:-an unknown CPU} ($(uname -m))."
 }

@@ -77,7 +77,7 @@ beside evaluate-3d "$S2A" evaluate --run "$RUNS/tiny-control-full" --evaluator "
 "$S2A" train-align --config configs/tiny.toml --data "$OUT" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-align" --resume
 at "train-align done"
 "$S2A" evaluate --run "$RUNS/tiny-align" --conditions 2d --evaluator "$RUNS/tiny-evaluator" --inference-guidance none
-# a three-frame storyboard animated end to end (README, "Storyboards to animation")
+# a three-frame storyboard animated end to end (docs/animation.md)
 "$S2A" animate examples/storyboards/walk_jump_sit.json --align "$RUNS/tiny-align" --out "$RUNS/animate-walk_jump_sit"
 wait_for evaluate-3d
 at "done"

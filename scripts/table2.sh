@@ -3,7 +3,7 @@
 # generator, its three variants and the full generator without condition losses on the frozen
 # tiny MLD of scripts/main.sh, evaluates each on the test split (Average and Cross protocols,
 # every column, with the tiny evaluator of scripts/main.sh) against the MLD without control,
-# and writes docs/table2_columns_tiny.md (or $DOC). Resumable: finished runs are kept.
+# and writes docs/results/table2_columns_tiny.md (or $DOC). Resumable: finished runs are kept.
 #   scripts/table2.sh [DATA_DIR] [RUNS_DIR]
 # Environment:
 #   S2A=PATH            the binary (default: a release build of this tree)
@@ -13,11 +13,8 @@
 #                       control in both halves of guidance (default: the config's sampler only)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA="${1:-data/mini-humanml3d}"
-RUNS="${2:-runs}"
 source scripts/lib.sh
-use_s2a
-CONFIG=configs/tiny.toml
+table_script_args "$@"
 OUT="$RUNS"
 if [[ -n "${CONTROL_STEPS:-}" ]]; then
   OUT="$RUNS/table2-$CONTROL_STEPS"
@@ -48,17 +45,13 @@ train double --variant double_controlnet
 train global --variant global_keypose
 train no-losses --without-condition-losses
 RUNLIST=("${NAMES[@]/#/$OUT/tiny-control-}")
-DOC="${DOC:-docs/table2_columns_tiny.md}"
+DOC="${DOC:-docs/results/table2_columns_tiny.md}"
 # the sampler's scales as the config sets them (the paper's w = 7.5 and w_c = w where it does not)
-setting() { # SECTION KEY DEFAULT
-  awk -v section="[$1]" -v key="$2" -v fallback="$3" '
-    /^\[/ { inside = ($0 == section) }
-    inside && $1 == key { value = $3 }
-    END { print (value == "" ? fallback : value) }' "$CONFIG"
-}
-W=$(setting diffusion guidance 7.5)
-W_C=$(setting control condition_guidance "$W")
+W=$(config_value "$CONFIG" diffusion guidance 7.5)
+W_C=$(config_value "$CONFIG" control condition_guidance "$W")
 {
+  provenance "$(invocation CONTROL_STEPS SAMPLERS)" "$CONFIG${CONTROL_STEPS:+ (configs/tiny.toml with $CONTROL_STEPS control steps)}" "$(config_value "$CONFIG" evaluation replications 20) replications"
+  echo
   echo "# Tables 2 and A1 on the embedded data, every column"
   echo
   echo "Written by \`scripts/table2.sh\` (CONTROL_STEPS=${CONTROL_STEPS:-the tiny default}): the five generators trained alike on the frozen tiny MLD of \`scripts/main.sh\`, scored with \`$RUNS/tiny-evaluator\` on the test split (mean ± 95 % CI over the config's replications), text guided by w = $W and conditions by w_c = $W_C. The MLD without control, real motion and the VAE floor come from the full method's report."

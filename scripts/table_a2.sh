@@ -4,18 +4,15 @@
 # each of its terms, the Direct 2D-to-Motion baseline (the same generator trained on the 2D
 # views), each evaluated from 2D input on the test split (Average and Cross protocols, every
 # column, the tiny evaluator of scripts/main.sh), beside the 3D-conditioned generator, and
-# writes docs/table_a2_tiny.md (or $DOC) and docs/align_overlay.png. Resumable: finished runs
+# writes docs/results/table_a2_tiny.md (or $DOC) and docs/results/align_overlay.png. Resumable: finished runs
 # are kept.
 #   scripts/table_a2.sh [DATA_DIR] [RUNS_DIR]
 # Environment:
 #   S2A=PATH   the binary (default: a release build of this tree)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA="${1:-data/mini-humanml3d}"
-RUNS="${2:-runs}"
 source scripts/lib.sh
-use_s2a
-CONFIG=configs/tiny.toml
+table_script_args "$@"
 CONTROL="$RUNS/tiny-control-full"
 evaluate() { # RUN PROTOCOL ARGS...
   local run="$1" protocol="$2"; shift 2
@@ -42,12 +39,14 @@ for protocol in average cross; do
 done
 # the full mapper's picture shows the Direct baseline's motions beside its own
 align "" --picture-baseline "$DIRECT"
-cp "$RUNS/tiny-align/overlay_average_test.png" docs/align_overlay.png
+cp "$RUNS/tiny-align/overlay_average_test.png" docs/results/align_overlay.png
 align -no-recon --without recon
 align -no-contrast --without contrast
 align -no-match --without match
-DOC="${DOC:-docs/table_a2_tiny.md}"
+DOC="${DOC:-docs/results/table_a2_tiny.md}"
 {
+  provenance "$(invocation)" "$CONFIG" "$(config_value "$CONFIG" evaluation replications 20) replications"
+  echo
   echo "# Table A2 on the embedded data, every column"
   echo
   echo "Written by \`scripts/table_a2.sh\`: the mapper's 2D encoders trained on the frozen tiny control run of \`scripts/main.sh\` with the whole \`L_align\` and without each term, and the Direct 2D-to-Motion baseline, all generating from the 2D views of the test cases (each case's evaluation camera, pitch U(15°, 30°), yaw U(30°, 45°)), scored with \`$RUNS/tiny-evaluator\` (mean ± 95 % CI over the config's replications). The 3D-conditioned generator is the reference row; the MLD without control, real motion and the VAE floor come from the first 2D report. 2D errors are in picture-plane metres."

@@ -3,7 +3,7 @@
 # from the test cases' 2D views without inference guidance, with first-order and with
 # second-order guidance (K = 4 per denoising step, the [guidance] section of configs/tiny.toml),
 # Average and Cross protocols, every column, scored with the tiny evaluator; writes
-# docs/table_a3_tiny.md (or $DOC) and docs/guidance_overlay.png. Resumable: finished reports
+# docs/results/table_a3_tiny.md (or $DOC) and docs/results/guidance_overlay.png. Resumable: finished reports
 # are kept.
 #   scripts/table_a3.sh [RUNS_DIR]
 # Environment:
@@ -17,6 +17,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS="${1:-runs}"
+SCRIPT_ARGS=("$@")
 REPS="${REPS:-2}"
 MAX_CASES="${MAX_CASES:-0}"
 source scripts/lib.sh
@@ -37,9 +38,11 @@ for protocol in average cross; do
     fi
   done
 done
-cp "$RUN/overlay_average_test_igsecond.png" docs/guidance_overlay.png
-DOC="${DOC:-docs/table_a3_tiny.md}"
+cp "$RUN/overlay_average_test_igsecond.png" docs/results/guidance_overlay.png
+DOC="${DOC:-docs/results/table_a3_tiny.md}"
 {
+  provenance "$(invocation REPS MAX_CASES)" "configs/tiny.toml" "$REPS replications"
+  echo
   echo "# Table A3 on the embedded data, every column"
   echo
   echo "Written by \`scripts/table_a3.sh\`: the tiny mapper of \`scripts/main.sh\` generating from the 2D views of the test cases (each case's evaluation camera), without inference guidance and with first- and second-order guidance at K = 4 (\`configs/tiny.toml [guidance]\`), scored with \`$RUNS/tiny-evaluator\` (mean ± 95 % CI over $REPS replications; the first $MAX_CASES cases of each protocol where MAX_CASES is set, 0 meaning all). 2D errors are in picture-plane metres. The paper's rows are its HumanML3D values (no CI)."

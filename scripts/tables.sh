@@ -6,8 +6,8 @@
 # baseline (train-lift on the tiny control run), the Direct 2D-to-Motion baseline (from
 # Table A2) and the mapper with second-order inference guidance (from Table A3), Average and
 # Cross protocols, every column, with the paper's values beside ours. Writes
-# docs/tables_tiny.md (or $DOC) with the time each stage took, and Table 1's own page,
-# docs/table_1_tiny.md.
+# docs/results/tables_tiny.md (or $DOC) with the time each stage took, and Table 1's own page,
+# docs/results/table_1_tiny.md; every page starts with its provenance (scripts/lib.sh).
 # Resumable: training resumes from the last checkpoint and finished reports are kept, so the
 # command can be stopped and started again; a stage that is already done takes seconds.
 #   scripts/tables.sh [DATA_DIR] [RUNS_DIR]
@@ -19,10 +19,11 @@
 #                   fresh copies of the mapper, retrieval, lift and Direct runs in RUNS/first-N/
 set -euo pipefail
 cd "$(dirname "$0")/.."
-DATA="${1:-data/mini-humanml3d}"
-RUNS="${2:-runs}"
 source scripts/lib.sh
-use_s2a
+table_script_args "$@"
+# this invocation, as its pages' provenance lines give it; the pages its stages write name it too
+TABLES_COMMAND="$(invocation CONTROL_STEPS MAX_CASES REPS)"
+export PROVENANCE_PARENT="$TABLES_COMMAND"
 STATE="$RUNS/tables_state.txt"
 mkdir -p "$RUNS"
 touch "$STATE"
@@ -90,29 +91,38 @@ retrieval() {
   done
 }
 stage "main job (scripts/main.sh)" main_job
-stage "Tables 2 and A1 (scripts/table2.sh)" env DOC=docs/table2_columns_tiny.md scripts/table2.sh "$DATA" "$RUNS"
+stage "Tables 2 and A1 (scripts/table2.sh)" env DOC=docs/results/table2_columns_tiny.md scripts/table2.sh "$DATA" "$RUNS"
 stage "Table A2 (scripts/table_a2.sh)" scripts/table_a2.sh "$DATA" "$RUNS"
 stage "Table A3 (scripts/table_a3.sh)" a3
 stage "Lift-and-Control (train-lift, evaluate)" lift
 stage "Motion Retrieval (train-tmr, train-retrieval, evaluate)" retrieval
 blending() {
   $S2A blending --align "$RUNS/tiny-align" --evaluator "$RUNS/tiny-evaluator" --out "$RUNS/table-a4" > /dev/null
-  cp "$RUNS/table-a4/table_a4.md" docs/table_a4_tiny.md
+  {
+    provenance "s2a blending --align $RUNS/tiny-align --evaluator $RUNS/tiny-evaluator --out $RUNS/table-a4" \
+      "the configs/tiny.toml runs" "no replications (one pass; 95 % bootstrap intervals over the cases)"
+    echo
+    cat "$RUNS/table-a4/table_a4.md"
+  } > docs/results/table_a4_tiny.md
 }
 stage "Table A4 (s2a blending)" blending
-table1_page() { # Table 1's own page, docs/table_1_tiny.md, from the report tables writes below
+table1_page() { # Table 1's own page, docs/results/table_1_tiny.md, from the report tables writes below
   local CASES="every test case of each protocol"
   (( MAX_CASES > 0 )) && CASES="the first $MAX_CASES cases of each protocol (all of a protocol with fewer)"
   {
+    PROVENANCE_PARENT="" provenance "$TABLES_COMMAND" configs/tiny.toml "${REPS:-2} replications (guided rows) / $(config_value configs/tiny.toml evaluation replications 20) (others)"
+    echo
     echo "# Table 1 on the embedded data, every column"
     echo
     echo "Written by \`s2a tables --table 1 $FIRST/tiny-retrieval $FIRST/tiny-lift $FIRST/tiny-control-direct $FIRST/tiny-align\` (the last stage of \`scripts/tables.sh\`): Motion Retrieval (the tiny TMR of \`train-tmr\` with the sketch query of \`train-retrieval\`, its 2D encoders started from the tiny mapper's; each case gets the nearest 40-frame window of the training split, among every fifth start and each segment's last window), Lift-and-Control (the tiny DSTformer lifter of \`configs/tiny.toml\` feeding the tiny 3D-conditioned generator of \`scripts/main.sh\`), Direct 2D-to-Motion (the same generator trained on the 2D views) and the tiny mapper with second-order inference guidance (\`configs/tiny.toml [guidance]\`: one L-BFGS per case, Table A3's row), all from the 2D views of the test cases (each case's evaluation camera), scored with \`$RUNS/tiny-evaluator\`: mean ± 95 % CI over the replications (${REPS:-2} for the guided rows, the config's for the others), $CASES. Retrieval is deterministic, so its columns that do not draw a real set or pairs have a CI of 0 over replications; that says nothing about the spread over cases. 2D errors are in picture-plane metres. The MLD without control and real motion come from the first report. The paper's rows are its HumanML3D values (no CI)."
     echo
     sed 's/^### /## /' "$FIRST/table_1.md"
-  } > docs/table_1_tiny.md
+  } > docs/results/table_1_tiny.md
 }
-DOC="${DOC:-docs/tables_tiny.md}"
+DOC="${DOC:-docs/results/tables_tiny.md}"
 {
+  PROVENANCE_PARENT="" provenance "$TABLES_COMMAND" configs/tiny.toml "${REPS:-2} replications (guided rows) / $(config_value configs/tiny.toml evaluation replications 20) (others)"
+  echo
   echo "# Every table on the embedded data"
   echo
   echo "Written by \`scripts/tables.sh\` on the tiny runs of \`scripts/main.sh\` (\`configs/tiny.toml\`), test split, scored with \`$RUNS/tiny-evaluator\`: mean ± 95 % CI over each evaluation's replications. Our numbers are on the procedural mini-HumanML3D, so they sit beside the paper's HumanML3D values for the ordering, not the values. 2D errors are in picture-plane metres, 3D errors in metres."
@@ -122,7 +132,7 @@ DOC="${DOC:-docs/tables_tiny.md}"
   $S2A tables --table 1 --out "$FIRST/table_1.md" "$FIRST/tiny-retrieval" "$FIRST/tiny-lift" "$FIRST/tiny-control-direct" "$FIRST/tiny-align" | sed 's/^### /## /'
   echo
   # each table's own page, its headings one level down
-  for page in docs/table2_columns_tiny.md docs/table_a2_tiny.md docs/table_a3_tiny.md docs/table_a4_tiny.md; do
+  for page in docs/results/table2_columns_tiny.md docs/results/table_a2_tiny.md docs/results/table_a3_tiny.md docs/results/table_a4_tiny.md; do
     sed 's/^#/##/' "$page"
     echo
   done

@@ -2,18 +2,19 @@
 //! stable interface.
 
 mod heap;
+mod serve;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use data_prep::cli::{DatasetArgs, EmbedArgs, PrepareArgs, SynthArgs};
-use experiments::evaluate::EvaluateArgs;
-use experiments::sample::SampleArgs;
-use experiments::stage::StageArgs;
-use experiments::tables::TablesArgs;
-use experiments::train_align::TrainAlignArgs;
-use experiments::train_control::TrainControlArgs;
-use experiments::train_lift::TrainLiftArgs;
-use experiments::train_mld::TrainMldArgs;
+use experiments::evaluate::evaluation::EvaluateArgs;
+use experiments::evaluate::sample::SampleArgs;
+use experiments::tables::command::TablesArgs;
+use experiments::train::align::TrainAlignArgs;
+use experiments::train::control::TrainControlArgs;
+use experiments::train::lift::TrainLiftArgs;
+use experiments::train::mld::TrainMldArgs;
+use experiments::train::stage::StageArgs;
 
 #[derive(Parser)]
 #[command(
@@ -57,31 +58,31 @@ enum Command {
     TrainTmr(StageArgs),
     /// Train the Motion Retrieval baseline: a train-tmr run's TMR (--tmr RUN) with a text
     /// and 2D-sketch query whose 2D encoders start from a train-align run's (--align RUN).
-    TrainRetrieval(experiments::train_retrieval::TrainRetrievalArgs),
+    TrainRetrieval(experiments::train::retrieval::TrainRetrievalArgs),
     /// TMR-style keypose selection: the best-scoring window of every (segment, caption)
     /// against "a person [word]" with a train-tmr run (--tmr RUN), written as a keypose table.
-    SelectKeyposes(experiments::select_keyposes::SelectKeyposesArgs),
-    /// Animate a storyboard (docs/storyboard.md): one clip per frame from its sketch through
+    SelectKeyposes(experiments::evaluate::select_keyposes::SelectKeyposesArgs),
+    /// Animate a storyboard (docs/animation.md): one clip per frame from its sketch through
     /// the align run's mapper, blended at the junctions, exported as npy, BVH, GIF and JSON.
     Animate(experiments::animate::AnimateArgs),
     /// Table A4: blending methods (SQUAD, linear, DoubleTake-style, ours) filling the middle
     /// of held-out synth composites, scored by FID, AUJ and PJ against the ground truth.
-    Blending(experiments::blending::BlendingArgs),
+    Blending(experiments::tables::a4::BlendingArgs),
     /// The storyboard editor in the browser: a local page and API over `animate`.
-    Serve(editor::ServeArgs),
+    Serve(serve::ServeArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
     /// Where a train-mld run's motion goes: joint speed, realism and recognition of the real
     /// windows, the VAE's reconstructions, one-step x0 and DDIM samples over guidance scales
     /// and step counts (JSON, Markdown, two PNGs in the run).
-    Diagnose(experiments::diagnose::DiagnoseArgs),
+    Diagnose(experiments::evaluate::diagnose::DiagnoseArgs),
     /// Every column of the paper's tables for a train-control run (3D conditions) or a
     /// train-align run (2D conditions through its mapper), against the MLD without control.
     Evaluate(EvaluateArgs),
     /// Any metric of the paper's tables on .npy files (one JSON object), and evaluator
     /// embeddings.
-    Metrics(experiments::metrics::MetricsArgs),
+    Metrics(experiments::evaluate::metrics::MetricsArgs),
     /// The Table 2 shape (Markdown) from evaluated train-control runs.
     Tables(TablesArgs),
     /// Run benchmarks; prints one JSON object per line.
@@ -99,18 +100,18 @@ fn main() -> Result<()> {
         Command::Prepare(args) => args.run(),
         Command::Dataset(args) => args.run(),
         Command::Embed(args) => args.run(),
-        Command::TrainVae(args) => experiments::train_vae::run(&args),
-        Command::TrainMld(args) => experiments::train_mld::run(&args),
-        Command::TrainControl(args) => experiments::train_control::run(&args),
-        Command::TrainAlign(args) => experiments::train_align::run(&args),
-        Command::TrainLift(args) => experiments::train_lift::run(&args),
-        Command::TrainEvaluator(args) => experiments::train_evaluator::run(&args),
-        Command::TrainTmr(args) => experiments::train_tmr::run(&args),
-        Command::TrainRetrieval(args) => experiments::train_retrieval::run(&args),
+        Command::TrainVae(args) => experiments::train::vae::run(&args),
+        Command::TrainMld(args) => experiments::train::mld::run(&args),
+        Command::TrainControl(args) => experiments::train::control::run(&args),
+        Command::TrainAlign(args) => experiments::train::align::run(&args),
+        Command::TrainLift(args) => experiments::train::lift::run(&args),
+        Command::TrainEvaluator(args) => experiments::train::evaluator::run(&args),
+        Command::TrainTmr(args) => experiments::train::tmr::run(&args),
+        Command::TrainRetrieval(args) => experiments::train::retrieval::run(&args),
         Command::SelectKeyposes(args) => args.run(),
         Command::Animate(args) => args.run(),
         Command::Blending(args) => args.run(),
-        Command::Serve(args) => editor::serve(&args),
+        Command::Serve(args) => serve::serve(&args),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),
         Command::Evaluate(args) => args.run(),

@@ -233,23 +233,13 @@ fn synth_then_prepare_produces_a_training_ready_dataset() {
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[conditions]\nwindow = 1\n").unwrap();
     let out = s2a(&["dataset", root_s, "--config", bad.to_str().unwrap()]);
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("bad.toml") && stderr.contains("conditions.window"),
-        "{stderr}"
-    );
+    assert_fails_with(out, &["bad.toml", "conditions.window"]);
 }
 
 #[test]
 fn prepare_on_a_missing_root_fails_with_the_path() {
     let out = s2a(&["prepare", "/nonexistent/dataset"]);
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("/nonexistent/dataset/joints") && stderr.contains("missing folder"),
-        "{stderr}"
-    );
+    assert_fails_with(out, &["/nonexistent/dataset/joints", "missing folder"]);
 }
 
 #[test]
@@ -264,12 +254,7 @@ fn bench_prints_one_json_object_per_line() {
             && lines[0].ends_with("\"unit\":\"us\"}")
     );
     let bad = s2a(&["bench", "nope"]);
-    assert!(!bad.status.success());
-    let stderr = String::from_utf8_lossy(&bad.stderr);
-    assert!(
-        stderr.contains("process_file") && stderr.contains("recover_from_ric"),
-        "{stderr}"
-    );
+    assert_fails_with(bad, &["process_file", "recover_from_ric"]);
 }
 
 #[test]
@@ -313,8 +298,7 @@ fn embed_writes_rows_in_input_order() {
         "/nonexistent/model",
         "x",
     ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("fetch_models.sh"));
+    assert_fails_with(out, &["fetch_models.sh"]);
 }
 
 /// `s2a evaluate --run RUN` on the first 8 cases without pictures, then `extra`.
@@ -332,10 +316,23 @@ fn evaluate_eight(run: &str, extra: &[&str]) -> std::process::Output {
     s2a(&a)
 }
 
-/// The stderr of a command that must have failed.
-fn failure(out: std::process::Output) -> String {
-    assert!(!out.status.success());
-    String::from_utf8_lossy(&out.stderr).to_string()
+/// Fails unless `out` (a finished `s2a` command) exited non-zero with every one of `expected`
+/// in its stderr; returns that stderr for any further check.
+fn assert_fails_with(out: std::process::Output, expected: &[&str]) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        !out.status.success(),
+        "succeeded where it should fail with {expected:?}\nstdout:\n{}\nstderr:\n{stderr}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    for part in expected {
+        assert!(
+            stderr.contains(part),
+            "{part:?} missing from the stderr ({}):\n{stderr}",
+            out.status
+        );
+    }
+    stderr
 }
 
 /// Fails unless `text` holds every one of `parts`.
@@ -806,12 +803,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     )
     .unwrap();
     let out = train_vae(&[]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("val_evry") && err.contains("micro.toml"),
-        "{err}"
-    );
+    assert_fails_with(out, &["val_evry", "micro.toml"]);
 }
 
 /// The mapper on the micro control run `control` (its 3D report `eval`, written before):
@@ -915,8 +907,7 @@ fn mapper_from_2d(
         "--conditions",
         "2d",
     ]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("train-align"));
+    assert_fails_with(out, &["train-align"]);
     // the Direct 2D-to-Motion baseline: the same generator trained on the 2D views
     let direct = dir.join("runs/direct");
     let out = s2a(&[
@@ -953,31 +944,27 @@ fn mapper_from_2d(
         ) >= 0.0
     );
     // bad input: an align run pointed at an MLD run, at the Direct run, or with other widths
-    let e = failure(train_align(&dir.join("runs/bad1"), mld, cfg));
-    assert!(
-        e.contains("expects a train-control run") && e.contains("train-mld run"),
-        "{e}"
+    assert_fails_with(
+        train_align(&dir.join("runs/bad1"), mld, cfg),
+        &["expects a train-control run", "train-mld run"],
     );
-    let e = failure(train_align(
-        &dir.join("runs/bad2"),
-        direct.to_str().unwrap(),
-        cfg,
-    ));
-    assert!(e.contains("2D conditions"), "{e}");
+    assert_fails_with(
+        train_align(&dir.join("runs/bad2"), direct.to_str().unwrap(), cfg),
+        &["2D conditions"],
+    );
     let (wide, _) = micro_config(dir, "wide.toml", |m| {
         m.replace(
             "[control.trajectory_encoder]\nmax_positions = 24",
             "[control.trajectory_encoder]\nmax_positions = 28",
         )
     });
-    let e = failure(train_align(
-        &dir.join("runs/bad3"),
-        control.to_str().unwrap(),
-        wide.to_str().unwrap(),
-    ));
-    assert!(
-        e.contains("control.trajectory_encoder") && e.contains("differs"),
-        "{e}"
+    assert_fails_with(
+        train_align(
+            &dir.join("runs/bad3"),
+            control.to_str().unwrap(),
+            wide.to_str().unwrap(),
+        ),
+        &["control.trajectory_encoder", "differs"],
     );
     align
 }
@@ -1028,24 +1015,23 @@ fn motion_retrieval(
         assert!(text.contains("\"conditions\": \"2d\""), "{text}");
     }
     // bad input: guidance on retrieval, the runs swapped
-    let e = failure(evaluate_eight(
-        run.to_str().unwrap(),
-        &["--inference-guidance", "second"],
-    ));
-    assert!(e.contains("samples nothing"), "{e}");
+    assert_fails_with(
+        evaluate_eight(run.to_str().unwrap(), &["--inference-guidance", "second"]),
+        &["samples nothing"],
+    );
     let swapped = ["--tmr", align_s, "--align", tmr_s];
-    let e = failure(stage(
-        "train-retrieval",
-        &dir.join("runs/bad_ret"),
-        &swapped,
-    ));
-    assert!(e.contains("not a train-align run"), "{e}");
-    let e = failure(stage(
-        "train-retrieval",
-        &dir.join("runs/bad_ret2"),
-        &["--tmr", align_s, "--align", align_s],
-    ));
-    assert!(e.contains("not a train-tmr run"), "{e}");
+    assert_fails_with(
+        stage("train-retrieval", &dir.join("runs/bad_ret"), &swapped),
+        &["not a train-align run"],
+    );
+    assert_fails_with(
+        stage(
+            "train-retrieval",
+            &dir.join("runs/bad_ret2"),
+            &["--tmr", align_s, "--align", align_s],
+        ),
+        &["not a train-tmr run"],
+    );
     run
 }
 
@@ -1153,19 +1139,23 @@ fn lift_and_control(
         ],
     );
     // bad input: a lifter for the Direct run, Table 1 with a 3D run, guidance on lifted input
-    let e = failure(train_lift(&dir.join("runs/bad_lift"), direct));
-    assert!(e.contains("2D conditions"), "{e}");
-    let e = failure(s2a(&[
+    assert_fails_with(
+        train_lift(&dir.join("runs/bad_lift"), direct),
+        &["2D conditions"],
+    );
+    let out = s2a(&[
         "tables",
         "--table",
         "1",
         "--out",
         table.to_str().unwrap(),
         control.to_str().unwrap(),
-    ]));
-    assert!(e.contains("3D conditions"), "{e}");
-    let e = failure(evaluate("average", &["--inference-guidance", "second"]));
-    assert!(e.contains("lifted"), "{e}");
+    ]);
+    assert_fails_with(out, &["3D conditions"]);
+    assert_fails_with(
+        evaluate("average", &["--inference-guidance", "second"]),
+        &["lifted"],
+    );
 }
 
 /// Inference guidance on the micro mapper `align` (its control run `control`): Table A3's
@@ -1221,15 +1211,21 @@ fn inference_guidance(dir: &std::path::Path, align: &std::path::Path, control: &
             "Cross:",
         ],
     );
-    let e = failure(evaluate(
-        control.to_str().unwrap(),
-        &["--inference-guidance", "second"],
-    ));
-    assert!(e.contains("3D conditions"), "{e}");
-    let e = failure(evaluate(run, &["--guidance-iterations", "0"]));
-    assert!(e.contains("guidance.iterations 0"), "{e}");
-    let e = failure(evaluate(run, &["--guidance-strength=-1"]));
-    assert!(e.contains("guidance.strength"), "{e}");
+    assert_fails_with(
+        evaluate(
+            control.to_str().unwrap(),
+            &["--inference-guidance", "second"],
+        ),
+        &["3D conditions"],
+    );
+    assert_fails_with(
+        evaluate(run, &["--guidance-iterations", "0"]),
+        &["guidance.iterations 0"],
+    );
+    assert_fails_with(
+        evaluate(run, &["--guidance-strength=-1"]),
+        &["guidance.strength"],
+    );
 }
 
 /// Runs a training stage of `s2a` with `args`, then the same stage interrupted after `stop`
@@ -1417,10 +1413,7 @@ fn train_tmr_resumes_exactly_and_reports_retrieval_beside_chance() {
         "--run",
         dir.path().join("runs/bad").to_str().unwrap(),
     ]);
-    assert_contains_all(
-        &failure(out),
-        &["bad.toml", "tmr_loss.temperature 0", "τ > 0"],
-    );
+    assert_fails_with(out, &["bad.toml", "tmr_loss.temperature 0", "τ > 0"]);
     select_keyposes(dir.path(), &root, &run);
 }
 
@@ -1476,12 +1469,11 @@ fn select_keyposes(dir: &std::path::Path, root: &std::path::Path, tmr: &std::pat
     let whole = std::fs::read_to_string(&out).unwrap();
     let partial: String = whole.lines().take(4).map(|l| format!("{l}\n")).collect();
     std::fs::write(dir.join("selected.csv.partial"), partial).unwrap();
-    let refused = failure(select(&[]));
-    assert_contains_all(&refused, &["selected.csv", "--force"]);
+    assert_fails_with(select(&[]), &["selected.csv", "--force"]);
     assert_ok(&select(&["--force"]));
     assert_eq!(std::fs::read_to_string(&out).unwrap(), whole);
     assert!(!dir.join("selected.csv.partial").exists());
-    let long = failure(s2a(&[
+    let long = s2a(&[
         "select-keyposes",
         root.to_str().unwrap(),
         "--tmr",
@@ -1490,17 +1482,17 @@ fn select_keyposes(dir: &std::path::Path, root: &std::path::Path, tmr: &std::pat
         "100000",
         "--out",
         dir.join("long.csv").to_str().unwrap(),
-    ]));
-    assert_contains_all(&long, &["shorter than the 100000-frame window"]);
-    let missing = failure(s2a(&[
+    ]);
+    assert_fails_with(long, &["shorter than the 100000-frame window"]);
+    let missing = s2a(&[
         "select-keyposes",
         root.to_str().unwrap(),
         "--tmr",
         dir.join("nowhere").to_str().unwrap(),
         "--out",
         dir.join("nowhere.csv").to_str().unwrap(),
-    ]));
-    assert_contains_all(&missing, &["nowhere", "not a train-tmr run"]);
+    ]);
+    assert_fails_with(missing, &["nowhere", "not a train-tmr run"]);
 }
 
 #[test]
@@ -1544,12 +1536,7 @@ fn a_locked_run_refuses_a_second_process_and_a_killed_holder_frees_it() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     let second = s2a(&args(&["--resume"]));
-    assert!(!second.status.success());
-    let stderr = String::from_utf8_lossy(&second.stderr);
-    assert!(
-        stderr.contains(&format!("in use by process {pid}")),
-        "{stderr}"
-    );
+    assert_fails_with(second, &[&format!("in use by process {pid}")]);
     holder.kill().unwrap(); // SIGKILL: the lock file stays behind with the dead pid
     holder.wait().unwrap();
     assert_eq!(std::fs::read_to_string(&lock).unwrap().trim(), pid);
@@ -1606,6 +1593,34 @@ fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
     };
     let run = animate(&board, &out, &[]);
     assert_ok(&run);
+    // runs record absolute paths (the text encoder, the data, the linked runs), so the same
+    // command from another folder animates the same clips
+    let elsewhere = dir.join("animation_elsewhere");
+    let moved = command(&[
+        "animate",
+        board.to_str().unwrap(),
+        "--align",
+        align.to_str().unwrap(),
+        "--out",
+        elsewhere.to_str().unwrap(),
+        "--transition",
+        "8",
+    ])
+    .current_dir(dir)
+    .output()
+    .unwrap();
+    assert_ok(&moved);
+    for name in [
+        "animation.features.npy",
+        "animation.joints.npy",
+        "animation.bvh",
+    ] {
+        assert!(
+            std::fs::read(out.join(name)).unwrap() == std::fs::read(elsewhere.join(name)).unwrap(),
+            "{name} differs when animated from {}",
+            dir.display()
+        );
+    }
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(
         stderr.contains(
@@ -1729,12 +1744,14 @@ fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
     );
     assert_ne!(after[0..16], features[0..16], "clip 0 regenerated");
     // the control run given beside the align run must be its own
-    let e = failure(animate(
-        &board,
-        &dir.join("other"),
-        &["--control", align.to_str().unwrap()],
-    ));
-    assert!(e.contains("is not the control run of --align"), "{e}");
+    assert_fails_with(
+        animate(
+            &board,
+            &dir.join("other"),
+            &["--control", align.to_str().unwrap()],
+        ),
+        &["is not the control run of --align"],
+    );
     // bad storyboards: named by frame and field, and no output folder appears
     let bad = |edit: &dyn Fn(&mut serde_json::Value), parts: &[&str]| {
         let mut b = micro_storyboard();
@@ -1742,8 +1759,7 @@ fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
         let file = dir.join("bad.json");
         std::fs::write(&file, b.to_string()).unwrap();
         let target = dir.join("bad_animation");
-        let e = failure(animate(&file, &target, &[]));
-        assert_contains_all(&e, parts);
+        assert_fails_with(animate(&file, &target, &[]), parts);
         assert!(!target.exists(), "nothing written for {parts:?}");
     };
     bad(
@@ -1779,8 +1795,10 @@ fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
     );
     let broken = dir.join("broken.json");
     std::fs::write(&broken, "{\"frames\": [\n  {\"action\": NaN}]}").unwrap();
-    let e = failure(animate(&broken, &dir.join("bad_animation"), &[]));
-    assert!(e.contains("broken.json:2:"), "{e}");
+    assert_fails_with(
+        animate(&broken, &dir.join("bad_animation"), &[]),
+        &["broken.json:2:"],
+    );
 }
 
 /// `s2a blending` on the micro runs: Table A4's five rows on held-out composites, finite, the
@@ -1832,10 +1850,8 @@ fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &st
         rows[2]["pj"]["value"].as_f64().unwrap() < 1e-3,
         "a linear blend has no jerk inside the gap"
     );
-    let e = failure(run("30", "8"));
-    assert!(e.contains("longer than the VAE's"), "{e}");
-    let e = failure(run("10", "2"));
-    assert!(e.contains("--gap 2"), "{e}");
+    assert_fails_with(run("30", "8"), &["longer than the VAE's"]);
+    assert_fails_with(run("10", "2"), &["--gap 2"]);
 }
 
 /// `s2a serve` on the micro mapper `align`: the page, the words, a storyboard animated end to
@@ -1993,7 +2009,7 @@ fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
 
 /// The README's editor screenshot against a server already running (`S2A_EDITOR_URL`, e.g.
 /// `s2a serve --align runs/tiny-align`), written to `S2A_EDITOR_PNG` (default
-/// `docs/editor.png`): `S2A_EDITOR_URL=http://127.0.0.1:8080/ cargo test --test cli
+/// `docs/results/editor.png`): `S2A_EDITOR_URL=http://127.0.0.1:8080/ cargo test --test cli
 /// editor_screenshot -- --ignored --nocapture`.
 #[test]
 #[ignore = "needs a running s2a serve (S2A_EDITOR_URL)"]
@@ -2002,7 +2018,7 @@ fn editor_screenshot() {
         eprintln!("SKIPPED: set S2A_EDITOR_URL to a running s2a serve");
         return;
     };
-    let png = std::env::var("S2A_EDITOR_PNG").unwrap_or_else(|_| "docs/editor.png".into());
+    let png = std::env::var("S2A_EDITOR_PNG").unwrap_or_else(|_| "docs/results/editor.png".into());
     let Some(b) = browser::Browser::start() else {
         return;
     };
@@ -2110,11 +2126,7 @@ fn split_batches_repeat_to_the_bit() {
         "--control",
         control.to_str().unwrap(),
     ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("trains its batches whole"),
-        "{err}"
-    );
+    assert_fails_with(out, &["trains its batches whole"]);
 }
 
 /// Weights with their paths and the logged losses of a training run.
@@ -2207,7 +2219,7 @@ fn train_vae_in_two_shards_gives_the_weights_of_one() {
         a.extend_from_slice(devices);
         assert_ok(&s2a(&a));
         let device = model::Backend::Flex.device();
-        let vae = experiments::artifacts::VaeRun::load(&run, &device).unwrap();
+        let vae = experiments::shared::artifacts::VaeRun::load(&run, &device).unwrap();
         (parameters(&vae.vae), logged_losses(&run))
     };
     let one = train("one", &[]);
@@ -2253,7 +2265,7 @@ fn train_mld_on_two_devices_gives_the_weights_of_one() {
         if !out.status.success() {
             return Err(String::from_utf8_lossy(&out.stderr).to_string());
         }
-        let weights = experiments::artifacts::MldRun::load(&run, &[]).unwrap();
+        let weights = experiments::shared::artifacts::MldRun::load(&run, &[]).unwrap();
         Ok((parameters(&weights.denoiser), logged_losses(&run)))
     };
     let one = train("one", &[]).unwrap();
@@ -2286,10 +2298,5 @@ fn train_mld_on_two_devices_gives_the_weights_of_one() {
         "--devices",
         "flex:1",
     ]);
-    assert!(!bad.status.success());
-    let err = String::from_utf8_lossy(&bad.stderr);
-    assert!(
-        err.contains("flex:1") && err.contains("takes no index"),
-        "{err}"
-    );
+    assert_fails_with(bad, &["flex:1", "takes no index"]);
 }

@@ -100,7 +100,7 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let toml = std::fs::read(repo.join("configs/micro.toml")).unwrap();
     never_panics(&d.join("config.toml"), &toml, cases(), |f| {
-        let _ = experiments::config::ExperimentConfig::read(f);
+        let _ = experiments::shared::config::ExperimentConfig::read(f);
     });
     let board = std::fs::read(repo.join("examples/storyboards/kick_punch.json")).unwrap();
     // what parses must also become conditions without a panic
@@ -117,10 +117,11 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
   "seed": 1
 }"#;
     never_panics(&d.join("state.json"), state, cases(), |f| {
-        let _ = experiments::train::CheckpointState::read(f);
+        let _ = experiments::train::checkpoint::CheckpointState::read(f);
     });
     std::fs::write(d.join("state.json"), state).unwrap();
-    let read = experiments::train::CheckpointState::read(&d.join("state.json")).unwrap();
+    let read =
+        experiments::train::checkpoint::CheckpointState::read(&d.join("state.json")).unwrap();
     assert_eq!(
         (read.step, read.seed),
         (100, 1),

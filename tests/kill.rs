@@ -157,9 +157,9 @@ fn every_stage_killed_at_random_moments_or_in_validation_resumes_to_the_same_byt
 }
 
 /// The `[train_*]` section micro.toml gives the stage `name` (`train-vae`, …).
-fn micro_training(name: &str) -> experiments::config::TrainConfig {
-    let c =
-        experiments::config::ExperimentConfig::read(&repo().join("configs/micro.toml")).unwrap();
+fn micro_training(name: &str) -> experiments::shared::config::TrainConfig {
+    let c = experiments::shared::config::ExperimentConfig::read(&repo().join("configs/micro.toml"))
+        .unwrap();
     match name {
         "train-vae" => c.train_vae,
         "train-mld" => c.train_mld,

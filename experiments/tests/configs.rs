@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use experiments::config::ExperimentConfig;
+use experiments::shared::config::ExperimentConfig;
 use model::{BranchDepth, NormPlacement, TransformerShape};
 
 fn configs() -> PathBuf {

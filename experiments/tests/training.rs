@@ -9,10 +9,16 @@ use anyhow::Result;
 use burn::prelude::*;
 use data::{MotionDataset, ReaderConfig};
 use data_prep::{PrepareOptions, SynthOptions, prepare, synth};
-use experiments::config::{DataSection, TrainConfig};
-use experiments::motions::MotionSampler;
-use experiments::train::{Objective, RunDir, StepLoss, Trainer, clip_global_norm, learning_rate};
-use experiments::train_vae::VaeObjective;
+use experiments::shared::config::{DataSection, TrainConfig};
+use experiments::shared::motions::MotionSampler;
+use experiments::train::vae::VaeObjective;
+use experiments::train::{
+    clip::clip_global_norm,
+    objective::{Objective, StepLoss},
+    run_dir::RunDir,
+    schedule::learning_rate,
+    trainer::Trainer,
+};
 use model::{
     FeatureNorm, MotionVae, MotionVaeConfig, NormPlacement, TransformerShape, VaeLossConfig,
 };
@@ -142,7 +148,10 @@ impl Setup {
         &self,
         name: &str,
         trainer: Trainer,
-    ) -> (Result<experiments::train::TrainOutcome<MotionVae>>, RunDir) {
+    ) -> (
+        Result<experiments::train::trainer::TrainOutcome<MotionVae>>,
+        RunDir,
+    ) {
         self.dev.seed(5);
         let run = RunDir::create(&self.runs.path().join(name)).unwrap();
         let out = trainer.run(&self.obj, vae_config().init(&self.ad), &run, "vae");
@@ -154,7 +163,7 @@ impl Setup {
         &self,
         run: &RunDir,
         steps: usize,
-    ) -> Result<experiments::train::TrainOutcome<MotionVae>> {
+    ) -> Result<experiments::train::trainer::TrainOutcome<MotionVae>> {
         self.dev.seed(12345);
         let mut t = trainer(steps, &self.ad);
         t.resume = true;
@@ -179,7 +188,8 @@ fn resume_after_n_steps_equals_an_uninterrupted_run_bit_for_bit() {
     let rest = s.resume(&split, 8).unwrap();
     assert_eq!(rest.steps, 8);
 
-    let losses = |t: &experiments::train::Table| t.rows.iter().map(|r| r[2]).collect::<Vec<_>>();
+    let losses =
+        |t: &experiments::train::table::Table| t.rows.iter().map(|r| r[2]).collect::<Vec<_>>();
     assert_eq!(
         losses(&full.metrics),
         losses(&rest.metrics),
@@ -292,7 +302,7 @@ fn schedule_warms_up_then_decays_to_zero_and_clipping_uses_the_global_norm() {
     assert!((learning_rate(&c, 60) - 5e-4).abs() < 1e-9);
     assert!(learning_rate(&c, 109) < 1e-6);
     let constant = TrainConfig {
-        decay: experiments::config::LrDecay::Constant,
+        decay: experiments::shared::config::LrDecay::Constant,
         ..c.clone()
     };
     assert!(
@@ -411,8 +421,8 @@ fn the_same_seed_writes_the_same_checkpoint_bytes() {
 /// link to it) is the same folder, and a changed section is refused by name.
 #[test]
 fn a_resumed_stage_accepts_the_same_data_by_another_path_and_names_a_changed_section() {
-    use experiments::config::StageKind;
-    use experiments::stage::{Stage, StageArgs};
+    use experiments::shared::config::StageKind;
+    use experiments::train::stage::{Stage, StageArgs};
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     std::fs::create_dir(&data).unwrap();

@@ -1,4 +1,4 @@
-//! The storyboard format (`docs/storyboard.md`, `docs/storyboard.schema.json`): a JSON list of
+//! The storyboard format (`docs/animation.md`, `docs/storyboard.schema.json`): a JSON list of
 //! sketched frames, each becoming one clip of the animation.
 //!
 //! A frame holds its action (an action word or free text), the canvas size, a 2D keypose as

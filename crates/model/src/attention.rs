@@ -11,8 +11,8 @@ use burn::module::Module;
 use burn::nn::{Dropout, DropoutConfig, Linear, LinearConfig};
 use burn::prelude::*;
 
+use crate::init::xavier;
 use crate::kernels;
-use crate::skip::xavier;
 
 /// Score given to masked keys before the softmax (burn-nn's `min_float`).
 const MASKED: f32 = -1.0e4;

@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::denoiser::Denoiser;
 use crate::encoders::{ConditionEncoder, ConditionEncoderConfig};
+use crate::init::xavier;
 use crate::kernels;
-use crate::skip::xavier;
 
 /// Which generator of the paper's Table 2 (and Table A1) is built (`--variant`, with the
 /// config's spelling).

@@ -9,8 +9,9 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::init::xavier;
 use crate::kernels;
-use crate::skip::{SkipOutput, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
+use crate::skip::{SkipOutput, SkipTransformer, SkipTransformerConfig, TransformerShape};
 
 /// How the action-word embedding enters the token sequence.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -103,8 +103,8 @@ impl Backend {
 
 /// A device named on the command line: a backend name (see [`Backend::from_name`]) with an
 /// optional `:index` for GPUs: `cuda:1`, or `wgpu:0` for the first discrete GPU. CPU backends
-/// take no index: `flex,flex` names the one CPU twice (two shards computed one after the
-/// other, which is what the data-parallel equivalence test runs).
+/// take no index: `flex,flex` names the one CPU twice (two shards computed at once, each on
+/// its share of the cores, which is what the data-parallel equivalence test runs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DeviceSpec {
     /// The backend.

@@ -308,8 +308,8 @@ impl DiffusionConfig {
     }
 
     /// The text scale of the sampler: `guidance` inside `guidance_interval`.
-    pub fn text_scale(&self) -> crate::sampling::TextScale {
-        crate::sampling::TextScale {
+    pub fn text_scale(&self) -> TextScale {
+        TextScale {
             w: self.guidance,
             interval: self.guidance_interval,
         }
@@ -363,6 +363,34 @@ impl DiffusionConfig {
             self.steps_offset,
             self.eta,
         )
+    }
+}
+
+/// The text scale of classifier-free guidance at each timestep: `w` inside `interval`
+/// (inclusive timesteps `[lo, hi]`, everywhere when `None`) and 1 outside it, which is guidance
+/// in a limited interval (Kynkäänniemi et al., NeurIPS 2024).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TextScale {
+    /// `w` (1: no guidance).
+    pub w: f64,
+    /// Timesteps `[lo, hi]` where `w` applies.
+    pub interval: Option<[usize; 2]>,
+}
+
+impl TextScale {
+    /// The scale at timestep `t`.
+    pub fn at(&self, t: usize) -> f64 {
+        match self.interval {
+            Some([lo, hi]) if t < lo || t > hi => 1.0,
+            _ => self.w,
+        }
+    }
+}
+
+impl From<f64> for TextScale {
+    /// `w` at every timestep.
+    fn from(w: f64) -> Self {
+        Self { w, interval: None }
     }
 }
 
@@ -549,6 +577,31 @@ impl NoiseSchedule {
         let c0 = a_prev.sqrt() * beta / (1.0 - a_t);
         let ct = (1.0 - beta).sqrt() * (1.0 - a_prev) / (1.0 - a_t);
         x0.mul_scalar(c0) + z_t.mul_scalar(ct)
+    }
+}
+
+/// A motion's latent noised for training: `z₀`, `z_t` and the noise `[B, k, d]`, and the
+/// timesteps as a tensor `[B]`.
+#[derive(Debug, Clone)]
+pub struct Noised {
+    /// The clean latent.
+    pub z0: Tensor<3>,
+    /// `√ᾱ_t z₀ + √(1−ᾱ_t) ε`.
+    pub z_t: Tensor<3>,
+    /// `ε`.
+    pub noise: Tensor<3>,
+    /// `t` per sample.
+    pub timesteps: Tensor<1>,
+    /// The same timesteps as indices.
+    pub steps: Vec<usize>,
+}
+
+impl Noised {
+    /// `L_recon`: the schedule's training loss of the network's `out` `[B, k, d]` (the MSE
+    /// against ε, z₀ under `prediction = "sample"` or v under `"velocity"`, SNR-weighted
+    /// under `snr_clamp`) → `[1]`.
+    pub fn recon(&self, schedule: &NoiseSchedule, out: Tensor<3>) -> Tensor<1> {
+        schedule.training_loss(out, self.z0.clone(), self.noise.clone(), &self.steps)
     }
 }
 

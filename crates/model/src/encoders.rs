@@ -11,8 +11,9 @@ use motion::skeleton::JOINTS;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::init::xavier;
 use crate::kernels;
-use crate::skip::{Block, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
+use crate::skip::{Block, SkipTransformer, SkipTransformerConfig, TransformerShape};
 
 /// Architecture of a [`ConditionEncoder`] (`[trajectory_encoder]`, `[keypose_encoder]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

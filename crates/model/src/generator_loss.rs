@@ -5,7 +5,7 @@
 use burn::prelude::*;
 
 use crate::control::{Conditions, ControlledDenoiser};
-use crate::diffusion::{LatentMap, NoiseSchedule};
+use crate::diffusion::{LatentMap, NoiseSchedule, Noised};
 use crate::losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, masked_pose_loss,
     masked_position_loss,
@@ -63,31 +63,6 @@ pub struct GeneratorBatch {
     /// The standard-normal draw `[B, k, d]` of the posterior sample under
     /// `train_latent = "sample"` (the VAE's device); `None`: drawn from the device generator.
     pub posterior_noise: Option<Tensor<3>>,
-}
-
-/// A motion's latent noised for training: `z₀`, `z_t` and the noise `[B, k, d]`, and the
-/// timesteps as a tensor `[B]`.
-#[derive(Debug, Clone)]
-pub struct Noised {
-    /// The clean latent.
-    pub z0: Tensor<3>,
-    /// `√ᾱ_t z₀ + √(1−ᾱ_t) ε`.
-    pub z_t: Tensor<3>,
-    /// `ε`.
-    pub noise: Tensor<3>,
-    /// `t` per sample.
-    pub timesteps: Tensor<1>,
-    /// The same timesteps as indices.
-    pub steps: Vec<usize>,
-}
-
-impl Noised {
-    /// `L_recon`: the schedule's training loss of the network's `out` `[B, k, d]` (the MSE
-    /// against ε, z₀ under `prediction = "sample"` or v under `"velocity"`, SNR-weighted
-    /// under `snr_clamp`) → `[1]`.
-    pub fn recon(&self, schedule: &NoiseSchedule, out: Tensor<3>) -> Tensor<1> {
-        schedule.training_loss(out, self.z0.clone(), self.noise.clone(), &self.steps)
-    }
 }
 
 /// `L_gen` with the frozen VAE.

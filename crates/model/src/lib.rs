@@ -5,9 +5,11 @@
 //! - [`attention`]: multi-head attention and the feed-forward network on those kernels;
 //! - [`kernels`]: fused GELU, dropout and softmax (a backend extension; Flex kernels);
 //! - [`skip`]: the skip-transformer stack shared by every network;
+//! - `init`: the Xavier initialisation every network's matrices start from;
 //! - [`vae`]: the motion VAE (`[B, T, 263]` ↔ latent `[B, k, d]`);
 //! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
-//! - [`diffusion`]: noise schedule, DDPM targets and posterior, the DDIM step and its inverse;
+//! - [`diffusion`]: noise schedule, DDPM targets and posterior, the DDIM step and its inverse,
+//!   the text scale of classifier-free guidance per timestep, a latent noised for training;
 //! - [`sampling`]: the one guided DDIM sampler (classifier-free guidance, ε hooks, inversion);
 //! - [`inference_guidance`]: first- and second-order (L-BFGS) guidance of ε towards a 2D
 //!   trajectory through the decoder and the camera;
@@ -30,6 +32,7 @@ pub mod encoders;
 pub mod error;
 pub mod generator_loss;
 pub mod inference_guidance;
+mod init;
 pub mod kernels;
 pub mod lifter;
 pub mod losses;
@@ -49,8 +52,8 @@ pub use control::{
 pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
 pub use device::Backend;
 pub use diffusion::{
-    Ddim, DdimStep, DiffusionConfig, LatentMap, LatentNorm, LatentStats, NoiseSchedule, Prediction,
-    TrainLatent,
+    Ddim, DdimStep, DiffusionConfig, LatentMap, LatentNorm, LatentStats, NoiseSchedule, Noised,
+    Prediction, TextScale, TrainLatent,
 };
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
@@ -65,7 +68,7 @@ pub use losses::{
 };
 pub use mapper::{AlignLossConfig, AlignmentScores, Mapper, MapperConfig, MapperInit};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
-pub use sampling::{ConditionGuidance, Guidance, GuidedEps, TextScale};
+pub use sampling::{ConditionGuidance, Guidance, GuidedEps};
 pub use skip::{
     NormPlacement, PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape,
 };

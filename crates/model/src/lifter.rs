@@ -24,7 +24,8 @@ use serde::{Deserialize, Serialize};
 use crate::control::Conditions;
 use crate::error::{ModelError, Result};
 use crate::inference_guidance::project;
-use crate::skip::{Block, NormPlacement, TransformerShape, norm, xavier};
+use crate::init::xavier;
+use crate::skip::{Block, NormPlacement, TransformerShape, norm};
 
 /// The `[lifter]` section: the DSTformer's widths and depth.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -12,9 +12,8 @@ use serde::{Deserialize, Serialize};
 use crate::control::{
     ConditionTokens, Conditions, ControlConfig, ControlVariant, ControlledDenoiser, FreshIds,
 };
-use crate::diffusion::NoiseSchedule;
+use crate::diffusion::{NoiseSchedule, Noised};
 use crate::encoders::ConditionEncoder;
-use crate::generator_loss::Noised;
 
 /// Where the 2D encoders start (`mapper.init`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -16,41 +16,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{ConditionTokens, Conditions, ControlledDenoiser};
 use crate::denoiser::Denoiser;
-use crate::diffusion::{Ddim, DdimStep, NoiseSchedule};
+use crate::diffusion::{Ddim, DdimStep, NoiseSchedule, TextScale};
 use crate::error::{ModelError, Result};
 use crate::mapper::Mapper;
 
 /// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`, all `[B, k, d]`.
 pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
     eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)
-}
-
-/// The text scale of classifier-free guidance at each timestep: `w` inside `interval`
-/// (inclusive timesteps `[lo, hi]`, everywhere when `None`) and 1 outside it, which is guidance
-/// in a limited interval (Kynkäänniemi et al., NeurIPS 2024).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TextScale {
-    /// `w` (1: no guidance).
-    pub w: f64,
-    /// Timesteps `[lo, hi]` where `w` applies.
-    pub interval: Option<[usize; 2]>,
-}
-
-impl TextScale {
-    /// The scale at timestep `t`.
-    pub fn at(&self, t: usize) -> f64 {
-        match self.interval {
-            Some([lo, hi]) if t < lo || t > hi => 1.0,
-            _ => self.w,
-        }
-    }
-}
-
-impl From<f64> for TextScale {
-    /// `w` at every timestep.
-    fn from(w: f64) -> Self {
-        Self { w, interval: None }
-    }
 }
 
 /// How guidance treats the controlled generator's conditions `c`.

@@ -9,6 +9,7 @@
 
 use crate::attention::{FeedForward, MultiHeadAttention};
 use crate::error::{ModelError, Result};
+use crate::init::xavier;
 use crate::kernels::{self, dropout_layer};
 use burn::module::Param;
 use burn::nn::{
@@ -129,12 +130,6 @@ impl PositionInit {
             }
         }
     }
-}
-
-/// Weight initialisation of every matrix in the stacks (the official code re-initialises
-/// parameters with more than one dimension this way).
-pub(crate) fn xavier() -> Initializer {
-    Initializer::XavierUniform { gain: 1.0 }
 }
 
 /// Cross-attention sub-layer of a decoder block.

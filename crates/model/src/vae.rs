@@ -10,8 +10,9 @@ use motion::FEATURE_DIM;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
+use crate::init::xavier;
 use crate::kernels;
-use crate::skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape, xavier};
+use crate::skip::{PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape};
 
 /// Architecture of [`MotionVae`] (the `[vae]` config section).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

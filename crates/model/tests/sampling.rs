@@ -6,9 +6,10 @@ mod common;
 use burn::nn::LinearConfig;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
+use model::diffusion::TextScale;
 use model::sampling::{
     ConditionGuidance, Direction, Guidance, GuidedEps, NoHook, NoisePredictor, StepHook, StepInfo,
-    TextScale, denoise, run,
+    denoise, run,
 };
 use model::{
     ControlVariant, ControlledDenoiser, DdimStep, DiffusionConfig, ModelError, NoiseSchedule,

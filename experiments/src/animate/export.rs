@@ -20,8 +20,8 @@ use render::{FilmstripRow, GifFrame};
 use serde::Serialize;
 
 use super::{AnimateArgs, Assembled, Clip, Timing};
-use crate::artifacts::AlignRun;
-use crate::stage::poses;
+use crate::shared::artifacts::AlignRun;
+use crate::shared::poses::poses;
 
 /// Everything the export reads.
 pub struct Export<'a> {

@@ -1,11 +1,10 @@
-//! `s2a animate`: a storyboard (`docs/storyboard.md`) to one animation. Each frame's sketch
+//! `s2a animate`: a storyboard (`docs/animation.md`) to one animation. Each frame's sketch
 //! goes through the align run's mapper and the controlled generator (guided DDIM, with
 //! inference guidance on the 2D trajectories) to a clip; a frame with 3D overrides (the
 //! editing loop) goes through the 3D path instead. Adjacent clips are then blended
-//! ([`blend`]) and the whole is exported ([`export`]): features and joints `.npy`, BVH, an
+//! ([`crate::shared::blend`]) and the whole is exported ([`export`]): features and joints `.npy`, BVH, an
 //! animated GIF of the sketches, a contact sheet and `animation.json`.
 
-pub mod blend;
 pub mod edit;
 pub mod export;
 pub mod sketch;
@@ -22,15 +21,15 @@ use model::{ConditionSource, GuidanceOrder, InferenceGuidanceConfig};
 use motion::OrthoCamera;
 use serde::Serialize;
 
-use crate::artifacts::{AlignRun, CONTROL_LINK, linked_run};
-use crate::generation::{Row, conditioned_motion};
-use blend::{Blended, blend, junction_window, seam_corrected};
+use crate::shared::artifacts::{AlignRun, CONTROL_LINK, linked_run};
+use crate::shared::blend::{Blended, blend, junction_window, seam_corrected};
+use crate::shared::generation::{Row, conditioned_motion};
 use sketch::{FrameConditions, frame_conditions};
 
 /// `s2a animate` arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct AnimateArgs {
-    /// The storyboard JSON (`docs/storyboard.md`); with `--edit`, the edited output's own.
+    /// The storyboard JSON (`docs/animation.md`); with `--edit`, the edited output's own.
     #[arg(required_unless_present = "edit")]
     pub storyboard: Option<PathBuf>,
     /// A `train-align` run: its mapper reads the sketches, its control run generates.
@@ -156,10 +155,10 @@ fn trained_words(run: &AlignRun) -> Option<Vec<String>> {
 }
 
 /// The action words of the training split `config` names.
-fn words_of(config: &crate::config::ExperimentConfig) -> Result<Vec<String>> {
+fn words_of(config: &crate::shared::config::ExperimentConfig) -> Result<Vec<String>> {
     let c = config;
     let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, &c.reader)?;
-    Ok(crate::texts::action_words(&[&train]))
+    Ok(crate::shared::texts::action_words(&[&train]))
 }
 
 /// The action words the generator of the align run `align` was trained on, read without
@@ -167,7 +166,10 @@ fn words_of(config: &crate::config::ExperimentConfig) -> Result<Vec<String>> {
 pub fn known_words(align: &Path) -> Result<Vec<String>> {
     check_control(align, None)?;
     let control = linked_run(align, CONTROL_LINK)?;
-    words_of(&crate::artifacts::read_config(&control, "train-control")?)
+    words_of(&crate::shared::artifacts::read_config(
+        &control,
+        "train-control",
+    )?)
 }
 
 fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
@@ -511,7 +513,8 @@ mod tests {
         device.seed(3);
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
         let config =
-            crate::config::ExperimentConfig::read(&root.join("configs/micro.toml")).unwrap();
+            crate::shared::config::ExperimentConfig::read(&root.join("configs/micro.toml"))
+                .unwrap();
         let frame = |action: &str, joint: &str| {
             serde_json::json!({
                 "action": action, "canvas": {"width": 256, "height": 256},

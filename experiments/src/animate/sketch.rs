@@ -141,15 +141,57 @@ pub fn frame_conditions(
     camera: OrthoCamera,
     pelvis_height: f32,
 ) -> FrameConditions {
-    let n = frame.frames;
     let map = CanvasMap::new(frame, &camera, pelvis_height);
-    let kf = keypose_frame(frame.keypose_at(), n);
     let three_d = frame.keypose_3d.is_some() || !frame.trajectories_3d.is_empty();
-    let mut warnings = Vec::new();
-    let mut trajectory_mask = vec![[false; JOINTS]; n];
-    let mut plane = vec![[[0.0f32; 2]; JOINTS]; n];
-    let mut space = vec![[[0.0f32; 3]; JOINTS]; n];
-    let mut sketch = render::Sketch::default();
+    let mut traced = trace(frame, index, &map, &camera, three_d);
+    let keyposes = keyposes(frame, &map, three_d, &mut traced.sketch);
+    let item = condition_item(frame, index, camera, traced.paths, keyposes);
+    FrameConditions {
+        item,
+        source: if three_d {
+            ConditionSource::ThreeD
+        } else {
+            ConditionSource::TwoD
+        },
+        camera,
+        map,
+        sketch: traced.sketch,
+        warnings: traced.warnings,
+    }
+}
+
+/// A frame's trajectories per frame and joint `[n][22]`: in the picture plane, in 3D, and
+/// where given.
+struct Paths {
+    plane: Vec<[[f32; 2]; JOINTS]>,
+    space: Vec<[[f32; 3]; JOINTS]>,
+    mask: Vec<[bool; JOINTS]>,
+}
+
+/// A frame's trajectories traced: [`Paths`], the strokes drawn and the warnings given.
+struct Traced {
+    paths: Paths,
+    sketch: render::Sketch,
+    warnings: Vec<String>,
+}
+
+/// The trajectories of `frame` (number `index`): the 2D ones resampled onto the picture plane
+/// (unless the frame is given in 3D), the 3D ones as they are, and each as a stroke; a warning
+/// for each joint the generator was not trained to follow.
+fn trace(
+    frame: &StoryFrame,
+    index: usize,
+    map: &CanvasMap,
+    camera: &OrthoCamera,
+    three_d: bool,
+) -> Traced {
+    let n = frame.frames;
+    let mut paths = Paths {
+        plane: vec![[[0.0f32; 2]; JOINTS]; n],
+        space: vec![[[0.0f32; 3]; JOINTS]; n],
+        mask: vec![[false; JOINTS]; n],
+    };
+    let (mut sketch, mut warnings) = (render::Sketch::default(), Vec::new());
     let mut check = |j: usize| {
         if !TRAJECTORY_JOINTS.contains(&j) {
             let trained = TRAJECTORY_JOINTS.map(|j| JOINT_NAMES[j]).join(", ");
@@ -172,8 +214,8 @@ pub fn frame_conditions(
             .into_iter()
             .enumerate()
         {
-            plane[first + k][j] = map.to_plane(p);
-            trajectory_mask[first + k][j] = true;
+            paths.plane[first + k][j] = map.to_plane(p);
+            paths.mask[first + k][j] = true;
         }
     }
     for t in &frame.trajectories_3d {
@@ -188,10 +230,32 @@ pub fn frame_conditions(
             .collect();
         sketch.strokes.push(stroke);
         for (k, &p) in t.points.iter().enumerate() {
-            space[first + k][j] = p;
-            trajectory_mask[first + k][j] = true;
+            paths.space[first + k][j] = p;
+            paths.mask[first + k][j] = true;
         }
     }
+    Traced {
+        paths,
+        sketch,
+        warnings,
+    }
+}
+
+/// A frame's keyposes: 2D relative to the pelvis (the stick-figure joints filled in), 3D,
+/// and which joints are given (the 3D keypose's where the frame is given in 3D).
+struct Keyposes {
+    plane: [[f32; 2]; JOINTS],
+    space: Pose,
+    given: [bool; JOINTS],
+}
+
+/// The keyposes of `frame`, its 2D keypose drawn into `sketch`.
+fn keyposes(
+    frame: &StoryFrame,
+    map: &CanvasMap,
+    three_d: bool,
+    sketch: &mut render::Sketch,
+) -> Keyposes {
     let mut given = [false; JOINTS];
     let mut keypose_2d = [[0.0f32; 2]; JOINTS];
     let pelvis = frame
@@ -218,20 +282,38 @@ pub fn frame_conditions(
     } else {
         fill_stick_joints(&mut keypose_2d, &mut given);
     }
+    Keyposes {
+        plane: keypose_2d,
+        space: keypose_3d,
+        given,
+    }
+}
+
+/// The generator's condition item of `frame` (number `index`) from its traced `paths` and
+/// `keyposes`, with the 2D view of `camera`.
+fn condition_item(
+    frame: &StoryFrame,
+    index: usize,
+    camera: OrthoCamera,
+    paths: Paths,
+    keyposes: Keyposes,
+) -> ConditionItem {
+    let n = frame.frames;
+    let kf = keypose_frame(frame.keypose_at(), n);
     let view = View2d {
         camera,
-        keypose: keypose_2d,
-        trajectory: plane.clone(),
-        keypose_clean: keypose_2d,
-        trajectory_clean: plane,
+        keypose: keyposes.plane,
+        trajectory: paths.plane.clone(),
+        keypose_clean: keyposes.plane,
+        trajectory_clean: paths.plane,
     };
     let controlled: Vec<(usize, Vec<usize>)> = (0..JOINTS)
         .filter_map(|j| {
-            let on: Vec<usize> = (0..n).filter(|&f| trajectory_mask[f][j]).collect();
+            let on: Vec<usize> = (0..n).filter(|&f| paths.mask[f][j]).collect();
             (!on.is_empty()).then_some((j, on))
         })
         .collect();
-    let item = ConditionItem {
+    ConditionItem {
         name: format!("storyboard frame {index}"),
         caption: data::captions::simplified_text(&frame.action),
         action_word: frame.action.trim().to_string(),
@@ -246,24 +328,12 @@ pub fn frame_conditions(
         conditions: Conditions3d {
             joints: vec![[[0.0; 3]; JOINTS]; n],
             keypose_frame: kf,
-            keypose: keypose_3d,
-            keypose_joints: given,
-            trajectory: space,
-            trajectory_mask,
+            keypose: keyposes.space,
+            keypose_joints: keyposes.given,
+            trajectory: paths.space,
+            trajectory_mask: paths.mask,
         },
         view,
-    };
-    FrameConditions {
-        item,
-        source: if three_d {
-            ConditionSource::ThreeD
-        } else {
-            ConditionSource::TwoD
-        },
-        camera,
-        map,
-        sketch,
-        warnings,
     }
 }
 

@@ -15,9 +15,9 @@ use model::{Backend, LatentStats};
 use super::mld::TEXT_DIM;
 use super::timer::Measurement;
 use crate::animate::AnimateArgs;
-use crate::artifacts::{AlignRun, ControlRun, MldRun};
-use crate::config::ExperimentConfig;
-use crate::texts::TextTable;
+use crate::shared::artifacts::{AlignRun, ControlRun, MldRun};
+use crate::shared::config::ExperimentConfig;
+use crate::shared::texts::TextTable;
 
 /// Random embeddings for `words` (and the empty prompt).
 fn random_texts(words: &[String]) -> TextTable {

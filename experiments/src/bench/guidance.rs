@@ -19,7 +19,7 @@ use motion::skeleton::JOINTS;
 
 use super::mld::{TEXT_DIM, randn, seconds};
 use super::timer::Measurement;
-use crate::config::ExperimentConfig;
+use crate::shared::config::ExperimentConfig;
 
 /// Frames of the benchmarked clip.
 const FRAMES: usize = 40;

@@ -1,6 +1,6 @@
 //! `s2a bench shards`: one training step of the tiny VAE (`configs/tiny.toml`'s shape and
 //! loss, batch 32 of 40 frames) with its batch whole, as one shard computes it, and split in
-//! two shards computed at once (`shards = 2`, [`crate::parallel::step_gradients`]).
+//! two shards computed at once (`shards = 2`, [`crate::train::parallel::step_gradients`]).
 
 use anyhow::Result;
 use burn::optim::GradientsParams;
@@ -12,9 +12,9 @@ use model::{Backend, FeatureNorm, MotionVae, VaeLossConfig};
 
 use super::mld::{randn, seconds};
 use super::timer::Measurement;
-use crate::config::ExperimentConfig;
-use crate::parallel::{Shard, step_gradients};
-use crate::train::{Objective, StepLoss};
+use crate::shared::config::ExperimentConfig;
+use crate::train::objective::{Objective, StepLoss};
+use crate::train::{objective::Shard, parallel::step_gradients};
 
 /// Samples per step and frames per sample.
 const BATCH: [usize; 2] = [32, 40];

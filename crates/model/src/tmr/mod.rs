@@ -26,7 +26,8 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
-use crate::skip::{Block, NormPlacement, TransformerShape, xavier};
+use crate::init::xavier;
+use crate::skip::{Block, NormPlacement, TransformerShape};
 use crate::vae::LatentDistribution;
 
 pub use loss::{TmrBatch, TmrLossConfig, TmrLossTerms};
