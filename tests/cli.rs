@@ -1577,38 +1577,32 @@ fn animate_storyboards(dir: &std::path::Path, align: &std::path::Path) {
     let board = dir.join("board.json");
     std::fs::write(&board, micro_storyboard().to_string()).unwrap();
     let out = dir.join("animation");
-    let animate = |board: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
+    let animate_args = |board: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
         let mut a = vec![
-            "animate",
-            board.to_str().unwrap(),
-            "--align",
-            align.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--transition",
-            "8",
+            "animate".to_string(),
+            board.display().to_string(),
+            "--align".into(),
+            align.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--transition".into(),
+            "8".into(),
         ];
-        a.extend_from_slice(extra);
-        s2a(&a)
+        a.extend(extra.iter().map(|e| e.to_string()));
+        a
+    };
+    let animate = |board: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
+        s2a(&animate_args(board, out, extra))
     };
     let run = animate(&board, &out, &[]);
     assert_ok(&run);
     // runs record absolute paths (the text encoder, the data, the linked runs), so the same
     // command from another folder animates the same clips
     let elsewhere = dir.join("animation_elsewhere");
-    let moved = command(&[
-        "animate",
-        board.to_str().unwrap(),
-        "--align",
-        align.to_str().unwrap(),
-        "--out",
-        elsewhere.to_str().unwrap(),
-        "--transition",
-        "8",
-    ])
-    .current_dir(dir)
-    .output()
-    .unwrap();
+    let moved = command(&animate_args(&board, &elsewhere, &[]))
+        .current_dir(dir)
+        .output()
+        .unwrap();
     assert_ok(&moved);
     for name in [
         "animation.features.npy",
