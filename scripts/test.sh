@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The project's test command: every test of the workspace, with the wgpu backend compiled in so
 # that its test runs on Mesa's lavapipe (Flex stays the default device everywhere else).
-# Formatting (cargo fmt --check), lints (clippy on every target, warnings denied) and a type check
-# of the `cuda` feature come first. Ends with one line totalling all test binaries: "total: N passed, N failed".
+# Formatting (cargo fmt --check), the import-circle check (scripts/import_circles.py), lints
+# (clippy on every target, warnings denied) and a type check of the `cuda` feature come first. Ends with one line totalling all test binaries: "total: N passed, N failed".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -10,6 +10,8 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 cargo fmt --all --check
+# no module imports itself through a loop, and experiments' shared/ imports no stage
+python3 scripts/import_circles.py experiments/src crates/*/src data_prep/src src
 cargo clippy --workspace --all-targets --locked --features model/wgpu -- -D warnings
 # The CUDA backend compiles (no GPU needed). DOCS_RS is tracel-llvm-bundler's own switch to skip
 # downloading its LLVM bundle, which a type check does not use; a real CUDA build fetches it once.
