@@ -2,22 +2,14 @@
 //! resolves to a file and every `#anchor` to a heading, and `docs/cli.md` is the binary's own
 //! help (`S2A_BLESS=1 cargo test --test docs` rewrites it).
 
-use std::collections::BTreeSet;
+// the shared helpers hold more than these tests call
+#[allow(dead_code)]
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-/// The repository root.
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// Runs `s2a ARGS` to the end.
-fn s2a(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_s2a"))
-        .args(args)
-        .output()
-        .expect("run s2a")
-}
+use common::{repo, s2a};
 
 /// `README.md` and every Markdown file under `docs/`.
 fn pages(root: &Path) -> Vec<PathBuf> {
@@ -153,6 +145,7 @@ fn anchors(path: &Path) -> BTreeSet<String> {
 /// Every broken relative link of the pages under `root`: `page: target (why)`.
 fn broken_links(root: &Path) -> Vec<String> {
     let mut broken = Vec::new();
+    let mut headings: BTreeMap<PathBuf, BTreeSet<String>> = BTreeMap::new();
     for page in pages(root) {
         let text = prose(&std::fs::read_to_string(&page).unwrap());
         for target in link_targets(&text) {
@@ -173,7 +166,10 @@ fn broken_links(root: &Path) -> Vec<String> {
                 broken.push(format!("{name}: {target} (no such file)"));
             } else if !anchor.is_empty()
                 && resolved.extension().is_some_and(|x| x == "md")
-                && !anchors(&resolved).contains(anchor)
+                && !headings
+                    .entry(resolved.clone())
+                    .or_insert_with(|| anchors(&resolved))
+                    .contains(anchor)
             {
                 broken.push(format!("{name}: {target} (no such heading)"));
             }

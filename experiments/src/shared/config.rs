@@ -335,63 +335,55 @@ impl StageKind {
     }
 }
 
-/// A section of [`ExperimentConfig`] that a training stage may depend on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Section {
-    /// `seed`.
-    Seed,
-    /// `[model]`.
-    Model,
-    /// `[data]`.
-    Data,
-    /// `[reader]`.
-    Reader,
-    /// `[conditions]`.
-    Conditions,
-    /// `[vae]`.
-    Vae,
-    /// `[vae_loss]`.
-    VaeLoss,
-    /// `[denoiser]`.
-    Denoiser,
-    /// `[diffusion]`.
-    Diffusion,
-    /// `[train_vae]`.
-    TrainVae,
-    /// `[train_mld]`.
-    TrainMld,
-    /// `[control]`.
-    Control,
-    /// `[control_loss]`.
-    ControlLoss,
-    /// `[train_control]`.
-    TrainControl,
-    /// `[evaluator]`.
-    Evaluator,
-    /// `[train_evaluator]`.
-    TrainEvaluator,
-    /// `[mapper]`.
-    Mapper,
-    /// `[align_loss]`.
-    AlignLoss,
-    /// `[train_align]`.
-    TrainAlign,
-    /// `[lifter]`.
-    Lifter,
-    /// `[lift_loss]`.
-    LiftLoss,
-    /// `[train_lift]`.
-    TrainLift,
-    /// `[tmr]`.
-    Tmr,
-    /// `[tmr_loss]`.
-    TmrLoss,
-    /// `[train_tmr]`.
-    TrainTmr,
-    /// `[retrieval]`.
-    Retrieval,
-    /// `[train_retrieval]`.
-    TrainRetrieval,
+/// Declares [`Section`], a variant per listed field of [`ExperimentConfig`], and
+/// `ExperimentConfig::take`, which copies one section from another config: one list for both.
+macro_rules! sections {
+    ($($variant:ident => $field:ident),* $(,)?) => {
+        /// A section of [`ExperimentConfig`] that a training stage may depend on.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum Section {
+            $(#[doc = concat!("`", stringify!($field), "`.")] $variant,)*
+        }
+
+        impl ExperimentConfig {
+            /// Section `section` of `from`, in place of this config's.
+            fn take(&mut self, from: &Self, section: Section) {
+                match section {
+                    $(Section::$variant => self.$field = from.$field.clone(),)*
+                }
+            }
+        }
+    };
+}
+
+sections! {
+    Seed => seed,
+    Model => model,
+    Data => data,
+    Reader => reader,
+    Conditions => conditions,
+    Vae => vae,
+    VaeLoss => vae_loss,
+    Denoiser => denoiser,
+    Diffusion => diffusion,
+    TrainVae => train_vae,
+    TrainMld => train_mld,
+    Control => control,
+    ControlLoss => control_loss,
+    TrainControl => train_control,
+    Evaluator => evaluator,
+    TrainEvaluator => train_evaluator,
+    Mapper => mapper,
+    AlignLoss => align_loss,
+    TrainAlign => train_align,
+    Lifter => lifter,
+    LiftLoss => lift_loss,
+    TrainLift => train_lift,
+    Tmr => tmr,
+    TmrLoss => tmr_loss,
+    TrainTmr => train_tmr,
+    Retrieval => retrieval,
+    TrainRetrieval => train_retrieval,
 }
 
 /// The whole run configuration.
@@ -709,40 +701,6 @@ impl ExperimentConfig {
             c.control.condition_guidance = None;
         }
         c
-    }
-
-    /// Section `section` of `from`, in place of this config's.
-    fn take(&mut self, from: &Self, section: Section) {
-        let f = from;
-        match section {
-            Section::Seed => self.seed = f.seed,
-            Section::Model => self.model = f.model.clone(),
-            Section::Data => self.data = f.data.clone(),
-            Section::Reader => self.reader = f.reader.clone(),
-            Section::Conditions => self.conditions = f.conditions.clone(),
-            Section::Vae => self.vae = f.vae.clone(),
-            Section::VaeLoss => self.vae_loss = f.vae_loss.clone(),
-            Section::Denoiser => self.denoiser = f.denoiser.clone(),
-            Section::Diffusion => self.diffusion = f.diffusion.clone(),
-            Section::TrainVae => self.train_vae = f.train_vae.clone(),
-            Section::TrainMld => self.train_mld = f.train_mld.clone(),
-            Section::Control => self.control = f.control.clone(),
-            Section::ControlLoss => self.control_loss = f.control_loss.clone(),
-            Section::TrainControl => self.train_control = f.train_control.clone(),
-            Section::Evaluator => self.evaluator = f.evaluator.clone(),
-            Section::TrainEvaluator => self.train_evaluator = f.train_evaluator.clone(),
-            Section::Mapper => self.mapper = f.mapper.clone(),
-            Section::AlignLoss => self.align_loss = f.align_loss.clone(),
-            Section::TrainAlign => self.train_align = f.train_align.clone(),
-            Section::Lifter => self.lifter = f.lifter.clone(),
-            Section::LiftLoss => self.lift_loss = f.lift_loss.clone(),
-            Section::TrainLift => self.train_lift = f.train_lift.clone(),
-            Section::Tmr => self.tmr = f.tmr.clone(),
-            Section::TmrLoss => self.tmr_loss = f.tmr_loss.clone(),
-            Section::TrainTmr => self.train_tmr = f.train_tmr.clone(),
-            Section::Retrieval => self.retrieval = f.retrieval.clone(),
-            Section::TrainRetrieval => self.train_retrieval = f.train_retrieval.clone(),
-        }
     }
 
     /// The resolved configuration as TOML.

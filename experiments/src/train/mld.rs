@@ -202,11 +202,9 @@ impl Objective for MldObjective {
 pub fn run(args: &TrainMldArgs) -> Result<()> {
     let stage = Stage::open(&args.stage, StageKind::Mld)?;
     let c = &stage.config;
-    let VaeRun {
-        config: vae_config,
-        vae,
-    } = load_vae(&args.vae, &stage)?;
-    let latent = vae_config.vae.latent_shape();
+    let vae_run = load_vae(&args.vae, &stage)?;
+    let latent = vae_run.config.vae.latent_shape();
+    let vae = vae_run.vae;
     write_link(&stage.run.path, VAE_LINK, &args.vae)?;
     let train = stage.split(&c.data.train_split)?;
     let val = stage.split(&c.data.val_split)?;
@@ -280,11 +278,8 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
 /// The VAE run at `path`, its latent checked against the denoiser's.
 fn load_vae(path: &Path, stage: &Stage) -> Result<VaeRun> {
     let c = &stage.config;
-    let VaeRun {
-        config: vae_config,
-        vae,
-    } = VaeRun::load(path, &stage.device)?;
-    let latent = vae_config.vae.latent_shape();
+    let run = VaeRun::load(path, &stage.device)?;
+    let latent = run.config.vae.latent_shape();
     if latent != [c.denoiser.latent_tokens, c.denoiser.transformer.d_model] {
         bail!(
             "{}: the VAE's latent {latent:?} differs from the denoiser's [{}, {}]",
@@ -293,10 +288,7 @@ fn load_vae(path: &Path, stage: &Stage) -> Result<VaeRun> {
             c.denoiser.transformer.d_model
         );
     }
-    Ok(VaeRun {
-        config: vae_config,
-        vae,
-    })
+    Ok(run)
 }
 
 /// Nearest-neighbour recognition of `generator`'s guided samples of every test word against

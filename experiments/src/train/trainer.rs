@@ -144,44 +144,50 @@ impl Trainer {
         if self.shard_count() > 1 && !O::SPLITS {
             bail!("{title}: shards or --devices: {ONE_DEVICE}");
         }
-        let (mut model, mut optim, start) = self.start(model, run)?;
+        let (mut model, optim, start) = self.start(model, run)?;
         let (header, val_header) = headers(objective);
-        let mut tables = Tables {
-            metrics: Table::read_until(&run.path.join("metrics.csv"), header, start)?,
-            validation: Table::read_until(&run.path.join("validation.csv"), val_header, start)?,
+        let mut progress = Progress {
+            optim,
+            tables: Tables {
+                metrics: Table::read_until(&run.path.join("metrics.csv"), header, start)?,
+                validation: Table::read_until(&run.path.join("validation.csv"), val_header, start)?,
+            },
+            last_saved: start,
         };
         let end = self
             .stop_after
             .map_or(self.config.steps, |s| s.min(self.config.steps));
-        let bar = self.progress_bar(title, start);
+        let report = Report {
+            run,
+            title,
+            bar: self.progress_bar(title, start),
+        };
         let timer = Instant::now();
-        let mut last_saved = start;
         for step in start..end {
-            let loss;
-            (model, loss) = self.step(
-                objective,
-                model,
-                &mut optim,
-                step,
-                &mut tables,
-                (run, title, last_saved),
-                &bar,
-            )?;
+            let (loss, lr);
+            (model, loss, lr) = self.step(objective, model, step, &mut progress, &report)?;
             let done = step + 1;
             let rate = (done - start) as f64 * objective.samples_per_step() as f64
                 / timer.elapsed().as_secs_f64().max(1e-9);
-            let lr = learning_rate(&self.config, step);
-            bar.set_message(format!("loss {loss:.4} lr {lr:.2e} {rate:.0} samples/s"));
-            bar.inc(1);
+            report
+                .bar
+                .set_message(format!("loss {loss:.4} lr {lr:.2e} {rate:.0} samples/s"));
+            report.bar.inc(1);
             if done % self.config.val_every == 0 || done == self.config.steps {
-                validate(objective, &model, done, &mut tables.validation, run)?;
+                validate(
+                    objective,
+                    &model,
+                    done,
+                    &mut progress.tables.validation,
+                    run,
+                )?;
             }
             if done % self.config.checkpoint_every == 0 || done == end {
-                self.save(run, &model, &optim, done, &tables, title)?;
-                last_saved = done;
+                self.save(&model, done, &progress, &report)?;
+                progress.last_saved = done;
             }
         }
-        bar.finish_and_clear();
+        report.bar.finish_and_clear();
         match end == self.config.steps {
             true => run.log(&format!("finished: {} steps", self.config.steps))?,
             false => run.log(&format!("stopped after step {end} (resume with --resume)"))?,
@@ -189,8 +195,8 @@ impl Trainer {
         Ok(TrainOutcome {
             model,
             steps: end,
-            metrics: tables.metrics,
-            validation: tables.validation,
+            metrics: progress.tables.metrics,
+            validation: progress.tables.validation,
         })
     }
 
@@ -248,19 +254,17 @@ impl Trainer {
     }
 
     /// Step `step`: seeds the device generators, computes the gradients, clips them, stops on a
-    /// non-finite loss or norm (the last good checkpoint, `last_saved`, kept) and steps the
-    /// optimiser; the metrics row goes to `tables`. Returns the model and the loss.
-    #[allow(clippy::too_many_arguments)]
+    /// non-finite loss or norm (the last good checkpoint kept) and steps the optimiser; the
+    /// metrics row goes to `progress`. Returns the model, the loss and the learning rate.
     fn step<O: Objective + Sync>(
         &self,
         objective: &O,
         mut model: O::Model,
-        optim: &mut ModuleOptimizer,
         step: usize,
-        tables: &mut Tables,
-        (run, title, last_saved): (&RunDir, &str, usize),
-        bar: &ProgressBar,
-    ) -> Result<(O::Model, f64)> {
+        progress: &mut Progress,
+        report: &Report,
+    ) -> Result<(O::Model, f64, f64)> {
+        let title = report.title;
         self.device.seed(device_seed(self.seed, step));
         self.device
             .clone()
@@ -275,37 +279,37 @@ impl Trainer {
         if !loss.is_finite() || !norm.is_finite() {
             let msg = format!(
                 "{title}: the loss is {loss} (gradient norm {norm}) at step {}; stopped. \
-                 The last good checkpoint (step {last_saved}) is kept in {}",
+                 The last good checkpoint (step {}) is kept in {}",
                 step + 1,
-                run.checkpoint().display()
+                progress.last_saved,
+                report.run.checkpoint().display()
             );
-            run.log(&msg)?;
-            bar.abandon();
+            report.run.log(&msg)?;
+            report.bar.abandon();
             bail!(msg);
         }
         let lr = learning_rate(&self.config, step);
-        let model = optim.step(lr, model, grads);
+        let model = progress.optim.step(lr, model, grads);
         let mut row = vec![(step + 1) as f64, lr, loss];
         row.extend(terms);
         row.push(norm);
-        tables.metrics.rows.push(row);
-        Ok((model, loss))
+        progress.tables.metrics.rows.push(row);
+        Ok((model, loss, lr))
     }
 
     /// Writes the tables, the checkpoint of `step` and the loss plot.
     fn save<M: Module + Clone>(
         &self,
-        run: &RunDir,
         model: &M,
-        optim: &ModuleOptimizer,
         step: usize,
-        tables: &Tables,
-        title: &str,
+        progress: &Progress,
+        report: &Report,
     ) -> Result<()> {
         let Tables {
             metrics,
             validation,
-        } = tables;
+        } = &progress.tables;
+        let (run, title) = (report.run, report.title);
         // the tables first: a process killed before the checkpoint lands leaves rows past the
         // last checkpoint, which resuming drops; the other order would lose rows
         write_file(&run.path.join("metrics.csv"), metrics.to_csv().as_bytes())?;
@@ -315,7 +319,7 @@ impl Trainer {
         )?;
         run.save_checkpoint(
             model,
-            optim,
+            &progress.optim,
             &CheckpointState {
                 step,
                 seed: self.seed,
@@ -345,6 +349,21 @@ impl Trainer {
 struct Tables {
     metrics: Table,
     validation: Table,
+}
+
+/// What a run carries from step to step: the optimiser, the tables and the last checkpoint's
+/// step.
+struct Progress {
+    optim: ModuleOptimizer,
+    tables: Tables,
+    last_saved: usize,
+}
+
+/// Where a run reports: its folder (log and checkpoints), its title and its progress bar.
+struct Report<'a> {
+    run: &'a RunDir,
+    title: &'a str,
+    bar: ProgressBar,
 }
 
 /// The column names of a run's metrics and validation tables for `objective`.
