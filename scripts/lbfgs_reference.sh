@@ -5,10 +5,7 @@
 # test dependency: the test reads the checked-in file.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-VENV="${TORCH_VENV:-target/torch-venv}"
-if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c 'import torch' 2>/dev/null; then
-  python3 -m venv "$VENV"
-  "$VENV/bin/pip" install --quiet --disable-pip-version-check torch
-fi
+source scripts/lib.sh
+reference_venv "torch" torch
 "$VENV/bin/python" scripts/lbfgs_reference.py crates/model/tests/fixtures/lbfgs_torch.json
 echo "lbfgs_reference: wrote crates/model/tests/fixtures/lbfgs_torch.json"

@@ -68,3 +68,16 @@ provenance() {
   [[ -n "${PROVENANCE_PARENT:-}" ]] && parent=" (a stage of \`$PROVENANCE_PARENT\`)"
   echo "> Produced by \`$1\`$parent at commit $commit with $2, $3, on $(nproc) cores of ${cpu:-an unknown CPU} ($(uname -m))."
 }
+# reference_venv MODULES PACKAGES...: VENV is a Python venv (TORCH_VENV, default
+# target/torch-venv) whose python imports every module of the comma-separated MODULES, made
+# and filled with PACKAGES from PyPI when it does not. The reference generators run in it; no
+# test needs it.
+reference_venv() {
+  local modules="$1"
+  shift
+  VENV="${TORCH_VENV:-target/torch-venv}"
+  if [[ ! -x "$VENV/bin/python" ]] || ! "$VENV/bin/python" -c "import $modules" 2>/dev/null; then
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install --quiet --disable-pip-version-check "$@"
+  fi
+}

@@ -8,8 +8,8 @@
 #   scripts/table_a3.sh [RUNS_DIR]
 # Environment:
 #   S2A=PATH   the binary (default: a release build of this tree)
-#   REPS=N       replications per evaluation (default 2: guidance costs about 15× an unguided
-#                sample on this 2-core machine)
+#   REPS=N       replications per evaluation (default 5; guidance costs about 15× an unguided
+#                sample on this 2-core machine, so REPS=2 is the quick setting)
 #   MAX_CASES=N  score the first N cases of each protocol only (default: all)
 #                (a finished report is kept whatever its cases, and the unguided report has
 #                the name scripts/main.sh gives its own: point MAX_CASES runs at a copy of
@@ -18,7 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 RUNS="${1:-runs}"
 SCRIPT_ARGS=("$@")
-REPS="${REPS:-2}"
+REPS="${REPS:-5}"
 MAX_CASES="${MAX_CASES:-0}"
 source scripts/lib.sh
 use_s2a

@@ -70,6 +70,12 @@ enum Command {
     Blending(experiments::tables::a4::BlendingArgs),
     /// The storyboard editor in the browser: a local page and API over `animate`.
     Serve(serve::ServeArgs),
+    /// The official release's checkpoint as runs of ours (a train-align run with its control,
+    /// MLD and VAE runs inside), strictly mapped key by key, with a report.
+    ImportOfficial(experiments::official::import::ImportOfficialArgs),
+    /// Run one network of a run on .npy arrays (vae.encode, vae.decode, denoiser, controlled,
+    /// the encoders); each output is written as OUT/NAME.npy.
+    Forward(experiments::official::forward::ForwardArgs),
     /// Generate motions for action words with a train-mld run: .npy features and joints and
     /// a filmstrip PNG.
     Sample(SampleArgs),
@@ -112,6 +118,8 @@ fn main() -> Result<()> {
         Command::Animate(args) => args.run(),
         Command::Blending(args) => args.run(),
         Command::Serve(args) => serve::serve(&args),
+        Command::ImportOfficial(args) => args.run(),
+        Command::Forward(args) => args.run(),
         Command::Sample(args) => args.run(),
         Command::Diagnose(args) => args.run(),
         Command::Evaluate(args) => args.run(),

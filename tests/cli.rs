@@ -445,19 +445,17 @@ fn synth_prepare_train_vae_train_mld_sample() {
     assert_finite(&mld.join("test_metrics.json"));
 
     let samples = dir.path().join("samples");
-    let out = s2a(&[
-        "sample",
-        "--run",
-        mld_s,
-        "--frames",
-        "24",
-        "--count",
-        "2",
-        "--out",
-        samples.to_str().unwrap(),
-        "kick",
-        "jump",
-    ]);
+    // `sample` of kick and jump, 2 × 24 frames each, into `out`, with `extra` flags
+    let sample = |out: &std::path::Path, extra: &[&str]| {
+        let out = out.to_str().unwrap();
+        let mut args = vec![
+            "sample", "--run", mld_s, "--frames", "24", "--count", "2", "--out", out,
+        ];
+        args.extend_from_slice(extra);
+        args.extend(["kick", "jump"]);
+        s2a(&args)
+    };
+    let out = sample(&samples, &[]);
     assert_ok(&out);
     let joints = motion::io::read_npy_f32(&samples.join("kick_01.joints.npy")).unwrap();
     assert_eq!(joints.shape, vec![24, 22, 3]);
@@ -471,6 +469,35 @@ fn synth_prepare_train_vae_train_mld_sample() {
             assert_fixture(&samples.join(&file), &format!("sample/{file}"));
         }
     }
+    // the same texts embedded beforehand (`s2a embed`) bypass the encoder and give the same
+    // motions
+    let list = dir.path().join("texts.txt");
+    std::fs::write(&list, "a person kicks\na person jumps\n\n").unwrap();
+    let table = dir.path().join("texts.npy");
+    assert_ok(&s2a(&[
+        "embed",
+        "--from",
+        list.to_str().unwrap(),
+        "--out",
+        table.to_str().unwrap(),
+    ]));
+    let again = dir.path().join("samples-embedded");
+    let sample_with =
+        |table: &std::path::Path| sample(&again, &["--text-embeddings", table.to_str().unwrap()]);
+    assert_ok(&sample_with(&table));
+    for name in ["kick_01.joints.npy", "jump_00.features.npy"] {
+        let (a, b) = (samples.join(name), again.join(name));
+        assert_eq!(
+            std::fs::read(a).unwrap(),
+            std::fs::read(b).unwrap(),
+            "{name}"
+        );
+    }
+    std::fs::write(&list, "a person kicks\n\n\n").unwrap();
+    assert_fails_with(
+        sample_with(&table),
+        &["texts.txt: no line \"a person jumps\""],
+    );
 
     let control = dir.path().join("runs/control");
     let out = s2a(&[
@@ -639,6 +666,50 @@ fn synth_prepare_train_vae_train_mld_sample() {
     }
     assert!(report.contains("\"samples\": 64"), "{report}");
     assert_finite(&eval);
+    // Student's t over the same 2 replications: the same means, every interval
+    // t(0.975, 1)/1.96 · √(2/1) = 9.168× the official one
+    // the control run's 64 cases without pictures, with `extra` flags
+    let evaluate_64 = |extra: &[&str]| {
+        let mut a = vec![
+            "evaluate",
+            "--run",
+            control.to_str().unwrap(),
+            "--max-cases",
+            "64",
+            "--pictures",
+            "0",
+            "--evaluator",
+            evaluator.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        s2a(&a)
+    };
+    assert_ok(&evaluate_64(&["--ci", "student_t"]));
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let (official, t) = (read(&eval), read(&control.join("eval_average_test_t.json")));
+    assert_eq!(t["interval"], "student_t");
+    assert!(
+        official.get("interval").is_none(),
+        "the official form is the unmarked default"
+    );
+    let mut compared = 0;
+    for (row, cols) in official["columns"].as_object().unwrap() {
+        for (name, stat) in cols.as_object().unwrap() {
+            let other = &t["columns"][row][name];
+            assert_eq!(stat["mean"], other["mean"], "{row} {name}");
+            let (a, b) = (
+                stat["ci95"].as_f64().unwrap(),
+                other["ci95"].as_f64().unwrap(),
+            );
+            if a > 1e-9 {
+                assert!((b / a - 9.1680).abs() < 1e-3, "{row} {name}: {b} / {a}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 10, "{compared} intervals compared");
     let align = mapper_from_2d(
         dir.path(),
         &config,
@@ -650,20 +721,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     );
     // η reaches the sampler: 0 reproduces the fixture, 0.5 draws step noise
     for eta in ["0", "0.5"] {
-        let out = s2a(&[
-            "evaluate",
-            "--run",
-            control.to_str().unwrap(),
-            "--max-cases",
-            "64",
-            "--pictures",
-            "0",
-            "--eta",
-            eta,
-            "--evaluator",
-            evaluator.to_str().unwrap(),
-        ]);
-        assert_ok(&out);
+        assert_ok(&evaluate_64(&["--eta", eta]));
     }
     assert_fixture(
         &control.join("eval_average_test_eta0.json"),
@@ -1820,6 +1878,8 @@ fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &st
     };
     assert_ok(&run("10", "8"));
     let md = std::fs::read_to_string(out.join("table_a4.md")).unwrap();
+    // the header names the window actually used: 2 × --half
+    assert!(md.contains("the middle 8 of 20 frames"), "{md}");
     for row in [
         "| Ground truth |",
         "| SQUAD |",
@@ -1853,30 +1913,19 @@ fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &st
 /// oversized body, paths that would leave their folders).
 fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
     use browser::http;
-    use std::io::BufRead;
-    let mut server = common::command(&[
-        "serve",
-        "--align",
-        align.to_str().unwrap(),
-        "--port",
-        "0",
-        "--jobs",
-        dir.join("jobs").to_str().unwrap(),
-    ])
-    .stdout(std::process::Stdio::piped())
-    .stderr(std::process::Stdio::null())
-    .spawn()
-    .unwrap();
-    let mut line = String::new();
-    std::io::BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line
-        .split("http://")
-        .nth(1)
-        .and_then(|s| s.split('/').next())
-        .unwrap_or_else(|| panic!("{line}"))
-        .to_string();
+    let jobs = dir.join("jobs");
+    let (mut server, addr) = common::spawn_serve(
+        &[
+            "serve",
+            "--align",
+            align.to_str().unwrap(),
+            "--port",
+            "0",
+            "--jobs",
+            jobs.to_str().unwrap(),
+        ],
+        &[],
+    );
     assert!(
         addr.starts_with("127.0.0.1:"),
         "loopback by default: {addr}"

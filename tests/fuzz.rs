@@ -152,4 +152,17 @@ a man kicks with his left leg.#a/DET man/NOUN kick/VERB#1.5#3.0\n";
         model.weights("model.safetensors").is_ok(),
         "the unmutated file reads"
     );
+    // the official checkpoint reader (a torch.save zip): the fixture's smallest checkpoint
+    let mut ckpt = Vec::new();
+    let gz = std::fs::File::open(repo.join("tests/fixtures/official/bad_non_lcm.ckpt.gz")).unwrap();
+    std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(gz), &mut ckpt).unwrap();
+    let file = d.join("official.ckpt");
+    never_panics(&file, &ckpt, cases(), |f| {
+        let _ = model::official::Checkpoint::read(f);
+    });
+    std::fs::write(&file, &ckpt).unwrap();
+    assert!(
+        model::official::Checkpoint::read(&file).is_ok(),
+        "the unmutated checkpoint reads"
+    );
 }

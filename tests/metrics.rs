@@ -410,16 +410,7 @@ fn embed_with_the_official_layout_reproduces_pytorch() {
     let dir = tempfile::tempdir().unwrap();
     let (root, glove) = official_folder(dir.path());
     let fixtures = repo().join("crates/model/tests/fixtures/t2m");
-    // the PyTorch fixture's normalised 259-dim inputs, with four contact channels appended:
-    // identity statistics make them the de-normalised features too
-    let (shape, x) = read_npy(&fixtures.join("features.npy"));
-    let (n, t) = (shape[0], shape[1]);
-    let features: Vec<f32> = x
-        .chunks(259)
-        .flat_map(|row| row.iter().copied().chain([0.0; 4]))
-        .collect();
     let f = dir.path().join("features.npy");
-    motion::io::write_npy(&f, &[n, t, 263], &features).unwrap();
     let out = dir.path().join("emb.npy");
     let args = |extra: &[&str]| {
         let mut a = vec![
@@ -434,23 +425,43 @@ fn embed_with_the_official_layout_reproduces_pytorch() {
         a.extend_from_slice(extra);
         a.into_iter().map(String::from).collect::<Vec<_>>()
     };
-    let lengths = fixtures.join("lengths.npy");
-    let a = args(&[
-        "--features",
-        f.to_str().unwrap(),
-        "--lengths",
-        lengths.to_str().unwrap(),
-    ]);
-    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    let (got_shape, got) = read_npy(&out);
-    let (want_shape, want) = read_npy(&fixtures.join("motion_embedding.npy"));
-    assert_eq!(got_shape, want_shape);
-    let diff = got
-        .iter()
-        .zip(&want)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    // `s2a metrics embed` of a fixture's 259-dim inputs (four contact channels appended:
+    // identity statistics make them the de-normalised features too) and lengths, against its
+    // PyTorch embeddings: max |Δ|
+    let embed = |features: &str, lengths: &str, embeddings: &str| {
+        let (shape, x) = read_npy(&fixtures.join(features));
+        let rows: Vec<f32> = x
+            .chunks(259)
+            .flat_map(|row| row.iter().copied().chain([0.0; 4]))
+            .collect();
+        motion::io::write_npy(&f, &[shape[0], shape[1], 263], &rows).unwrap();
+        let lengths = fixtures.join(lengths);
+        let a = args(&[
+            "--features",
+            f.to_str().unwrap(),
+            "--lengths",
+            lengths.to_str().unwrap(),
+        ]);
+        ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+        let (got_shape, got) = read_npy(&out);
+        let (want_shape, want) = read_npy(&fixtures.join(embeddings));
+        assert_eq!(got_shape, want_shape);
+        got.iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max)
+    };
+    let diff = embed("features.npy", "lengths.npy", "motion_embedding.npy");
     assert!(diff < 1e-4, "max |Δ| {diff}");
+    // values past every length (48, 40, 26 of 64 frames): the movement encoder reads the whole
+    // array, as the official evaluator does
+    let diff = embed(
+        "features_tail.npy",
+        "lengths_tail.npy",
+        "motion_embedding_tail.npy",
+    );
+    eprintln!("whole arrays with tails: max |Δ| {diff}");
+    assert!(diff < 1e-4, "with values past the lengths: max |Δ| {diff}");
     // captions in token form, one per line; a malformed token names its line
     let texts = dir.path().join("texts.txt");
     std::fs::write(

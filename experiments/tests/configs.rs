@@ -36,10 +36,32 @@ fn every_config_parses_validates_and_round_trips() {
         [
             "conditions-official.toml",
             "micro.toml",
+            "official.toml",
             "paper.toml",
             "tiny.toml"
         ]
     );
+}
+
+#[test]
+fn the_official_config_samples_as_the_release_and_tiny_keeps_ddim() {
+    use model::{GuidanceTiming, LbfgsScope, SamplerKind, ScaleAt, TextUpdate};
+    let official = ExperimentConfig::read(&configs().join("official.toml")).unwrap();
+    let sampler = official.diffusion.sampler().unwrap();
+    assert_eq!(sampler.timesteps(), [999, 499]);
+    assert_eq!(official.denoiser.guidance_embedding, Some(256));
+    assert_eq!(official.denoiser.time_features, 768);
+    assert_eq!(official.control.branch_blocks, BranchDepth::Full);
+    assert_eq!(official.control.text_update, TextUpdate::InPlace);
+    assert_eq!(official.control.scale_at, ScaleAt::ControlNet);
+    assert_eq!(official.guidance.timing, GuidanceTiming::Official);
+    assert_eq!(official.guidance.scope, LbfgsScope::Batch);
+    assert_eq!(official.guidance.iterations, 8);
+    for name in ["tiny.toml", "paper.toml", "micro.toml"] {
+        let c = ExperimentConfig::read(&configs().join(name)).unwrap();
+        assert_eq!(c.diffusion.sampler, SamplerKind::Ddim, "{name}");
+        assert_eq!(c.denoiser.guidance_embedding, None, "{name}");
+    }
 }
 
 #[test]

@@ -77,20 +77,35 @@ struct Table {
 }
 
 /// The queue and its worker.
+/// The runs a job generates with: the align run, its control run (checked against its link
+/// when given), and precomputed text embeddings that replace the text encoder.
+#[derive(Debug, Clone)]
+pub struct Runs {
+    /// The `train-align` run.
+    pub align: PathBuf,
+    /// Its control run.
+    pub control: Option<PathBuf>,
+    /// `--text-embeddings FILE.npy`.
+    pub text_embeddings: Option<PathBuf>,
+}
+
 #[derive(Clone)]
 pub struct Jobs {
     table: Arc<Mutex<Table>>,
     sender: Sender<(JobId, Request)>,
     root: PathBuf,
+    max_queued: usize,
 }
 
 impl Jobs {
-    /// A queue writing into `root`, generating with the align run `align` (and its control
-    /// run `control`, checked when given).
-    pub fn start(align: PathBuf, control: Option<PathBuf>, root: PathBuf) -> Result<Self> {
+    /// A queue of at most `max_queued` waiting jobs writing into `root`, generating with `runs`.
+    pub fn start(runs: Runs, root: PathBuf, max_queued: usize) -> Result<Self> {
         std::fs::create_dir_all(&root)
             .with_context(|| format!("{}: cannot create", root.display()))?;
-        let table = Arc::new(Mutex::new(Table::default()));
+        let table = Arc::new(Mutex::new(Table {
+            next: first_free_id(&root)?,
+            ..Table::default()
+        }));
         let (sender, receiver) = channel::<(JobId, Request)>();
         let (worker_table, worker_root) = (table.clone(), root.clone());
         std::thread::Builder::new()
@@ -105,8 +120,17 @@ impl Jobs {
                     set(Status::Running { step: None });
                     let report = |step: Step| set(Status::Running { step: Some(step) });
                     let out = worker_root.join(id.to_string());
-                    let outcome = run(&align, control.as_ref(), &worker_root, id, request, &report)
-                        .and_then(|()| read_record(&out));
+                    // a panic anywhere in the pipeline fails this job, not the server
+                    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        run(&runs, &worker_root, id, request, &report)
+                    }))
+                    .unwrap_or_else(|panic| {
+                        Err(anyhow::anyhow!(
+                            "the job panicked: {}",
+                            panic_message(panic.as_ref())
+                        ))
+                    })
+                    .and_then(|()| read_record(&out));
                     set(match outcome {
                         Ok(record) => Status::Done { record },
                         Err(e) => Status::Failed {
@@ -120,12 +144,16 @@ impl Jobs {
             table,
             sender,
             root,
+            max_queued,
         })
     }
 
-    /// Queues `request`; its id.
-    pub fn submit(&self, request: Request) -> Result<JobId> {
+    /// Queues `request`: its id, or `None` where `max_queued` jobs already wait.
+    pub fn submit(&self, request: Request) -> Result<Option<JobId>> {
         let mut t = self.table.lock().expect("job table");
+        if t.queue.len() >= self.max_queued {
+            return Ok(None);
+        }
         let id = t.next;
         t.next += 1;
         t.queue.push_back(id);
@@ -134,7 +162,7 @@ impl Jobs {
         self.sender
             .send((id, request))
             .context("the job worker has stopped")?;
-        Ok(id)
+        Ok(Some(id))
     }
 
     /// Where job `id` is.
@@ -157,6 +185,31 @@ impl Jobs {
     }
 }
 
+/// The id after every job that `root` already holds (a folder `N` or a file `N.*`), so that a
+/// reused jobs folder keeps every earlier result.
+fn first_free_id(root: &std::path::Path) -> Result<JobId> {
+    let entries = std::fs::read_dir(root)
+        .with_context(|| format!("{}: cannot list the jobs folder", root.display()))?;
+    let taken = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let stem = name.split('.').next().unwrap_or("").to_string();
+            stem.parse::<JobId>().ok()
+        })
+        .max();
+    Ok(taken.map_or(0, |id| id + 1))
+}
+
+/// The message of a caught panic.
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    match (panic.downcast_ref::<&str>(), panic.downcast_ref::<String>()) {
+        (Some(s), _) => s.to_string(),
+        (_, Some(s)) => s.clone(),
+        _ => "(no message)".into(),
+    }
+}
+
 fn read_record(out: &std::path::Path) -> Result<serde_json::Value> {
     let file = out.join("animation.json");
     let text = std::fs::read_to_string(&file)
@@ -166,16 +219,16 @@ fn read_record(out: &std::path::Path) -> Result<serde_json::Value> {
 
 /// Runs one job into `root/id`.
 fn run(
-    align: &std::path::Path,
-    control: Option<&PathBuf>,
+    runs: &Runs,
     root: &std::path::Path,
     id: JobId,
     request: Request,
     report: &dyn Fn(Step),
 ) -> Result<()> {
     let mut args = AnimateArgs {
-        align: align.to_path_buf(),
-        control: control.cloned(),
+        align: runs.align.clone(),
+        control: runs.control.clone(),
+        text_embeddings: runs.text_embeddings.clone(),
         out: root.join(id.to_string()),
         ..AnimateArgs::defaults(20)
     };

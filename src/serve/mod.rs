@@ -14,6 +14,7 @@
 //! files are looked up by name in a fixed list, so no path can leave their folders.
 
 pub mod assets;
+pub mod guard;
 pub mod jobs;
 
 use std::net::SocketAddr;
@@ -29,7 +30,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use serde::Deserialize;
 
-use jobs::{JobId, Jobs};
+use jobs::{JobId, Jobs, Runs};
 
 /// The largest request body, bytes (a storyboard of dozens of frames is far below it).
 pub const BODY_LIMIT: usize = 1 << 20;
@@ -52,6 +53,17 @@ pub struct ServeArgs {
     /// Folder of the jobs' outputs (a temporary one by default).
     #[arg(long)]
     pub jobs: Option<PathBuf>,
+    /// Precomputed text embeddings `(N, D)` (.npy) with `FILE.txt` beside it naming their
+    /// texts, read instead of the run's text encoder (as `animate --text-embeddings`).
+    #[arg(long, value_name = "FILE.npy")]
+    pub text_embeddings: Option<PathBuf>,
+    /// Another name the `Host` header may carry besides the bound address and the loopback
+    /// names (repeat for each); requests naming any other host are refused.
+    #[arg(long, value_name = "NAME")]
+    pub allow_host: Vec<String>,
+    /// Jobs that may wait at once; past it a submission gets 429 with `Retry-After`.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_queued: u64,
 }
 
 /// What the handlers share.
@@ -72,8 +84,8 @@ fn error(status: StatusCode, message: impl Into<String>) -> Response {
         .into_response()
 }
 
-/// The router over `jobs`, with `words` for `/api/words`.
-pub fn router(jobs: Jobs, words: Vec<String>) -> Router {
+/// The router over `jobs`, with `words` for `/api/words`, behind `guard`.
+pub fn router(jobs: Jobs, words: Vec<String>, guard: guard::Guard) -> Router {
     let app = Arc::new(App { jobs, words });
     Router::new()
         .route("/", get(|| async { assets::page("index.html") }))
@@ -90,17 +102,35 @@ pub fn router(jobs: Jobs, words: Vec<String>) -> Router {
         .route("/api/jobs/{id}/edit", post(edit))
         .route("/api/jobs/{id}/files/{name}", get(file))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .layer(axum::middleware::from_fn_with_state(
+            Arc::new(guard),
+            guard::check,
+        ))
         .with_state(app)
 }
 
 async fn animate(State(app): Shared, body: Bytes) -> Response {
     let text = String::from_utf8_lossy(&body);
     match data::storyboard::Storyboard::parse(&text, std::path::Path::new("storyboard")) {
-        Ok(board) => match app.jobs.submit(jobs::Request::Animate(board)) {
-            Ok(id) => axum::Json(serde_json::json!({ "job": id })).into_response(),
-            Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
-        },
+        Ok(board) => submitted(app.jobs.submit(jobs::Request::Animate(board))),
         Err(e) => error(StatusCode::BAD_REQUEST, e.to_string()),
+    }
+}
+
+/// The answer to a submission: the job id, 429 with `Retry-After` where the queue is full.
+fn submitted(result: Result<Option<JobId>>) -> Response {
+    match result {
+        Ok(Some(id)) => axum::Json(serde_json::json!({ "job": id })).into_response(),
+        Ok(None) => {
+            let mut r = error(
+                StatusCode::TOO_MANY_REQUESTS,
+                "the queue is full (--max-queued): try again when a job has finished",
+            );
+            r.headers_mut()
+                .insert(header::RETRY_AFTER, header::HeaderValue::from_static("5"));
+            r
+        }
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
     }
 }
 
@@ -136,14 +166,11 @@ async fn edit(State(app): Shared, Path(id): Path<JobId>, body: Bytes) -> Respons
             format!("job {id}: no finished animation to edit"),
         );
     };
-    match app.jobs.submit(jobs::Request::Edit {
+    submitted(app.jobs.submit(jobs::Request::Edit {
         dir,
         clip: body.clip,
         moves,
-    }) {
-        Ok(id) => axum::Json(serde_json::json!({ "job": id })).into_response(),
-        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, format!("{e:#}")),
-    }
+    }))
 }
 
 async fn status(State(app): Shared, Path(id): Path<JobId>) -> Response {
@@ -168,12 +195,20 @@ async fn file(State(app): Shared, Path((id, name)): Path<(JobId, String)>) -> Re
 
 /// Runs `s2a serve` until interrupted.
 pub fn serve(args: &ServeArgs) -> Result<()> {
-    let words = experiments::animate::known_words(&args.align)?;
+    let words = experiments::animate::known_words(&args.align)?.unwrap_or_else(|e| {
+        eprintln!("warning: the generator's training split cannot be read ({e:#}): no action words to suggest");
+        Vec::new()
+    });
     let root = match &args.jobs {
         Some(dir) => dir.clone(),
         None => std::env::temp_dir().join(format!("s2a-serve-{}", std::process::id())),
     };
-    let jobs = Jobs::start(args.align.clone(), args.control.clone(), root.clone())?;
+    let runs = Runs {
+        align: args.align.clone(),
+        control: args.control.clone(),
+        text_embeddings: args.text_embeddings.clone(),
+    };
+    let jobs = Jobs::start(runs, root.clone(), args.max_queued as usize)?;
     let runtime = tokio::runtime::Runtime::new().context("starting the HTTP runtime")?;
     runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(SocketAddr::new(args.host, args.port))
@@ -181,7 +216,8 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
             .with_context(|| format!("cannot listen on {}:{}", args.host, args.port))?;
         let addr = listener.local_addr()?;
         println!("s2a serve: http://{addr}/ (jobs in {})", root.display());
-        axum::serve(listener, router(jobs, words))
+        let guard = guard::Guard::new(addr, &args.allow_host);
+        axum::serve(listener, router(jobs, words, guard))
             .with_graceful_shutdown(async {
                 let _ = tokio::signal::ctrl_c().await;
             })

@@ -31,6 +31,30 @@ pub fn assert_ok(out: &Output) {
     );
 }
 
+/// `s2a ARGS` (a `serve` command) started with `env` set, its stdout read up to the address it
+/// prints: the process and `HOST:PORT`.
+#[allow(dead_code)] // the serve tests' (cli, official); kill.rs shares the module
+pub fn spawn_serve(args: &[&str], env: &[(&str, &str)]) -> (std::process::Child, String) {
+    use std::io::BufRead;
+    let mut server = command(args)
+        .envs(env.iter().copied())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start s2a serve");
+    let mut line = String::new();
+    std::io::BufReader::new(server.stdout.take().expect("piped stdout"))
+        .read_line(&mut line)
+        .expect("the address line");
+    let addr = line
+        .split("http://")
+        .nth(1)
+        .and_then(|s| s.split('/').next())
+        .unwrap_or_else(|| panic!("no address in {line:?}"))
+        .to_string();
+    (server, addr)
+}
+
 /// A procedural dataset of `clips` clips drawn with `seed`, prepared with mirrored copies,
 /// in `dir/mini`.
 pub fn mirrored_dataset(dir: &Path, clips: &str, seed: &str) -> PathBuf {

@@ -4,6 +4,8 @@
 //! - [`control`]: root-aligned MPJPE (3D/2D) and the trajectory Avg.Err with failure rates;
 //! - [`retrieval`]: matching score and R-precision, Diversity, MultiModality, replications;
 //! - [`ranking`]: TMR's retrieval protocols (R@k and median rank, both directions);
+//! - [`interval`]: intervals over replications or seeds (the official 1.96·σ/√n and Student's
+//!   t) and the verdict they give an ordering (holds, tie, fails);
 //! - [`fid`]: the Fréchet distance of two embedding sets, robust to rank-deficient covariances;
 //! - [`jerk`]: FlowMDM's transition jerk curve, PJ and AUJ;
 //! - [`speed`]: the root-relative joint speed (how much a motion moves);
@@ -12,6 +14,7 @@
 pub mod control;
 pub mod error;
 pub mod fid;
+pub mod interval;
 pub mod jerk;
 pub mod ranking;
 pub mod retrieval;
@@ -21,6 +24,7 @@ pub mod speed;
 pub use control::{Mpjpe, TrajectoryErrors, mpjpe, trajectory_errors};
 pub use error::MetricError;
 pub use fid::fid;
+pub use interval::{IntervalMethod, Verdict, replicated_with, student_t_quantile};
 pub use jerk::{HUMANML3D_JERK, TransitionJerk, jerk_curve, transition_jerk};
 pub use ranking::{
     RankScores, Retrieval, retrieval, retrieval_in_groups, retrieval_with_threshold,

@@ -12,7 +12,7 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::denoiser::Denoiser;
+use crate::denoiser::{Denoiser, Time};
 use crate::encoders::{ConditionEncoder, ConditionEncoderConfig};
 use crate::init::xavier;
 use crate::kernels;
@@ -77,6 +77,30 @@ pub enum TextUpdate {
     InPlace,
 }
 
+/// The constant third channel of the 2D conditions `(x, y, c)` (`control.planar_channel`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PlanarChannel {
+    /// `c = 1`, as the 2D encoders were trained.
+    #[default]
+    One,
+    /// `c = (1 − μ_z)/σ_z` of each joint, as the official demo normalises all three channels
+    /// with `Mean_raw`/`Std_raw` at inference (a train/test mismatch of the release).
+    Normalised,
+}
+
+/// Which residuals `control_scale` multiplies (`control.scale_at`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ScaleAt {
+    /// The residuals that enter the frozen denoiser (the adapter's, in the full method).
+    #[default]
+    Denoiser,
+    /// The trajectory ControlNet's, before the adapter reads them (the official code); what
+    /// the adapter emits enters unscaled.
+    ControlNet,
+}
+
 /// Where the Double ControlNet's keypose branch reads `E_k(K)` (`control.double_keypose`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -109,8 +133,12 @@ pub struct ControlConfig {
     pub trajectory_encoder: ConditionEncoderConfig,
     /// `E_k`.
     pub keypose_encoder: ConditionEncoderConfig,
-    /// Scale of the residuals entering the denoiser.
+    /// Scale of the residuals entering the denoiser (or of the ControlNet's, per `scale_at`).
     pub control_scale: f64,
+    /// Which residuals `control_scale` multiplies.
+    pub scale_at: ScaleAt,
+    /// The third channel of 2D conditions at sampling time.
+    pub planar_channel: PlanarChannel,
     /// Clean (paper) or in-place (official) keypose text update.
     pub text_update: TextUpdate,
     /// Training schedule: for this many first steps the trajectory ControlNet trains alone,
@@ -187,6 +215,8 @@ impl Default for ControlConfig {
             trajectory_encoder: ConditionEncoderConfig::default(),
             keypose_encoder: ConditionEncoderConfig::keypose(),
             control_scale: 1.0,
+            scale_at: ScaleAt::Denoiser,
+            planar_channel: PlanarChannel::One,
             text_update: TextUpdate::Clean,
             controlnet_first_steps: 0,
             condition_guidance: None,
@@ -205,6 +235,11 @@ impl ModuleMapper for FreshIds {
         let (_, value, _) = param.consume();
         Param::from_tensor(value.detach())
     }
+}
+
+/// Every residual `[B, S, d]` times `scale`.
+fn scaled(residuals: Vec<Tensor<3>>, scale: f64) -> Vec<Tensor<3>> {
+    residuals.into_iter().map(|x| x.mul_scalar(scale)).collect()
 }
 
 fn zero_linear(i: usize, o: usize, device: &Device) -> Linear {
@@ -273,7 +308,7 @@ impl ControlBranch {
     pub fn residuals(
         &self,
         z: Tensor<3>,
-        t: Tensor<1>,
+        t: impl Into<Time>,
         text: Tensor<2>,
         incoming: Option<&[Tensor<3>]>,
     ) -> Vec<Tensor<3>> {
@@ -319,6 +354,19 @@ impl Conditions {
             trajectory_mask,
             keypose_mask,
         }
+    }
+
+    /// 2D conditions with their constant third channel set, on each mask, to `trajectory` and
+    /// `keypose` (`[22]` per joint, e.g. `(1 − μ_z)/σ_z`: [`PlanarChannel::Normalised`]).
+    pub fn with_planar_channel(mut self, trajectory: Tensor<1>, keypose: Tensor<1>) -> Self {
+        let set = |v: Tensor<4>, m: &Tensor<3>, c: Tensor<1>| {
+            let [b, n, j, _] = v.dims();
+            let channel = m.clone() * c.reshape([1, 1, j]);
+            v.slice_assign(s![.., .., .., 2..3], channel.reshape([b, n, j, 1]))
+        };
+        self.trajectory = set(self.trajectory, &self.trajectory_mask, trajectory);
+        self.keypose = set(self.keypose, &self.keypose_mask, keypose);
+        self
     }
 
     /// Whether any value is NaN or infinite (one read-back).
@@ -372,6 +420,9 @@ pub struct ControlledDenoiser {
     pub double_keypose: DoubleKeypose,
     /// Residual scale.
     pub control_scale: f64,
+    /// Whether `control_scale` multiplies the ControlNet's residuals ([`ScaleAt::ControlNet`])
+    /// rather than those entering the denoiser.
+    pub scale_controlnet: bool,
     /// Whether the keypose term is added in place (see [`TextUpdate::InPlace`]).
     pub text_in_place: bool,
     /// Whether only the trajectory ControlNet runs, its residuals reaching the frozen
@@ -408,6 +459,7 @@ impl ControlConfig {
             variant: self.variant,
             double_keypose: self.double_keypose,
             control_scale: self.control_scale,
+            scale_controlnet: self.scale_at == ScaleAt::ControlNet,
             text_in_place: self.text_update == TextUpdate::InPlace,
             controlnet_only: false,
         }
@@ -471,6 +523,29 @@ impl ControlledDenoiser {
         }
     }
 
+    /// The trajectory ControlNet's residuals `L × [B, S, d]` at `z_t + cond(E_tr(T))`, scaled by
+    /// `control_scale` under [`ScaleAt::ControlNet`]: what the adapter reads (full method) or
+    /// what joins the keypose branch's (the other variants).
+    pub fn controlnet_residuals(
+        &self,
+        z_t: Tensor<3>,
+        t: impl Into<Time>,
+        text: Tensor<2>,
+        c: &Conditions,
+        tokens: Option<&ConditionTokens>,
+    ) -> Vec<Tensor<3>> {
+        let traj = match tokens {
+            Some(tk) => tk.trajectory.clone(),
+            None => self.encode_trajectory(c),
+        };
+        let z_tr = self.controlnet.condition_latent(z_t, traj);
+        let r = self.controlnet.residuals(z_tr, t, text, None);
+        match self.scale_controlnet {
+            true => scaled(r, self.control_scale),
+            false => r,
+        }
+    }
+
     /// The residuals that reach the frozen denoiser, `L × [B, S, d]`, and (full method) the
     /// grounded action embedding `a' = a + P(E_k(K))` `[B, D]` the adapter read. `tokens` are
     /// `c` already encoded ([`Self::encode`]); without them the encoders run here, each just
@@ -478,19 +553,13 @@ impl ControlledDenoiser {
     pub fn residuals(
         &self,
         z_t: Tensor<3>,
-        t: Tensor<1>,
+        t: impl Into<Time>,
         text: Tensor<2>,
         c: &Conditions,
         tokens: Option<&ConditionTokens>,
     ) -> (Vec<Tensor<3>>, Option<Tensor<2>>) {
-        let traj = match tokens {
-            Some(tk) => tk.trajectory.clone(),
-            None => self.encode_trajectory(c),
-        };
-        let z_tr = self.controlnet.condition_latent(z_t.clone(), traj);
-        let r = self
-            .controlnet
-            .residuals(z_tr, t.clone(), text.clone(), None);
+        let t: Time = t.into();
+        let r = self.controlnet_residuals(z_t.clone(), t.clone(), text.clone(), c, tokens);
         let (Some(adapter), Some(kenc)) = (&self.adapter, &self.keypose_encoder) else {
             return (r, None);
         };
@@ -542,16 +611,17 @@ impl ControlledDenoiser {
     pub fn step(
         &self,
         z_t: Tensor<3>,
-        t: Tensor<1>,
+        t: impl Into<Time>,
         text: Tensor<2>,
         c: &Conditions,
         tokens: Option<&ConditionTokens>,
     ) -> (Tensor<3>, Tensor<2>) {
+        let t: Time = t.into();
         let (r, grounded) = self.residuals(z_t.clone(), t.clone(), text.clone(), c, tokens);
-        let r: Vec<Tensor<3>> = r
-            .into_iter()
-            .map(|x| x.mul_scalar(self.control_scale))
-            .collect();
+        let r = match self.scale_controlnet {
+            true => r,
+            false => scaled(r, self.control_scale),
+        };
         let next = match grounded {
             Some(g) if self.text_in_place => g,
             _ => text,
@@ -563,7 +633,7 @@ impl ControlledDenoiser {
     pub fn forward(
         &self,
         z_t: Tensor<3>,
-        t: Tensor<1>,
+        t: impl Into<Time>,
         text: Tensor<2>,
         c: &Conditions,
     ) -> Tensor<3> {

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{ModelError, Result};
 use crate::init::xavier;
 use crate::kernels;
+use crate::lcm::guidance_embedding;
 use crate::skip::{SkipOutput, SkipTransformer, SkipTransformerConfig, TransformerShape};
 
 /// How the action-word embedding enters the token sequence.
@@ -38,6 +39,10 @@ pub struct DenoiserConfig {
     pub transformer: TransformerShape,
     /// Learned positions available (≥ the token count).
     pub max_positions: usize,
+    /// Width of the guidance-scale embedding a distilled (LCM) network adds to its timestep
+    /// features through a bias-free, zero-initialised `cond_proj` (256 in MotionLCM); absent:
+    /// no `cond_proj` (MLD).
+    pub guidance_embedding: Option<usize>,
 }
 
 impl Default for DenoiserConfig {
@@ -48,6 +53,7 @@ impl Default for DenoiserConfig {
             text_token: TextToken::Separate,
             transformer: TransformerShape::paper(),
             max_positions: 500,
+            guidance_embedding: None,
         }
     }
 }
@@ -75,6 +81,11 @@ impl DenoiserConfig {
                 self.time_features
             )));
         }
+        if self.guidance_embedding.is_some_and(|w| w < 2) {
+            return Err(ModelError::Config(
+                "denoiser.guidance_embedding must be ≥ 2 (or absent)".into(),
+            ));
+        }
         if self.max_positions < self.tokens() {
             return Err(ModelError::Config(format!(
                 "denoiser.max_positions {} < {} tokens",
@@ -98,6 +109,12 @@ impl DenoiserConfig {
             time_in: linear(self.time_features, d),
             time_out: linear(d, d),
             text_proj: linear(text_dim, d),
+            cond_proj: self.guidance_embedding.map(|w| {
+                LinearConfig::new(w, self.time_features)
+                    .with_bias(false)
+                    .with_initializer(Initializer::Zeros)
+                    .init(device)
+            }),
             positions: Initializer::Uniform { min: 0.0, max: 1.0 }
                 .init([self.max_positions, d], device),
             encoder: SkipTransformerConfig::encoder(self.transformer).init(device),
@@ -122,6 +139,31 @@ pub fn timestep_features(t: Tensor<1>, dim: usize) -> Tensor<2> {
     Tensor::cat(vec![args.clone().cos(), args.sin()], 1)
 }
 
+/// What a network's time token reads: the timesteps `t` `[B]` and, for a distilled network,
+/// the classifier-free scales `w` `[B]` its guidance-scale embedding encodes. A tensor of
+/// timesteps alone converts into it.
+#[derive(Debug, Clone)]
+pub struct Time {
+    /// Timesteps, `[B]`.
+    pub t: Tensor<1>,
+    /// Guidance scales, `[B]` (read only by a network with `cond_proj`).
+    pub w: Option<Tensor<1>>,
+}
+
+impl From<Tensor<1>> for Time {
+    fn from(t: Tensor<1>) -> Self {
+        Self { t, w: None }
+    }
+}
+
+impl Time {
+    /// Timesteps `t` `[B]` with the guidance scale `w` for every sample.
+    pub fn guided(t: Tensor<1>, w: f64) -> Self {
+        let w = Tensor::full(t.dims(), w as f32, &t.device());
+        Self { t, w: Some(w) }
+    }
+}
+
 /// The denoiser ε_θ(z_t, t, a) (see the module docs).
 #[derive(Module, Debug)]
 pub struct Denoiser {
@@ -131,6 +173,9 @@ pub struct Denoiser {
     pub time_out: Linear,
     /// `Linear(text_dim → d)` after ReLU.
     pub text_proj: Linear,
+    /// `Linear(guidance_embedding → time_features)`, no bias: the guidance-scale embedding
+    /// added to the timestep features (a distilled network only).
+    pub cond_proj: Option<Linear>,
     /// Learned token positions, `[max_positions, d]`.
     pub positions: Param<Tensor<2>>,
     /// The skip stack (final norm).
@@ -158,9 +203,21 @@ impl Denoiser {
         [b, self.latent_tokens, self.positions.dims()[1]]
     }
 
-    /// The time token, `[B] → [B, 1, d]`.
-    pub fn time_token(&self, t: Tensor<1>) -> Tensor<3> {
-        let x = timestep_features(t, self.time_features);
+    /// Whether the network reads a guidance-scale embedding (it was distilled: one pass per
+    /// step, no classifier-free batch).
+    pub fn embeds_guidance(&self) -> bool {
+        self.cond_proj.is_some()
+    }
+
+    /// The time token, `[B] → [B, 1, d]`; with `cond_proj` and scales in `time`, the
+    /// guidance-scale embedding joins the timestep features.
+    pub fn time_token(&self, time: impl Into<Time>) -> Tensor<3> {
+        let Time { t, w } = time.into();
+        let mut x = timestep_features(t, self.time_features);
+        if let (Some(proj), Some(w)) = (&self.cond_proj, w) {
+            let width = proj.weight.dims()[0];
+            x = x + kernels::linear(proj, guidance_embedding(w, width));
+        }
         let x = kernels::linear(
             &self.time_out,
             self.silu.forward(kernels::linear(&self.time_in, x)),
@@ -175,7 +232,7 @@ impl Denoiser {
 
     /// The token sequence with positions: `z_t` `[B, k, d]`, `t` `[B]`, `text` `[B, D]` →
     /// `[B, S, d]` with `S` = k + 2 (separate text token) or k + 1.
-    pub fn tokens(&self, z_t: Tensor<3>, t: Tensor<1>, text: Tensor<2>) -> Tensor<3> {
+    pub fn tokens(&self, z_t: Tensor<3>, t: impl Into<Time>, text: Tensor<2>) -> Tensor<3> {
         let time = self.time_token(t);
         let text = self.text_token(text);
         let x = if self.add_text_to_time {
@@ -192,7 +249,7 @@ impl Denoiser {
     pub fn forward_blocks(
         &self,
         z_t: Tensor<3>,
-        t: Tensor<1>,
+        t: impl Into<Time>,
         text: Tensor<2>,
         residuals: Option<&[Tensor<3>]>,
     ) -> SkipOutput {
@@ -200,12 +257,12 @@ impl Denoiser {
         self.encoder.forward(x, None, None, residuals)
     }
 
-    /// Predicted noise `[B, k, d]` for `z_t` `[B, k, d]` at timesteps `t` `[B]` given text
-    /// embeddings `[B, D]`.
+    /// Predicted noise `[B, k, d]` for `z_t` `[B, k, d]` at timesteps `t` `[B]` (with
+    /// guidance scales for a distilled network) given text embeddings `[B, D]`.
     pub fn forward(
         &self,
         z_t: Tensor<3>,
-        t: Tensor<1>,
+        t: impl Into<Time>,
         text: Tensor<2>,
         residuals: Option<&[Tensor<3>]>,
     ) -> Tensor<3> {

@@ -18,8 +18,13 @@ pub struct DiffusionConfig {
     pub beta_start: f64,
     /// Last β.
     pub beta_end: f64,
-    /// DDIM sampling steps.
+    /// The step rule of sampling: DDIM (MLD), or LCM for a distilled network.
+    pub sampler: SamplerKind,
+    /// Sampling steps (DDIM: 50 in MLD; LCM: 2 in the Sketch2Anim release).
     pub sample_steps: usize,
+    /// The distillation's DDIM schedule length that LCM timesteps are picked from
+    /// (diffusers' `original_inference_steps`; LCM only).
+    pub original_inference_steps: usize,
     /// DDIM η (0: deterministic).
     pub eta: f64,
     /// Classifier-free guidance scale `w` (1: no guidance).
@@ -45,6 +50,35 @@ pub struct DiffusionConfig {
     /// ÷ (SNR + 1) for v). Min-SNR-γ (Hang et al., 2023) is `[0, γ]`; `[1, 1]` is the plain
     /// `z₀` MSE under any prediction. Absent: the plain MSE of the prediction's target (MLD).
     pub snr_clamp: Option<[f64; 2]>,
+}
+
+/// Checks LCM's `steps` of `original_steps` on `train` training steps; the message names the
+/// field and the bound it breaks.
+pub fn lcm_bounds(train: usize, steps: usize, original_steps: usize) -> Result<()> {
+    if original_steps == 0 || original_steps > train {
+        return Err(ModelError::Config(format!(
+            "diffusion.original_inference_steps {original_steps}: expected 1..={train} (the training steps)"
+        )));
+    }
+    if steps == 0 || steps > original_steps {
+        return Err(ModelError::Config(format!(
+            "diffusion.sample_steps {steps} under the LCM sampler: expected 1..={original_steps} \
+             (diffusion.original_inference_steps)"
+        )));
+    }
+    Ok(())
+}
+
+/// Which step rule samples (`diffusion.sampler`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SamplerKind {
+    /// DDIM with classifier-free guidance (MLD).
+    #[default]
+    Ddim,
+    /// Latent consistency sampling: a distilled network reading the guidance scale through
+    /// its w-embedding, one pass per step.
+    Lcm,
 }
 
 /// The latent `z₀` a training motion gives the denoiser.
@@ -241,7 +275,9 @@ impl Default for DiffusionConfig {
             train_steps: 1000,
             beta_start: 0.00085,
             beta_end: 0.012,
+            sampler: SamplerKind::Ddim,
             sample_steps: 50,
+            original_inference_steps: 50,
             eta: 0.0,
             guidance: 7.5,
             guidance_interval: None,
@@ -304,6 +340,13 @@ impl DiffusionConfig {
         if self.eta < 0.0 {
             return Err(ModelError::Config("diffusion.eta must be ≥ 0".into()));
         }
+        if self.sampler == SamplerKind::Lcm {
+            lcm_bounds(
+                self.train_steps,
+                self.sample_steps,
+                self.original_inference_steps,
+            )?;
+        }
         Ok(())
     }
 
@@ -355,7 +398,8 @@ impl DiffusionConfig {
         }
     }
 
-    /// The DDIM sampler of this config.
+    /// The DDIM sampler of this config (whatever `diffusion.sampler` says: inversion and
+    /// blending are DDIM's).
     pub fn ddim(&self) -> Ddim {
         Ddim::new(
             self.schedule(),

@@ -21,6 +21,9 @@ pub enum ModelError {
         /// Timesteps of the sampler.
         len: usize,
     },
+    /// DDIM inversion asked of the LCM sampler.
+    #[error("DDIM inversion needs diffusion.sampler = \"ddim\"; the LCM sampler does not invert")]
+    LcmInversion,
     /// Weights that could not be read; the message names the file and the tensors.
     #[error("{0}")]
     Weights(String),

@@ -90,6 +90,38 @@ impl LbfgsScope {
     }
 }
 
+/// Which timestep's `ᾱ` forms x̂₀ and how often the optimiser runs (`guidance.timing`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GuidanceTiming {
+    /// The paper: x̂₀ at the step's own timestep `t`, `K` iterations per step.
+    #[default]
+    Step,
+    /// The official code: x̂₀ with `ᾱ` of `t − 1`, and L-BFGS's `step()` called once while
+    /// `t − 1 > 500` and twice at or below it, on the same optimiser (its history carried over).
+    Official,
+}
+
+impl GuidanceTiming {
+    /// The official code's threshold on `t − 1` for the second optimiser call.
+    pub const OFFICIAL_SECOND_CALL: usize = 500;
+
+    /// The timestep whose `ᾱ` forms x̂₀ at a step of timestep `t`, and how many optimiser calls
+    /// the step makes.
+    pub fn at(self, t: usize) -> (usize, usize) {
+        match self {
+            GuidanceTiming::Step => (t, 1),
+            GuidanceTiming::Official => {
+                let origin = t.saturating_sub(1);
+                (
+                    origin,
+                    1 + usize::from(origin <= Self::OFFICIAL_SECOND_CALL),
+                )
+            }
+        }
+    }
+}
+
 /// The `[guidance]` section: inference guidance of generation from 2D input.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -114,6 +146,8 @@ pub struct InferenceGuidanceConfig {
     pub objective: TrajectoryObjective,
     /// What one L-BFGS optimiser moves: one case's ε or the batch's.
     pub scope: LbfgsScope,
+    /// Which `ᾱ` forms x̂₀ and how many L-BFGS calls a step makes.
+    pub timing: GuidanceTiming,
 }
 
 impl Default for InferenceGuidanceConfig {
@@ -129,6 +163,7 @@ impl Default for InferenceGuidanceConfig {
             timesteps: None,
             objective: TrajectoryObjective::MaskedMean,
             scope: LbfgsScope::Case,
+            timing: GuidanceTiming::Step,
         }
     }
 }
@@ -413,8 +448,27 @@ impl<'a> InferenceGuidance<'a> {
         target.objective(decoder.joints(x0), self.config.objective)
     }
 
-    /// `K` gradient steps on ε.
+    /// The objective and its gradient in ε (`[B, k, d]`) at `z_t` and `eps` (both `[B, k, d]`)
+    /// for the denoising step of timestep `t`, x̂₀ taken at [`GuidanceTiming::at`]'s timestep:
+    /// what the optimiser of that step starts from.
+    pub fn objective_and_gradient(
+        &self,
+        z_t: &Tensor<3>,
+        eps: Tensor<3>,
+        t: usize,
+    ) -> (f64, Tensor<3>) {
+        let origin = self.config.timing.at(t).0;
+        let e = eps.autodiff().require_grad();
+        let z = z_t.clone().autodiff();
+        let loss = self.objective((self.decoder, self.target), &z, e.clone(), origin);
+        let value = loss.clone().into_scalar::<f64>();
+        let grad = e.grad(&loss.backward()).expect("ε requires its gradient");
+        (value, grad)
+    }
+
+    /// `K` gradient steps on ε (x̂₀ at [`GuidanceTiming::at`]'s timestep).
     fn first_order(&self, z_t: &Tensor<3>, eps: Tensor<3>, t: usize) -> (Tensor<3>, Vec<f64>) {
+        let t = self.config.timing.at(t).0;
         let mut eps = eps;
         let mut losses = Vec::with_capacity(self.config.iterations);
         for _ in 0..self.config.iterations {
@@ -449,7 +503,8 @@ impl<'a> InferenceGuidance<'a> {
         (Tensor::cat(parts, 0), losses)
     }
 
-    /// One L-BFGS optimiser over ε `[B, k, d]` of the cases of `decoder` and `target`.
+    /// One L-BFGS optimiser over ε `[B, k, d]` of the cases of `decoder` and `target`, at the
+    /// step of timestep `t` ([`GuidanceTiming::at`]: x̂₀'s timestep and the optimiser calls).
     fn lbfgs(
         &self,
         part: (&LatentDecoder, &TrajectoryTarget),
@@ -457,17 +512,20 @@ impl<'a> InferenceGuidance<'a> {
         eps: Tensor<3>,
         t: usize,
     ) -> (Tensor<3>, Vec<f64>) {
+        let (origin, calls) = self.config.timing.at(t);
         let mut losses = Vec::new();
-        let noise = Noise {
+        let mut noise = Noise {
             eps: Param::from_tensor(eps.autodiff()),
         };
         let mut optimiser = self.config.lbfgs().init();
-        let (noise, _) = optimiser.step(self.config.strength, noise, |m: Noise| {
-            let loss = self.objective(part, z_t, m.eps.val(), t);
-            let value = loss.clone().into_scalar::<f64>();
-            losses.push(value);
-            (value, GradientsParams::from_grads(loss.backward(), &m))
-        });
+        for _ in 0..calls {
+            (noise, _) = optimiser.step(self.config.strength, noise, |m: Noise| {
+                let loss = self.objective(part, z_t, m.eps.val(), origin);
+                let value = loss.clone().into_scalar::<f64>();
+                losses.push(value);
+                (value, GradientsParams::from_grads(loss.backward(), &m))
+            });
+        }
         (noise.eps.val().inner(), losses)
     }
 }
@@ -520,6 +578,17 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_official_timing_reads_t_minus_one_and_calls_twice_at_or_below_500() {
+        assert_eq!(GuidanceTiming::Step.at(999), (999, 1));
+        assert_eq!(GuidanceTiming::Step.at(499), (499, 1));
+        assert_eq!(GuidanceTiming::Official.at(999), (998, 1));
+        assert_eq!(GuidanceTiming::Official.at(502), (501, 1));
+        assert_eq!(GuidanceTiming::Official.at(501), (500, 2));
+        assert_eq!(GuidanceTiming::Official.at(499), (498, 2));
+        assert_eq!(GuidanceTiming::Official.at(0), (0, 2));
     }
 
     #[test]

@@ -10,7 +10,9 @@
 //! - [`denoiser`]: the MLD ε-predictor over `[z_t; time; text]`;
 //! - [`diffusion`]: noise schedule, DDPM targets and posterior, the DDIM step and its inverse,
 //!   the text scale of classifier-free guidance per timestep, a latent noised for training;
-//! - [`sampling`]: the one guided DDIM sampler (classifier-free guidance, ε hooks, inversion);
+//! - [`lcm`]: latent consistency sampling and the guidance-scale embedding of distilled networks;
+//! - [`sampling`]: the one guided sampler, DDIM or LCM (classifier-free guidance, ε hooks,
+//!   inversion);
 //! - [`inference_guidance`]: first- and second-order (L-BFGS) guidance of ε towards a 2D
 //!   trajectory through the decoder and the camera;
 //! - [`losses`]: masked SmoothL1 on features and joints, the VAE objective;
@@ -20,6 +22,8 @@
 //! - [`mapper`]: the 2D encoders of the 2D–3D mapper and the terms of `L_align`;
 //! - [`lifter`]: the DSTformer lifting network of the Lift-and-Control baseline and its loss;
 //! - [`optim`]: AdamW with each tensor's update in one fused pass;
+//! - [`official`]: the official release's checkpoint in our modules (reader, key table, strict
+//!   fill);
 //! - [`t2m`]: the T2M evaluator (Guo et al.) and its official weights;
 //! - [`error`]: the crate's error type.
 
@@ -34,9 +38,11 @@ pub mod generator_loss;
 pub mod inference_guidance;
 mod init;
 pub mod kernels;
+pub mod lcm;
 pub mod lifter;
 pub mod losses;
 pub mod mapper;
+pub mod official;
 pub mod optim;
 pub mod recover;
 pub mod sampling;
@@ -47,20 +53,21 @@ pub mod vae;
 
 pub use control::{
     BranchDepth, ConditionSource, ConditionTokens, Conditions, ControlConfig, ControlVariant,
-    ControlledDenoiser, DoubleKeypose, TextUpdate,
+    ControlledDenoiser, DoubleKeypose, PlanarChannel, ScaleAt, TextUpdate,
 };
-pub use denoiser::{Denoiser, DenoiserConfig, TextToken};
+pub use denoiser::{Denoiser, DenoiserConfig, TextToken, Time};
 pub use device::Backend;
 pub use diffusion::{
     Ddim, DdimStep, DiffusionConfig, LatentMap, LatentNorm, LatentStats, NoiseSchedule, Noised,
-    Prediction, TextScale, TrainLatent,
+    Prediction, SamplerKind, TextScale, TrainLatent,
 };
 pub use encoders::{ConditionEncoder, ConditionEncoderConfig};
 pub use error::ModelError;
 pub use inference_guidance::{
-    GuidanceOrder, InferenceGuidance, InferenceGuidanceConfig, LatentDecoder, LbfgsScope,
-    TrajectoryObjective, TrajectoryTarget,
+    GuidanceOrder, GuidanceTiming, InferenceGuidance, InferenceGuidanceConfig, LatentDecoder,
+    LbfgsScope, TrajectoryObjective, TrajectoryTarget,
 };
+pub use lcm::Lcm;
 pub use lifter::{LiftLossConfig, Lifter, LifterConfig};
 pub use losses::{
     ConditionLossSpace, ControlLossConfig, FeatureNorm, PositionNorm, VaeLoss, VaeLossConfig,
@@ -68,7 +75,7 @@ pub use losses::{
 };
 pub use mapper::{AlignLossConfig, AlignmentScores, Mapper, MapperConfig, MapperInit};
 pub use recover::{recover_from_ric, recover_root_rot_pos};
-pub use sampling::{ConditionGuidance, Guidance, GuidedEps};
+pub use sampling::{ConditionGuidance, Guidance, GuidedEps, Sampler};
 pub use skip::{
     NormPlacement, PositionInit, SkipTransformer, SkipTransformerConfig, TransformerShape,
 };

@@ -1,12 +1,14 @@
-//! The one guided DDIM sampler behind every generation path (`sample`, `evaluate`, the end of
-//! `train-mld`, the benchmarks, and later inference guidance, inversion and blending).
+//! The one guided sampler behind every generation path (`sample`, `evaluate`, the end of
+//! `train-mld`, the benchmarks, inference guidance, inversion and blending).
 //!
-//! - [`Guidance`] names the network and how classifier-free guidance combines its passes;
+//! - [`Sampler`] is the step rule: DDIM, or LCM for a distilled network;
+//! - [`Guidance`] names the network and how classifier-free guidance combines its passes (a
+//!   distilled network reads the scale as an embedding instead: one pass per step);
 //! - [`GuidedEps`] turns it into a guided noise prediction `ε(z_t, t)` (a [`NoisePredictor`]),
 //!   keeping the state the in-place text update carries from step to step;
-//! - [`run`] walks a range of the DDIM timesteps forwards (denoising, η honoured) or backwards
-//!   (deterministic DDIM inversion), with a [`StepHook`] that may move `z_t` before the network
-//!   call, correct ε after it, and sees `x̂₀` at every step.
+//! - [`run`] walks a range of the timesteps forwards (denoising, η or LCM noise honoured) or
+//!   backwards (deterministic DDIM inversion), with a [`StepHook`] that may move `z_t` before
+//!   the network call, correct ε after it, and sees `x̂₀` at every step.
 
 use std::ops::Range;
 
@@ -15,10 +17,81 @@ use burn::tensor::Distribution;
 use serde::{Deserialize, Serialize};
 
 use crate::control::{ConditionTokens, Conditions, ControlledDenoiser};
-use crate::denoiser::Denoiser;
-use crate::diffusion::{Ddim, DdimStep, NoiseSchedule, TextScale};
+use crate::denoiser::{Denoiser, Time};
+use crate::diffusion::{Ddim, DdimStep, DiffusionConfig, NoiseSchedule, SamplerKind, TextScale};
 use crate::error::{ModelError, Result};
+use crate::lcm::Lcm;
 use crate::mapper::Mapper;
+
+/// The step rule of a sampling run (`diffusion.sampler`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Sampler {
+    /// DDIM (η from the config); the only rule that inverts.
+    Ddim(Ddim),
+    /// Latent consistency sampling, for a distilled network.
+    Lcm(Lcm),
+}
+
+impl Sampler {
+    /// Timesteps visited, descending.
+    pub fn timesteps(&self) -> &[usize] {
+        match self {
+            Sampler::Ddim(d) => &d.timesteps,
+            Sampler::Lcm(l) => &l.timesteps,
+        }
+    }
+
+    /// The training schedule.
+    pub fn schedule(&self) -> &NoiseSchedule {
+        match self {
+            Sampler::Ddim(d) => &d.schedule,
+            Sampler::Lcm(l) => &l.schedule,
+        }
+    }
+
+    /// Whether denoising step `i` draws fresh noise (DDIM with η > 0; LCM but on its last step).
+    fn noises(&self, i: usize) -> bool {
+        match self {
+            Sampler::Ddim(d) => d.eta > 0.0,
+            Sampler::Lcm(l) => l.noises(i),
+        }
+    }
+
+    /// Denoising step `i` from `z` `[B, k, d]` with `eps` `[B, k, d]` and, where the rule
+    /// draws it, standard-normal `noise`.
+    fn denoise(
+        &self,
+        z: Tensor<3>,
+        eps: Tensor<3>,
+        i: usize,
+        noise: Option<Tensor<3>>,
+    ) -> DdimStep {
+        match self {
+            Sampler::Ddim(d) => d.step(z, eps, i, noise),
+            Sampler::Lcm(l) => l.step(z, eps, i, noise),
+        }
+    }
+}
+
+impl DiffusionConfig {
+    /// The sampler of this config (`diffusion.sampler`); an error names the LCM bound broken.
+    pub fn sampler(&self) -> Result<Sampler> {
+        Ok(match self.sampler {
+            SamplerKind::Ddim => Sampler::Ddim(self.ddim()),
+            SamplerKind::Lcm => Sampler::Lcm(Lcm::new(
+                self.schedule(),
+                self.sample_steps,
+                self.original_inference_steps,
+            )?),
+        })
+    }
+}
+
+impl From<Ddim> for Sampler {
+    fn from(d: Ddim) -> Self {
+        Sampler::Ddim(d)
+    }
+}
 
 /// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`, all `[B, k, d]`.
 pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
@@ -122,6 +195,10 @@ impl<'a> GuidedEps<'a> {
     fn text_only(&self, denoiser: &Denoiser, z: Tensor<3>, t: usize, w: f64) -> Tensor<3> {
         let b = z.dims()[0];
         let device = z.device();
+        if denoiser.embeds_guidance() {
+            let ts = Tensor::<1>::full([b], t as f32, &device);
+            return denoiser.forward(z, Time::guided(ts, w), self.text.clone(), None);
+        }
         if (w - 1.0).abs() < f64::EPSILON {
             let ts = Tensor::<1>::full([b], t as f32, &device);
             return denoiser.forward(z, ts, self.text.clone(), None);
@@ -149,6 +226,17 @@ impl<'a> GuidedEps<'a> {
         let b = z.dims()[0];
         let ts = Tensor::<1>::full([b], t as f32, &z.device());
         let tokens = self.tokens.as_ref();
+        if model.base.embeds_guidance() {
+            let (eps, next) = model.step(
+                z,
+                Time::guided(ts, w),
+                self.text.clone(),
+                conditions,
+                tokens,
+            );
+            self.text = next;
+            return eps;
+        }
         match wiring {
             ConditionGuidance::Both => {
                 let (eps_u, next) = model.step(
@@ -223,6 +311,12 @@ pub trait StepHook {
         eps
     }
 
+    /// The standard-normal noise `[B, k, d]` a noising step adds, or `None` (the default) for
+    /// a draw from the device generator: a reference run replays recorded noise here.
+    fn noise(&mut self, _step: StepInfo, _shape: [usize; 3]) -> Option<Tensor<3>> {
+        None
+    }
+
     /// Sees the step's outcome: the next latent and `x̂₀`.
     fn observe(&mut self, _step: StepInfo, _out: &DdimStep) {}
 }
@@ -232,19 +326,20 @@ pub struct NoHook;
 
 impl StepHook for NoHook {}
 
-/// Walks `steps` (indices into `ddim.timesteps`) from `z` `[B, k, d]` in `direction`, asking
-/// `eps` at every step and passing it through `hook`; returns the last latent. Denoising with
-/// η > 0 draws one standard-normal tensor per step from the device generator, after the
-/// network call.
+/// Walks `steps` (indices into the sampler's timesteps) from `z` `[B, k, d]` in `direction`,
+/// asking `eps` at every step and passing it through `hook`; returns the last latent. A step
+/// that noises (DDIM with η > 0, LCM before its last step) draws one standard-normal tensor
+/// from the device generator, after the network call. Inversion is DDIM's alone: under LCM it
+/// is an error.
 pub fn run(
-    ddim: &Ddim,
+    sampler: &Sampler,
     eps: &mut impl NoisePredictor,
     z: Tensor<3>,
     steps: Range<usize>,
     direction: Direction,
-    hook: &mut impl StepHook,
+    hook: &mut (impl StepHook + ?Sized),
 ) -> Result<Tensor<3>> {
-    let len = ddim.timesteps.len();
+    let len = sampler.timesteps().len();
     if steps.start > steps.end || steps.end > len {
         return Err(ModelError::StepRange {
             start: steps.start,
@@ -252,6 +347,11 @@ pub fn run(
             len,
         });
     }
+    let ddim = match (sampler, direction) {
+        (Sampler::Ddim(d), _) => Some(d),
+        (Sampler::Lcm(_), Direction::Invert) => return Err(ModelError::LcmInversion),
+        (Sampler::Lcm(_), Direction::Denoise) => None,
+    };
     let order: Vec<usize> = match direction {
         Direction::Denoise => steps.collect(),
         Direction::Invert => steps.rev().collect(),
@@ -260,7 +360,7 @@ pub fn run(
     for index in order {
         let info = StepInfo {
             index,
-            t: ddim.timesteps[index],
+            t: sampler.timesteps()[index],
             direction,
         };
         z = hook.adjust_latent(info, z);
@@ -268,11 +368,16 @@ pub fn run(
         let e = hook.correct(info, &z, e);
         let out = match direction {
             Direction::Denoise => {
-                let noise = (ddim.eta > 0.0)
-                    .then(|| Tensor::random(z.dims(), Distribution::Normal(0.0, 1.0), &z.device()));
-                ddim.step(z, e, index, noise)
+                let noise = sampler.noises(index).then(|| {
+                    hook.noise(info, z.dims()).unwrap_or_else(|| {
+                        Tensor::random(z.dims(), Distribution::Normal(0.0, 1.0), &z.device())
+                    })
+                });
+                sampler.denoise(z, e, index, noise)
             }
-            Direction::Invert => ddim.invert_step(z, e, index),
+            Direction::Invert => ddim
+                .expect("inversion under LCM returned above")
+                .invert_step(z, e, index),
         };
         hook.observe(info, &out);
         z = out.prev;
@@ -280,29 +385,29 @@ pub fn run(
     Ok(z)
 }
 
-/// Denoises `z_T` `[B, k, d]` over every DDIM step under `guidance` with `text` `[B, D]` and
-/// `empty` (`[B, D]` or `[1, D]`) → `z₀` `[B, k, d]`.
+/// Denoises `z_T` `[B, k, d]` over every step of `sampler` under `guidance` with `text`
+/// `[B, D]` and `empty` (`[B, D]` or `[1, D]`) → `z₀` `[B, k, d]`.
 pub fn denoise(
-    ddim: &Ddim,
+    sampler: &Sampler,
     guidance: Guidance,
     z: Tensor<3>,
     text: Tensor<2>,
     empty: Tensor<2>,
 ) -> Tensor<3> {
-    denoise_with(ddim, guidance, z, text, empty, &mut NoHook)
+    denoise_with(sampler, guidance, z, text, empty, &mut NoHook)
 }
 
 /// [`denoise`] with `hook` around every step (inference guidance corrects ε there).
 pub fn denoise_with(
-    ddim: &Ddim,
+    sampler: &Sampler,
     guidance: Guidance,
     z: Tensor<3>,
     text: Tensor<2>,
     empty: Tensor<2>,
-    hook: &mut impl StepHook,
+    hook: &mut (impl StepHook + ?Sized),
 ) -> Tensor<3> {
-    let mut eps = GuidedEps::new(guidance, &ddim.schedule, text, empty);
-    let steps = 0..ddim.timesteps.len();
-    run(ddim, &mut eps, z, steps, Direction::Denoise, hook)
+    let mut eps = GuidedEps::new(guidance, sampler.schedule(), text, empty);
+    let steps = 0..sampler.timesteps().len();
+    run(sampler, &mut eps, z, steps, Direction::Denoise, hook)
         .expect("the full range is inside the timesteps")
 }

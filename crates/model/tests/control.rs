@@ -396,3 +396,88 @@ fn branches_of_four_blocks_copy_the_first_blocks_and_start_as_the_denoiser() {
     let moved = g.forward(z.inner(), t.inner(), text.inner(), &inner(&c));
     assert_ne!(moved.into_data(), plain.into_data());
 }
+
+#[test]
+fn the_planar_channel_is_set_on_each_mask_only() {
+    let device = Device::flex();
+    let xy = Tensor::<4>::ones([1, 2, 22, 2], &device).mul_scalar(0.5);
+    let mut m = vec![0.0f32; 2 * 22];
+    m[3] = 1.0; // frame 0, joint 3
+    m[22 + 10] = 1.0; // frame 1, joint 10
+    let mask = Tensor::<3>::from_data(TensorData::new(m, [1, 2, 22]), &device);
+    let c = model::Conditions::planar(xy.clone(), mask.clone(), xy, mask);
+    let per_joint: Vec<f32> = (0..22).map(|j| 0.1 * j as f32).collect();
+    let channel = Tensor::<1>::from_floats(per_joint.as_slice(), &device);
+    let c = c.with_planar_channel(channel.clone(), channel.mul_scalar(2.0));
+    let t: Vec<f32> = c.trajectory.into_data().try_to_vec().unwrap();
+    let k: Vec<f32> = c.keypose.into_data().try_to_vec().unwrap();
+    let at = |v: &[f32], f: usize, j: usize, ch: usize| v[(f * 22 + j) * 3 + ch];
+    assert!((at(&t, 0, 3, 2) - 0.3).abs() < 1e-6 && (at(&t, 1, 10, 2) - 1.0).abs() < 1e-6);
+    assert!((at(&k, 1, 10, 2) - 2.0).abs() < 1e-6);
+    // x, y kept; entries off the mask stay 0
+    assert_eq!(at(&t, 0, 3, 0), 0.5);
+    assert_eq!(at(&t, 0, 4, 2), 0.0);
+    assert_eq!(at(&t, 1, 3, 2), 0.0);
+}
+
+#[test]
+fn control_scale_multiplies_the_residuals_its_placement_names() {
+    use burn::nn::LinearConfig;
+    let (dev, _serial) = seeded(9);
+    let c = conditions(&dev);
+    let (z, t, text) = inputs(&dev);
+    let build = |scale_at| {
+        let base = denoiser_config().init(common::TEXT_DIM, &dev);
+        let cfg = ControlConfig {
+            control_scale: 0.5,
+            scale_at,
+            ..config(ControlVariant::Full)
+        };
+        let mut g = cfg.init(base, &dev).valid();
+        let random = |n: usize| {
+            (0..n)
+                .map(|_| LinearConfig::new(16, 16).init(&dev))
+                .collect()
+        };
+        g.controlnet.heads = random(g.controlnet.heads.len());
+        let adapter = g.adapter.as_mut().unwrap();
+        adapter.heads = random(adapter.heads.len());
+        g
+    };
+    let at_denoiser = build(model::ScaleAt::Denoiser);
+    assert!(!at_denoiser.scale_controlnet);
+    assert!(build(model::ScaleAt::ControlNet).scale_controlnet);
+    // the same weights with the other placement
+    let mut at_controlnet = at_denoiser.clone();
+    at_controlnet.scale_controlnet = true;
+    let cat = |r: Vec<Tensor<3>>| flat_tensors(r);
+    let r_d = cat(at_denoiser.controlnet_residuals(z.clone(), t.clone(), text.clone(), &c, None));
+    let r_c = cat(at_controlnet.controlnet_residuals(z.clone(), t.clone(), text.clone(), &c, None));
+    assert!(r_d.iter().any(|v| v.abs() > 1e-3));
+    assert!(
+        r_d.iter()
+            .zip(&r_c)
+            .all(|(a, b)| (0.5 * a - b).abs() < 1e-6)
+    );
+    // at the denoiser: ε reads 0.5 · r'; at the ControlNet: ε reads r' of 0.5 · r
+    let (reaching, _) = at_denoiser.residuals(z.clone(), t.clone(), text.clone(), &c, None);
+    let half: Vec<Tensor<3>> = reaching.into_iter().map(|r| r.mul_scalar(0.5)).collect();
+    let want = at_denoiser
+        .base
+        .forward(z.clone(), t.clone(), text.clone(), Some(&half));
+    let eps_d = at_denoiser.forward(z.clone(), t.clone(), text.clone(), &c);
+    let eps_c = at_controlnet.forward(z, t, text, &c);
+    let (want, eps_d, eps_c) = (
+        flat_tensors(vec![want]),
+        flat_tensors(vec![eps_d]),
+        flat_tensors(vec![eps_c]),
+    );
+    assert!(want.iter().zip(&eps_d).all(|(a, b)| (a - b).abs() < 1e-6));
+    assert!(eps_d.iter().zip(&eps_c).any(|(a, b)| (a - b).abs() > 1e-4));
+}
+
+fn flat_tensors(ts: Vec<Tensor<3>>) -> Vec<f32> {
+    ts.into_iter()
+        .flat_map(|t| t.into_data().try_to_vec::<f32>().unwrap())
+        .collect()
+}

@@ -7,7 +7,7 @@ mod common;
 
 use burn::prelude::*;
 use common::{randn, seeded, shape};
-use model::diffusion::DiffusionConfig;
+use model::diffusion::{DiffusionConfig, SamplerKind};
 use model::sampling::{Direction, NoHook, StepHook, StepInfo, run};
 use model::{
     FeatureNorm, GuidanceOrder, InferenceGuidance, InferenceGuidanceConfig, LatentDecoder,
@@ -165,49 +165,43 @@ impl model::sampling::NoisePredictor for Constant {
 }
 
 #[test]
-fn the_guided_sampler_ends_nearer_the_sketch() {
+fn the_guided_sampler_ends_nearer_the_sketch_under_ddim_and_lcm() {
     let (dev, _lock) = seeded(13);
     let (decoder, target) = setup(&dev);
-    let d = DiffusionConfig {
-        sample_steps: 10,
-        ..DiffusionConfig::default()
-    };
-    let ddim = d.ddim();
     let (z_t, eps) = (randn(LATENT, &dev), randn(LATENT, &dev));
-    let steps = 0..ddim.timesteps.len();
-    let end = |hook: &mut dyn FnMut(Tensor<3>) -> Tensor<3>| {
-        let z = hook(z_t.clone());
-        let g = target.objective(decoder.joints(z), Default::default());
-        g.into_scalar::<f32>()
-    };
-    let plain = end(&mut |z| {
-        run(
-            &ddim,
-            &mut Constant(eps.clone()),
-            z,
-            steps.clone(),
-            Direction::Denoise,
-            &mut NoHook,
-        )
-        .unwrap()
-    });
-    let c = config(GuidanceOrder::Second, 1.0);
-    let schedule = d.schedule();
-    let guided = end(&mut |z| {
+    for (sampler, steps) in [(SamplerKind::Ddim, 10), (SamplerKind::Lcm, 2)] {
+        let d = DiffusionConfig {
+            sampler,
+            sample_steps: steps,
+            ..DiffusionConfig::default()
+        };
+        let sampler = d.sampler().unwrap();
+        let end = |hook: &mut dyn StepHook| {
+            let z = run(
+                &sampler,
+                &mut Constant(eps.clone()),
+                z_t.clone(),
+                0..steps,
+                Direction::Denoise,
+                hook,
+            )
+            .unwrap();
+            let g = target.objective(decoder.joints(z), Default::default());
+            g.into_scalar::<f32>()
+        };
+        dev.seed(5);
+        let plain = end(&mut NoHook);
+        let c = config(GuidanceOrder::Second, 1.0);
+        let schedule = d.schedule();
         let mut hook = InferenceGuidance::new(&c, &schedule, &decoder, &target).unwrap();
-        let out = run(
-            &ddim,
-            &mut Constant(eps.clone()),
-            z,
-            steps.clone(),
-            Direction::Denoise,
-            &mut hook,
-        )
-        .unwrap();
-        assert_eq!(hook.trace.len(), 10, "every denoising step is guided");
-        out
-    });
-    assert!(guided < 0.5 * plain, "unguided {plain}, guided {guided}");
+        dev.seed(5);
+        let guided = end(&mut hook);
+        assert_eq!(hook.trace.len(), steps, "every denoising step is guided");
+        assert!(
+            guided < 0.5 * plain,
+            "{sampler:?}: unguided {plain}, guided {guided}"
+        );
+    }
 }
 
 /// ε after one guided step under `scope`, for the cases of `decoder` and `target`.

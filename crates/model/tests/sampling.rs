@@ -8,8 +8,8 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use model::diffusion::TextScale;
 use model::sampling::{
-    ConditionGuidance, Direction, Guidance, GuidedEps, NoHook, NoisePredictor, StepHook, StepInfo,
-    denoise, run,
+    ConditionGuidance, Direction, Guidance, GuidedEps, NoHook, NoisePredictor, Sampler, StepHook,
+    StepInfo, denoise, run,
 };
 use model::{
     ControlVariant, ControlledDenoiser, DdimStep, DiffusionConfig, ModelError, NoiseSchedule,
@@ -33,12 +33,13 @@ fn generator(device: &Device) -> ControlledDenoiser {
 }
 
 /// The default sampler over `steps` DDIM steps.
-fn ddim(steps: usize) -> model::Ddim {
+fn ddim(steps: usize) -> Sampler {
     DiffusionConfig {
         sample_steps: steps,
         ..DiffusionConfig::default()
     }
-    .ddim()
+    .sampler()
+    .unwrap()
 }
 
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
@@ -66,7 +67,7 @@ fn condition_scale_separates_text_and_conditions() {
         sample_steps: 5,
         ..DiffusionConfig::default()
     };
-    let (ddim, w) = (diffusion.ddim(), 7.5);
+    let (ddim, w) = (Sampler::Ddim(diffusion.ddim()), 7.5);
     let sample = |guidance: Guidance| {
         values(denoise(
             &ddim,
@@ -171,7 +172,7 @@ fn inversion_undoes_denoising_over_any_range() {
         assert!(
             rec.steps
                 .iter()
-                .all(|s| s.direction == Direction::Invert && s.t == ddim.timesteps[s.index])
+                .all(|s| s.direction == Direction::Invert && s.t == ddim.timesteps()[s.index])
         );
     }
     let err = run(&ddim, &mut eps, z_t, 4..11, Direction::Denoise, &mut NoHook).unwrap_err();
@@ -222,8 +223,8 @@ fn the_hook_corrects_eps_and_sees_every_clean_estimate() {
         &mut zero,
     )
     .unwrap();
-    let a = &ddim.schedule.alphas_cumprod;
-    let expect = z_t.mul_scalar((a[0] / a[ddim.timesteps[0]]).sqrt());
+    let a = &ddim.schedule().alphas_cumprod;
+    let expect = z_t.mul_scalar((a[0] / a[ddim.timesteps()[0]]).sqrt());
     assert!(max_diff(&values(out.clone()), &values(expect)) < 1e-3);
     assert!(max_diff(&values(out), &values(plain)) > 1e-2);
 }
@@ -262,8 +263,8 @@ fn the_hook_can_move_the_latent_before_the_network_sees_it() {
     )
     .unwrap();
     // one step of a latent-independent ε: the shift passes through scaled by √(ᾱ_prev/ᾱ_t)
-    let a = &ddim.schedule.alphas_cumprod;
-    let scale = (a[ddim.timesteps[1]] / a[ddim.timesteps[0]]).sqrt() as f32;
+    let a = &ddim.schedule().alphas_cumprod;
+    let scale = (a[ddim.timesteps()[1]] / a[ddim.timesteps()[0]]).sqrt() as f32;
     let gap = values(moved - plain);
     assert!(
         gap.iter().all(|g| (g - 0.5 * scale).abs() < 1e-4),
@@ -285,7 +286,7 @@ fn eta_draws_seeded_step_noise() {
         device.seed(seed);
         values(
             run(
-                &config.ddim(),
+                &config.sampler().unwrap(),
                 &mut eps,
                 z_t.clone(),
                 0..8,
@@ -397,11 +398,69 @@ fn a_clean_latent_denoiser_trained_on_one_latent_samples_it() {
         w: 1.0.into(),
     };
     let start = randn([1, 1, 16], &device).mul_scalar(1.0);
-    let z0 = denoise(&config.ddim(), guidance, start, text.clone(), text);
+    let z0 = denoise(
+        &config.sampler().unwrap(),
+        guidance,
+        start,
+        text.clone(),
+        text,
+    );
     let err = (z0 - target.clone()).abs().max().into_scalar::<f32>();
     let spread = target.abs().max().into_scalar::<f32>();
     assert!(
         err < 0.1 * spread,
         "sample misses the latent by {err} (scale {spread})"
     );
+}
+
+/// A micro denoiser with a guidance-scale embedding whose `cond_proj` is random (a distilled
+/// network's, not the zero of a fresh one).
+fn distilled(device: &Device) -> model::Denoiser {
+    let config = model::DenoiserConfig {
+        guidance_embedding: Some(8),
+        ..denoiser_config(3)
+    };
+    let mut den = config.init(TEXT_DIM, device).valid();
+    let fresh = den.cond_proj.as_ref().expect("a cond_proj").weight.val();
+    let fresh: Vec<f32> = fresh.into_data().try_to_vec().unwrap();
+    assert!(fresh.iter().all(|v| *v == 0.0), "cond_proj starts at zero");
+    assert!(den.cond_proj.as_ref().unwrap().bias.is_none());
+    let time_features = config.time_features;
+    den.cond_proj = Some(
+        LinearConfig::new(8, time_features)
+            .with_bias(false)
+            .init(device),
+    );
+    den
+}
+
+#[test]
+fn a_distilled_network_is_sampled_in_one_pass_per_step_reading_w() {
+    let (device, _guard) = seeded(11);
+    let den = distilled(&device);
+    let (z, text) = (randn([2, 1, 16], &device), randn([2, TEXT_DIM], &device));
+    let empty = randn([1, TEXT_DIM], &device);
+    let schedule = NoiseSchedule::scaled_linear(1000, 0.00085, 0.012);
+    let eps_at = |w: f64| {
+        let guidance = Guidance::Text {
+            denoiser: &den,
+            w: w.into(),
+        };
+        let mut eps = GuidedEps::new(guidance, &schedule, text.clone(), empty.clone());
+        values(eps.eps(z.clone(), 499))
+    };
+    let t = Tensor::<1>::full([2], 499.0, &device);
+    let single = den.forward(
+        z.clone(),
+        model::Time::guided(t.clone(), 7.5),
+        text.clone(),
+        None,
+    );
+    // the guided ε is the one conditional pass at w = 7.5: no [∅; a] batch, no ε(∅)
+    assert!(max_diff(&eps_at(7.5), &values(single)) < 1e-6);
+    // w reaches the network through the embedding
+    assert!(max_diff(&eps_at(7.5), &eps_at(2.0)) > 1e-4);
+    // w = 1 still passes its embedding (w' = 0: sines 0, cosines 1), unlike a call without scales
+    let plain = den.forward(z.clone(), t, text.clone(), None);
+    assert!(max_diff(&eps_at(1.0), &values(plain)) > 1e-6);
 }

@@ -118,13 +118,14 @@ fn round_trip(joints: &[Pose]) -> (f32, f32) {
 }
 
 #[test]
-fn an_independent_parser_reads_the_fitted_joints_back_within_a_millimetre() {
+fn an_independent_parser_reads_the_fitted_joints_back_within_3_micrometres() {
     let Some(clip) = reference_clip() else { return };
     let (file_error, fit_error) = round_trip(&clip);
     eprintln!("real clip: file vs fit {file_error:.2e} m, fit vs clip {fit_error:.2e} m");
-    assert!(file_error < 1e-3, "file vs fit: {file_error} m");
-    // the clip's hubs are rigid (SMPL's) and its bones the target's: the fit is exact to a mm
-    assert!(fit_error < 2e-3, "fit vs clip: {fit_error} m");
+    // the file's six decimals of offsets and angles cost about 2 µm over the chains
+    assert!(file_error < 3e-6, "file vs fit: {file_error} m");
+    // the clip's hubs are rigid (SMPL's) and its bones the target's: the fit is exact to rounding
+    assert!(fit_error < 3e-6, "fit vs clip: {fit_error} m");
     // a stretched, shaken copy still round-trips exactly (the fit absorbs the stretch)
     let shaken: Vec<Pose> = clip
         .iter()
@@ -142,5 +143,5 @@ fn an_independent_parser_reads_the_fitted_joints_back_within_a_millimetre() {
         .collect();
     let (file_error, fit_error) = round_trip(&shaken);
     eprintln!("shaken clip: file vs fit {file_error:.2e} m, fit vs clip {fit_error:.2e} m");
-    assert!(file_error < 1e-3, "shaken: file vs fit: {file_error} m");
+    assert!(file_error < 3e-6, "shaken: file vs fit: {file_error} m");
 }

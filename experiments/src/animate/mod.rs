@@ -69,6 +69,11 @@ pub struct AnimateArgs {
     /// repeatable.
     #[arg(long = "move", value_name = "JOINT:FRAME:DX,DY,DZ")]
     pub moves: Vec<edit::Move>,
+    /// Precomputed text embeddings `(N, D)` (.npy) with `FILE.txt` beside it naming their texts,
+    /// one per line ("a person [word]" of each action word, and an empty line for the empty
+    /// prompt): read instead of running the run's text encoder.
+    #[arg(long, value_name = "FILE.npy")]
+    pub text_embeddings: Option<PathBuf>,
 }
 
 /// The editing loop's clip and its joints before the edit, in its canonical frame.
@@ -162,14 +167,14 @@ fn words_of(config: &crate::shared::config::ExperimentConfig) -> Result<Vec<Stri
 }
 
 /// The action words the generator of the align run `align` was trained on, read without
-/// loading any network (what an editor suggests).
-pub fn known_words(align: &Path) -> Result<Vec<String>> {
+/// loading any network (what an editor suggests): the inner error says why where the training
+/// split cannot be read (an imported official model without its HumanML3D); the outer one
+/// where `align` is not a train-align run.
+pub fn known_words(align: &Path) -> Result<Result<Vec<String>>> {
     check_control(align, None)?;
     let control = linked_run(align, CONTROL_LINK)?;
-    words_of(&crate::shared::artifacts::read_config(
-        &control,
-        "train-control",
-    )?)
+    let config = crate::shared::artifacts::read_config(&control, "train-control")?;
+    Ok(words_of(&config))
 }
 
 fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
@@ -212,6 +217,7 @@ impl AnimateArgs {
             edit: None,
             clip: None,
             moves: Vec::new(),
+            text_embeddings: None,
         }
     }
 }
@@ -264,7 +270,7 @@ impl AnimateArgs {
         check_control(&self.align, self.control.as_deref())?;
         let (actions, texts) = texts_of(&board);
         let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
-        let run = AlignRun::load(&self.align, &words)?;
+        let run = AlignRun::load_with(&self.align, &words, self.text_embeddings.as_deref())?;
         let mut warnings = Vec::new();
         match trained_words(&run) {
             Some(known) => {
@@ -347,6 +353,7 @@ impl AnimateArgs {
                 .camera
                 .map(|c| OrthoCamera::from_degrees(c.pitch_deg, c.yaw_deg, c.scale))
                 .unwrap_or(OrthoCamera::from_degrees(pitch, yaw, 1.0));
+            crate::shared::faults::fault("animate-clip")?;
             let conditions = frame_conditions(frame, i, camera, pelvis_height);
             let seed = frame.seed.unwrap_or(self.seed.wrapping_add(i as u64));
             let started = Instant::now();

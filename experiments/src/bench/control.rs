@@ -9,7 +9,7 @@ use burn::optim::GradientsParams;
 use burn::prelude::*;
 use data::TRAJECTORY_JOINTS;
 use model::generator_loss::{ConditionNorm, GeneratorBatch, GeneratorLoss};
-use model::sampling::{ConditionGuidance, Guidance, denoise};
+use model::sampling::{ConditionGuidance, Guidance, Sampler, denoise};
 use model::{
     Backend, BranchDepth, Conditions, ControlConfig, ControlLossConfig, ControlledDenoiser,
     DenoiserConfig, DiffusionConfig, FeatureNorm, MotionVae, MotionVaeConfig, PositionNorm,
@@ -106,7 +106,7 @@ fn train_step(
 fn sample(model: &ControlledDenoiser, vae: &MotionVae, wiring: ConditionGuidance, n: usize) -> f64 {
     let dev = vae.positions.device();
     let diffusion = DiffusionConfig::default();
-    let ddim = diffusion.ddim();
+    let ddim = Sampler::Ddim(diffusion.ddim());
     let c = conditions(1, n, &dev);
     let text = randn([1, TEXT_DIM], &dev);
     let empty = randn([1, TEXT_DIM], &dev);

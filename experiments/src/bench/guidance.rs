@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use burn::prelude::*;
 use data::TRAJECTORY_JOINTS;
-use model::sampling::{ConditionGuidance, Guidance, NoHook, StepHook, denoise_with};
+use model::sampling::{ConditionGuidance, Guidance, NoHook, Sampler, StepHook, denoise_with};
 use model::{
     Backend, Conditions, ControlledDenoiser, GuidanceOrder, InferenceGuidance,
     InferenceGuidanceConfig, LatentDecoder, LatentStats, TrajectoryTarget,
@@ -91,7 +91,7 @@ impl Setup {
         ];
         let text = randn([1, TEXT_DIM], &dev);
         let z0 = denoise_with(
-            &d.ddim(),
+            &Sampler::Ddim(d.ddim()),
             guidance,
             randn(latent, &dev),
             text.clone(),

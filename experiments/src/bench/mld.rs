@@ -5,7 +5,7 @@ use anyhow::Result;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use model::sampling::{Guidance, denoise};
+use model::sampling::{Guidance, Sampler, denoise};
 use model::{
     Backend, DenoiserConfig, DiffusionConfig, FeatureNorm, MotionVaeConfig, VaeLossConfig,
 };
@@ -133,7 +133,7 @@ pub fn bench_mld() -> Result<Vec<Measurement>> {
     let den = den.valid();
     let vae = vae.valid();
     let diffusion = DiffusionConfig::default();
-    let ddim = diffusion.ddim();
+    let ddim = Sampler::Ddim(diffusion.ddim());
     let text = randn([1, TEXT_DIM], &dev);
     let empty = randn([1, TEXT_DIM], &dev);
     let sample = seconds(5, || {

@@ -23,7 +23,7 @@ use crate::shared::artifacts::{
     EvaluationReport, LIFT_LINK, LIFT_ROW, LiftRun, LiftingErrors, MLD_ROW, REAL_ROW,
     RETRIEVAL_ROW, RetrievalRun, RowTable, TokenAlignment, VAE_ROW, linked_run, write_json,
 };
-use crate::shared::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
+use crate::shared::columns::{CaseTruth, Columns, MotionSet, columns, replicate_with};
 use crate::shared::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::shared::generation::{Row, conditioned_motion, conditions, source_of};
 use crate::shared::lifting::{case_lifting_errors, lifted_batch};
@@ -61,6 +61,12 @@ pub struct EvaluateArgs {
     /// A `train-control` run.
     #[arg(long)]
     pub run: std::path::PathBuf,
+    /// Precomputed text embeddings `(N, D)` (.npy) with `FILE.txt` beside it naming their texts,
+    /// one per line ("a person [word]" of each action word, and an empty line for the empty
+    /// prompt): read instead of running the run's text encoder.
+    #[arg(long, value_name = "FILE.npy")]
+    pub text_embeddings: Option<std::path::PathBuf>,
+
     /// `average` (each trajectory joint alone) or `cross` (joint subsets).
     #[arg(long, value_enum, default_value_t = Protocol::Average)]
     pub protocol: Protocol,
@@ -105,6 +111,10 @@ pub struct EvaluateArgs {
     /// Direct 2D-to-Motion baseline beside the mapper, say), from the same conditions.
     #[arg(long)]
     pub picture_baseline: Option<std::path::PathBuf>,
+    /// How the 95 % intervals over the replications are formed: the official `1.96·σ/√n`
+    /// (σ of ddof 0, as papers report) or Student's t (exact for small n).
+    #[arg(long, value_enum, default_value = "official")]
+    pub ci: eval::IntervalMethod,
     /// The T2M evaluator for FID, matching score, R-precision and Diversity: a
     /// `train-evaluator` run or the official folder (`text_mot_match/model/finest.tar`,
     /// `Comp_v6_KLD01/meta`); without it those columns are left out.
@@ -307,7 +317,7 @@ impl Evaluation {
         variant: &str,
         n: usize,
         size: usize,
-        replications: usize,
+        (replications, method): (usize, eval::IntervalMethod),
     ) -> Result<Scores> {
         let reference = self.reference(n, size)?;
         let (truth, real, texts) = (&reference.truth, &reference.real, &reference.texts);
@@ -350,14 +360,14 @@ impl Evaluation {
         bar.finish_and_clear();
         let mut table = BTreeMap::new();
         for (name, reps) in names.iter().zip(&per_row) {
-            table.insert(name.to_string(), replicate(reps)?);
+            table.insert(name.to_string(), replicate_with(reps, method)?);
         }
         let mut words = BTreeMap::new();
         for ((word, _), reps) in by_word.iter().zip(&per_word) {
             let mut rows_w = BTreeMap::new();
             for (k, name) in [MLD_ROW, REAL_ROW].into_iter().enumerate() {
                 let series: Vec<Columns> = reps.iter().map(|r| r[k].clone()).collect();
-                rows_w.insert(name.to_string(), replicate(&series)?);
+                rows_w.insert(name.to_string(), replicate_with(&series, method)?);
             }
             words.insert(word.clone(), rows_w);
         }
@@ -497,6 +507,9 @@ impl EvaluateArgs {
         if let Some(eta) = self.eta {
             suffix.push_str(&format!("_eta{eta}"));
         }
+        if !self.ci.is_official() {
+            suffix.push_str("_t");
+        }
         suffix
     }
 
@@ -601,14 +614,22 @@ impl EvaluateArgs {
                 (control, None, None, Some(retriever))
             }
             (_, true, _) => {
-                let a = AlignRun::load(&self.run, &words)?;
+                let a = AlignRun::load_with(&self.run, &words, self.text_embeddings.as_deref())?;
                 (a.control, Some((a.mapper, a.config)), None, None)
             }
             (_, _, true) => {
                 let l = LiftRun::load(&self.run, &words)?;
                 (l.control, None, Some((l.lifter, l.norm)), None)
             }
-            _ => (ControlRun::load(&self.run, &words)?, None, None, None),
+            _ => {
+                let embeddings = self.text_embeddings.as_deref();
+                (
+                    ControlRun::load_with(&self.run, &words, embeddings)?,
+                    None,
+                    None,
+                    None,
+                )
+            }
         };
         let baseline_2d = lifter.is_some() || retriever.is_some();
         let source = input_of(&run, mapper.as_ref().map(|m| &m.0), baseline_2d);
@@ -721,7 +742,8 @@ impl EvaluateArgs {
         let conditions = eval.input();
         let alignment = eval.alignment_report(n, size)?;
         let lifting = eval.lifting(n, size)?;
-        let Scores { table, per_word } = eval.score(&rows, &variant, n, size, replications)?;
+        let reps = (replications, self.ci);
+        let Scores { table, per_word } = eval.score(&rows, &variant, n, size, reps)?;
         let errors = |name: &str| ConditionErrors::of(&table[name], n);
         let report = EvaluationReport {
             protocol: self.protocol,
@@ -733,6 +755,7 @@ impl EvaluateArgs {
             mld_without_control: errors(MLD_ROW),
             vae_reconstruction: errors(VAE_ROW),
             replications,
+            interval: self.ci,
             conditions,
             alignment,
             lifting,

@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use motion::{FEATURE_DIM, FeatureRow, Pose};
 use serde_json::{Value, json};
 
-use crate::evaluate::arrays::{Array, Axis, read_floats, read_lengths, read_mask, read_pairs};
+use crate::shared::arrays::{Array, Axis, read_floats, read_lengths, read_mask, read_pairs};
 use crate::shared::evaluator::Evaluator;
 
 /// Where index pairs come from.
@@ -417,19 +417,19 @@ fn embed_features(
             model::t2m::UNIT_LENGTH
         );
     }
+    // every frame of each array, as the official evaluator reads them: the movement encoder's
+    // receptive field reaches past a motion's length
     let motions: Vec<Vec<FeatureRow>> = f
         .data
         .chunks(t * FEATURE_DIM)
-        .zip(&lens)
-        .map(|(m, &l)| {
+        .map(|m| {
             m.chunks(FEATURE_DIM)
-                .take(l)
                 .map(|r| std::array::from_fn(|c| r[c]))
                 .collect()
         })
         .collect();
     let refs: Vec<&[FeatureRow]> = motions.iter().map(Vec::as_slice).collect();
-    evaluator.embed_motions(&refs, batch)
+    evaluator.embed_arrays(&refs, &lens, batch)
 }
 
 fn embed_texts(evaluator: &Evaluator, path: &Path, batch: usize) -> Result<Vec<Vec<f32>>> {

@@ -42,6 +42,11 @@ pub struct SampleArgs {
     /// from the seeded generator).
     #[arg(long)]
     pub eta: Option<f64>,
+    /// Precomputed text embeddings `(N, D)` (.npy) with `FILE.txt` beside it naming their texts,
+    /// one per line ("a person [word]" of each action word, and an empty line for the empty
+    /// prompt): read instead of running the run's text encoder.
+    #[arg(long, value_name = "FILE.npy")]
+    pub text_embeddings: Option<PathBuf>,
 }
 
 impl SampleArgs {
@@ -50,7 +55,7 @@ impl SampleArgs {
         if self.count == 0 {
             bail!("--count must be at least 1");
         }
-        let mut g = MldRun::load(&self.run, &self.words)?;
+        let mut g = MldRun::load_with(&self.run, &self.words, self.text_embeddings.as_deref())?;
         let max = g.vae.max_frames();
         if self.frames == 0 || self.frames > max {
             bail!(

@@ -17,7 +17,7 @@ use model::generator_loss::ConditionNorm;
 use model::{
     AlignmentScores, Backend, ConditionGuidance, ConditionSource, ControlledDenoiser, Denoiser,
     DenoiserConfig, DiffusionConfig, FeatureNorm, LatentMap, LatentNorm, LatentStats, Mapper,
-    MotionVae, PositionNorm,
+    MotionVae, PositionNorm, Sampler, SamplerKind,
 };
 use motion::Pose;
 use serde::{Deserialize, Serialize};
@@ -247,6 +247,29 @@ impl VaeRun {
     }
 }
 
+/// The sampler of the run `run`'s `diffusion` section for its `denoiser` ([`sampler_for`]); an
+/// error names the run's config.
+pub fn run_sampler(
+    run: &Path,
+    diffusion: &DiffusionConfig,
+    denoiser: &Denoiser,
+) -> Result<Sampler> {
+    sampler_for(diffusion, denoiser)
+        .with_context(|| format!("{}: the [diffusion] section", run.join(CONFIG).display()))
+}
+
+/// The sampler of `diffusion` for `denoiser`: the LCM sampler needs a distilled denoiser (one
+/// with a guidance-scale embedding); an error names the field.
+pub fn sampler_for(diffusion: &DiffusionConfig, denoiser: &Denoiser) -> Result<Sampler> {
+    if diffusion.sampler == SamplerKind::Lcm && !denoiser.embeds_guidance() {
+        bail!(
+            "diffusion.sampler = \"lcm\" needs a distilled (LCM) denoiser, but this one has no \
+             guidance-scale embedding (denoiser.guidance_embedding is absent): use sampler = \"ddim\""
+        );
+    }
+    Ok(diffusion.sampler()?)
+}
+
 /// A trained text-to-motion generator: the frozen VAE and MLD denoiser of a `train-mld` run,
 /// with its sampler settings, text table and feature statistics.
 pub struct MldRun {
@@ -254,7 +277,7 @@ pub struct MldRun {
     pub denoiser: Denoiser,
     /// The VAE (evaluation mode).
     pub vae: MotionVae,
-    /// Sampler settings (steps, η, guidance).
+    /// Sampler settings (steps, η, guidance; commands may override them).
     pub diffusion: DiffusionConfig,
     /// How the VAE's latents map onto the diffusion's `z₀`.
     pub latents: LatentMap,
@@ -270,6 +293,12 @@ impl MldRun {
     /// Loads the `train-mld` run `run` on the default device; `words` are embedded (and
     /// cached in the run).
     pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        Self::load_with(run, words, None)
+    }
+
+    /// [`Self::load`] with the embeddings read from `embeddings` where given
+    /// ([`TextTable::from_file`]) instead of the run's text encoder.
+    pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
         let config = read_config(run, "train-mld")?;
         let device = Backend::from_env()?.device();
         let VaeRun {
@@ -277,8 +306,9 @@ impl MldRun {
             vae,
         } = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?;
         let latents = mld_latents(run, &config.diffusion, vae_config.vae.latent_shape())?;
-        let texts = TextTable::load(&config.data.text_model, run, words)?;
+        let texts = TextTable::resolve(&config.data.text_model, run, words, embeddings)?;
         let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)?.valid();
+        run_sampler(run, &config.diffusion, &denoiser)?;
         let stats = read_stats(run)?;
         Ok(Self {
             denoiser,
@@ -289,6 +319,14 @@ impl MldRun {
             norm: FeatureNorm::new(&stats.mean, &stats.std, &device),
             device,
         })
+    }
+}
+
+impl MldRun {
+    /// The sampler of the current `diffusion` settings (overrides included); an error names
+    /// the setting out of range or the sampler the denoiser cannot take.
+    pub fn sampler(&self) -> Result<Sampler> {
+        sampler_for(&self.diffusion, &self.denoiser)
     }
 }
 
@@ -332,11 +370,16 @@ pub fn check_control_run(run: &Path, flag: &str) -> Result<()> {
 impl ControlRun {
     /// Loads the `train-control` run `run` and its MLD; `words` are embedded.
     pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        Self::load_with(run, words, None)
+    }
+
+    /// [`Self::load`] with the embeddings read from `embeddings` where given.
+    pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
         check_control_run(run, "the run")?;
         let config = read_config(run, "train-control")?;
-        let mld = MldRun::load(&linked_run(run, MLD_LINK)?, &[])?;
+        let mld = MldRun::load_with(&linked_run(run, MLD_LINK)?, &[], embeddings)?;
         let stats = read_condition_stats(run)?;
-        let texts = TextTable::load(&config.data.text_model, run, words)?;
+        let texts = TextTable::resolve(&config.data.text_model, run, words, embeddings)?;
         let generator = config.control.init(mld.denoiser.clone(), &mld.device);
         let model = load_weights(generator, &model_file(run), "generator")?.valid();
         Ok(Self {
@@ -368,8 +411,13 @@ impl AlignRun {
 
     /// Loads the `train-align` run `run` and its control run; `words` are embedded.
     pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+        Self::load_with(run, words, None)
+    }
+
+    /// [`Self::load`] with the embeddings read from `embeddings` where given.
+    pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
         let config = read_config(run, "train-align")?;
-        let control = ControlRun::load(&linked_run(run, CONTROL_LINK)?, words)?;
+        let control = ControlRun::load_with(&linked_run(run, CONTROL_LINK)?, words, embeddings)?;
         let fresh = config
             .mapper
             .init(&config.control, None, &control.mld.device);
@@ -596,6 +644,9 @@ pub struct EvaluationReport {
     /// Replications behind every mean and CI.
     #[serde(default)]
     pub replications: usize,
+    /// How the intervals over the replications were formed (left out when official).
+    #[serde(default, skip_serializing_if = "eval::IntervalMethod::is_official")]
+    pub interval: eval::IntervalMethod,
     /// What the controlled row generated from.
     #[serde(default)]
     pub conditions: ConditionSource,
@@ -625,7 +676,15 @@ impl EvaluationReport {
     /// The rows and columns as Markdown tables (`mean ± ci95`; "–" where a row has no
     /// value): the report's rows, then the per-word rows.
     pub fn markdown(&self) -> String {
-        let mut out = stat_table(self.columns.iter().map(|(k, v)| (k.clone(), v)), &[]);
+        let mut out = format!(
+            "n = {} replications (generation noise, shuffles and pairs reseeded; one trained run), {}.\n\n",
+            self.replications,
+            self.interval.describe()
+        );
+        out.push_str(&stat_table(
+            self.columns.iter().map(|(k, v)| (k.clone(), v)),
+            &[],
+        ));
         if let Some(a) = &self.alignment {
             out.push_str("\nAlignment of the 2D tokens with the 3D ones:\n\n");
             out.push_str(&a.markdown());
@@ -766,6 +825,41 @@ mod tests {
     use burn::nn::{Linear, LinearConfig};
 
     use super::*;
+
+    #[test]
+    fn the_lcm_sampler_needs_a_distilled_denoiser() {
+        let device = Device::flex();
+        let shape = model::TransformerShape {
+            d_model: 8,
+            d_ff: 16,
+            heads: 2,
+            layers: 1,
+            ..model::TransformerShape::paper()
+        };
+        let plain = DenoiserConfig {
+            time_features: 8,
+            transformer: shape,
+            ..DenoiserConfig::default()
+        };
+        let lcm = DiffusionConfig {
+            sampler: SamplerKind::Lcm,
+            sample_steps: 2,
+            ..DiffusionConfig::default()
+        };
+        let err = run_sampler(Path::new("runs/x"), &lcm, &plain.init(4, &device)).unwrap_err();
+        let text = format!("{err:#}");
+        assert!(
+            text.contains("runs/x/config.toml: the [diffusion] section"),
+            "{text}"
+        );
+        assert!(text.contains("needs a distilled (LCM) denoiser"), "{text}");
+        let distilled = DenoiserConfig {
+            guidance_embedding: Some(4),
+            ..plain
+        };
+        let sampler = run_sampler(Path::new("runs/x"), &lcm, &distilled.init(4, &device)).unwrap();
+        assert_eq!(sampler.timesteps(), [999, 499]);
+    }
 
     #[test]
     fn weights_of_another_shape_are_refused_naming_the_file_and_the_tensor() {

@@ -16,7 +16,7 @@ use std::ops::Range;
 use anyhow::{Result, bail};
 use burn::prelude::*;
 use model::diffusion::{Ddim, LatentMap};
-use model::sampling::{Direction, Guidance, GuidedEps, NoHook, run as run_steps};
+use model::sampling::{Direction, Guidance, GuidedEps, NoHook, Sampler, run as run_steps};
 use model::{InferenceGuidance, InferenceGuidanceConfig, LatentDecoder, TrajectoryTarget};
 
 use crate::shared::artifacts::ControlRun;
@@ -110,6 +110,22 @@ pub fn seam_corrected(
     Tensor::cat(rows, 0)
 }
 
+/// The whole window `[W, 263]` with `decoded`'s transition frames, seam-corrected
+/// ([`seam_corrected`]), in place of `original`'s; every frame outside the transition is
+/// `original`'s, whatever the decode. How Table A4 scores both the DoubleTake-style blend and
+/// ours.
+pub fn pasted(decoded: &Tensor<2>, original: &Tensor<2>, transition: Range<usize>) -> Tensor<2> {
+    let middle = seam_corrected(decoded, original, transition.clone());
+    Tensor::cat(
+        vec![
+            original.clone().slice(s![0..transition.start, ..]),
+            middle,
+            original.clone().slice(s![transition.end.., ..]),
+        ],
+        0,
+    )
+}
+
 /// A window in the diffusion's latent space, and the deterministic sampler both blends use.
 struct Encoded {
     /// Every frame, `[1, W]`.
@@ -119,7 +135,7 @@ struct Encoded {
     /// `z₀` `[1, k, d]`.
     z0: Tensor<3>,
     /// The run's DDIM steps with η = 0.
-    ddim: Ddim,
+    ddim: Sampler,
 }
 
 impl Encoded {
@@ -131,7 +147,7 @@ impl Encoded {
         let latents = mld.latents.clone();
         let z0 = latents.of_mean(mld.vae.encode(window.features.clone(), mask.clone()));
         let c = &mld.diffusion;
-        let ddim = Ddim::new(c.schedule(), c.sample_steps, c.steps_offset, 0.0);
+        let ddim = Sampler::Ddim(Ddim::new(c.schedule(), c.sample_steps, c.steps_offset, 0.0));
         Self {
             mask,
             latents,
@@ -169,13 +185,13 @@ pub fn blend(
     } = Encoded::of(run, window);
     let (mld, device, config) = (&run.mld, &run.mld.device, &run.mld.diffusion);
     let empty = run.texts.empty(device);
-    let steps = 0..ddim.timesteps.len();
+    let steps = 0..ddim.timesteps().len();
     let denoiser = &run.model.base;
     let exact = Guidance::Text {
         denoiser,
         w: 1.0.into(),
     };
-    let mut inverting = GuidedEps::new(exact, &ddim.schedule, text.clone(), empty.clone());
+    let mut inverting = GuidedEps::new(exact, ddim.schedule(), text.clone(), empty.clone());
     let z_t = run_steps(
         &ddim,
         &mut inverting,
@@ -202,13 +218,13 @@ pub fn blend(
     let before = target
         .objective(decoder.joints(z_t.clone()), objective)
         .into_scalar::<f64>();
-    let schedule = ddim.schedule.clone();
+    let schedule = ddim.schedule().clone();
     let mut hook = InferenceGuidance::new(guidance, &schedule, &decoder, &target)?;
     let cfg = Guidance::Text {
         denoiser,
         w: config.text_scale(),
     };
-    let mut eps = GuidedEps::new(cfg, &ddim.schedule, text, empty);
+    let mut eps = GuidedEps::new(cfg, ddim.schedule(), text, empty);
     let z0 = run_steps(&ddim, &mut eps, z_t, steps, Direction::Denoise, &mut hook)?;
     let features = mld.vae.decode(latents.to_vae(z0.clone()), mask);
     let decoded = mld.norm.joints(features.clone());
@@ -247,7 +263,7 @@ pub fn second_take(
         ddim,
     } = Encoded::of(run, window);
     let (mld, device, config) = (&run.mld, &run.mld.device, &run.mld.diffusion);
-    let len = ddim.timesteps.len();
+    let len = ddim.timesteps().len();
     if from >= len {
         bail!("second take: step {from} of {len} DDIM steps");
     }
@@ -257,12 +273,14 @@ pub fn second_take(
         burn::tensor::Distribution::Normal(0.0, 1.0),
         device,
     );
-    let z_t = ddim.schedule.add_noise(z0, noise, &[ddim.timesteps[from]]);
+    let z_t = ddim
+        .schedule()
+        .add_noise(z0, noise, &[ddim.timesteps()[from]]);
     let cfg = Guidance::Text {
         denoiser: &run.model.base,
         w: config.text_scale(),
     };
-    let mut eps = GuidedEps::new(cfg, &ddim.schedule, text, run.texts.empty(device));
+    let mut eps = GuidedEps::new(cfg, ddim.schedule(), text, run.texts.empty(device));
     let z0 = run_steps(
         &ddim,
         &mut eps,
@@ -330,5 +348,45 @@ mod tests {
             assert!((f - want).abs() < 1e-5, "{fixed:?} vs line {line:?}");
         }
         assert!(junction_window(&ramp(1.0, 30), &ramp(5.0, 25), 20, 40).is_err());
+    }
+
+    #[test]
+    fn a_paste_keeps_the_clips_and_fills_a_still_pose_with_that_pose() {
+        let device = Device::flex();
+        // one still pose: every feature channel its own constant
+        let pose: Vec<f32> = (0..263).map(|c| (c as f32 * 0.37).sin()).collect();
+        let still =
+            |n: usize| Tensor::<2>::from_data(TensorData::new(pose.repeat(n), [n, 263]), &device);
+        let w = junction_window(&still(30), &still(30), 12, 8).unwrap();
+        let original = w.features.clone().squeeze_dim::<2>(0);
+        // a decode off by an offset that drifts across the window: seam correction takes it out
+        let drift: Vec<f32> = (0..24)
+            .flat_map(|f| (0..263).map(move |c| 0.3 + 0.05 * f as f32 + 0.01 * c as f32))
+            .collect();
+        let decoded =
+            original.clone() + Tensor::from_data(TensorData::new(drift, [24, 263]), &device);
+        let out: Vec<f32> = pasted(&decoded, &original, w.transition.clone())
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        let worst = out
+            .chunks(263)
+            .flat_map(|row| row.iter().zip(&pose).map(|(a, b)| (a - b).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "the gap is the still pose: max |Δ| {worst}");
+        // outside the transition the clips are kept bit for bit, whatever the decode
+        let noise = Tensor::<2>::random(
+            [24, 263],
+            burn::tensor::Distribution::Normal(0.0, 3.0),
+            &device,
+        );
+        let out = pasted(&noise, &original, w.transition.clone());
+        for range in [0..w.transition.start, w.transition.end..24] {
+            let (a, b) = (
+                out.clone().slice(s![range.clone(), ..]).into_data(),
+                original.clone().slice(s![range, ..]).into_data(),
+            );
+            assert_eq!(a, b);
+        }
     }
 }

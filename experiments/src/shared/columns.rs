@@ -200,14 +200,20 @@ pub fn shuffled_matching(
 pub struct Stat {
     /// Mean over the replications.
     pub mean: f64,
-    /// `1.96 · std / √R` (std with ddof 0).
+    /// Half-width of the 95 % interval (`1.96 · std / √R`, std with ddof 0, unless the
+    /// evaluation asked for Student's t).
     pub ci95: f64,
 }
 
 impl Stat {
-    /// The mean and CI of one value per replication.
+    /// The mean and CI of one value per replication (the official formula).
     pub fn of(values: &[f64]) -> Result<Self> {
-        let r = eval::replicated(values)?;
+        Self::of_with(values, eval::IntervalMethod::Official)
+    }
+
+    /// The mean and 95 % interval of one value per replication under `method`.
+    pub fn of_with(values: &[f64], method: eval::IntervalMethod) -> Result<Self> {
+        let r = eval::replicated_with(values, method)?;
         Ok(Self {
             mean: r.mean,
             ci95: r.ci95,
@@ -215,8 +221,17 @@ impl Stat {
     }
 }
 
-/// Mean and CI of every column of `replications` (each with the same columns).
+/// Mean and CI of every column of `replications` (each with the same columns), the official
+/// formula.
 pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
+    replicate_with(replications, eval::IntervalMethod::Official)
+}
+
+/// [`replicate`] under the interval `method`.
+pub fn replicate_with(
+    replications: &[Columns],
+    method: eval::IntervalMethod,
+) -> Result<BTreeMap<String, Stat>> {
     let Some(first) = replications.first() else {
         anyhow::bail!("no replication to report");
     };
@@ -224,7 +239,7 @@ pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
         .keys()
         .map(|name| {
             let values: Vec<f64> = replications.iter().map(|r| r[name]).collect();
-            Ok((name.clone(), Stat::of(&values)?))
+            Ok((name.clone(), Stat::of_with(&values, method)?))
         })
         .collect()
 }

@@ -111,26 +111,39 @@ impl Evaluator {
     /// Embeddings `[N][512]` of motions given as unnormalised feature rows, each at least
     /// 4 frames long, in batches of `batch`.
     pub fn embed_motions(&self, motions: &[&[FeatureRow]], batch: usize) -> Result<Vec<Vec<f32>>> {
+        let lengths: Vec<usize> = motions.iter().map(|m| m.len()).collect();
+        self.embed_arrays(motions, &lengths, batch)
+    }
+
+    /// Embeddings `[N][512]` of motions given as whole arrays of unnormalised feature rows
+    /// (`motions`, every frame of which the movement encoder reads, as the official evaluator
+    /// reads an array) valid for `lengths` frames each (the motion encoder reads `⌊len/4⌋`
+    /// codes), in batches of `batch`.
+    pub fn embed_arrays(
+        &self,
+        motions: &[&[FeatureRow]],
+        lengths: &[usize],
+        batch: usize,
+    ) -> Result<Vec<Vec<f32>>> {
         let mut out = Vec::with_capacity(motions.len());
-        for chunk in motions.chunks(batch.max(1)) {
-            let (x, lengths) = self.motion_input(chunk)?;
-            out.extend(rows(self.net.embed_motion(x, &lengths)?)?);
+        let batch = batch.max(1);
+        for (chunk, lens) in motions.chunks(batch).zip(lengths.chunks(batch)) {
+            let x = self.motion_input(chunk, lens)?;
+            out.extend(rows(self.net.embed_motion(x, lens)?)?);
         }
         Ok(out)
     }
 
-    /// The evaluator input `[B, T, 259]` of `motions` (every frame kept, zero-padded to a
-    /// multiple of 4 frames) and their lengths; the motion encoder reads `⌊len/4⌋` codes, as
-    /// the official wrapper does.
-    fn motion_input(&self, motions: &[&[FeatureRow]]) -> Result<(Tensor<3>, Vec<usize>)> {
-        let lengths: Vec<usize> = motions.iter().map(|m| m.len()).collect();
+    /// The evaluator input `[B, T, 259]` of `motions` (every frame kept, zero-padded to the
+    /// longest array rounded up to a multiple of 4 frames), each valid for `lengths` frames.
+    fn motion_input(&self, motions: &[&[FeatureRow]], lengths: &[usize]) -> Result<Tensor<3>> {
         if let Some(i) = lengths.iter().position(|&n| n < UNIT_LENGTH) {
             bail!(
                 "motion {i}: {} frames; the evaluator needs at least {UNIT_LENGTH}",
                 lengths[i]
             );
         }
-        let longest = lengths.iter().copied().max().unwrap_or(0);
+        let longest = motions.iter().map(|m| m.len()).max().unwrap_or(0);
         let t = longest.div_ceil(UNIT_LENGTH) * UNIT_LENGTH;
         let d = FEATURE_DIM - CONTACTS;
         let mut x = vec![0.0f32; motions.len() * t * d];
@@ -140,8 +153,10 @@ impl Evaluator {
                 x[(i * t + f) * d..(i * t + f + 1) * d].copy_from_slice(&z[..d]);
             }
         }
-        let x = Tensor::from_data(TensorData::new(x, [motions.len(), t, d]), &self.device);
-        Ok((x, lengths))
+        Ok(Tensor::from_data(
+            TensorData::new(x, [motions.len(), t, d]),
+            &self.device,
+        ))
     }
 
     /// Embeddings `[N][512]` of captions given as `(word, POS)` tokens, in batches of `batch`.

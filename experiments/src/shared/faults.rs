@@ -3,9 +3,13 @@
 //! through `POINT`, as a SIGKILL would; `S2A_DISK_FULL_AT=POINT:N` fails that passage as a full
 //! disk does. Unset, both cost one environment lookup per passage.
 //!
+//! `S2A_PANIC_AT=POINT:N` panics there instead, as a bug would (the editor's job isolation is
+//! tested with it).
+//!
 //! The points: `checkpoint-write` (a checkpoint's model written, its optimiser not yet),
-//! `between-renames` (the last checkpoint moved aside, the new one not yet in place) and
-//! `validation` (a validation pass about to start).
+//! `between-renames` (the last checkpoint moved aside, the new one not yet in place),
+//! `validation` (a validation pass about to start) and `animate-clip` (a storyboard frame's
+//! clip about to be generated).
 //!
 //! `S2A_NAN_AT=loss:STEP` makes training step `STEP` (from 1) see a NaN loss, as a NaN in its
 //! batch would give; `S2A_NAN_AT=weights:STEP` sets the model's first parameter to NaN before
@@ -28,8 +32,12 @@ fn hits(var: &str, point: &str, passes: &AtomicUsize) -> bool {
 pub(crate) fn fault(point: &str) -> std::io::Result<()> {
     static CRASHES: AtomicUsize = AtomicUsize::new(0);
     static FULL: AtomicUsize = AtomicUsize::new(0);
+    static PANICS: AtomicUsize = AtomicUsize::new(0);
     if hits("S2A_CRASH_AT", point, &CRASHES) {
         std::process::abort();
+    }
+    if hits("S2A_PANIC_AT", point, &PANICS) {
+        panic!("injected panic at {point} (S2A_PANIC_AT)");
     }
     if hits("S2A_DISK_FULL_AT", point, &FULL) {
         return Err(std::io::Error::new(

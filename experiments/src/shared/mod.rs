@@ -1,7 +1,8 @@
 //! What every stage stands on: the run configuration, the artifacts layer (run folders and
-//! every load), generation through the one sampler, the table columns, batches of motions,
+//! every load), `.npy` inputs, generation through the one sampler, the table columns, batches of motions,
 //! texts and the evaluators that score them. Nothing here imports a stage.
 
+pub mod arrays;
 pub mod artifacts;
 pub mod blend;
 pub mod columns;

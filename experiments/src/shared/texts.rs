@@ -1,6 +1,9 @@
 //! Action-word embeddings for the denoiser: "a person [word]" and the empty prompt "" (the
 //! classifier-free-guidance condition), looked up in the dataset's embedding cache and encoded
-//! with the frozen text encoder when missing.
+//! with the frozen text encoder when missing, or read from a file of precomputed embeddings
+//! (`--text-embeddings FILE.npy`: `(N, D)` float32, row `i` the embedding of line `i` of
+//! `FILE.txt` beside it, as `s2a embed --from FILE.txt --out FILE.npy` writes them), which
+//! bypasses the encoder.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -76,6 +79,70 @@ impl TextTable {
             TensorData::new(data, [words.len(), self.dim]),
             device,
         ))
+    }
+
+    /// Embeddings of `words` read from `file` (`(N, D)`) and the texts file beside it (same
+    /// stem, `.txt`, one text per line): each word's "a person [word]" and the empty prompt
+    /// (an empty line) must be among them; a missing text, a row count that is not the line
+    /// count and a non-finite value are errors naming the file.
+    pub fn from_file(file: &Path, words: &[String]) -> Result<Self> {
+        let list = file.with_extension("txt");
+        let text = std::fs::read_to_string(&list).with_context(|| {
+            format!(
+                "{}: cannot read the texts of {} (one per line, in its row order)",
+                list.display(),
+                file.display()
+            )
+        })?;
+        let mut lines: Vec<&str> = text.split('\n').map(|l| l.trim_end_matches('\r')).collect();
+        if text.ends_with('\n') {
+            lines.pop();
+        }
+        let a = crate::shared::arrays::read_floats(file)?;
+        let [n, dim] = a.shape[..] else {
+            bail!("{}: shape {:?}, expected (N, D)", file.display(), a.shape);
+        };
+        if n != lines.len() {
+            bail!(
+                "{}: {n} rows but {} has {} lines; expected one row per line",
+                file.display(),
+                list.display(),
+                lines.len()
+            );
+        }
+        let row = |t: &str| -> Result<Vec<f32>> {
+            let i = lines.iter().position(|l| *l == t).with_context(|| {
+                format!(
+                    "{}: no line {t:?} (its embedding is needed)",
+                    list.display()
+                )
+            })?;
+            Ok(a.data[i * dim..(i + 1) * dim].to_vec())
+        };
+        let mut table = BTreeMap::new();
+        for w in words {
+            table.insert(w.clone(), row(&simplified_text(w))?);
+        }
+        Ok(Self {
+            dim,
+            encoder: format!("embeddings from {}", file.display()),
+            words: table,
+            empty: row("")?,
+        })
+    }
+
+    /// The embeddings of `words` from `embeddings` where given, else with the encoder in
+    /// `model_dir` through `root`'s cache ([`Self::load`]).
+    pub fn resolve(
+        model_dir: &Path,
+        root: &Path,
+        words: &[String],
+        embeddings: Option<&Path>,
+    ) -> Result<Self> {
+        match embeddings {
+            Some(file) => Self::from_file(file, words),
+            None => Self::load(model_dir, root, words),
+        }
     }
 
     /// The empty prompt, `[1, D]`.

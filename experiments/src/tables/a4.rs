@@ -35,7 +35,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::shared::artifacts::AlignRun;
-use crate::shared::blend::{Window, blend, junction_window, seam_corrected, second_take};
+use crate::shared::blend::{Window, blend, junction_window, pasted, second_take};
 use crate::shared::evaluator::Evaluator;
 
 /// `s2a blending` arguments.
@@ -282,16 +282,7 @@ impl BlendingArgs {
         )?;
         let original = window.features.clone().squeeze_dim::<2>(0);
         let pasted = |decoded: Tensor<3>| -> Result<Vec<Pose>> {
-            let middle =
-                seam_corrected(&decoded.squeeze_dim::<2>(0), &original, transition.clone());
-            let whole = Tensor::cat(
-                vec![
-                    original.clone().slice(s![0..transition.start, ..]),
-                    middle,
-                    original.clone().slice(s![transition.end.., ..]),
-                ],
-                0,
-            );
+            let whole = pasted(&decoded.squeeze_dim::<2>(0), &original, transition.clone());
             joints_of(
                 &Window {
                     features: whole.unsqueeze::<3>(),
@@ -380,8 +371,11 @@ impl BlendingArgs {
         let cell = |v: &Interval| format!("{:.4} [{:.4}, {:.4}]", v.value, v.lo, v.hi);
         let gt_pj = rows.first().map(|r| r.pj.value).unwrap_or(f64::NAN);
         let mut md = format!(
-            "## Table A4: motion blending on held-out composites of the embedded data\n\n{cases} composites (walk then jump, walk then turn; synth seed {}), the middle {} of 40 frames around the second action's start filled. FID on the whole windows, AUJ and PJ over the filled frames (a PJ near the ground truth's is better); 95 % bootstrap intervals over the cases ({} resamples).\n\n| method | FID ↓ | AUJ ↓ | PJ (GT = {gt_pj:.4}) |\n|---|---|---|---|\n",
-            self.seed, self.gap, self.bootstrap
+            "## Table A4: motion blending on held-out composites of the embedded data\n\n{cases} composites (walk then jump, walk then turn; synth seed {}), the middle {} of {} frames around the second action's start filled. FID on the whole windows, AUJ and PJ over the filled frames (a PJ near the ground truth's is better); 95 % bootstrap intervals over the cases ({} resamples).\n\n| method | FID ↓ | AUJ ↓ | PJ (GT = {gt_pj:.4}) |\n|---|---|---|---|\n",
+            self.seed,
+            self.gap,
+            2 * self.half,
+            self.bootstrap
         );
         for r in rows {
             md.push_str(&format!(

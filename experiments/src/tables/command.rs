@@ -15,7 +15,7 @@ use crate::shared::artifacts::{EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, wri
 use crate::tables::a2::table_a2;
 use crate::tables::a3::table_a3;
 use crate::tables::table1::table_1;
-use crate::tables::table2::{RunRow, markdown};
+use crate::tables::table2::{RunRow, across_seeds, markdown};
 
 /// Which tables `s2a tables` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -87,6 +87,7 @@ impl TablesArgs {
             }
             runs.push(RunRow::of(run, row(&r.variant))?);
         }
+        let runs = across_seeds(runs)?;
         let md = markdown(&runs, &references, &self.report);
         write_file(&self.out, md.as_bytes())?;
         print!("{md}");

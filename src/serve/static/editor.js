@@ -175,7 +175,7 @@ async function showResult(job, record) {
 async function submit(url, body) {
   const started = performance.now();
   $("status").textContent = "sending";
-  const r = await fetch(url, { method: "POST", body: JSON.stringify(body) });
+  const r = await fetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
   if (!r.ok) { $("status").textContent = `refused: ${await r.text()}`; return; }
   const { job } = await r.json();
   const record = await poll(job);

@@ -25,7 +25,8 @@ pub enum Axis {
     Is(usize),
 }
 
-fn describe(axes: &[Axis]) -> String {
+/// An expected shape as text, e.g. `(B, T, 263)`.
+pub fn describe(axes: &[Axis]) -> String {
     let names: Vec<String> = axes
         .iter()
         .map(|a| match a {
