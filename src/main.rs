@@ -126,7 +126,7 @@ fn main() -> Result<()> {
         Command::Tables(args) => args.run(),
         Command::Metrics(args) => args.run(),
         Command::Bench { name } => {
-            for m in experiments::bench::run(name)? {
+            for m in experiments::bench::run(name, serve::bench::bench_serve)? {
                 println!("{}", serde_json::to_string(&m)?);
             }
             Ok(())

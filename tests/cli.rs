@@ -1924,7 +1924,8 @@ fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
             "--jobs",
             jobs.to_str().unwrap(),
         ],
-        &[],
+        // each clip waits 300 ms first, so that the browser sees the clips stream in
+        &[("S2A_SLOW_AT", "animate-clip:300")],
     );
     assert!(
         addr.starts_with("127.0.0.1:"),
@@ -2025,16 +2026,30 @@ fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
         .as_u64()
         .unwrap();
     assert_eq!(wait(id)["record"]["edited_clip"], 0);
-    // a real browser: drag a joint, draw a stroke, Animate, the player's frame count
+    // a real browser: drag a joint, draw a stroke, Animate; the clips stream in (each clip
+    // waits 300 ms, S2A_SLOW_AT) and the player ends on the whole animation
     if let Some(b) = browser::Browser::start() {
         let png = dir.join("editor.png");
         let started = std::time::Instant::now();
-        let (count, latency) =
-            browser::drive_editor(&b, &format!("http://{addr}/"), Some(20), &png);
-        assert_eq!(count, 60, "three 20-frame clips");
+        let drive = browser::drive_editor(&b, &format!("http://{addr}/"), Some(20), &png);
+        assert_eq!(drive.frames, 60, "three 20-frame clips");
+        assert_eq!(
+            drive.counts.first(),
+            Some(&20),
+            "the first clip was shown before the last was generated: {:?}",
+            drive.counts
+        );
+        assert!(drive.first_clip_ms < drive.whole_ms, "{}", drive.whole_ms);
         assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+        // S2A_EDITOR_PNG=docs/results/editor.png keeps the screenshot (the docs' picture)
+        if let Some(keep) = std::env::var_os("S2A_EDITOR_PNG") {
+            std::fs::copy(&png, repo().join(keep)).unwrap();
+        }
         eprintln!(
-            "browser test: {count} frames, Animate to first frame {latency} ms, {:.1} s in all",
+            "browser test: frame counts shown {:?}, first clip {} ms, whole {} ms, {:.1} s in all",
+            drive.counts,
+            drive.first_clip_ms,
+            drive.whole_ms,
             started.elapsed().as_secs_f64()
         );
     }
@@ -2065,8 +2080,11 @@ fn editor_screenshot() {
     let Some(b) = browser::Browser::start() else {
         return;
     };
-    let (count, latency) = browser::drive_editor(&b, &url, None, std::path::Path::new(&png));
-    eprintln!("editor: {count} frames, Animate to first frame {latency} ms → {png}");
+    let d = browser::drive_editor(&b, &url, None, std::path::Path::new(&png));
+    eprintln!(
+        "editor: {} frames (shown as {:?}), first clip {} ms, whole {} ms → {png}",
+        d.frames, d.counts, d.first_clip_ms, d.whole_ms
+    );
 }
 
 /// Every float parameter of `module` with its path (`encoder.blocks.0.self_attn.key.bias`).

@@ -332,7 +332,13 @@ fn a_full_or_read_only_filesystem_fails_cleanly_and_keeps_the_checkpoint() {
     let size = (one + checkpoint / 2).div_ceil(4096) * 4096 + 16 * 4096;
     eprintln!("checkpoint {checkpoint} bytes, a run with one {one}: a tmpfs of {size}");
     let Some(fs) = Tmpfs::mount(&d.join("small"), size) else {
-        eprintln!("skipped: this process cannot mount a tmpfs (needs root)");
+        // CI (.ci/run) sets S2A_NO_SKIP: there a test that cannot run fails
+        let why = "this process cannot mount a tmpfs (needs root)";
+        assert!(
+            std::env::var_os("S2A_NO_SKIP").is_none(),
+            "S2A_NO_SKIP: {why}"
+        );
+        eprintln!("skipped: {why}");
         return;
     };
     let run = fs.path.join("run");

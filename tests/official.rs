@@ -543,14 +543,48 @@ fn forward_names_missing_and_misshapen_inputs() {
     assert!(err.contains("the denoiser needs a train-mld run"), "{err}");
 }
 
-/// Embeddings `texts.npy` (+ `texts.txt`) in `dir` of "a person kicks" and the empty prompt
-/// at the fixture's text width 24: what `--text-embeddings` reads where sentence-T5 is absent.
+/// Embeddings `texts.npy` (+ `texts.txt`) in `dir` of "a person kicks", the empty prompt and
+/// the junction of two kicks at the fixture's text width 24: what `--text-embeddings` reads
+/// where sentence-T5 is absent.
 fn kick_embeddings(dir: &Path) -> PathBuf {
     let table = dir.join("texts.npy");
-    let rows: Vec<f32> = (0..2 * 24).map(|i| 0.2 * (0.37 * i as f32).sin()).collect();
-    motion::io::write_npy(&table, &[2, 24], &rows).unwrap();
-    std::fs::write(table.with_extension("txt"), "a person kicks\n\n").unwrap();
+    let rows: Vec<f32> = (0..3 * 24).map(|i| 0.2 * (0.37 * i as f32).sin()).collect();
+    motion::io::write_npy(&table, &[3, 24], &rows).unwrap();
+    let texts = "a person kicks\n\na person kicks and then kicks\n";
+    std::fs::write(table.with_extension("txt"), texts).unwrap();
     table
+}
+
+/// The demo's storyboard with its one frame three times over: three clips, two junctions.
+fn three_kicks() -> Vec<u8> {
+    let text = std::fs::read_to_string(repo().join("examples/official/kick_demo.json")).unwrap();
+    let mut board: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let frame = board["frames"][0].clone();
+    board["frames"] = serde_json::json!([frame.clone(), frame.clone(), frame]);
+    board.to_string().into_bytes()
+}
+
+/// One raw HTTP/1.1 exchange: `head` (request line and headers, no blank line) and `body`;
+/// the status, the response's headers (lower-cased) and its body.
+fn raw(addr: &str, head: &str, body: &[u8]) -> (u16, String, String) {
+    use std::io::Write;
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    let head = format!(
+        "{head}\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    );
+    stream.write_all(head.as_bytes()).unwrap();
+    let _ = stream.write_all(body);
+    let mut reply = Vec::new();
+    let _ = stream.read_to_end(&mut reply);
+    let reply = String::from_utf8_lossy(&reply).to_string();
+    let (headers, body) = reply.split_once("\r\n\r\n").unwrap_or((&reply, ""));
+    let code = headers
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    (code, headers.to_ascii_lowercase(), body.to_string())
 }
 
 #[test]
@@ -582,6 +616,22 @@ fn the_imported_model_animates_the_demo_storyboard() {
     assert!(out.join("animation.bvh").is_file() && out.join("animation.gif").is_file());
 }
 
+/// The arguments of `s2a serve` on the imported model with `table`'s embeddings, any free
+/// port, and `extra`.
+fn serve_args<'a>(table: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "serve",
+        "--align",
+        imported().to_str().unwrap(),
+        "--port",
+        "0",
+        "--text-embeddings",
+        table.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 /// `s2a serve` of the imported model with `table`'s embeddings and `extra` flags, writing into
 /// `jobs`, `env` set: the process and the address it printed.
 fn serve(
@@ -590,19 +640,9 @@ fn serve(
     env: &[(&str, &str)],
     extra: &[&str],
 ) -> (std::process::Child, String) {
-    let mut args = vec![
-        "serve",
-        "--align",
-        imported().to_str().unwrap(),
-        "--port",
-        "0",
-        "--jobs",
-        jobs.to_str().unwrap(),
-        "--text-embeddings",
-        table.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    common::spawn_serve(&args, env)
+    let mut flags = vec!["--jobs", jobs.to_str().unwrap()];
+    flags.extend_from_slice(extra);
+    common::spawn_serve(&serve_args(table, &flags), env)
 }
 
 #[test]
@@ -725,4 +765,101 @@ fn past_the_queue_bound_a_submission_waits_with_429() {
     assert!(codes.contains(&429), "{codes:?}");
     assert!((1..=2).contains(&accepted), "{codes:?}");
     assert!(codes.iter().all(|&c| c == 200 || c == 429), "{codes:?}");
+}
+
+#[test]
+fn clips_stream_as_previews_and_a_new_animation_replaces_the_running_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = kick_embeddings(dir.path());
+    let jobs = dir.path().join("jobs");
+    // each clip waits 400 ms first, so the first job is caught running
+    let env = [("S2A_SLOW_AT", "animate-clip:400")];
+    let (mut server, addr) = serve(&jobs, &table, &env, &[]);
+    let board = three_kicks();
+    let json = "Content-Type: application/json";
+    let (code, _, body) = raw(
+        &addr,
+        &format!("POST /api/animate HTTP/1.1\r\n{json}"),
+        &board,
+    );
+    assert_eq!(code, 200, "{body}");
+    // the first clip is shown while the second is generated
+    let mut preview = serde_json::Value::Null;
+    for _ in 0..300 {
+        let (code, body) = browser::http(&addr, "GET", "/api/jobs/0/preview", b"");
+        if code == 200 {
+            preview = serde_json::from_slice(&body).unwrap();
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert_eq!(preview["version"], 1, "{preview}");
+    assert_eq!(preview["starts"], serde_json::json!([0]));
+    assert_eq!(preview["joints"].as_array().unwrap().len(), 35);
+    assert_eq!(preview["joints"][0].as_array().unwrap().len(), 22);
+    // Animate again on the same storyboard: job 0 stops at its next clip
+    let head = format!("POST /api/animate?replaces=0 HTTP/1.1\r\n{json}");
+    let (code, _, body) = raw(&addr, &head, &board);
+    assert_eq!(code, 200, "{body}");
+    let first = finished(&addr, 0);
+    let second = finished(&addr, 1);
+    let cancel = |id: u64| {
+        raw(
+            &addr,
+            &format!("POST /api/jobs/{id}/cancel HTTP/1.1\r\n{json}"),
+            b"{}",
+        )
+        .0
+    };
+    let (late, unknown) = (cancel(1), cancel(7));
+    let _ = server.kill();
+    let _ = server.wait();
+    assert!(first.contains("\"cancelled\""), "{first}");
+    assert!(jobs.join("0/cancelled.json").is_file());
+    assert!(!jobs.join("0/animation.json").exists());
+    assert!(
+        second.contains("\"done\"") && second.contains("\"frames\":105"),
+        "{second}"
+    );
+    assert_eq!((late, unknown), (409, 404));
+}
+
+#[test]
+fn off_loopback_a_token_is_required_and_every_request_carries_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = kick_embeddings(dir.path());
+    let open = common::s2a(&serve_args(&table, &["--host", "0.0.0.0"]));
+    let err = String::from_utf8_lossy(&open.stderr);
+    assert!(!open.status.success() && err.contains("--token"), "{err}");
+    // with a token (and no --jobs: a fresh private folder under XDG_CACHE_HOME)
+    let cache = dir.path().join("cache");
+    let args = serve_args(&table, &["--token", "s3cret"]);
+    let cache_s = cache.to_str().unwrap().to_string();
+    let (mut server, addr) = common::spawn_serve(&args, &[("XDG_CACHE_HOME", &cache_s)]);
+    let get = |path: &str, extra: &str| raw(&addr, &format!("GET {path} HTTP/1.1{extra}"), b"");
+    let without = get("/api/words", "");
+    let bearer = get("/api/words", "\r\nAuthorization: Bearer s3cret");
+    let wrong = get("/api/words", "\r\nAuthorization: Bearer s3cret2");
+    let page = get("/?token=s3cret", "");
+    let cookie = get("/static/editor.js", "\r\nCookie: s2a_token=s3cret");
+    let _ = server.kill();
+    let _ = server.wait();
+    assert_eq!(without.0, 401, "{}", without.2);
+    assert!(without.2.contains("token"), "{}", without.2);
+    assert_eq!((bearer.0, wrong.0, cookie.0), (200, 401, 200));
+    assert_eq!(page.0, 200);
+    assert!(
+        page.1
+            .contains("set-cookie: s2a_token=s3cret; path=/; httponly; samesite=strict"),
+        "{}",
+        page.1
+    );
+    let folders: Vec<_> = std::fs::read_dir(cache.join("s2a/serve"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(folders.len(), 1, "{folders:?}");
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&folders[0]).unwrap().permissions().mode();
+    assert_eq!(mode & 0o777, 0o700, "{mode:o}");
 }

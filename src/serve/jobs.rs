@@ -1,13 +1,18 @@
-//! The job queue behind `POST /api/animate`: one worker thread runs `s2a animate` on one job
-//! at a time, in submission order; each job writes into `ROOT/ID`.
+//! The job queue behind `POST /api/animate`: one worker thread holds the loaded generator
+//! ([`Animator`]) and runs one job at a time, in submission order; each job writes into
+//! `ROOT/ID`. While a job runs, the animation so far is kept as a [`Preview`]; a job can be
+//! cancelled (it stops at its next clip or junction, and `ROOT/ID/cancelled.json` says so).
+//! Finished jobs' status is kept for the last `keep_jobs`; older ones are read back from their
+//! folders.
 
-use std::collections::{BTreeMap, VecDeque};
-use std::path::PathBuf;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Sender, channel};
 use std::sync::{Arc, Mutex};
 
 use anyhow::{Context, Result};
 use data::storyboard::Storyboard;
+use experiments::animate::animator::{Animator, Cancelled, Partial};
 use experiments::animate::edit::Move;
 use experiments::animate::{AnimateArgs, Step};
 use serde::Serialize;
@@ -40,10 +45,12 @@ pub enum Status {
         /// Its place in the queue.
         place: usize,
     },
-    /// Running; the last clip or junction done.
+    /// Running.
     Running {
-        /// Progress, once a clip is done.
+        /// The last clip or junction done.
         step: Option<Step>,
+        /// How many previews it has published (`GET /api/jobs/ID/preview`).
+        previews: u64,
     },
     /// Written.
     Done {
@@ -55,6 +62,33 @@ pub enum Status {
         /// Why.
         error: String,
     },
+    /// Stopped before the end (a newer animation replaced it).
+    Cancelled,
+}
+
+impl Status {
+    fn finished(&self) -> bool {
+        matches!(
+            self,
+            Self::Done { .. } | Self::Failed { .. } | Self::Cancelled
+        )
+    }
+}
+
+/// The animation so far of a running job: the generated joints `[T][22][3]` (metres, rounded
+/// to 0.1 mm), the first frame of each clip, and the step it shows.
+#[derive(Debug, Clone, Serialize)]
+pub struct Preview {
+    /// The job.
+    pub job: JobId,
+    /// Its number among the job's previews (1 for the first clip).
+    pub version: u64,
+    /// What was just done.
+    pub step: Step,
+    /// First frame of each clip.
+    pub starts: Vec<usize>,
+    /// Global joints per frame.
+    pub joints: Vec<Vec<[f32; 3]>>,
 }
 
 /// The files a finished job serves, with their content types.
@@ -69,37 +103,78 @@ pub const EXPORTS: [(&str, &str); 8] = [
     ("edit.png", "image/png"),
 ];
 
+/// The file that marks a cancelled job's folder.
+pub const CANCELLED: &str = "cancelled.json";
+
+/// How much the queue holds.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Jobs that may wait at once.
+    pub max_queued: usize,
+    /// Finished jobs whose status stays in memory.
+    pub keep_jobs: usize,
+}
+
 #[derive(Default)]
 struct Table {
     next: JobId,
     queue: VecDeque<JobId>,
     status: BTreeMap<JobId, Status>,
+    /// Finished jobs in memory, oldest first.
+    finished: VecDeque<JobId>,
+    /// Jobs asked to stop.
+    cancelled: BTreeSet<JobId>,
+    /// The running job's latest preview.
+    preview: Option<Arc<Preview>>,
+}
+
+impl Table {
+    /// Records `id`'s end, forgets its preview, and drops the oldest finished statuses past
+    /// `keep` (their folders stay).
+    fn finish(&mut self, id: JobId, status: Status, keep: usize) {
+        self.cancelled.remove(&id);
+        self.preview = None;
+        self.status.insert(id, status);
+        self.finished.retain(|&f| f != id);
+        self.finished.push_back(id);
+        while self.finished.len() > keep {
+            if let Some(old) = self.finished.pop_front() {
+                self.status.remove(&old);
+            }
+        }
+    }
+}
+
+/// The answer to a cancellation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cancel {
+    /// It was waiting and will not run.
+    Dequeued,
+    /// It runs and stops at its next clip or junction.
+    Stopping,
+    /// It had already finished.
+    Finished,
+    /// No such job in memory.
+    Unknown,
 }
 
 /// The queue and its worker.
-/// The runs a job generates with: the align run, its control run (checked against its link
-/// when given), and precomputed text embeddings that replace the text encoder.
-#[derive(Debug, Clone)]
-pub struct Runs {
-    /// The `train-align` run.
-    pub align: PathBuf,
-    /// Its control run.
-    pub control: Option<PathBuf>,
-    /// `--text-embeddings FILE.npy`.
-    pub text_embeddings: Option<PathBuf>,
-}
-
 #[derive(Clone)]
 pub struct Jobs {
     table: Arc<Mutex<Table>>,
     sender: Sender<(JobId, Request)>,
     root: PathBuf,
-    max_queued: usize,
+    limits: Limits,
 }
 
 impl Jobs {
-    /// A queue of at most `max_queued` waiting jobs writing into `root`, generating with `runs`.
-    pub fn start(runs: Runs, root: PathBuf, max_queued: usize) -> Result<Self> {
+    /// Starts the worker: it loads the generator with `load` (the server is up once it has),
+    /// then runs jobs into `root`. The generator's trained words, `None` where unknown.
+    pub fn start(
+        load: impl FnOnce() -> Result<Animator> + Send + 'static,
+        root: PathBuf,
+        limits: Limits,
+    ) -> Result<(Self, Option<Vec<String>>)> {
         std::fs::create_dir_all(&root)
             .with_context(|| format!("{}: cannot create", root.display()))?;
         let table = Arc::new(Mutex::new(Table {
@@ -107,51 +182,45 @@ impl Jobs {
             ..Table::default()
         }));
         let (sender, receiver) = channel::<(JobId, Request)>();
-        let (worker_table, worker_root) = (table.clone(), root.clone());
+        let (loaded, ready) = channel::<Result<Option<Vec<String>>>>();
+        let worker = Worker {
+            table: table.clone(),
+            root: root.clone(),
+            keep_jobs: limits.keep_jobs,
+        };
         std::thread::Builder::new()
             .name("s2a-serve-jobs".into())
             .spawn(move || {
+                let mut animator = match load() {
+                    Ok(a) => a,
+                    Err(e) => return drop(loaded.send(Err(e))),
+                };
+                let _ = loaded.send(Ok(animator.words().map(<[String]>::to_vec)));
                 for (id, request) in receiver {
-                    let set = |s: Status| {
-                        let mut t = worker_table.lock().expect("job table");
-                        t.queue.retain(|&q| q != id);
-                        t.status.insert(id, s);
-                    };
-                    set(Status::Running { step: None });
-                    let report = |step: Step| set(Status::Running { step: Some(step) });
-                    let out = worker_root.join(id.to_string());
-                    // a panic anywhere in the pipeline fails this job, not the server
-                    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        run(&runs, &worker_root, id, request, &report)
-                    }))
-                    .unwrap_or_else(|panic| {
-                        Err(anyhow::anyhow!(
-                            "the job panicked: {}",
-                            panic_message(panic.as_ref())
-                        ))
-                    })
-                    .and_then(|()| read_record(&out));
-                    set(match outcome {
-                        Ok(record) => Status::Done { record },
-                        Err(e) => Status::Failed {
-                            error: format!("{e:#}"),
-                        },
-                    });
+                    worker.run(&mut animator, id, request);
                 }
             })
             .context("starting the job worker")?;
-        Ok(Self {
+        let words = ready
+            .recv()
+            .context("the job worker stopped while loading")??;
+        let jobs = Self {
             table,
             sender,
             root,
-            max_queued,
-        })
+            limits,
+        };
+        Ok((jobs, words))
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Table> {
+        self.table.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     /// Queues `request`: its id, or `None` where `max_queued` jobs already wait.
     pub fn submit(&self, request: Request) -> Result<Option<JobId>> {
-        let mut t = self.table.lock().expect("job table");
-        if t.queue.len() >= self.max_queued {
+        let mut t = self.lock();
+        if t.queue.len() >= self.limits.max_queued {
             return Ok(None);
         }
         let id = t.next;
@@ -165,29 +234,190 @@ impl Jobs {
         Ok(Some(id))
     }
 
-    /// Where job `id` is.
-    pub fn status(&self, id: JobId) -> Option<Status> {
-        let t = self.table.lock().expect("job table");
-        match t.status.get(&id)? {
-            Status::Queued { .. } => {
-                let place = t.queue.iter().position(|&q| q == id).map_or(1, |p| p + 1);
-                Some(Status::Queued { place })
+    /// Asks job `id` to stop.
+    pub fn cancel(&self, id: JobId) -> Cancel {
+        let mut t = self.lock();
+        match t.status.get(&id) {
+            None => Cancel::Unknown,
+            Some(s) if s.finished() => Cancel::Finished,
+            Some(Status::Queued { .. }) => {
+                t.queue.retain(|&q| q != id);
+                t.cancelled.insert(id);
+                t.status.insert(id, Status::Cancelled);
+                Cancel::Dequeued
             }
-            s => Some(s.clone()),
+            Some(_) => {
+                t.cancelled.insert(id);
+                Cancel::Stopping
+            }
         }
+    }
+
+    /// Where job `id` is: in memory, else read back from its folder (a job evicted from
+    /// memory, or one of an earlier server on the same folder).
+    pub fn status(&self, id: JobId) -> Option<Status> {
+        {
+            let t = self.lock();
+            match t.status.get(&id) {
+                Some(Status::Queued { .. }) => {
+                    let place = t.queue.iter().position(|&q| q == id).map_or(1, |p| p + 1);
+                    return Some(Status::Queued { place });
+                }
+                Some(s) => return Some(s.clone()),
+                None if id >= t.next => return None,
+                None => {}
+            }
+        }
+        let dir = self.root.join(id.to_string());
+        if dir.join(CANCELLED).is_file() {
+            return Some(Status::Cancelled);
+        }
+        read_record(&dir).ok().map(|record| Status::Done { record })
+    }
+
+    /// The latest preview of job `id` while it runs.
+    pub fn preview(&self, id: JobId) -> Option<Arc<Preview>> {
+        self.lock().preview.clone().filter(|p| p.job == id)
     }
 
     /// The output folder of job `id` once it is done.
     pub fn finished_dir(&self, id: JobId) -> Option<PathBuf> {
-        let t = self.table.lock().expect("job table");
-        matches!(t.status.get(&id), Some(Status::Done { .. }))
-            .then(|| self.root.join(id.to_string()))
+        matches!(self.status(id), Some(Status::Done { .. })).then(|| self.root.join(id.to_string()))
     }
+}
+
+/// The worker's side of the table.
+struct Worker {
+    table: Arc<Mutex<Table>>,
+    root: PathBuf,
+    keep_jobs: usize,
+}
+
+impl Worker {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Table> {
+        self.table.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Runs job `id` (unless it was cancelled while it waited) and records how it ended.
+    fn run(&self, animator: &mut Animator, id: JobId, request: Request) {
+        let out = self.root.join(id.to_string());
+        let waited_out = self.lock().cancelled.contains(&id);
+        let outcome = match waited_out {
+            true => Err(Cancelled.into()),
+            false => {
+                self.set(
+                    id,
+                    Status::Running {
+                        step: None,
+                        previews: 0,
+                    },
+                );
+                // a panic anywhere in the pipeline fails this job, not the server
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    self.animate(animator, id, request)
+                }))
+                .unwrap_or_else(|panic| {
+                    Err(anyhow::anyhow!(
+                        "the job panicked: {}",
+                        panic_message(panic.as_ref())
+                    ))
+                })
+                .and_then(|()| read_record(&out))
+            }
+        };
+        let status = match outcome {
+            Ok(record) => Status::Done { record },
+            Err(e) if e.is::<Cancelled>() => match mark_cancelled(&out, id) {
+                Ok(()) => Status::Cancelled,
+                Err(e) => Status::Failed {
+                    error: format!("cancelled, but {e:#}"),
+                },
+            },
+            Err(e) => Status::Failed {
+                error: format!("{e:#}"),
+            },
+        };
+        self.finish(id, status);
+    }
+
+    fn set(&self, id: JobId, status: Status) {
+        let mut t = self.lock();
+        t.queue.retain(|&q| q != id);
+        t.status.insert(id, status);
+    }
+
+    fn finish(&self, id: JobId, status: Status) {
+        self.lock().finish(id, status, self.keep_jobs);
+    }
+
+    /// One job into `root/id`, publishing a preview at every step and stopping where it
+    /// was cancelled.
+    fn animate(&self, animator: &mut Animator, id: JobId, request: Request) -> Result<()> {
+        let mut args = AnimateArgs {
+            out: self.root.join(id.to_string()),
+            ..AnimateArgs::defaults(20)
+        };
+        match request {
+            Request::Animate(board) => {
+                let file = self.root.join(format!("{id}.storyboard.json"));
+                std::fs::write(&file, serde_json::to_string_pretty(&board)?)
+                    .with_context(|| format!("{}: cannot write", file.display()))?;
+                args.storyboard = Some(file);
+            }
+            Request::Edit { dir, clip, moves } => {
+                (args.edit, args.clip, args.moves) = (Some(dir), Some(clip), moves);
+            }
+        }
+        let mut version = 0;
+        let mut watch = |p: Partial| -> Result<()> {
+            if self.lock().cancelled.contains(&id) {
+                return Err(Cancelled.into());
+            }
+            version += 1;
+            let preview = preview_of(id, version, &p)?;
+            let mut t = self.lock();
+            t.preview = Some(Arc::new(preview));
+            t.status.insert(
+                id,
+                Status::Running {
+                    step: Some(p.step),
+                    previews: version,
+                },
+            );
+            Ok(())
+        };
+        animator.animate(&args, &mut watch).map(|_| ())
+    }
+}
+
+/// The preview of `partial`, number `version` of job `id`.
+fn preview_of(id: JobId, version: u64, partial: &Partial) -> Result<Preview> {
+    let round = |v: f32| (v * 1e4).round() / 1e4;
+    let joints = partial
+        .joints()?
+        .iter()
+        .map(|pose| pose.iter().map(|p| p.map(round)).collect())
+        .collect();
+    Ok(Preview {
+        job: id,
+        version,
+        step: partial.step,
+        starts: partial.starts.clone(),
+        joints,
+    })
+}
+
+/// Writes `out/cancelled.json`: the folder of a job that was stopped.
+fn mark_cancelled(out: &Path, id: JobId) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let note = serde_json::json!({"job": id, "state": "cancelled",
+        "why": "a newer animation of the same storyboard replaced it"});
+    experiments::shared::artifacts::write_json(&out.join(CANCELLED), &note)
 }
 
 /// The id after every job that `root` already holds (a folder `N` or a file `N.*`), so that a
 /// reused jobs folder keeps every earlier result.
-fn first_free_id(root: &std::path::Path) -> Result<JobId> {
+fn first_free_id(root: &Path) -> Result<JobId> {
     let entries = std::fs::read_dir(root)
         .with_context(|| format!("{}: cannot list the jobs folder", root.display()))?;
     let taken = entries
@@ -210,38 +440,43 @@ fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-fn read_record(out: &std::path::Path) -> Result<serde_json::Value> {
+fn read_record(out: &Path) -> Result<serde_json::Value> {
     let file = out.join("animation.json");
     let text = std::fs::read_to_string(&file)
         .with_context(|| format!("{}: cannot read", file.display()))?;
     Ok(serde_json::from_str(&text)?)
 }
 
-/// Runs one job into `root/id`.
-fn run(
-    runs: &Runs,
-    root: &std::path::Path,
-    id: JobId,
-    request: Request,
-    report: &dyn Fn(Step),
-) -> Result<()> {
-    let mut args = AnimateArgs {
-        align: runs.align.clone(),
-        control: runs.control.clone(),
-        text_embeddings: runs.text_embeddings.clone(),
-        out: root.join(id.to_string()),
-        ..AnimateArgs::defaults(20)
-    };
-    match request {
-        Request::Animate(board) => {
-            let file = root.join(format!("{id}.storyboard.json"));
-            std::fs::write(&file, serde_json::to_string_pretty(&board)?)
-                .with_context(|| format!("{}: cannot write", file.display()))?;
-            args.storyboard = Some(file);
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finished_statuses_past_keep_are_dropped_oldest_first_and_running_ones_stay() {
+        let mut t = Table::default();
+        t.status.insert(
+            9,
+            Status::Running {
+                step: None,
+                previews: 0,
+            },
+        );
+        for id in 0..5 {
+            t.finish(id, Status::Cancelled, 2);
         }
-        Request::Edit { dir, clip, moves } => {
-            (args.edit, args.clip, args.moves) = (Some(dir), Some(clip), moves);
-        }
+        assert_eq!(t.status.keys().copied().collect::<Vec<_>>(), vec![3, 4, 9]);
+        // a job finishing twice (cancelled while it ended) is counted once
+        t.finish(4, Status::Failed { error: "x".into() }, 2);
+        assert_eq!(t.finished, VecDeque::from(vec![3, 4]));
     }
-    args.run_with(report).map(|_| ())
+
+    #[test]
+    fn ids_continue_after_every_job_on_disk() {
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(first_free_id(dir.path()).unwrap(), 0);
+        std::fs::create_dir(dir.path().join("3")).unwrap();
+        std::fs::write(dir.path().join("7.storyboard.json"), "{}").unwrap();
+        std::fs::create_dir(dir.path().join("notes")).unwrap();
+        assert_eq!(first_free_id(dir.path()).unwrap(), 8);
+    }
 }

@@ -98,7 +98,7 @@ fn call(addr: &str, method: &str, path: &str, body: &Value) -> Value {
 
 impl Browser {
     /// A headless Chromium, or `None` (with the reason printed) where ChromeDriver or
-    /// Chromium is not installed.
+    /// Chromium is not installed; under `S2A_NO_SKIP` (CI) that fails the test instead.
     pub fn start() -> Option<Self> {
         let found = |exe: &str| {
             Command::new("which")
@@ -107,9 +107,14 @@ impl Browser {
                 .is_ok_and(|o| o.status.success())
         };
         if !found("chromedriver") || !found("chromium") {
-            eprintln!(
-                "SKIPPED: the browser test needs chromium and chromedriver (scripts/setup.sh installs them)"
+            let why =
+                "the browser test needs chromium and chromedriver (scripts/setup.sh installs them)";
+            // CI (.ci/run) sets S2A_NO_SKIP: there a test that cannot run fails
+            assert!(
+                std::env::var_os("S2A_NO_SKIP").is_none(),
+                "S2A_NO_SKIP: {why}"
             );
+            eprintln!("SKIPPED: {why}");
             return None;
         }
         let port = std::net::TcpListener::bind("127.0.0.1:0")
@@ -268,16 +273,28 @@ impl Drop for Browser {
     }
 }
 
+/// What the editor showed while it animated.
+pub struct Drive {
+    /// The player's frame count at the end.
+    pub frames: u64,
+    /// Every frame count the player showed, in order (the clips as they streamed in).
+    pub counts: Vec<u64>,
+    /// Animate to the first clip shown, milliseconds.
+    pub first_clip_ms: u64,
+    /// Animate to the whole animation, milliseconds.
+    pub whole_ms: u64,
+}
+
 /// Drives the editor at `url` as a user would: drags the first frame's left wrist, draws a
 /// pelvis stroke, adds a third frame, sets every frame's length to `frames` (when given),
-/// clicks Animate, waits for the player, saves a screenshot to `png`. Returns the player's frame count and the
-/// page's Animate-to-first-frame latency in milliseconds.
+/// clicks Animate, watches the player until the animation is done, saves a screenshot to
+/// `png`.
 pub fn drive_editor(
     browser: &Browser,
     url: &str,
     frames: Option<u32>,
     png: &std::path::Path,
-) -> (u64, u64) {
+) -> Drive {
     browser.goto(url);
     // the page is up when the words arrived
     for _ in 0..100 {
@@ -314,18 +331,22 @@ pub fn drive_editor(
         }
     }
     browser.click("#animate");
-    for _ in 0..1200 {
+    let mut counts = Vec::new();
+    for _ in 0..6000 {
         let count = browser.script("return document.getElementById('frame-count').textContent");
-        if count.as_str().is_some_and(|c| c != "0") {
-            break;
+        let count: u64 = count.as_str().and_then(|c| c.parse().ok()).unwrap_or(0);
+        if count > 0 && counts.last() != Some(&count) {
+            counts.push(count);
         }
         let status = browser.script("return document.getElementById('status').textContent");
-        assert!(
-            !status.as_str().unwrap_or("").starts_with("failed")
-                && !status.as_str().unwrap_or("").starts_with("refused"),
-            "{status}"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(100));
+        let status = status.as_str().unwrap_or("");
+        assert!(!status.starts_with("failed"), "{status}");
+        let class = browser.script("return document.getElementById('status').className");
+        assert!(class.as_str().is_none_or(|c| c != "error"), "{status}");
+        if status.starts_with("done") {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
     }
     // play a little, then show a frame in the middle
     browser.click("#play");
@@ -340,5 +361,10 @@ pub fn drive_editor(
             .unwrap_or_else(|| panic!("#{id}: {v}"))
     };
     std::fs::write(png, browser.screenshot()).unwrap();
-    (number("frame-count"), number("latency"))
+    Drive {
+        frames: number("frame-count"),
+        counts,
+        first_clip_ms: number("first-clip"),
+        whole_ms: number("latency"),
+    }
 }

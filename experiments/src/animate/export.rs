@@ -168,7 +168,7 @@ fn rows(t: &Tensor<2>) -> Result<Vec<f32>> {
 }
 
 /// Global joints of normalised features `[T, 263]`.
-fn joints_of(run: &AlignRun, features: &Tensor<2>) -> Result<Vec<Pose>> {
+pub fn joints_of(run: &AlignRun, features: &Tensor<2>) -> Result<Vec<Pose>> {
     let t = features.dims()[0];
     poses(
         &run.control

@@ -5,6 +5,7 @@
 //! ([`crate::shared::blend`]) and the whole is exported ([`export`]): features and joints `.npy`, BVH, an
 //! animated GIF of the sketches, a contact sheet and `animation.json`.
 
+pub mod animator;
 pub mod edit;
 pub mod export;
 pub mod sketch;
@@ -22,8 +23,9 @@ use motion::OrthoCamera;
 use serde::Serialize;
 
 use crate::shared::artifacts::{AlignRun, CONTROL_LINK, linked_run};
-use crate::shared::blend::{Blended, blend, junction_window, seam_corrected};
+use crate::shared::blend::{Blended, Window, blend, junction_window, seam_corrected};
 use crate::shared::generation::{Row, conditioned_motion};
+use animator::{Animator, Partial, Watch};
 use sketch::{FrameConditions, frame_conditions};
 
 /// `s2a animate` arguments.
@@ -166,17 +168,6 @@ fn words_of(config: &crate::shared::config::ExperimentConfig) -> Result<Vec<Stri
     Ok(crate::shared::texts::action_words(&[&train]))
 }
 
-/// The action words the generator of the align run `align` was trained on, read without
-/// loading any network (what an editor suggests): the inner error says why where the training
-/// split cannot be read (an imported official model without its HumanML3D); the outer one
-/// where `align` is not a train-align run.
-pub fn known_words(align: &Path) -> Result<Result<Vec<String>>> {
-    check_control(align, None)?;
-    let control = linked_run(align, CONTROL_LINK)?;
-    let config = crate::shared::artifacts::read_config(&control, "train-control")?;
-    Ok(words_of(&config))
-}
-
 fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
     if !AlignRun::is_align_run(align) {
         bail!(
@@ -256,50 +247,24 @@ impl AnimateArgs {
         Ok((board, Some((clip, before))))
     }
 
-    /// Runs `s2a animate`.
+    /// Runs `s2a animate`: loads the runs ([`Animator::load`]) and animates.
     pub fn run(&self) -> Result<()> {
-        let record = self.run_with(&|_| {})?;
+        let mut animator = Animator::load(
+            &self.align,
+            self.control.as_deref(),
+            self.text_embeddings.as_deref(),
+        )?;
+        let record = animator.animate(self, &mut |_| Ok(()))?;
         println!("{}", record.summary());
         Ok(())
     }
 
-    /// `s2a animate` with `report` told of every clip and junction done; the record of what
-    /// was written.
-    pub fn run_with(&self, report: &dyn Fn(Step)) -> Result<export::AnimationRecord> {
-        let (board, before) = self.storyboard()?;
-        check_control(&self.align, self.control.as_deref())?;
-        let (actions, texts) = texts_of(&board);
-        let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
-        let run = AlignRun::load_with(&self.align, &words, self.text_embeddings.as_deref())?;
-        let mut warnings = Vec::new();
-        match trained_words(&run) {
-            Some(known) => {
-                for (i, action) in board.unknown_actions(&known) {
-                    warnings.push(format!(
-                        "frame {i}: action {action:?} is not a trained word; encoded as free text"
-                    ));
-                }
-            }
-            None => warnings.push(
-                "the control run's training split cannot be read: actions not checked".into(),
-            ),
+    /// Frames from each side of a junction in the inverted window.
+    fn half(&self, run: &AlignRun) -> usize {
+        match self.half_window {
+            0 => (run.control.config.data.crop_max_frames / 2).max(1),
+            h => h,
         }
-        let clips = self.clips(&run, &board, report)?;
-        warnings.extend(clips.iter().flat_map(|c| c.conditions.warnings.clone()));
-        for w in &warnings {
-            eprintln!("warning: {w}");
-        }
-        let assembled = self.assemble(&run, &clips, &texts, report)?;
-        let record = export::write(&export::Export {
-            args: self,
-            board: &board,
-            run: &run,
-            clips: &clips,
-            assembled: &assembled,
-            warnings,
-            before,
-        })?;
-        Ok(record)
     }
 
     /// Inference guidance of generation from the sketches.
@@ -316,7 +281,7 @@ impl AnimateArgs {
         &self,
         run: &AlignRun,
         board: &Storyboard,
-        report: &dyn Fn(Step),
+        watch: &mut Watch<'_>,
     ) -> Result<Vec<Clip>> {
         let control = &run.control;
         let device = &control.mld.device;
@@ -388,30 +353,46 @@ impl AnimateArgs {
                 seconds: started.elapsed().as_secs_f64(),
             });
             progress.inc(1);
-            report(Step::Clip {
+            let step = Step::Clip {
                 done: i + 1,
                 of: board.frames.len(),
-            });
+            };
+            watch(self.linear_partial(run, &clips, step)?)?;
         }
         progress.finish_and_clear();
         Ok(clips)
     }
 
-    /// The clips joined: cut, linearly blended, and blended by inversion at every junction.
+    /// The clips so far joined by linear transitions, after `step`.
+    fn linear_partial<'a>(
+        &self,
+        run: &'a AlignRun,
+        clips: &[Clip],
+        step: Step,
+    ) -> Result<Partial<'a>> {
+        let first = clips[0].features.clone();
+        let (half, l) = (self.half(run), self.transition);
+        let features = linear_join(first, &clips[1..], half, l)?;
+        Ok(Partial {
+            step,
+            features,
+            starts: starts_of(clips),
+            run,
+        })
+    }
+
+    /// The clips joined: cut, linearly blended, and blended by inversion at every junction;
+    /// `watch` sees each junction's blend with linear transitions after it.
     pub fn assemble(
         &self,
         run: &AlignRun,
         clips: &[Clip],
         texts: &[String],
-        report: &dyn Fn(Step),
+        watch: &mut Watch<'_>,
     ) -> Result<Assembled> {
         let control = &run.control;
         let device = &control.mld.device;
-        let l = self.transition;
-        let half = match self.half_window {
-            0 => (control.config.data.crop_max_frames / 2).max(1),
-            h => h,
-        };
+        let (half, l) = (self.half(run), self.transition);
         let mut guidance = run.config.guidance.clone();
         guidance.order = GuidanceOrder::Second;
         guidance.strength = self.blend_strength;
@@ -422,59 +403,123 @@ impl AnimateArgs {
             .features
             .clone();
         let (mut cut, mut linear, mut blended) = (first.clone(), first.clone(), first);
-        let mut starts = vec![0];
         let mut junctions = Vec::new();
         let progress = bar(clips.len().saturating_sub(1), "junctions");
         for (k, clip) in clips.iter().enumerate().skip(1) {
             let started = Instant::now();
-            let start = blended.dims()[0];
-            let n = clip.features.dims()[0];
-            let h = half.min(start).min(n);
-            let window = junction_window(&blended, &clip.features, h, l)
-                .with_context(|| format!("junction {k} (frames {start} of the animation)"))?;
+            let j = Joint::of(&blended, &clip.features, half, l).with_context(|| {
+                format!(
+                    "junction {k} (frame {} of the animation)",
+                    blended.dims()[0]
+                )
+            })?;
             let text = control.texts.batch(&texts[k - 1..k], &[false], device)?;
-            let result = blend(control, &window, text, &guidance)?;
-            let t = window.transition.clone();
-            let original = window.features.clone().squeeze_dim::<2>(0);
+            let result = blend(control, &j.window, text, &guidance)?;
+            let original = j.window.features.clone().squeeze_dim::<2>(0);
             let ours = seam_corrected(
                 &result.features.clone().squeeze_dim::<2>(0),
                 &original,
-                t.clone(),
+                j.window.transition.clone(),
             );
-            let line = original.slice(s![t.clone(), ..]);
-            let (before, into) = (start - h + t.start, t.end - h);
-            let tail = clip.features.clone().slice(s![into..n, ..]);
-            let join = |whole: &Tensor<2>, middle: Tensor<2>| {
-                Tensor::cat(
-                    vec![whole.clone().slice(s![0..before, ..]), middle, tail.clone()],
-                    0,
-                )
-            };
-            blended = join(&blended, ours);
-            linear = join(&linear, line);
+            blended = j.splice(&blended, ours, &clip.features);
+            linear = j.splice(&linear, j.line(), &clip.features);
             cut = Tensor::cat(vec![cut, clip.features.clone()], 0);
-            starts.push(start);
             junctions.push(Junction {
-                frames: before..start + into,
+                frames: j.before..j.start + j.into,
                 text: texts[k - 1].clone(),
                 blended: result,
                 seconds: started.elapsed().as_secs_f64(),
             });
             progress.inc(1);
-            report(Step::Junction {
-                done: k,
-                of: clips.len() - 1,
-            });
+            watch(Partial {
+                step: Step::Junction {
+                    done: k,
+                    of: clips.len() - 1,
+                },
+                features: linear_join(blended.clone(), &clips[k + 1..], half, l)?,
+                starts: starts_of(clips),
+                run,
+            })?;
         }
         progress.finish_and_clear();
         Ok(Assembled {
             cut,
             linear,
             blended,
-            starts,
+            starts: starts_of(clips),
             junctions,
         })
     }
+}
+
+/// First frame of each clip in the animation (transitions keep the length).
+fn starts_of(clips: &[Clip]) -> Vec<usize> {
+    let mut starts = vec![0];
+    for c in &clips[..clips.len().saturating_sub(1)] {
+        starts.push(starts.last().copied().unwrap_or(0) + c.features.dims()[0]);
+    }
+    starts
+}
+
+/// Where a clip joins the animation `whole` `[T, 263]`: the window around the junction
+/// (`half` frames a side at most) and the frames its transition takes.
+struct Joint {
+    /// The window, its transition linearly blended.
+    window: Window,
+    /// The animation's length before the clip.
+    start: usize,
+    /// The animation's frames kept before the transition.
+    before: usize,
+    /// The clip's first frame after the transition.
+    into: usize,
+}
+
+impl Joint {
+    fn of(whole: &Tensor<2>, clip: &Tensor<2>, half: usize, l: usize) -> Result<Self> {
+        let (start, n) = (whole.dims()[0], clip.dims()[0]);
+        let h = half.min(start).min(n);
+        let window = junction_window(whole, clip, h, l)?;
+        let t = window.transition.clone();
+        Ok(Self {
+            before: start - h + t.start,
+            into: t.end - h,
+            start,
+            window,
+        })
+    }
+
+    /// `whole` up to the transition, `middle` `[l, 263]` in it, `clip` after it.
+    fn splice(&self, whole: &Tensor<2>, middle: Tensor<2>, clip: &Tensor<2>) -> Tensor<2> {
+        let n = clip.dims()[0];
+        Tensor::cat(
+            vec![
+                whole.clone().slice(s![0..self.before, ..]),
+                middle,
+                clip.clone().slice(s![self.into..n, ..]),
+            ],
+            0,
+        )
+    }
+
+    /// The linear transition `[l, 263]`.
+    fn line(&self) -> Tensor<2> {
+        let t = self.window.transition.clone();
+        self.window
+            .features
+            .clone()
+            .squeeze_dim::<2>(0)
+            .slice(s![t, ..])
+    }
+}
+
+/// `whole` with the clips of `rest` appended through linear transitions: the stand-in for
+/// junctions not blended yet.
+fn linear_join(whole: Tensor<2>, rest: &[Clip], half: usize, l: usize) -> Result<Tensor<2>> {
+    rest.iter().try_fold(whole, |w, c| {
+        let j = Joint::of(&w, &c.features, half, l)
+            .with_context(|| format!("the linear stand-in at frame {}", w.dims()[0]))?;
+        Ok(j.splice(&w, j.line(), &c.features))
+    })
 }
 
 /// The one-item batch of a frame's conditions.
@@ -536,9 +581,44 @@ mod tests {
         let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
         let run = crate::bench::animate::random_run(config, &words, &device);
         let args = AnimateArgs::defaults(8);
-        let clips = args.clips(&run, &board, &|_| {}).unwrap();
-        let a = args.assemble(&run, &clips, &texts, &|_| {}).unwrap();
+        let mut seen = Vec::new();
+        let mut watch = |p: Partial| -> Result<()> {
+            seen.push((p.step, p.features, p.starts));
+            Ok(())
+        };
+        let clips = args.clips(&run, &board, &mut watch).unwrap();
+        let a = args.assemble(&run, &clips, &texts, &mut watch).unwrap();
         assert_eq!(a.starts, vec![0, 20, 40]);
+        // every clip and junction was shown as it was done: the clips so far with linear
+        // transitions, then each blend with the lines after it; the last of each is the whole
+        let steps: Vec<_> = seen.iter().map(|(s, f, _)| (*s, f.dims()[0])).collect();
+        let (clip, junction) = (
+            |done| Step::Clip { done, of: 3 },
+            |done| Step::Junction { done, of: 2 },
+        );
+        assert_eq!(
+            steps,
+            vec![
+                (clip(1), 20),
+                (clip(2), 40),
+                (clip(3), 60),
+                (junction(1), 60),
+                (junction(2), 60)
+            ]
+        );
+        assert_eq!(seen[1].2, vec![0, 20]);
+        let all = |t: &Tensor<2>| t.clone().into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(all(&seen[2].1), all(&a.linear));
+        assert_eq!(all(&seen[4].1), all(&a.blended));
+        let first = all(&seen[3].1);
+        assert_eq!(
+            first[..36 * motion::FEATURE_DIM],
+            all(&a.blended)[..36 * motion::FEATURE_DIM]
+        );
+        assert_eq!(
+            first[36 * motion::FEATURE_DIM..],
+            all(&a.linear)[36 * motion::FEATURE_DIM..]
+        );
         assert_eq!(a.blended.dims(), [60, motion::FEATURE_DIM]);
         let rows = |t: &Tensor<2>, r: std::ops::Range<usize>| -> Vec<f32> {
             t.clone()

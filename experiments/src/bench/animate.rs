@@ -39,7 +39,7 @@ fn random_texts(words: &[String]) -> TextTable {
 }
 
 /// The generator and mapper of `config` with random weights, `words` embedded at random.
-pub(crate) fn random_run(config: ExperimentConfig, words: &[String], device: &Device) -> AlignRun {
+pub fn random_run(config: ExperimentConfig, words: &[String], device: &Device) -> AlignRun {
     let feature = |v: f32| vec![v; motion::FEATURE_DIM];
     let texts = random_texts(words);
     let denoiser = config.denoiser.init(TEXT_DIM, device).valid();
@@ -100,8 +100,8 @@ pub fn bench_animate() -> Result<Vec<Measurement>> {
     let (actions, texts) = crate::animate::texts_of(&board);
     let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
     let run = random_run(config, &words, &device);
-    let clips = args.clips(&run, &board, &|_| {})?;
-    let assembled = args.assemble(&run, &clips, &texts, &|_| {})?;
+    let clips = args.clips(&run, &board, &mut |_| Ok(()))?;
+    let assembled = args.assemble(&run, &clips, &texts, &mut |_| Ok(()))?;
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]

@@ -13,7 +13,7 @@ use model::{
 use super::timer::{Measurement, time_per_call};
 
 /// Width of the text embeddings the benchmarks feed (the default encoder's).
-pub(super) const TEXT_DIM: usize = 384;
+pub const TEXT_DIM: usize = 384;
 
 /// Median seconds per call of `f` over `runs` timed calls after a warm-up call.
 pub(super) fn seconds(runs: usize, f: impl FnMut()) -> f64 {

@@ -63,11 +63,14 @@ pub enum BenchName {
     Candle,
     /// A tiny VAE step (batch 32) whole and in two shards computed at once (`shards = 2`).
     Shards,
+    /// The editor's first clip and whole animation of a three-frame storyboard through its
+    /// HTTP API on loopback (tiny shapes, warm server).
+    Serve,
 }
 
 impl BenchName {
-    /// The function that measures it.
-    fn measure(self) -> fn() -> Result<Vec<Measurement>> {
+    /// The function that measures it; `serve` measures the editor, which lives in the binary.
+    fn measure(self, serve: Bench) -> Bench {
         match self {
             BenchName::ProcessFile => || Ok(pipeline::bench_process_file()),
             BenchName::RecoverFromRic => || Ok(pipeline::bench_recover()),
@@ -84,12 +87,17 @@ impl BenchName {
             BenchName::Animate => animate::bench_animate,
             BenchName::Candle => candle::bench_candle,
             BenchName::Shards => shards::bench_shards,
+            BenchName::Serve => serve,
         }
     }
 }
 
-/// Runs the benchmark `name`, or all of them in declaration order for `None`.
-pub fn run(name: Option<BenchName>) -> Result<Vec<Measurement>> {
+/// A benchmark: its measurements.
+pub type Bench = fn() -> Result<Vec<Measurement>>;
+
+/// Runs the benchmark `name`, or all of them in declaration order for `None`; `serve` is the
+/// editor's (`s2a bench serve`, in the binary, where the server lives).
+pub fn run(name: Option<BenchName>, serve: Bench) -> Result<Vec<Measurement>> {
     use clap::ValueEnum;
     let names = match name {
         Some(n) => vec![n],
@@ -97,7 +105,7 @@ pub fn run(name: Option<BenchName>) -> Result<Vec<Measurement>> {
     };
     let mut out = Vec::new();
     for n in names {
-        out.extend(n.measure()()?);
+        out.extend(n.measure(serve)()?);
     }
     Ok(out)
 }

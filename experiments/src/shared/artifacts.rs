@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::shared::columns::Stat;
 use crate::shared::config::ExperimentConfig;
-use crate::shared::texts::TextTable;
+use crate::shared::texts::{TextSource, TextTable};
 
 /// The resolved configuration of a run.
 pub const CONFIG: &str = "config.toml";
@@ -297,8 +297,18 @@ impl MldRun {
     }
 
     /// [`Self::load`] with the embeddings read from `embeddings` where given
-    /// ([`TextTable::from_file`]) instead of the run's text encoder.
+    /// ([`crate::shared::texts::EmbeddingFile`]) instead of the run's text encoder.
     pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
+        let config = read_config(run, "train-mld")?;
+        Self::load_from(
+            run,
+            words,
+            &TextSource::open(&config.data.text_model, embeddings)?,
+        )
+    }
+
+    /// [`Self::load`] with `words` embedded by `texts`.
+    pub fn load_from(run: &Path, words: &[String], texts: &TextSource) -> Result<Self> {
         let config = read_config(run, "train-mld")?;
         let device = Backend::from_env()?.device();
         let VaeRun {
@@ -306,7 +316,7 @@ impl MldRun {
             vae,
         } = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?;
         let latents = mld_latents(run, &config.diffusion, vae_config.vae.latent_shape())?;
-        let texts = TextTable::resolve(&config.data.text_model, run, words, embeddings)?;
+        let texts = texts.table(run, words)?;
         let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)?.valid();
         run_sampler(run, &config.diffusion, &denoiser)?;
         let stats = read_stats(run)?;
@@ -377,9 +387,20 @@ impl ControlRun {
     pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
         check_control_run(run, "the run")?;
         let config = read_config(run, "train-control")?;
-        let mld = MldRun::load_with(&linked_run(run, MLD_LINK)?, &[], embeddings)?;
+        Self::load_from(
+            run,
+            words,
+            &TextSource::open(&config.data.text_model, embeddings)?,
+        )
+    }
+
+    /// [`Self::load`] with `words` embedded by `texts` (the MLD's empty prompt too).
+    pub fn load_from(run: &Path, words: &[String], texts: &TextSource) -> Result<Self> {
+        check_control_run(run, "the run")?;
+        let config = read_config(run, "train-control")?;
+        let mld = MldRun::load_from(&linked_run(run, MLD_LINK)?, &[], texts)?;
         let stats = read_condition_stats(run)?;
-        let texts = TextTable::resolve(&config.data.text_model, run, words, embeddings)?;
+        let texts = texts.table(run, words)?;
         let generator = config.control.init(mld.denoiser.clone(), &mld.device);
         let model = load_weights(generator, &model_file(run), "generator")?.valid();
         Ok(Self {
@@ -416,8 +437,15 @@ impl AlignRun {
 
     /// [`Self::load`] with the embeddings read from `embeddings` where given.
     pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
+        let control = read_config(&linked_run(run, CONTROL_LINK)?, "train-control")?;
+        let texts = TextSource::open(&control.data.text_model, embeddings)?;
+        Self::load_from(run, words, &texts)
+    }
+
+    /// [`Self::load`] with `words` embedded by `texts`.
+    pub fn load_from(run: &Path, words: &[String], texts: &TextSource) -> Result<Self> {
         let config = read_config(run, "train-align")?;
-        let control = ControlRun::load_with(&linked_run(run, CONTROL_LINK)?, words, embeddings)?;
+        let control = ControlRun::load_from(&linked_run(run, CONTROL_LINK)?, words, texts)?;
         let fresh = config
             .mapper
             .init(&config.control, None, &control.mld.device);

@@ -4,7 +4,8 @@
 //! disk does. Unset, both cost one environment lookup per passage.
 //!
 //! `S2A_PANIC_AT=POINT:N` panics there instead, as a bug would (the editor's job isolation is
-//! tested with it).
+//! tested with it). `S2A_SLOW_AT=POINT:MS` waits `MS` milliseconds at every passage, as a slow
+//! machine would (the editor's streaming and cancellation are tested with it).
 //!
 //! The points: `checkpoint-write` (a checkpoint's model written, its optimiser not yet),
 //! `between-renames` (the last checkpoint moved aside, the new one not yet in place),
@@ -33,6 +34,12 @@ pub(crate) fn fault(point: &str) -> std::io::Result<()> {
     static CRASHES: AtomicUsize = AtomicUsize::new(0);
     static FULL: AtomicUsize = AtomicUsize::new(0);
     static PANICS: AtomicUsize = AtomicUsize::new(0);
+    if let Some(ms) = std::env::var("S2A_SLOW_AT").ok().and_then(|spec| {
+        let (name, ms) = spec.split_once(':')?;
+        (name == point).then(|| ms.parse::<u64>().ok()).flatten()
+    }) {
+        std::thread::sleep(std::time::Duration::from_millis(ms));
+    }
     if hits("S2A_CRASH_AT", point, &CRASHES) {
         std::process::abort();
     }

@@ -31,27 +31,7 @@ impl TextTable {
     /// `<root>/embeddings/<encoder>` (what `s2a embed --dataset` fills; created or extended
     /// as needed).
     pub fn load(model_dir: &Path, root: &Path, words: &[String]) -> Result<Self> {
-        let encoder = text::load_encoder(model_dir)
-            .with_context(|| format!("loading the text encoder from {}", model_dir.display()))?;
-        let dir = data_prep::embed::cache_dir(root, encoder.as_ref());
-        let mut cache = EmbeddingCache::open(&dir, encoder.as_ref())?;
-        let texts: Vec<String> = words.iter().map(|w| simplified_text(w)).collect();
-        let mut all: Vec<&str> = texts.iter().map(String::as_str).collect();
-        all.push("");
-        let matrix = cache.matrix(&all, encoder.as_ref())?;
-        let dim = cache.dim();
-        let row = |i: usize| matrix[i * dim..(i + 1) * dim].to_vec();
-        let table = words
-            .iter()
-            .enumerate()
-            .map(|(i, w)| (w.clone(), row(i)))
-            .collect();
-        Ok(Self {
-            dim,
-            encoder: encoder.name().to_string(),
-            words: table,
-            empty: row(words.len()),
-        })
+        TextSource::open(model_dir, None)?.table(root, words)
     }
 
     /// The embedding of `word`; an unknown word is an error listing the known ones.
@@ -81,11 +61,52 @@ impl TextTable {
         ))
     }
 
-    /// Embeddings of `words` read from `file` (`(N, D)`) and the texts file beside it (same
-    /// stem, `.txt`, one text per line): each word's "a person [word]" and the empty prompt
-    /// (an empty line) must be among them; a missing text, a row count that is not the line
-    /// count and a non-finite value are errors naming the file.
-    pub fn from_file(file: &Path, words: &[String]) -> Result<Self> {
+    /// The embeddings of `words` from `embeddings` where given, else with the encoder in
+    /// `model_dir` through `root`'s cache ([`Self::load`]).
+    pub fn resolve(
+        model_dir: &Path,
+        root: &Path,
+        words: &[String],
+        embeddings: Option<&Path>,
+    ) -> Result<Self> {
+        TextSource::open(model_dir, embeddings)?.table(root, words)
+    }
+
+    /// The empty prompt, `[1, D]`.
+    pub fn empty(&self, device: &Device) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(self.empty.clone(), [1, self.dim]), device)
+    }
+}
+
+/// Where embeddings come from, opened once and asked for tables as often as needed (a server
+/// embeds each new storyboard's words without reloading anything).
+pub enum TextSource {
+    /// The frozen text encoder; its embeddings are cached in each run's
+    /// `embeddings/<encoder>`.
+    Encoder(Box<dyn text::TextEncoder>),
+    /// Precomputed embeddings ([`EmbeddingFile`]).
+    File(EmbeddingFile),
+}
+
+/// A file of precomputed embeddings `(N, D)` and the texts of its rows.
+pub struct EmbeddingFile {
+    /// The `.npy` file.
+    pub path: std::path::PathBuf,
+    /// Its texts file (same stem, `.txt`).
+    pub list: std::path::PathBuf,
+    /// Text of each row.
+    pub lines: Vec<String>,
+    /// Width `D`.
+    pub dim: usize,
+    /// The rows, row-major `[N, D]`.
+    pub rows: Vec<f32>,
+}
+
+impl EmbeddingFile {
+    /// Reads `file` (`(N, D)`) and the texts file beside it (same stem, `.txt`, one text per
+    /// line); a row count that is not the line count or a non-finite value is an error
+    /// naming the file.
+    pub fn read(file: &Path) -> Result<Self> {
         let list = file.with_extension("txt");
         let text = std::fs::read_to_string(&list).with_context(|| {
             format!(
@@ -94,7 +115,10 @@ impl TextTable {
                 file.display()
             )
         })?;
-        let mut lines: Vec<&str> = text.split('\n').map(|l| l.trim_end_matches('\r')).collect();
+        let mut lines: Vec<String> = text
+            .split('\n')
+            .map(|l| l.trim_end_matches('\r').to_string())
+            .collect();
         if text.ends_with('\n') {
             lines.pop();
         }
@@ -110,44 +134,97 @@ impl TextTable {
                 lines.len()
             );
         }
-        let row = |t: &str| -> Result<Vec<f32>> {
-            let i = lines.iter().position(|l| *l == t).with_context(|| {
-                format!(
-                    "{}: no line {t:?} (its embedding is needed)",
-                    list.display()
-                )
-            })?;
-            Ok(a.data[i * dim..(i + 1) * dim].to_vec())
-        };
-        let mut table = BTreeMap::new();
-        for w in words {
-            table.insert(w.clone(), row(&simplified_text(w))?);
-        }
         Ok(Self {
+            path: file.to_path_buf(),
+            list,
+            lines,
             dim,
-            encoder: format!("embeddings from {}", file.display()),
-            words: table,
-            empty: row("")?,
+            rows: a.data,
         })
     }
 
-    /// The embeddings of `words` from `embeddings` where given, else with the encoder in
-    /// `model_dir` through `root`'s cache ([`Self::load`]).
-    pub fn resolve(
-        model_dir: &Path,
-        root: &Path,
-        words: &[String],
-        embeddings: Option<&Path>,
-    ) -> Result<Self> {
-        match embeddings {
-            Some(file) => Self::from_file(file, words),
-            None => Self::load(model_dir, root, words),
-        }
+    /// The row of `text`; an error naming the texts file where it has no such line.
+    fn row(&self, text: &str) -> Result<Vec<f32>> {
+        let i = self.lines.iter().position(|l| l == text).with_context(|| {
+            format!(
+                "{}: no line {text:?} (its embedding is needed)",
+                self.list.display()
+            )
+        })?;
+        Ok(self.rows[i * self.dim..(i + 1) * self.dim].to_vec())
+    }
+}
+
+impl TextSource {
+    /// The file `embeddings` where given ([`EmbeddingFile::read`]), else the encoder in
+    /// `model_dir`.
+    pub fn open(model_dir: &Path, embeddings: Option<&Path>) -> Result<Self> {
+        Ok(match embeddings {
+            Some(file) => Self::File(EmbeddingFile::read(file)?),
+            None => Self::Encoder(text::load_encoder(model_dir).with_context(|| {
+                format!("loading the text encoder from {}", model_dir.display())
+            })?),
+        })
     }
 
-    /// The empty prompt, `[1, D]`.
-    pub fn empty(&self, device: &Device) -> Tensor<2> {
-        Tensor::from_data(TensorData::new(self.empty.clone(), [1, self.dim]), device)
+    /// The table of `words` (each as "a person [word]") and the empty prompt; an encoder
+    /// caches what it embeds under `root`.
+    pub fn table(&self, root: &Path, words: &[String]) -> Result<TextTable> {
+        let (dim, encoder) = match self {
+            Self::Encoder(e) => (e.dim(), e.name().to_string()),
+            Self::File(f) => (f.dim, format!("embeddings from {}", f.path.display())),
+        };
+        let mut table = TextTable {
+            dim,
+            encoder,
+            words: BTreeMap::new(),
+            empty: Vec::new(),
+        };
+        let mut all: Vec<String> = words.to_vec();
+        all.push(String::new());
+        let mut rows = self.embed(root, &all)?;
+        table.empty = rows.pop().expect("the empty prompt's row");
+        table.words = words.iter().cloned().zip(rows).collect();
+        Ok(table)
+    }
+
+    /// Adds to `table` those of `words` it lacks (cached under `root` for an encoder).
+    pub fn extend(&self, root: &Path, table: &mut TextTable, words: &[String]) -> Result<()> {
+        let mut missing: Vec<String> = words
+            .iter()
+            .filter(|w| !table.words.contains_key(*w))
+            .cloned()
+            .collect();
+        missing.sort();
+        missing.dedup();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        let rows = self.embed(root, &missing)?;
+        table.words.extend(missing.into_iter().zip(rows));
+        Ok(())
+    }
+
+    /// One embedding per word, of "a person [word]" (the empty word: the empty prompt).
+    fn embed(&self, root: &Path, words: &[String]) -> Result<Vec<Vec<f32>>> {
+        let texts: Vec<String> = words
+            .iter()
+            .map(|w| match w.is_empty() {
+                true => String::new(),
+                false => simplified_text(w),
+            })
+            .collect();
+        match self {
+            Self::File(f) => texts.iter().map(|t| f.row(t)).collect(),
+            Self::Encoder(e) => {
+                let dir = data_prep::embed::cache_dir(root, e.as_ref());
+                let mut cache = EmbeddingCache::open(&dir, e.as_ref())?;
+                let all: Vec<&str> = texts.iter().map(String::as_str).collect();
+                let matrix = cache.matrix(&all, e.as_ref())?;
+                let dim = cache.dim();
+                Ok(matrix.chunks(dim).map(<[f32]>::to_vec).collect())
+            }
+        }
     }
 }
 

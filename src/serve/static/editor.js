@@ -1,6 +1,10 @@
-// The storyboard editor: frames with a draggable stick figure and pen trajectories, sent to
-// POST /api/animate; the result played as a 3D stick figure with a yaw control and a timeline,
-// the sketch of the current clip drawn beside it; the editing loop drags a clip's pelvis path.
+// The storyboard editor: frames with a draggable stick figure and pen trajectories (the
+// previous frame's keypose as an onion skin, undo and redo), sent to POST /api/animate; each
+// clip is played as soon as it is generated (the server's previews), each junction's blend
+// replacing its linear stand-in, as a 3D stick figure with a yaw control and a timeline, the
+// sketch of the current clip drawn beside it; the editing loop drags a clip's pelvis path.
+// A new Animate replaces the job still running. Keys: space plays or pauses, the arrows step a
+// frame, Ctrl+Z / Ctrl+Shift+Z (or Ctrl+Y) undo and redo.
 "use strict";
 
 const JOINTS = ["pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
@@ -19,12 +23,37 @@ const REST = [[200, 210], [215, 215], [185, 215], [200, 190], [218, 275], [182, 
 const $ = (id) => document.getElementById(id);
 const colour = (j) => LEFT.includes(j) ? "#2858c8" : RIGHT.includes(j) ? "#c83228" : "#333";
 
+// the camera a frame is drawn through unless it says otherwise: nearly front-on
+const CAMERA = { pitch_deg: 10, yaw_deg: 0, scale: 1 };
+
 function newFrame(action) {
-  return { action, pose: REST.map((p) => p.slice()), strokes: [], frames: 40 };
+  return { action, pose: REST.map((p) => p.slice()), strokes: [], frames: 40, camera: { ...CAMERA } };
 }
 
 const state = { frames: [newFrame("walk"), newFrame("jump")], selected: 0, job: null,
-  joints: null, record: null, frame: 0, playing: false, drag: null, path: null, moved: null };
+  joints: null, record: null, frame: 0, playing: false, drag: null, path: null, moved: null,
+  running: null, generation: 0, undo: [], redo: [] };
+
+// ---- undo and redo: snapshots of the frames, taken before each change -----------------
+
+const snapshot = () => JSON.stringify({ frames: state.frames, selected: state.selected });
+
+function remember() {
+  state.undo.push(snapshot());
+  if (state.undo.length > 100) state.undo.shift();
+  state.redo = [];
+}
+
+function restore(from, to) {
+  if (!from.length) return;
+  to.push(snapshot());
+  const s = JSON.parse(from.pop());
+  state.frames = s.frames; state.selected = s.selected;
+  refresh();
+}
+
+const undo = () => restore(state.undo, state.redo);
+const redo = () => restore(state.redo, state.undo);
 
 // ---- the storyboard --------------------------------------------------------------------
 
@@ -35,12 +64,13 @@ function storyboard() {
     const half = Math.floor(f.frames / 2);
     const span = (s) => s === "start" ? { start: { frames: half } } : s === "end" ? { end: { frames: half } } : "clip";
     return { action: f.action, canvas: { width: SIZE, height: SIZE }, keypose, frames: f.frames,
-      camera: { pitch_deg: 10, yaw_deg: 0, scale: 1 },
+      camera: f.camera,
       trajectories: f.strokes.map((s) => ({ joint: s.joint, points: s.points, span: span(s.span) })) };
   }) };
 }
 
 function loadStoryboard(board) {
+  remember();
   state.frames = board.frames.map((fr) => {
     const f = newFrame(fr.action);
     const sx = SIZE / fr.canvas.width, sy = SIZE / fr.canvas.height;
@@ -49,6 +79,7 @@ function loadStoryboard(board) {
       if (j >= 0) f.pose[j] = [p[0] * sx, p[1] * sy];
     }
     f.frames = fr.frames || 40;
+    f.camera = { ...CAMERA, ...(fr.camera || {}) };
     f.strokes = (fr.trajectories || []).map((t) => ({ joint: t.joint, span: "clip",
       points: t.points.map((p) => [p[0] * sx, p[1] * sy]) }));
     return f;
@@ -63,6 +94,15 @@ function drawSketch() {
   const ctx = $("sketch").getContext("2d");
   const f = state.frames[state.selected];
   ctx.clearRect(0, 0, SIZE, SIZE);
+  // onion skin: the previous frame's keypose, faint
+  const prev = state.frames[state.selected - 1];
+  if (prev) {
+    ctx.strokeStyle = "#ccc"; ctx.lineWidth = 2;
+    for (let j = 1; j < JOINTS.length; j++) {
+      const a = prev.pose[PARENTS[j]], b = prev.pose[j];
+      ctx.beginPath(); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); ctx.stroke();
+    }
+  }
   ctx.lineWidth = 4;
   for (const s of f.strokes) {
     ctx.strokeStyle = "#3a3";
@@ -95,6 +135,8 @@ function refresh() {
   const f = state.frames[state.selected];
   $("action").value = f.action;
   $("frames").value = f.frames;
+  $("pitch").value = f.camera.pitch_deg;
+  $("cam-yaw").value = f.camera.yaw_deg;
   drawSketch();
 }
 
@@ -109,6 +151,7 @@ function setupSketch() {
     const p = canvasPoint(canvas, e);
     const f = state.frames[state.selected];
     const mode = document.querySelector("input[name=mode]:checked").value;
+    remember();
     if (mode === "pose") {
       let best = -1, dist = 12;
       f.pose.forEach((q, j) => { const d = Math.hypot(q[0] - p[0], q[1] - p[1]); if (d < dist) { dist = d; best = j; } });
@@ -135,17 +178,68 @@ function setupSketch() {
 
 // ---- jobs ------------------------------------------------------------------------------
 
-async function poll(job) {
+// what the page says of each refusal the API can give
+function explain(status, text, headers) {
+  switch (status) {
+    case 400: return `the server refused the storyboard: ${text}`;
+    case 401: return "this page needs the server's token: open the address s2a serve printed (with ?token=…)";
+    case 403: return `refused: ${text}`;
+    case 404: return `not found: ${text}`;
+    case 409: return `too late: ${text}`;
+    case 413: return "the storyboard is too large for the server (1 MiB at most)";
+    case 415: return "the request was not sent as JSON";
+    case 429: return `the server is busy: try again in ${headers.get("Retry-After") || "a few"} s`;
+    default: return `the server failed (${status}): ${text}`;
+  }
+}
+
+function say(message, error) {
+  $("status").textContent = message;
+  $("status").className = error ? "error" : "";
+}
+
+// JSON from `url`, or null with the refusal said
+async function getJson(url) {
+  const r = await fetch(url);
+  if (!r.ok) { say(explain(r.status, await r.text(), r.headers), true); return null; }
+  return r.json();
+}
+
+// shows the joints `[T][22][3]` with clips starting at `starts`
+function show(joints, starts, board) {
+  state.joints = joints;
+  const t = joints.length;
+  state.record = { storyboard: board, clips: starts.map((s, i) => ({ frames: [s, starts[i + 1] || t],
+    action: board.frames[i] ? board.frames[i].action : "" })) };
+  state.frame = Math.min(state.frame, t - 1);
+  $("scrub").max = t - 1;
+  $("frame-count").textContent = String(t);
+  drawPlayer();
+}
+
+async function poll(job, generation, board, started) {
+  let shown = 0;
   for (;;) {
-    const s = await (await fetch(`/api/jobs/${job}`)).json();
-    if (s.state === "queued") $("status").textContent = `queued (place ${s.place})`;
+    if (generation !== state.generation) return null;
+    const s = await getJson(`/api/jobs/${job}`);
+    if (!s) return null;
+    if (s.state === "queued") say(`queued (place ${s.place})`);
     if (s.state === "running") {
       const st = s.step;
-      $("status").textContent = st ? `running: ${Object.keys(st)[0]} ${Object.values(st)[0].done}/${Object.values(st)[0].of}` : "running";
+      say(st ? `running: ${Object.keys(st)[0]} ${Object.values(st)[0].done}/${Object.values(st)[0].of}` : "running");
+      if (s.previews > shown) {
+        const p = await getJson(`/api/jobs/${job}/preview`);
+        if (p && generation === state.generation && p.version > shown) {
+          shown = p.version;
+          show(p.joints, p.starts, board);
+          if ($("first-clip").textContent === "-") $("first-clip").textContent = String(Math.round(performance.now() - started));
+        }
+      }
     }
-    if (s.state === "failed") { $("status").textContent = `failed: ${s.error}`; return null; }
+    if (s.state === "failed") { say(`failed: ${s.error}`, true); return null; }
+    if (s.state === "cancelled") return null;
     if (s.state === "done") return s.record;
-    await new Promise((r) => setTimeout(r, 250));
+    await new Promise((r) => setTimeout(r, 100));
   }
 }
 
@@ -158,28 +252,37 @@ function readNpy(buffer) {
 }
 
 async function showResult(job, record) {
-  const npy = readNpy(await (await fetch(`/api/jobs/${job}/files/animation.joints.npy`)).arrayBuffer());
+  const r = await fetch(`/api/jobs/${job}/files/animation.joints.npy`);
+  if (!r.ok) { say(explain(r.status, await r.text(), r.headers), true); return; }
+  const npy = readNpy(await r.arrayBuffer());
   const [t, j] = npy.shape;
   state.joints = Array.from({ length: t }, (_, f) => Array.from({ length: j }, (_, k) => {
     const o = (f * j + k) * 3; return [npy.data[o], npy.data[o + 1], npy.data[o + 2]];
   }));
-  state.record = record; state.job = job; state.frame = 0; state.moved = null;
+  state.record = record; state.job = job; state.frame = Math.min(state.frame, t - 1); state.moved = null;
   $("scrub").max = t - 1;
   $("frame-count").textContent = String(t);
-  $("status").textContent = `done: ${record.clips.length} clips, ${t} frames`;
+  say(`done: ${record.clips.length} clips, ${t} frames`);
   const links = ["animation.bvh", "animation.gif", "animation.joints.npy", "animation.features.npy", "storyboard.json", "animation.json"];
   $("downloads").innerHTML = links.map((n) => `<a href="/api/jobs/${job}/files/${n}" download>${n}</a>`).join("");
   drawPlayer();
 }
 
+// submits `body` to `url`; a newer submission replaces a job still running
 async function submit(url, body) {
   const started = performance.now();
-  $("status").textContent = "sending";
-  const r = await fetch(url, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
-  if (!r.ok) { $("status").textContent = `refused: ${await r.text()}`; return; }
+  const generation = ++state.generation;
+  say("sending");
+  $("first-clip").textContent = "-";
+  const replaces = url === "/api/animate" && state.running !== null ? `?replaces=${state.running}` : "";
+  const r = await fetch(url + replaces, { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+  if (!r.ok) { say(explain(r.status, await r.text(), r.headers), true); return; }
   const { job } = await r.json();
-  const record = await poll(job);
-  if (record) {
+  state.running = job;
+  const board = url === "/api/animate" ? body : state.record.storyboard;
+  const record = await poll(job, generation, board, started);
+  if (state.running === job) state.running = null;
+  if (record && generation === state.generation) {
     await showResult(job, record);
     $("latency").textContent = String(Math.round(performance.now() - started));
   }
@@ -255,21 +358,48 @@ function drawInset(ctx, k) {
   }
 }
 
+function togglePlay() {
+  state.playing = !state.playing;
+  const step = () => {
+    if (!state.playing || !state.joints) return;
+    state.frame = (state.frame + 1) % state.joints.length;
+    $("scrub").value = state.frame;
+    drawPlayer();
+    setTimeout(step, 50);
+  };
+  step();
+}
+
+function stepFrame(d) {
+  if (!state.joints) return;
+  state.frame = (state.frame + d + state.joints.length) % state.joints.length;
+  $("scrub").value = state.frame;
+  drawPlayer();
+}
+
+function setupKeys() {
+  document.addEventListener("keydown", (e) => {
+    const typing = ["INPUT", "SELECT", "TEXTAREA"].includes(document.activeElement.tagName)
+      && document.activeElement.type !== "radio" && document.activeElement.type !== "range";
+    const z = e.key === "z" || e.key === "Z";
+    if ((e.ctrlKey || e.metaKey) && (z || e.key === "y")) {
+      if (typing) return;
+      e.preventDefault();
+      if (e.key === "y" || e.shiftKey) redo(); else undo();
+      return;
+    }
+    if (typing) return;
+    if (e.key === " ") { e.preventDefault(); togglePlay(); }
+    if (e.key === "ArrowRight") { e.preventDefault(); stepFrame(1); }
+    if (e.key === "ArrowLeft") { e.preventDefault(); stepFrame(-1); }
+  });
+}
+
 function setupPlayer() {
   $("scrub").addEventListener("input", () => { state.frame = Number($("scrub").value); drawPlayer(); });
   $("yaw").addEventListener("input", drawPlayer);
   $("edit-clip").addEventListener("input", drawPlayer);
-  $("play").onclick = () => {
-    state.playing = !state.playing;
-    const step = () => {
-      if (!state.playing || !state.joints) return;
-      state.frame = (state.frame + 1) % state.joints.length;
-      $("scrub").value = state.frame;
-      drawPlayer();
-      setTimeout(step, 50);
-    };
-    step();
-  };
+  $("play").onclick = togglePlay;
   // drag a point of the edited clip's pelvis path: the move is in the ground plane
   const canvas = $("player");
   canvas.addEventListener("pointerdown", (e) => {
@@ -301,18 +431,27 @@ function setupPlayer() {
 // ---- wiring ----------------------------------------------------------------------------
 
 async function main() {
-  const words = await (await fetch("/api/words")).json();
+  const words = (await getJson("/api/words")) || [];
   $("words").innerHTML = words.map((w) => `<option value="${w}">`).join("");
   setupSketch();
   setupPlayer();
-  $("action").addEventListener("input", () => { state.frames[state.selected].action = $("action").value; refresh(); });
-  $("frames").addEventListener("input", () => { state.frames[state.selected].frames = Number($("frames").value); });
-  $("add").onclick = () => { state.frames.splice(state.selected + 1, 0, newFrame("walk")); state.selected += 1; refresh(); };
-  $("remove").onclick = () => { if (state.frames.length > 1) { state.frames.splice(state.selected, 1); state.selected = Math.max(0, state.selected - 1); refresh(); } };
-  const swap = (d) => { const i = state.selected, k = i + d; if (k < 0 || k >= state.frames.length) return; [state.frames[i], state.frames[k]] = [state.frames[k], state.frames[i]]; state.selected = k; refresh(); };
+  setupKeys();
+  const edited = (id, apply) => {
+    $(id).addEventListener("focus", remember);
+    $(id).addEventListener("input", () => { apply(state.frames[state.selected], $(id).value); });
+  };
+  edited("action", (f, v) => { f.action = v; refresh(); });
+  edited("frames", (f, v) => { f.frames = Number(v); });
+  edited("pitch", (f, v) => { f.camera.pitch_deg = Number(v); });
+  edited("cam-yaw", (f, v) => { f.camera.yaw_deg = Number(v); });
+  $("undo").onclick = undo;
+  $("redo").onclick = redo;
+  $("add").onclick = () => { remember(); state.frames.splice(state.selected + 1, 0, newFrame("walk")); state.selected += 1; refresh(); };
+  $("remove").onclick = () => { if (state.frames.length > 1) { remember(); state.frames.splice(state.selected, 1); state.selected = Math.max(0, state.selected - 1); refresh(); } };
+  const swap = (d) => { const i = state.selected, k = i + d; if (k < 0 || k >= state.frames.length) return; remember(); [state.frames[i], state.frames[k]] = [state.frames[k], state.frames[i]]; state.selected = k; refresh(); };
   $("left").onclick = () => swap(-1);
   $("right").onclick = () => swap(1);
-  $("clear").onclick = () => { state.frames[state.selected].strokes = []; drawSketch(); };
+  $("clear").onclick = () => { remember(); state.frames[state.selected].strokes = []; drawSketch(); };
   $("load").addEventListener("change", async (e) => loadStoryboard(JSON.parse(await e.target.files[0].text())));
   $("save").onclick = () => {
     const a = document.createElement("a");
@@ -321,7 +460,7 @@ async function main() {
   };
   $("animate").onclick = () => submit("/api/animate", storyboard());
   $("regenerate").onclick = () => {
-    if (!state.moved || state.job === null) { $("status").textContent = "drag a point of the orange path first"; return; }
+    if (!state.moved || state.job === null) { say("drag a point of the orange path first", true); return; }
     const clip = Number($("edit-clip").value), c = state.record.clips[clip];
     const o = state.joints[state.moved.frame][0], t = state.moved.to;
     // the move in the clip's own frame (its first frame faces +z, its left along +x)
