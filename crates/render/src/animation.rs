@@ -7,6 +7,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use motion::skeleton::{JOINTS, PARENTS};
 use plotters::prelude::*;
+use rayon::prelude::*;
 
 use crate::filmstrip::colour;
 
@@ -32,8 +33,13 @@ pub struct GifFrame<'a> {
 
 const SKETCH: RGBColor = RGBColor(150, 200, 150);
 
+/// NeuQuant's sampling factor for each frame's palette (1 is the slowest and finest, 30 the
+/// fastest): a frame holds a few flat colours and their anti-aliased edges.
+const QUANTISE_SPEED: i32 = 30;
+
 /// Writes `frames` as an animated GIF of `size` pixels at `fps` to `path` (atomically:
-/// drawn into a temporary file beside it, then renamed). Fails on an empty animation.
+/// drawn into a temporary file beside it, then renamed), looping. The frames are drawn and
+/// quantised in parallel, then encoded in order. Fails on an empty animation.
 pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path) -> Result<()> {
     anyhow::ensure!(
         !frames.is_empty(),
@@ -42,13 +48,17 @@ pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path
     );
     crate::font::ensure_registered()?;
     let tmp = crate::png::temp_beside(path, "gif");
-    let delay_ms = (1000.0 / fps).round() as u32;
+    let delay = (100.0 / fps).round() as u16;
     let drawn = (|| -> Result<()> {
-        let root = BitMapBackend::gif(&tmp, size, delay_ms)?.into_drawing_area();
-        for frame in frames {
-            root.fill(&WHITE)?;
-            draw_frame(&root, frame)?;
-            root.present()?;
+        let encoded: Vec<gif::Frame<'static>> = frames
+            .par_iter()
+            .map(|f| gif_frame(f, size, delay))
+            .collect::<Result<_>>()?;
+        let file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        let mut encoder = gif::Encoder::new(file, size.0 as u16, size.1 as u16, &[])?;
+        encoder.set_repeat(gif::Repeat::Infinite)?;
+        for frame in &encoded {
+            encoder.write_frame(frame)?;
         }
         Ok(())
     })();
@@ -57,6 +67,20 @@ pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path
         return Err(e.context(format!("{}: cannot write the GIF", path.display())));
     }
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// One frame drawn into an RGB buffer of `size` and quantised, shown `delay` hundredths of a
+/// second.
+fn gif_frame(f: &GifFrame, size: (u32, u32), delay: u16) -> Result<gif::Frame<'static>> {
+    let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw_frame(&root, f)?;
+        root.present()?;
+    }
+    let mut frame = gif::Frame::from_rgb_speed(size.0 as u16, size.1 as u16, &rgb, QUANTISE_SPEED);
+    frame.delay = delay;
+    Ok(frame)
 }
 
 fn px(p: [f32; 2]) -> (i32, i32) {
