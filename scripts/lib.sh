@@ -37,9 +37,11 @@ tiny_tmr() {
   [[ -f "$2/tiny-tmr/retrieval_test.json" ]] ||
     "$S2A" train-tmr --config configs/tiny.toml --data "$1" --run "$2/tiny-tmr" --resume
 }
-# config_value CONFIG SECTION KEY DEFAULT: KEY's value in CONFIG's [SECTION], or DEFAULT.
+# config_value CONFIG SECTION KEY DEFAULT: KEY's value in CONFIG's [SECTION] (SECTION empty:
+# the top level, before any section), or DEFAULT.
 config_value() {
   awk -v section="[$2]" -v key="$3" -v fallback="$4" '
+    BEGIN { inside = (section == "[]") }
     /^\[/ { inside = ($0 == section) }
     inside && $1 == key { value = $3 }
     END { print (value == "" ? fallback : value) }' "$1"

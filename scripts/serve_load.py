@@ -2,8 +2,8 @@
 """A bounded load test of a running `s2a serve` on loopback (scripts/serve_load.sh starts it).
 
 CLIENTS threads send REQUESTS requests in all, a fixed mix drawn with a seeded RNG: valid
-storyboards, malformed JSON, oversized bodies, cross-origin posts, edits of finished jobs and
-status polls. Every answer's status is counted. It checks that no answer is a 5xx, that no job
+storyboards, malformed JSON, oversized bodies, cross-origin posts, edits of the warm-up job and
+status polls (request i polls the i-th accepted job, modulo their number). Every answer's status is counted. It checks that no answer is a 5xx, that no job
 ever reports a queue place past MAX_QUEUED, that every accepted job finishes done, and that the
 server's resident memory once the queue has drained is within 10 % (or 20 MiB) of what it was
 after the warm-up. Prints one JSON object; exits 1 when a check fails.
@@ -43,8 +43,9 @@ def rss_kib(pid):
     return 0
 
 
-def wait_done(addr, job, deadline):
+def wait_done(addr, job, deadline, watch=lambda: None):
     while time.time() < deadline:
+        watch()
         code, body = request(addr, "GET", f"/api/jobs/{job}")
         state = json.loads(body)["state"] if code == 200 else f"http {code}"
         if state not in ("queued", "running"):
@@ -72,9 +73,8 @@ def main():
     lock = threading.Lock()
     statuses, by_kind, accepted, places, errors = Counter(), Counter(), [], [], []
     peak = [baseline]
-    finished = [first]
 
-    def one(kind):
+    def one(i, kind):
         if kind == "valid":
             code, body = request(addr, "POST", "/api/animate", board)
             if code == 200:
@@ -87,7 +87,7 @@ def main():
         elif kind == "cross_origin":
             code, _ = request(addr, "POST", "/api/animate", board, {"Origin": "https://evil.example"})
         elif kind == "edit":
-            job = rng.choice(finished)
+            job = first
             edit = json.dumps({"clip": 0, "moves": ["pelvis:5:0.1,0,0"]}).encode()
             code, body = request(addr, "POST", f"/api/jobs/{job}/edit", edit)
             if code == 200:
@@ -95,7 +95,8 @@ def main():
                     accepted.append(json.loads(body)["job"])
         else:
             with lock:
-                job = rng.choice(accepted or [first])
+                jobs = accepted or [first]
+                job = jobs[i % len(jobs)]
             code, body = request(addr, "GET", f"/api/jobs/{job}")
             if code == 200:
                 s = json.loads(body)
@@ -112,7 +113,7 @@ def main():
             if time.time() > deadline:
                 return
             try:
-                one(plan[i])
+                one(i, plan[i])
             except Exception as e:  # a dropped connection is a failure too
                 with lock:
                     errors.append(f"{plan[i]}: {e!r}")
@@ -122,9 +123,13 @@ def main():
         t.start()
     for t in threads:
         t.join()
-    ends = Counter(wait_done(addr, job, deadline) for job in accepted)
+    def sample():
+        peak[0] = max(peak[0], rss_kib(pid))
+
+    ends = Counter(wait_done(addr, job, deadline, sample) for job in accepted)
     time.sleep(0.5)
     drained = rss_kib(pid)
+    peak[0] = max(peak[0], drained)
     report = {
         "requests": sum(statuses.values()),
         "statuses": dict(sorted(statuses.items())),

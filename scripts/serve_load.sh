@@ -48,5 +48,6 @@ for _ in $(seq 600); do
   sleep 0.1
 done
 addr="$(sed -n 's|.*http://\([^/]*\)/.*|\1|p' "$work/serve.out" | head -1)"
+[[ -n "$addr" ]] || { echo "serve_load: the server printed no address" >&2; cat "$work/serve.err" >&2; exit 1; }
 python3 scripts/serve_load.py "$addr" "$server" "$STORYBOARD" "$MAX_QUEUED" \
   "${CLIENTS:-8}" "${REQUESTS:-200}" "${DEADLINE_S:-600}" "${SEED:-1}"

@@ -29,8 +29,7 @@ fi
 NAMES=(full single double global no-losses)
 SEEDS="${SEEDS:-1}"
 # the config's top-level seed (1 where it sets none)
-BASE_SEED=$(awk '/^\[/ { exit } $1 == "seed" { print $3 }' "$CONFIG")
-BASE_SEED="${BASE_SEED:-1}"
+BASE_SEED=$(config_value "$CONFIG" "" seed 1)
 # the run of generator NAME for seed number K (1: the config's seed)
 run_dir() { # NAME K
   if (( $2 == 1 )); then echo "$OUT/tiny-control-$1"; else echo "$OUT/tiny-control-$1-seed$2"; fi

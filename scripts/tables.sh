@@ -25,6 +25,9 @@ source scripts/lib.sh
 table_script_args "$@"
 # this invocation, as its pages' provenance lines give it; the pages its stages write name it too
 TABLES_COMMAND="$(invocation CONTROL_STEPS MAX_CASES REPS SEEDS)"
+# guided evaluations are replicated REPS times (default 5), here and in scripts/table_a3.sh
+REPS="${REPS:-5}"
+export REPS
 export PROVENANCE_PARENT="$TABLES_COMMAND"
 STATE="$RUNS/tables_state.txt"
 mkdir -p "$RUNS"
@@ -112,24 +115,24 @@ table1_page() { # Table 1's own page, docs/results/table_1_tiny.md, from the rep
   local CASES="every test case of each protocol"
   (( MAX_CASES > 0 )) && CASES="the first $MAX_CASES cases of each protocol (all of a protocol with fewer)"
   {
-    PROVENANCE_PARENT="" provenance "$TABLES_COMMAND" configs/tiny.toml "${REPS:-5} replications (guided rows) / $(config_value configs/tiny.toml evaluation replications 20) (others)"
+    PROVENANCE_PARENT="" provenance "$TABLES_COMMAND" configs/tiny.toml "$REPS replications (guided rows) / $(config_value configs/tiny.toml evaluation replications 20) (others)"
     echo
     echo "# Table 1 on the embedded data, every column"
     echo
-    echo "Written by \`s2a tables --table 1 $FIRST/tiny-retrieval $FIRST/tiny-lift $FIRST/tiny-control-direct $FIRST/tiny-align\` (the last stage of \`scripts/tables.sh\`): Motion Retrieval (the tiny TMR of \`train-tmr\` with the sketch query of \`train-retrieval\`, its 2D encoders started from the tiny mapper's; each case gets the nearest 40-frame window of the training split, among every fifth start and each segment's last window), Lift-and-Control (the tiny DSTformer lifter of \`configs/tiny.toml\` feeding the tiny 3D-conditioned generator of \`scripts/main.sh\`), Direct 2D-to-Motion (the same generator trained on the 2D views) and the tiny mapper with second-order inference guidance (\`configs/tiny.toml [guidance]\`: one L-BFGS per case, Table A3's row), all from the 2D views of the test cases (each case's evaluation camera), scored with \`$RUNS/tiny-evaluator\`: mean ± 95 % CI over the replications (${REPS:-5} for the guided rows, the config's for the others), $CASES. Retrieval is deterministic, so its columns that do not draw a real set or pairs have a CI of 0 over replications; that says nothing about the spread over cases. 2D errors are in picture-plane metres. The MLD without control and real motion come from the first report. The paper's rows are its HumanML3D values (no CI)."
+    echo "Written by \`s2a tables --table 1 $FIRST/tiny-retrieval $FIRST/tiny-lift $FIRST/tiny-control-direct $FIRST/tiny-align\` (the last stage of \`scripts/tables.sh\`): Motion Retrieval (the tiny TMR of \`train-tmr\` with the sketch query of \`train-retrieval\`, its 2D encoders started from the tiny mapper's; each case gets the nearest 40-frame window of the training split, among every fifth start and each segment's last window), Lift-and-Control (the tiny DSTformer lifter of \`configs/tiny.toml\` feeding the tiny 3D-conditioned generator of \`scripts/main.sh\`), Direct 2D-to-Motion (the same generator trained on the 2D views) and the tiny mapper with second-order inference guidance (\`configs/tiny.toml [guidance]\`: one L-BFGS per case, Table A3's row), all from the 2D views of the test cases (each case's evaluation camera), scored with \`$RUNS/tiny-evaluator\`: mean ± 95 % CI over the replications ($REPS for the guided rows, the config's for the others), $CASES. Retrieval is deterministic, so its columns that do not draw a real set or pairs have a CI of 0 over replications; that says nothing about the spread over cases. 2D errors are in picture-plane metres. The MLD without control and real motion come from the first report. The paper's rows are its HumanML3D values (no CI)."
     echo
     sed 's/^### /## /' "$FIRST/table_1.md"
   } > docs/results/table_1_tiny.md
 }
 DOC="${DOC:-docs/results/tables_tiny.md}"
 {
-  PROVENANCE_PARENT="" provenance "$TABLES_COMMAND" configs/tiny.toml "${REPS:-5} replications (guided rows) / $(config_value configs/tiny.toml evaluation replications 20) (others)"
+  PROVENANCE_PARENT="" provenance "$TABLES_COMMAND" configs/tiny.toml "$REPS replications (guided rows) / $(config_value configs/tiny.toml evaluation replications 20) (others)"
   echo
   echo "# Every table on the embedded data"
   echo
   echo "Written by \`scripts/tables.sh\` on the tiny runs of \`scripts/main.sh\` (\`configs/tiny.toml\`), test split, scored with \`$RUNS/tiny-evaluator\`: mean ± 95 % CI over each evaluation's replications. Our numbers are on the procedural mini-HumanML3D, so they sit beside the paper's HumanML3D values for the ordering, not the values. 2D errors are in picture-plane metres, 3D errors in metres."
   echo
-  echo "Settings of this invocation: Table 2's generators trained for ${CONTROL_STEPS:-the tiny.toml number of} steps (CONTROL_STEPS), Tables A3 and 1 on $( (( MAX_CASES > 0 )) && echo "the first $MAX_CASES cases of each protocol (MAX_CASES, in $FIRST)" || echo "every test case"), guided evaluations replicated ${REPS:-5} times (REPS)."
+  echo "Settings of this invocation: Table 2's generators trained for ${CONTROL_STEPS:-the tiny.toml number of} steps (CONTROL_STEPS), Tables A3 and 1 on $( (( MAX_CASES > 0 )) && echo "the first $MAX_CASES cases of each protocol (MAX_CASES, in $FIRST)" || echo "every test case"), guided evaluations replicated $REPS times (REPS)."
   echo
   $S2A tables --table 1 --out "$FIRST/table_1.md" "$FIRST/tiny-retrieval" "$FIRST/tiny-lift" "$FIRST/tiny-control-direct" "$FIRST/tiny-align" | sed 's/^### /## /'
   echo

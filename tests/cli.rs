@@ -668,23 +668,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     assert_finite(&eval);
     // Student's t over the same 2 replications: the same means, every interval
     // t(0.975, 1)/1.96 · √(2/1) = 9.168× the official one
-    // the control run's 64 cases without pictures, with `extra` flags
-    let evaluate_64 = |extra: &[&str]| {
-        let mut a = vec![
-            "evaluate",
-            "--run",
-            control.to_str().unwrap(),
-            "--max-cases",
-            "64",
-            "--pictures",
-            "0",
-            "--evaluator",
-            evaluator.to_str().unwrap(),
-        ];
-        a.extend_from_slice(extra);
-        s2a(&a)
-    };
-    assert_ok(&evaluate_64(&["--ci", "student_t"]));
+    assert_ok(&evaluate_64(&control, &evaluator, &["--ci", "student_t"]));
     let read = |p: &std::path::Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
@@ -721,7 +705,7 @@ fn synth_prepare_train_vae_train_mld_sample() {
     );
     // η reaches the sampler: 0 reproduces the fixture, 0.5 draws step noise
     for eta in ["0", "0.5"] {
-        assert_ok(&evaluate_64(&["--eta", eta]));
+        assert_ok(&evaluate_64(&control, &evaluator, &["--eta", eta]));
     }
     assert_fixture(
         &control.join("eval_average_test_eta0.json"),
@@ -868,6 +852,27 @@ fn synth_prepare_train_vae_train_mld_sample() {
 /// `train-align`, generation from 2D, the 3D path unchanged, the Direct 2D-to-Motion baseline
 /// (`dir/runs/direct`, evaluated on 8 cases), and the align stage's bad inputs. Returns the
 /// align run.
+/// `s2a evaluate` of the control run's 64 cases without pictures, with `extra` flags.
+fn evaluate_64(
+    control: &std::path::Path,
+    evaluator: &std::path::Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let mut a = vec![
+        "evaluate",
+        "--run",
+        control.to_str().unwrap(),
+        "--max-cases",
+        "64",
+        "--pictures",
+        "0",
+        "--evaluator",
+        evaluator.to_str().unwrap(),
+    ];
+    a.extend_from_slice(extra);
+    s2a(&a)
+}
+
 fn mapper_from_2d(
     dir: &std::path::Path,
     config: &std::path::Path,
@@ -910,18 +915,7 @@ fn mapper_from_2d(
         std::fs::read(control.join("checkpoint/model.bpk")).unwrap(),
         weights
     );
-    let again = s2a(&[
-        "evaluate",
-        "--run",
-        control.to_str().unwrap(),
-        "--max-cases",
-        "64",
-        "--pictures",
-        "0",
-        "--evaluator",
-        evaluator.to_str().unwrap(),
-    ]);
-    assert_ok(&again);
+    assert_ok(&evaluate_64(control, evaluator, &[]));
     let before = dir.join("eval_before_align.json");
     std::fs::write(&before, &report_3d).unwrap();
     assert_eq!(fixture_bytes(eval), fixture_bytes(&before));

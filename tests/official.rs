@@ -699,6 +699,9 @@ fn the_editor_serves_the_imported_model() {
         state.contains("\"done\"") && state.contains("\"frames\":35"),
         "{state}"
     );
+    // the record names the run the server loaded
+    let align = format!("\"align_run\":{:?}", imported().display().to_string());
+    assert!(state.contains(&align), "{state}");
     // a restart on the same jobs folder continues after the highest id: job 0 is kept
     let (mut again, addr) = serve(&dir.path().join("jobs"), &table, &[], &[]);
     let (code, body) = browser::http(&addr, "POST", "/api/animate", &board);

@@ -143,3 +143,29 @@ fn stacks_inherit_the_shared_shape_and_latent_and_override_single_fields() {
     let c = ExperimentConfig::parse("[control]\nbranch_blocks = \"full\"\n").unwrap();
     assert_eq!(c.control.branch_blocks, BranchDepth::Full);
 }
+
+#[test]
+fn the_lcm_sampler_needs_a_distilled_denoiser() {
+    let plain = ExperimentConfig::parse("[diffusion]\nsampler = \"lcm\"\nsample_steps = 2\n");
+    let err = plain.unwrap().validate().unwrap_err();
+    let text = format!("{err:#}");
+    assert!(text.contains("needs a distilled (LCM) denoiser"), "{text}");
+    assert!(
+        text.contains("denoiser.guidance_embedding is absent"),
+        "{text}"
+    );
+    let distilled = ExperimentConfig::parse(
+        "[denoiser]\nguidance_embedding = 4\n[diffusion]\nsampler = \"lcm\"\nsample_steps = 2\n",
+    )
+    .unwrap();
+    distilled.validate().unwrap();
+    // a separate condition scale has no classifier-free batch to act on under LCM
+    let mut apart = distilled.clone();
+    apart.control.condition_guidance = Some(1.0);
+    let err = format!("{:#}", apart.validate().unwrap_err());
+    assert!(err.contains("control.condition_guidance"), "{err}");
+    assert_eq!(
+        distilled.diffusion.sampler().unwrap().timesteps(),
+        [999, 499]
+    );
+}

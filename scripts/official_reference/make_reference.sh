@@ -10,6 +10,10 @@ cd "$(dirname "$0")/../.."
 : "${OFFICIAL_SRC:?set OFFICIAL_SRC to a checkout of zhongleilz/Sketch2Animation}"
 source scripts/lib.sh
 reference_venv "torch, diffusers, rich, omegaconf, tqdm, torchmetrics, scipy" torch numpy diffusers rich omegaconf tqdm torchmetrics scipy
+# written beside the fixtures and swapped in only once the generator has succeeded
+staging="$(mktemp -d tests/fixtures/.official-XXXXXX)"
+trap 'rm -rf "$staging"' EXIT
+"$VENV/bin/python" scripts/official_reference/make_reference.py "$staging"
 rm -rf tests/fixtures/official
-"$VENV/bin/python" scripts/official_reference/make_reference.py tests/fixtures/official
+mv "$staging" tests/fixtures/official
 echo "make_reference: wrote tests/fixtures/official/"

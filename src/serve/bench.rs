@@ -137,7 +137,12 @@ pub fn bench_serve() -> Result<Vec<Measurement>> {
         let device = model::Backend::from_env()?.device();
         device.seed(0);
         let run = experiments::bench::animate::random_run(config, &[], &device);
-        Ok(Animator::new(run, TextSource::File(texts), PathBuf::new()))
+        Ok(Animator::new(
+            PathBuf::from("random"),
+            run,
+            TextSource::File(texts),
+            PathBuf::new(),
+        ))
     };
     let limits = Limits {
         max_queued: 8,

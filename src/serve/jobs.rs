@@ -103,6 +103,9 @@ pub const EXPORTS: [(&str, &str); 8] = [
     ("edit.png", "image/png"),
 ];
 
+/// A finished job's record.
+const RECORD: &str = "animation.json";
+
 /// The file that marks a cancelled job's folder.
 pub const CANCELLED: &str = "cancelled.json";
 
@@ -280,9 +283,16 @@ impl Jobs {
         self.lock().preview.clone().filter(|p| p.job == id)
     }
 
-    /// The output folder of job `id` once it is done.
+    /// The output folder of job `id` once it is done (known from memory, else from its
+    /// folder, without reading its record).
     pub fn finished_dir(&self, id: JobId) -> Option<PathBuf> {
-        matches!(self.status(id), Some(Status::Done { .. })).then(|| self.root.join(id.to_string()))
+        let dir = self.root.join(id.to_string());
+        let t = self.lock();
+        let done = match t.status.get(&id) {
+            Some(s) => matches!(s, Status::Done { .. }),
+            None => id < t.next && !dir.join(CANCELLED).exists() && dir.join(RECORD).is_file(),
+        };
+        done.then_some(dir)
     }
 }
 
@@ -411,7 +421,7 @@ fn preview_of(id: JobId, version: u64, partial: &Partial) -> Result<Preview> {
 fn mark_cancelled(out: &Path, id: JobId) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let note = serde_json::json!({"job": id, "state": "cancelled",
-        "why": "a newer animation of the same storyboard replaced it"});
+        "why": "stopped before its end (POST /api/jobs/ID/cancel, or a newer animation that replaced it)"});
     experiments::shared::artifacts::write_json(&out.join(CANCELLED), &note)
 }
 
@@ -441,7 +451,7 @@ fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
 }
 
 fn read_record(out: &Path) -> Result<serde_json::Value> {
-    let file = out.join("animation.json");
+    let file = out.join(RECORD);
     let text = std::fs::read_to_string(&file)
         .with_context(|| format!("{}: cannot read", file.display()))?;
     Ok(serde_json::from_str(&text)?)

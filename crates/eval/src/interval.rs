@@ -10,7 +10,6 @@ use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use crate::error::MetricError;
-use crate::retrieval::Replicated;
 
 /// How a 95 % interval of a mean over `n` values is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
@@ -39,8 +38,23 @@ impl IntervalMethod {
     }
 }
 
+/// A metric over replications.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Replicated {
+    /// Mean over the replications.
+    pub mean: f64,
+    /// Half-width of the 95 % confidence interval (under [`IntervalMethod::Official`],
+    /// `1.96 · std / √R`, std with ddof 0).
+    pub ci95: f64,
+}
+
+/// The mean and 95 % CI of `values` (one per replication), by the official formula.
+pub fn replicated(values: &[f64]) -> Result<Replicated, MetricError> {
+    replicated_with(values, IntervalMethod::Official)
+}
+
 /// Student's t quantile `t_p` with `df` degrees of freedom (`df ≥ 1`, `0 < p < 1`).
-pub fn student_t_quantile(p: f64, df: usize) -> f64 {
+fn student_t_quantile(p: f64, df: usize) -> f64 {
     StudentsT::new(0.0, 1.0, df as f64)
         .expect("df ≥ 1 is a valid Student-t")
         .inverse_cdf(p)
@@ -50,10 +64,15 @@ pub fn student_t_quantile(p: f64, df: usize) -> f64 {
 /// fewer than two under [`IntervalMethod::StudentT`], is an error.
 pub fn replicated_with(values: &[f64], method: IntervalMethod) -> Result<Replicated, MetricError> {
     let n = values.len();
-    if n == 0 || (method == IntervalMethod::StudentT && n < 2) {
+    if n == 0 {
+        return Err(MetricError::Empty {
+            what: "replications",
+        });
+    }
+    if method == IntervalMethod::StudentT && n < 2 {
         return Err(MetricError::TooFew {
             what: "interval over replications",
-            wanted: if n == 0 { 1 } else { 2 },
+            wanted: 2,
             available: n,
         });
     }

@@ -24,13 +24,11 @@ pub mod speed;
 pub use control::{Mpjpe, TrajectoryErrors, mpjpe, trajectory_errors};
 pub use error::MetricError;
 pub use fid::fid;
-pub use interval::{IntervalMethod, Verdict, replicated_with, student_t_quantile};
+pub use interval::{IntervalMethod, Replicated, Verdict, replicated, replicated_with};
 pub use jerk::{HUMANML3D_JERK, TransitionJerk, jerk_curve, transition_jerk};
 pub use ranking::{
     RankScores, Retrieval, retrieval, retrieval_in_groups, retrieval_with_threshold,
 };
-pub use retrieval::{
-    Matching, Replicated, diversity, draw_pairs, matching, multimodality, replicated,
-};
+pub use retrieval::{Matching, diversity, draw_pairs, matching, multimodality};
 pub use skating::{foot_skating_ratio, foot_skating_ratio_at};
 pub use speed::{root_relative_speed, root_speed};

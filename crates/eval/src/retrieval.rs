@@ -143,28 +143,3 @@ pub fn multimodality(activations: &[Vec<Vec<f32>>], pairs: &[(usize, usize)]) ->
     }
     Ok(sum / activations.len() as f64)
 }
-
-/// A metric over replications.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Replicated {
-    /// Mean over the replications.
-    pub mean: f64,
-    /// Half-width of the 95 % confidence interval, `1.96 · std / √R` (std with ddof 0).
-    pub ci95: f64,
-}
-
-/// The mean and 95 % CI of `values` (one per replication).
-pub fn replicated(values: &[f64]) -> Result<Replicated> {
-    if values.is_empty() {
-        return Err(MetricError::Empty {
-            what: "replications",
-        });
-    }
-    let r = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / r;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / r;
-    Ok(Replicated {
-        mean,
-        ci95: 1.96 * var.sqrt() / r.sqrt(),
-    })
-}

@@ -420,9 +420,9 @@ pub struct ControlledDenoiser {
     pub double_keypose: DoubleKeypose,
     /// Residual scale.
     pub control_scale: f64,
-    /// Whether `control_scale` multiplies the ControlNet's residuals ([`ScaleAt::ControlNet`])
-    /// rather than those entering the denoiser.
-    pub scale_controlnet: bool,
+    /// Which residuals `control_scale` multiplies.
+    #[module(skip)]
+    pub scale_at: ScaleAt,
     /// Whether the keypose term is added in place (see [`TextUpdate::InPlace`]).
     pub text_in_place: bool,
     /// Whether only the trajectory ControlNet runs, its residuals reaching the frozen
@@ -459,7 +459,7 @@ impl ControlConfig {
             variant: self.variant,
             double_keypose: self.double_keypose,
             control_scale: self.control_scale,
-            scale_controlnet: self.scale_at == ScaleAt::ControlNet,
+            scale_at: self.scale_at,
             text_in_place: self.text_update == TextUpdate::InPlace,
             controlnet_only: false,
         }
@@ -540,7 +540,13 @@ impl ControlledDenoiser {
         };
         let z_tr = self.controlnet.condition_latent(z_t, traj);
         let r = self.controlnet.residuals(z_tr, t, text, None);
-        match self.scale_controlnet {
+        self.scaled_at(ScaleAt::ControlNet, r)
+    }
+
+    /// The residuals `r` (`L × [B, S, d]`) scaled by `control_scale` where that applies at
+    /// `at`, unchanged elsewhere.
+    fn scaled_at(&self, at: ScaleAt, r: Vec<Tensor<3>>) -> Vec<Tensor<3>> {
+        match self.scale_at == at {
             true => scaled(r, self.control_scale),
             false => r,
         }
@@ -618,10 +624,7 @@ impl ControlledDenoiser {
     ) -> (Tensor<3>, Tensor<2>) {
         let t: Time = t.into();
         let (r, grounded) = self.residuals(z_t.clone(), t.clone(), text.clone(), c, tokens);
-        let r = match self.scale_controlnet {
-            true => r,
-            false => scaled(r, self.control_scale),
-        };
+        let r = self.scaled_at(ScaleAt::Denoiser, r);
         let next = match grounded {
             Some(g) if self.text_in_place => g,
             _ => text,

@@ -54,7 +54,7 @@ pub struct DiffusionConfig {
 
 /// Checks LCM's `steps` of `original_steps` on `train` training steps; the message names the
 /// field and the bound it breaks.
-pub fn lcm_bounds(train: usize, steps: usize, original_steps: usize) -> Result<()> {
+pub(crate) fn lcm_bounds(train: usize, steps: usize, original_steps: usize) -> Result<()> {
     if original_steps == 0 || original_steps > train {
         return Err(ModelError::Config(format!(
             "diffusion.original_inference_steps {original_steps}: expected 1..={train} (the training steps)"

@@ -468,14 +468,11 @@ impl<'a> InferenceGuidance<'a> {
 
     /// `K` gradient steps on ε (x̂₀ at [`GuidanceTiming::at`]'s timestep).
     fn first_order(&self, z_t: &Tensor<3>, eps: Tensor<3>, t: usize) -> (Tensor<3>, Vec<f64>) {
-        let t = self.config.timing.at(t).0;
         let mut eps = eps;
         let mut losses = Vec::with_capacity(self.config.iterations);
         for _ in 0..self.config.iterations {
-            let e = eps.clone().autodiff().require_grad();
-            let loss = self.objective((self.decoder, self.target), z_t, e.clone(), t);
-            losses.push(loss.clone().into_scalar::<f64>());
-            let grad = e.grad(&loss.backward()).expect("ε requires its gradient");
+            let (value, grad) = self.objective_and_gradient(z_t, eps.clone(), t);
+            losses.push(value);
             eps = eps - grad.mul_scalar(self.config.first_order_strength);
         }
         (eps, losses)

@@ -1,7 +1,8 @@
 //! Latent consistency sampling (MotionLCM on diffusers' `LCMScheduler`) and the guidance-scale
 //! embedding that a distilled network reads in place of classifier-free guidance.
 //!
-//! An LCM step at timestep `t` turns the network's output into `x̂₀`, applies the consistency
+//! An LCM step at timestep `t` turns the step's ε (the sampler's, whatever the network
+//! predicts) into `x̂₀`, applies the consistency
 //! boundary condition `denoised = c_out(t)·x̂₀ + c_skip(t)·z_t` with
 //! `c_skip = σ²/((s·t)² + σ²)`, `c_out = s·t/√((s·t)² + σ²)` (`s` = 10, `σ` = 0.5), and, except
 //! on the last step, noises `denoised` afresh to the next timestep:
@@ -19,10 +20,6 @@ pub struct Lcm {
     pub schedule: NoiseSchedule,
     /// Timesteps visited, descending (`999, 499` for 2 of 50 on 1000).
     pub timesteps: Vec<usize>,
-    /// `s` of the boundary condition (diffusers' `timestep_scaling`).
-    pub timestep_scaling: f64,
-    /// `σ_data` of the boundary condition.
-    pub sigma_data: f64,
 }
 
 impl Lcm {
@@ -48,15 +45,13 @@ impl Lcm {
         Ok(Self {
             schedule,
             timesteps,
-            timestep_scaling: Self::TIMESTEP_SCALING,
-            sigma_data: Self::SIGMA_DATA,
         })
     }
 
     /// `(c_skip, c_out)` of the boundary condition at timestep `t`.
     pub fn boundary(&self, t: usize) -> (f64, f64) {
-        let st = t as f64 * self.timestep_scaling;
-        let s2 = self.sigma_data * self.sigma_data;
+        let st = t as f64 * Self::TIMESTEP_SCALING;
+        let s2 = Self::SIGMA_DATA * Self::SIGMA_DATA;
         (s2 / (st * st + s2), st / (st * st + s2).sqrt())
     }
 
@@ -65,20 +60,22 @@ impl Lcm {
         i + 1 < self.timesteps.len()
     }
 
-    /// Step `i` from `z_t` with the network's `output` (both `[B, k, d]`, in the schedule's
-    /// parameterisation); `noise` `[B, k, d]` (standard normal) re-noises every step but the
+    /// Step `i` from `z_t` with the predicted noise `eps` (both `[B, k, d]`; the sampler hands
+    /// every rule ε, converted from the network's parameterisation); `noise` `[B, k, d]` (standard normal) re-noises every step but the
     /// last ([`Self::noises`]). `prev` is the next latent, `pred_original` the consistency
     /// estimate `denoised`; on the last step they are the same.
     pub fn step(
         &self,
         z_t: Tensor<3>,
-        output: Tensor<3>,
+        eps: Tensor<3>,
         i: usize,
         noise: Option<Tensor<3>>,
     ) -> DdimStep {
         let t = self.timesteps[i];
         let b = z_t.dims()[0];
-        let x0 = self.schedule.origin_of(output, z_t.clone(), &vec![t; b]);
+        let x0 = self
+            .schedule
+            .predicted_origin(z_t.clone(), eps, &vec![t; b]);
         let (c_skip, c_out) = self.boundary(t);
         let denoised = x0.mul_scalar(c_out) + z_t.mul_scalar(c_skip);
         let prev = match (self.timesteps.get(i + 1), noise) {

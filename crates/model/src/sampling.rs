@@ -87,12 +87,6 @@ impl DiffusionConfig {
     }
 }
 
-impl From<Ddim> for Sampler {
-    fn from(d: Ddim) -> Self {
-        Sampler::Ddim(d)
-    }
-}
-
 /// Classifier-free guidance: `ε_u + w (ε_c − ε_u)`, all `[B, k, d]`.
 pub fn guide(eps_uncond: Tensor<3>, eps_cond: Tensor<3>, w: f64) -> Tensor<3> {
     eps_uncond.clone() + (eps_cond - eps_uncond).mul_scalar(w)
@@ -137,7 +131,9 @@ pub enum Guidance<'a> {
         mapper: Option<&'a Mapper>,
         /// Text scale `w`.
         w: TextScale,
-        /// How the conditions are guided.
+        /// How the conditions are guided (a distilled base takes no classifier-free batch:
+        /// one pass at `w` through its embedding, so the wiring is not read; configs refuse
+        /// a separate condition scale under LCM).
         wiring: ConditionGuidance,
     },
 }
@@ -195,12 +191,11 @@ impl<'a> GuidedEps<'a> {
     fn text_only(&self, denoiser: &Denoiser, z: Tensor<3>, t: usize, w: f64) -> Tensor<3> {
         let b = z.dims()[0];
         let device = z.device();
+        let ts = Tensor::<1>::full([b], t as f32, &device);
         if denoiser.embeds_guidance() {
-            let ts = Tensor::<1>::full([b], t as f32, &device);
             return denoiser.forward(z, Time::guided(ts, w), self.text.clone(), None);
         }
         if (w - 1.0).abs() < f64::EPSILON {
-            let ts = Tensor::<1>::full([b], t as f32, &device);
             return denoiser.forward(z, ts, self.text.clone(), None);
         }
         let texts = Tensor::cat(vec![self.empty.clone(), self.text.clone()], 0);
@@ -278,17 +273,18 @@ impl NoisePredictor for GuidedEps<'_> {
 /// Which way [`run`] walks the timesteps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Direction {
-    /// Denoising, `z_{τ_i} → z_{τ_{i+1}}`, with step noise when the sampler's η > 0.
+    /// Denoising, `z_{τ_i} → z_{τ_{i+1}}`, with step noise where the sampler draws it (DDIM
+    /// with η > 0; LCM before every step but the last).
     Denoise,
     /// Deterministic DDIM inversion, `z_{τ_{i+1}} → z_{τ_i}` over the range in reverse (η
     /// is not used).
     Invert,
 }
 
-/// Where a step is: its index in the DDIM timesteps and the timestep `t` the network sees.
+/// Where a step is: its index in the sampler's timesteps and the timestep `t` the network sees.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StepInfo {
-    /// Index into [`Ddim::timesteps`].
+    /// Index into [`Sampler::timesteps`].
     pub index: usize,
     /// The timestep.
     pub t: usize,

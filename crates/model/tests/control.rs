@@ -445,14 +445,28 @@ fn control_scale_multiplies_the_residuals_its_placement_names() {
         g
     };
     let at_denoiser = build(model::ScaleAt::Denoiser);
-    assert!(!at_denoiser.scale_controlnet);
-    assert!(build(model::ScaleAt::ControlNet).scale_controlnet);
+    assert_eq!(at_denoiser.scale_at, model::ScaleAt::Denoiser);
+    assert_eq!(
+        build(model::ScaleAt::ControlNet).scale_at,
+        model::ScaleAt::ControlNet
+    );
     // the same weights with the other placement
     let mut at_controlnet = at_denoiser.clone();
-    at_controlnet.scale_controlnet = true;
-    let cat = |r: Vec<Tensor<3>>| flat_tensors(r);
-    let r_d = cat(at_denoiser.controlnet_residuals(z.clone(), t.clone(), text.clone(), &c, None));
-    let r_c = cat(at_controlnet.controlnet_residuals(z.clone(), t.clone(), text.clone(), &c, None));
+    at_controlnet.scale_at = model::ScaleAt::ControlNet;
+    let r_d = common::values_of(at_denoiser.controlnet_residuals(
+        z.clone(),
+        t.clone(),
+        text.clone(),
+        &c,
+        None,
+    ));
+    let r_c = common::values_of(at_controlnet.controlnet_residuals(
+        z.clone(),
+        t.clone(),
+        text.clone(),
+        &c,
+        None,
+    ));
     assert!(r_d.iter().any(|v| v.abs() > 1e-3));
     assert!(
         r_d.iter()
@@ -468,16 +482,10 @@ fn control_scale_multiplies_the_residuals_its_placement_names() {
     let eps_d = at_denoiser.forward(z.clone(), t.clone(), text.clone(), &c);
     let eps_c = at_controlnet.forward(z, t, text, &c);
     let (want, eps_d, eps_c) = (
-        flat_tensors(vec![want]),
-        flat_tensors(vec![eps_d]),
-        flat_tensors(vec![eps_c]),
+        common::values(want),
+        common::values(eps_d),
+        common::values(eps_c),
     );
     assert!(want.iter().zip(&eps_d).all(|(a, b)| (a - b).abs() < 1e-6));
     assert!(eps_d.iter().zip(&eps_c).any(|(a, b)| (a - b).abs() > 1e-4));
-}
-
-fn flat_tensors(ts: Vec<Tensor<3>>) -> Vec<f32> {
-    ts.into_iter()
-        .flat_map(|t| t.into_data().try_to_vec::<f32>().unwrap())
-        .collect()
 }

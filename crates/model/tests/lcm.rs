@@ -2,7 +2,10 @@
 //! official embedding (`fixtures/lcm_diffusers.json`, written by `scripts/lcm_reference.sh`),
 //! and the sampler's LCM paths: one pass per step, fresh noise, no inversion.
 
+mod common;
+
 use burn::prelude::*;
+use common::{max_diff, values};
 use model::diffusion::SamplerKind;
 use model::lcm::guidance_embedding;
 use model::sampling::{Direction, NoHook, NoisePredictor, Sampler, run};
@@ -59,18 +62,6 @@ fn schedule() -> NoiseSchedule {
 
 fn tensor(v: &[f32], shape: [usize; 3]) -> Tensor<3> {
     Tensor::from_data(TensorData::new(v.to_vec(), shape), &Device::flex())
-}
-
-fn values(t: Tensor<3>) -> Vec<f32> {
-    t.into_data().try_to_vec::<f32>().unwrap()
-}
-
-fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
 }
 
 /// The fixture's ε function, `0.3 z + 0.1 sin(0.01 t + 0.5 j)`.
@@ -229,4 +220,25 @@ fn lcm_bounds_are_named() {
     );
     assert!(bad(2, 2000).contains("diffusion.original_inference_steps 2000"));
     assert!(bad(0, 50).contains("diffusion.sample_steps 0"));
+}
+
+#[test]
+fn an_lcm_step_reads_the_samplers_eps_whatever_the_network_predicts() {
+    // the sampler hands every rule ε (converted from the network's parameterisation), so a
+    // z₀-predicting schedule steps exactly as an ε-predicting one on the same ε
+    let mut sample = schedule();
+    sample.prediction = model::diffusion::Prediction::Sample;
+    let (eps_rule, sample_rule) = (
+        Lcm::new(schedule(), 2, 50).unwrap(),
+        Lcm::new(sample, 2, 50).unwrap(),
+    );
+    let z = noise(0, [2, 1, 8]);
+    let eps = eps_of(&z, 999);
+    for i in 0..2 {
+        let n = || Some(noise(i + 1, [2, 1, 8]));
+        let a = eps_rule.step(z.clone(), eps.clone(), i, n());
+        let b = sample_rule.step(z.clone(), eps.clone(), i, n());
+        assert_eq!(values(a.prev), values(b.prev), "step {i}");
+        assert_eq!(values(a.pred_original), values(b.pred_original), "step {i}");
+    }
 }

@@ -16,7 +16,9 @@ use model::{
     Prediction,
 };
 
-use common::{TEXT_DIM, conditions, control_config, denoiser_config, randn, seeded};
+use common::{
+    TEXT_DIM, conditions, control_config, denoiser_config, max_diff, randn, seeded, values,
+};
 
 /// The full generator on micro sizes with random (not zero) adapter heads, so that the
 /// conditions change the prediction.
@@ -40,17 +42,6 @@ fn ddim(steps: usize) -> Sampler {
     }
     .sampler()
     .unwrap()
-}
-
-fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max)
-}
-
-fn values(t: Tensor<3>) -> Vec<f32> {
-    t.into_data().try_to_vec::<f32>().unwrap()
 }
 
 #[test]

@@ -48,6 +48,8 @@ pub type Watch<'w> = dyn FnMut(Partial<'_>) -> Result<()> + 'w;
 
 /// A loaded generator (see the module docs).
 pub struct Animator {
+    /// Where the align run was loaded from.
+    align: PathBuf,
     run: AlignRun,
     texts: TextSource,
     /// Where the encoder caches the control run's texts.
@@ -65,13 +67,15 @@ impl Animator {
         let config = read_config(&cache, "train-control")?;
         let texts = TextSource::open(&config.data.text_model, embeddings)?;
         let run = AlignRun::load_from(align, &[], &texts)?;
-        Ok(Self::new(run, texts, cache))
+        Ok(Self::new(align.to_path_buf(), run, texts, cache))
     }
 
-    /// The generator of `run`, embedding new texts with `texts` (cached under `cache`).
-    pub fn new(run: AlignRun, texts: TextSource, cache: PathBuf) -> Self {
+    /// The generator of `run` (loaded from `align`), embedding new texts with `texts`
+    /// (cached under `cache`).
+    pub fn new(align: PathBuf, run: AlignRun, texts: TextSource, cache: PathBuf) -> Self {
         let known = trained_words(&run);
         Self {
+            align,
             run,
             texts,
             cache,
@@ -85,7 +89,7 @@ impl Animator {
     }
 
     /// `s2a animate` with `args` (its storyboard or edit, output and options; the runs are
-    /// this generator's), `watch` told of every clip and junction: the record written.
+    /// this generator's, whatever `args` names), `watch` told of every clip and junction: the record written.
     pub fn animate(
         &mut self,
         args: &AnimateArgs,
@@ -120,6 +124,7 @@ impl Animator {
             args,
             board: &board,
             run,
+            align: &self.align,
             clips: &clips,
             assembled: &assembled,
             warnings,

@@ -31,6 +31,8 @@ pub struct Export<'a> {
     pub board: &'a Storyboard,
     /// The runs.
     pub run: &'a AlignRun,
+    /// Where the align run was loaded from (what the record names).
+    pub align: &'a Path,
     /// The clips.
     pub clips: &'a [Clip],
     /// The joined animation.
@@ -319,7 +321,7 @@ fn write_files(e: &Export, dir: &Path) -> Result<AnimationRecord> {
     let record = AnimationRecord {
         storyboard_file: e.args.source(),
         edited_clip: e.before.as_ref().map(|(k, _)| *k),
-        align_run: e.args.align.clone(),
+        align_run: e.align.to_path_buf(),
         fps: FPS,
         frames: t,
         clips,

@@ -23,7 +23,7 @@ use crate::shared::artifacts::{
     EvaluationReport, LIFT_LINK, LIFT_ROW, LiftRun, LiftingErrors, MLD_ROW, REAL_ROW,
     RETRIEVAL_ROW, RetrievalRun, RowTable, TokenAlignment, VAE_ROW, linked_run, write_json,
 };
-use crate::shared::columns::{CaseTruth, Columns, MotionSet, columns, replicate_with};
+use crate::shared::columns::{CaseTruth, Columns, MotionSet, columns, replicate};
 use crate::shared::evaluator::{EMBED_BATCH, Evaluator, person_tokens};
 use crate::shared::generation::{Row, conditioned_motion, conditions, source_of};
 use crate::shared::lifting::{case_lifting_errors, lifted_batch};
@@ -360,14 +360,14 @@ impl Evaluation {
         bar.finish_and_clear();
         let mut table = BTreeMap::new();
         for (name, reps) in names.iter().zip(&per_row) {
-            table.insert(name.to_string(), replicate_with(reps, method)?);
+            table.insert(name.to_string(), replicate(reps, method)?);
         }
         let mut words = BTreeMap::new();
         for ((word, _), reps) in by_word.iter().zip(&per_word) {
             let mut rows_w = BTreeMap::new();
             for (k, name) in [MLD_ROW, REAL_ROW].into_iter().enumerate() {
                 let series: Vec<Columns> = reps.iter().map(|r| r[k].clone()).collect();
-                rows_w.insert(name.to_string(), replicate_with(&series, method)?);
+                rows_w.insert(name.to_string(), replicate(&series, method)?);
             }
             words.insert(word.clone(), rows_w);
         }

@@ -23,7 +23,8 @@ use model::{ConditionSource, Conditions, ControlledDenoiser, Denoiser, Mapper, M
 
 use crate::shared::arrays::{Array, Axis, describe, read_floats, read_lengths};
 use crate::shared::artifacts::{
-    CONTROL_LINK, MLD_LINK, VAE_LINK, VaeRun, linked_run, load_weights, model_file, read_config,
+    CONTROL_LINK, MLD_LINK, VAE_LINK, VaeRun, linked_run, load_denoiser, load_weights, model_file,
+    read_config,
 };
 
 /// The networks `s2a forward` runs.
@@ -174,8 +175,7 @@ impl Networks {
             .ok_or_else(|| missing(run, "the denoiser", "train-mld"))?;
         let config = read_config(mld, "train-mld")?;
         let file = model_file(mld);
-        let fresh = config.denoiser.init(text_width(&file)?, &device);
-        let denoiser = load_weights(fresh, &file, "denoiser")?.valid();
+        let denoiser = load_denoiser(&config.denoiser, text_width(&file)?, mld, &device)?.valid();
         if module == Denoiser {
             n.denoiser = Some(denoiser);
             return Ok(n);
@@ -200,7 +200,7 @@ impl Networks {
 /// The inputs by name, read and shape-checked on use.
 struct Inputs {
     files: BTreeMap<String, PathBuf>,
-    module: &'static str,
+    module: String,
     device: Device,
 }
 
@@ -363,7 +363,7 @@ impl ForwardArgs {
         let mapper = || {
             nets.mapper
                 .as_ref()
-                .ok_or_else(|| missing(&self.run, self.module.name(), "train-align"))
+                .ok_or_else(|| missing(&self.run, &self.module.name(), "train-align"))
         };
         Ok(match self.module {
             ForwardModule::TrajectoryEncoder => &g.trajectory_encoder,
@@ -477,17 +477,12 @@ impl DynTensor {
 }
 
 impl ForwardModule {
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            ForwardModule::VaeEncode => "vae.encode",
-            ForwardModule::VaeDecode => "vae.decode",
-            ForwardModule::Denoiser => "denoiser",
-            ForwardModule::Controlled => "controlled",
-            ForwardModule::TrajectoryEncoder => "trajectory_encoder",
-            ForwardModule::KeyposeEncoder => "keypose_encoder",
-            ForwardModule::MapperTrajectory => "mapper.trajectory",
-            ForwardModule::MapperKeypose => "mapper.keypose",
-        }
+    /// Its name on the command line (clap's, from the `value` names above).
+    pub fn name(self) -> String {
+        use clap::ValueEnum;
+        self.to_possible_value()
+            .expect("no module is skipped on the command line")
+            .get_name()
+            .to_string()
     }
 }

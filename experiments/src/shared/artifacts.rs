@@ -17,7 +17,7 @@ use model::generator_loss::ConditionNorm;
 use model::{
     AlignmentScores, Backend, ConditionGuidance, ConditionSource, ControlledDenoiser, Denoiser,
     DenoiserConfig, DiffusionConfig, FeatureNorm, LatentMap, LatentNorm, LatentStats, Mapper,
-    MotionVae, PositionNorm, Sampler, SamplerKind,
+    MotionVae, PositionNorm, Sampler,
 };
 use motion::Pose;
 use serde::{Deserialize, Serialize};
@@ -247,29 +247,6 @@ impl VaeRun {
     }
 }
 
-/// The sampler of the run `run`'s `diffusion` section for its `denoiser` ([`sampler_for`]); an
-/// error names the run's config.
-pub fn run_sampler(
-    run: &Path,
-    diffusion: &DiffusionConfig,
-    denoiser: &Denoiser,
-) -> Result<Sampler> {
-    sampler_for(diffusion, denoiser)
-        .with_context(|| format!("{}: the [diffusion] section", run.join(CONFIG).display()))
-}
-
-/// The sampler of `diffusion` for `denoiser`: the LCM sampler needs a distilled denoiser (one
-/// with a guidance-scale embedding); an error names the field.
-pub fn sampler_for(diffusion: &DiffusionConfig, denoiser: &Denoiser) -> Result<Sampler> {
-    if diffusion.sampler == SamplerKind::Lcm && !denoiser.embeds_guidance() {
-        bail!(
-            "diffusion.sampler = \"lcm\" needs a distilled (LCM) denoiser, but this one has no \
-             guidance-scale embedding (denoiser.guidance_embedding is absent): use sampler = \"ddim\""
-        );
-    }
-    Ok(diffusion.sampler()?)
-}
-
 /// A trained text-to-motion generator: the frozen VAE and MLD denoiser of a `train-mld` run,
 /// with its sampler settings, text table and feature statistics.
 pub struct MldRun {
@@ -318,7 +295,6 @@ impl MldRun {
         let latents = mld_latents(run, &config.diffusion, vae_config.vae.latent_shape())?;
         let texts = texts.table(run, words)?;
         let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)?.valid();
-        run_sampler(run, &config.diffusion, &denoiser)?;
         let stats = read_stats(run)?;
         Ok(Self {
             denoiser,
@@ -334,9 +310,9 @@ impl MldRun {
 
 impl MldRun {
     /// The sampler of the current `diffusion` settings (overrides included); an error names
-    /// the setting out of range or the sampler the denoiser cannot take.
+    /// the setting out of range.
     pub fn sampler(&self) -> Result<Sampler> {
-        sampler_for(&self.diffusion, &self.denoiser)
+        Ok(self.diffusion.sampler()?)
     }
 }
 
@@ -853,41 +829,6 @@ mod tests {
     use burn::nn::{Linear, LinearConfig};
 
     use super::*;
-
-    #[test]
-    fn the_lcm_sampler_needs_a_distilled_denoiser() {
-        let device = Device::flex();
-        let shape = model::TransformerShape {
-            d_model: 8,
-            d_ff: 16,
-            heads: 2,
-            layers: 1,
-            ..model::TransformerShape::paper()
-        };
-        let plain = DenoiserConfig {
-            time_features: 8,
-            transformer: shape,
-            ..DenoiserConfig::default()
-        };
-        let lcm = DiffusionConfig {
-            sampler: SamplerKind::Lcm,
-            sample_steps: 2,
-            ..DiffusionConfig::default()
-        };
-        let err = run_sampler(Path::new("runs/x"), &lcm, &plain.init(4, &device)).unwrap_err();
-        let text = format!("{err:#}");
-        assert!(
-            text.contains("runs/x/config.toml: the [diffusion] section"),
-            "{text}"
-        );
-        assert!(text.contains("needs a distilled (LCM) denoiser"), "{text}");
-        let distilled = DenoiserConfig {
-            guidance_embedding: Some(4),
-            ..plain
-        };
-        let sampler = run_sampler(Path::new("runs/x"), &lcm, &distilled.init(4, &device)).unwrap();
-        assert_eq!(sampler.timesteps(), [999, 499]);
-    }
 
     #[test]
     fn weights_of_another_shape_are_refused_naming_the_file_and_the_tensor() {

@@ -221,14 +221,18 @@ impl Stat {
     }
 }
 
-/// Mean and CI of every column of `replications` (each with the same columns), the official
-/// formula.
-pub fn replicate(replications: &[Columns]) -> Result<BTreeMap<String, Stat>> {
-    replicate_with(replications, eval::IntervalMethod::Official)
+impl From<Stat> for eval::Replicated {
+    fn from(s: Stat) -> Self {
+        Self {
+            mean: s.mean,
+            ci95: s.ci95,
+        }
+    }
 }
 
-/// [`replicate`] under the interval `method`.
-pub fn replicate_with(
+/// Mean and 95 % interval under `method` of every column of `replications` (each with the
+/// same columns).
+pub fn replicate(
     replications: &[Columns],
     method: eval::IntervalMethod,
 ) -> Result<BTreeMap<String, Stat>> {
@@ -297,9 +301,9 @@ mod tests {
             .iter()
             .map(|&v| [("fid".to_string(), v)].into_iter().collect())
             .collect();
-        let r = replicate(&reps).unwrap();
+        let r = replicate(&reps, eval::IntervalMethod::Official).unwrap();
         assert_eq!(r["fid"].mean, 2.0);
         assert!((r["fid"].ci95 - 1.96 / 2f64.sqrt()).abs() < 1e-12);
-        assert!(replicate(&[]).is_err());
+        assert!(replicate(&[], eval::IntervalMethod::Official).is_err());
     }
 }

@@ -570,6 +570,23 @@ impl ExperimentConfig {
         self.vae.validate()?;
         self.denoiser.validate()?;
         self.diffusion.validate()?;
+        if self.diffusion.sampler == model::SamplerKind::Lcm
+            && self.denoiser.guidance_embedding.is_none()
+        {
+            bail!(
+                "diffusion.sampler = \"lcm\" needs a distilled (LCM) denoiser, but \
+                 denoiser.guidance_embedding is absent: use sampler = \"ddim\""
+            );
+        }
+        if self.diffusion.sampler == model::SamplerKind::Lcm
+            && self.control.condition_guidance.is_some()
+        {
+            bail!(
+                "control.condition_guidance: an LCM sample is one pass at diffusion.guidance \
+                 through the w-embedding, with no classifier-free batch to scale the conditions \
+                 apart; remove it under sampler = \"lcm\""
+            );
+        }
         self.conditions.validate()?;
         self.train_vae.validate("train_vae")?;
         self.train_mld.validate("train_mld")?;

@@ -125,6 +125,13 @@ impl Evaluator {
         lengths: &[usize],
         batch: usize,
     ) -> Result<Vec<Vec<f32>>> {
+        if motions.len() != lengths.len() {
+            bail!(
+                "{} motions but {} lengths: expected one length per motion",
+                motions.len(),
+                lengths.len()
+            );
+        }
         let mut out = Vec::with_capacity(motions.len());
         let batch = batch.max(1);
         for (chunk, lens) in motions.chunks(batch).zip(lengths.chunks(batch)) {

@@ -61,17 +61,6 @@ impl TextTable {
         ))
     }
 
-    /// The embeddings of `words` from `embeddings` where given, else with the encoder in
-    /// `model_dir` through `root`'s cache ([`Self::load`]).
-    pub fn resolve(
-        model_dir: &Path,
-        root: &Path,
-        words: &[String],
-        embeddings: Option<&Path>,
-    ) -> Result<Self> {
-        TextSource::open(model_dir, embeddings)?.table(root, words)
-    }
-
     /// The empty prompt, `[1, D]`.
     pub fn empty(&self, device: &Device) -> Tensor<2> {
         Tensor::from_data(TensorData::new(self.empty.clone(), [1, self.dim]), device)

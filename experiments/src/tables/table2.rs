@@ -105,11 +105,7 @@ pub fn verdicts(runs: &[RunRow]) -> String {
             let (Some(a), Some(b)) = (full.columns.get(column), other.columns.get(column)) else {
                 continue;
             };
-            let r = |s: &Stat| eval::Replicated {
-                mean: s.mean,
-                ci95: s.ci95,
-            };
-            let verdict = eval::Verdict::of(r(a), r(b));
+            let verdict = eval::Verdict::of((*a).into(), (*b).into());
             out.push_str(&format!(
                 "- {label}: {} < {}: **{}** ({:.4} ± {:.4} against {:.4} ± {:.4})\n",
                 full.name,
@@ -153,12 +149,11 @@ pub fn markdown(
         .iter()
         .filter(|r| r.full)
         .map(|r| (r.name.clone(), &r.columns));
+    let basis = basis(runs);
     format!(
-        "### Table 2: generator variants ({report})\n\n{}{}\n{}\n### Table A1: the condition losses ({report})\n\n{}{}",
-        basis(runs),
+        "### Table 2: generator variants ({report})\n\n{basis}{}\n{}\n### Table A1: the condition losses ({report})\n\n{basis}{}",
         stat_table(table2, &SIX_COLUMNS),
         verdicts(runs),
-        basis(runs),
         stat_table(table_a1, &SIX_COLUMNS)
     )
 }

@@ -11,7 +11,7 @@ use model::diffusion::{LatentMap, NoiseSchedule};
 use model::{Denoiser, FeatureNorm, LatentNorm, LatentStats, MotionVae};
 
 use crate::shared::artifacts::{
-    LATENT_STATS, MldRun, VAE_LINK, VaeRun, run_sampler, save_stats, write_json, write_link,
+    LATENT_STATS, MldRun, VAE_LINK, VaeRun, save_stats, write_json, write_link,
 };
 use crate::shared::config::StageKind;
 use crate::shared::generation::generate_labelled;
@@ -259,7 +259,6 @@ pub fn run(args: &TrainMldArgs) -> Result<()> {
     };
     // Recognition of guided samples of every test word.
     let denoiser = trained.valid();
-    run_sampler(&stage.run.path, &c.diffusion, &denoiser)?;
     let generator = MldRun {
         denoiser,
         vae,

@@ -239,7 +239,7 @@ pub fn mapper(rest: &str) -> Option<Source> {
 
 /// Our generator's tensors that have no official counterpart and keep their own values, each
 /// with the reason (matched by prefix).
-pub const KEPT: [(&str, &str); 2] = [
+const KEPT: [(&str, &str); 2] = [
     (
         "controlnet.copy.encoder.norm.",
         "the official ControlNet's stack has no final norm; ours is frozen and never read",
@@ -283,7 +283,7 @@ pub fn vae(official: &str, rest: &str) -> Option<Source> {
 
 /// Official keys no module of ours reads, each with the reason (matched by the key's
 /// pattern: a prefix, or a `.`-separated part anywhere).
-pub const DROPPED: [(&str, &str); 5] = [
+const DROPPED: [(&str, &str); 5] = [
     (
         "t2m_",
         "the T2M evaluator's copies (the evaluator loads from finest.tar)",

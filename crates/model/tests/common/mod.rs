@@ -47,6 +47,20 @@ pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().try_to_vec::<f32>().expect("f32 values")
 }
 
+/// The values of `ts` one after the other.
+pub fn values_of<const D: usize>(ts: Vec<Tensor<D>>) -> Vec<f32> {
+    ts.into_iter().flat_map(values).collect()
+}
+
+/// The largest absolute difference of two equally long slices.
+pub fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
 /// Every float parameter of `m`, in visiting order.
 pub fn flat<M: Module>(m: &M) -> Vec<f32> {
     struct Collect(Vec<f32>);
