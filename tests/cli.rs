@@ -2027,9 +2027,10 @@ fn serve_api(dir: &std::path::Path, align: &std::path::Path) {
         let started = std::time::Instant::now();
         let drive = browser::drive_editor(&b, &format!("http://{addr}/"), Some(20), &png);
         assert_eq!(drive.frames, 60, "three 20-frame clips");
-        assert_eq!(
-            drive.counts.first(),
-            Some(&20),
+        // two workers generate the first two clips side by side: the player starts with
+        // one or two of them, before the third
+        assert!(
+            matches!(drive.counts.first(), Some(20 | 40)),
             "the first clip was shown before the last was generated: {:?}",
             drive.counts
         );

@@ -786,7 +786,8 @@ fn clips_stream_as_previews_and_a_new_animation_replaces_the_running_one() {
         &board,
     );
     assert_eq!(code, 200, "{body}");
-    // the first clip is shown while the second is generated
+    // the first clip is shown before the last is generated (two workers generate the first
+    // two side by side: the first preview may already hold both)
     let mut preview = serde_json::Value::Null;
     for _ in 0..300 {
         let (code, body) = browser::http(&addr, "GET", "/api/jobs/0/preview", b"");
@@ -796,9 +797,14 @@ fn clips_stream_as_previews_and_a_new_animation_replaces_the_running_one() {
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    assert_eq!(preview["version"], 1, "{preview}");
-    assert_eq!(preview["starts"], serde_json::json!([0]));
-    assert_eq!(preview["joints"].as_array().unwrap().len(), 35);
+    let shown = preview["version"].as_u64().unwrap();
+    assert!((1..=2).contains(&shown), "{preview}");
+    let starts: Vec<u64> = (0..shown).map(|k| 35 * k).collect();
+    assert_eq!(preview["starts"], serde_json::json!(starts));
+    assert_eq!(
+        preview["joints"].as_array().unwrap().len() as u64,
+        35 * shown
+    );
     assert_eq!(preview["joints"][0].as_array().unwrap().len(), 22);
     // Animate again on the same storyboard: job 0 stops at its next clip
     let head = format!("POST /api/animate?replaces=0 HTTP/1.1\r\n{json}");

@@ -2,8 +2,8 @@
 //! this binary is started in-process on the generator of `configs/tiny.toml`'s shapes
 //! (random weights, random text embeddings: the cost of a clip depends on the shapes), warmed
 //! with one animation, then `examples/storyboards/walk_jump_sit.json` (three frames) is
-//! animated three times: seconds from the POST to the first clip's preview and to the whole
-//! animation, medians.
+//! animated three times: seconds from the POST to the first clip's preview, to the last
+//! junction's, and to the whole animation exported, medians.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -70,15 +70,18 @@ fn exchange(addr: &str, method: &str, path: &str, body: &[u8]) -> Result<(u16, V
 struct Latency {
     /// To the first clip's preview.
     first: f64,
-    /// To the whole animation.
+    /// To the last preview: every clip generated and every junction blended.
+    blended: f64,
+    /// To the whole animation, exported.
     whole: f64,
-    /// Generating the clips, blending the junctions (the record's own timing).
+    /// Generating the clips, blending the junctions: the record's own timing, summed over
+    /// the workers that ran side by side.
     clips: f64,
     junctions: f64,
 }
 
-/// Submits `board` and follows it to its end.
-fn animate_once(addr: &str, board: &[u8]) -> Result<Latency> {
+/// Submits `board`, of `steps` clips and junctions, and follows it to its end.
+fn animate_once(addr: &str, board: &[u8], steps: u64) -> Result<Latency> {
     let started = Instant::now();
     let (code, body) = exchange(addr, "POST", "/api/animate", board)?;
     if code != 200 {
@@ -89,11 +92,15 @@ fn animate_once(addr: &str, board: &[u8]) -> Result<Latency> {
     }
     let job: serde_json::Value = serde_json::from_slice(&body)?;
     let id = job["job"].as_u64().context("a job id")?;
-    let mut first = None;
+    let (mut first, mut blended) = (None, None);
     loop {
         let (_, body) = exchange(addr, "GET", &format!("/api/jobs/{id}"), b"")?;
         let s: serde_json::Value = serde_json::from_slice(&body)?;
-        if first.is_none() && s["previews"].as_u64().unwrap_or(0) > 0 {
+        let previews = s["previews"].as_u64().unwrap_or(0);
+        if blended.is_none() && previews >= steps {
+            blended = Some(started.elapsed().as_secs_f64());
+        }
+        if first.is_none() && previews > 0 {
             let (code, _) = exchange(addr, "GET", &format!("/api/jobs/{id}/preview"), b"")?;
             if code == 200 {
                 first = Some(started.elapsed().as_secs_f64());
@@ -108,6 +115,7 @@ fn animate_once(addr: &str, board: &[u8]) -> Result<Latency> {
                 };
                 return Ok(Latency {
                     first: first.unwrap_or(whole),
+                    blended: blended.unwrap_or(whole),
                     whole,
                     clips: sum("clips_s"),
                     junctions: sum("junctions_s"),
@@ -147,6 +155,7 @@ pub fn bench_serve() -> Result<Vec<Measurement>> {
     let limits = Limits {
         max_queued: 8,
         keep_jobs: 100,
+        workers: 2,
     };
     let (jobs, words) = Jobs::start(load, jobs_dir.clone(), limits)?;
     let load_s = started.elapsed().as_secs_f64();
@@ -164,9 +173,10 @@ pub fn bench_serve() -> Result<Vec<Measurement>> {
     });
     let body = serde_json::to_vec(&board)?;
     let addr = addr.to_string();
-    animate_once(&addr, &body)?;
+    let steps = 2 * board.frames.len() as u64 - 1;
+    animate_once(&addr, &body, steps)?;
     let runs = (0..3)
-        .map(|_| animate_once(&addr, &body))
+        .map(|_| animate_once(&addr, &body, steps))
         .collect::<Result<Vec<_>>>()?;
     let _ = std::fs::remove_dir_all(&jobs_dir);
     let median = |f: fn(&Latency) -> f64| {
@@ -183,12 +193,11 @@ pub fn bench_serve() -> Result<Vec<Measurement>> {
         m("serve_load_tiny_s", load_s),
         m("serve_first_clip_tiny_s", median(|l| l.first)),
         m("serve_whole_animation_tiny_s", median(|l| l.whole)),
-        // where the whole goes: generation, blending, and the rest (export, HTTP, previews)
-        m("serve_clips_tiny_s", median(|l| l.clips)),
-        m("serve_junctions_tiny_s", median(|l| l.junctions)),
-        m(
-            "serve_rest_tiny_s",
-            median(|l| l.whole - l.clips - l.junctions),
-        ),
+        // where the whole goes: the last junction shown, then the export; the workers'
+        // seconds generating and blending, side by side
+        m("serve_blended_tiny_s", median(|l| l.blended)),
+        m("serve_export_tiny_s", median(|l| l.whole - l.blended)),
+        m("serve_clips_worker_tiny_s", median(|l| l.clips)),
+        m("serve_junctions_worker_tiny_s", median(|l| l.junctions)),
     ])
 }

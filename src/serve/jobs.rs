@@ -109,13 +109,15 @@ const RECORD: &str = "animation.json";
 /// The file that marks a cancelled job's folder.
 pub const CANCELLED: &str = "cancelled.json";
 
-/// How much the queue holds.
+/// How much the queue holds and how a job is run.
 #[derive(Debug, Clone, Copy)]
 pub struct Limits {
     /// Jobs that may wait at once.
     pub max_queued: usize,
     /// Finished jobs whose status stays in memory.
     pub keep_jobs: usize,
+    /// Clips and junctions of one job generated at once (`animate --workers`).
+    pub workers: usize,
 }
 
 #[derive(Default)]
@@ -190,6 +192,7 @@ impl Jobs {
             table: table.clone(),
             root: root.clone(),
             keep_jobs: limits.keep_jobs,
+            workers: limits.workers,
         };
         std::thread::Builder::new()
             .name("s2a-serve-jobs".into())
@@ -301,6 +304,7 @@ struct Worker {
     table: Arc<Mutex<Table>>,
     root: PathBuf,
     keep_jobs: usize,
+    workers: usize,
 }
 
 impl Worker {
@@ -365,6 +369,7 @@ impl Worker {
     fn animate(&self, animator: &mut Animator, id: JobId, request: Request) -> Result<()> {
         let mut args = AnimateArgs {
             out: self.root.join(id.to_string()),
+            workers: self.workers,
             ..AnimateArgs::defaults(20)
         };
         match request {

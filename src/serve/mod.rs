@@ -74,6 +74,9 @@ pub struct ServeArgs {
     /// folders, which stay on disk.
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
     pub keep_jobs: u64,
+    /// Clips and junctions of one job generated at once (as `animate --workers`).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..))]
+    pub workers: u64,
     /// A secret every request must carry (`Authorization: Bearer TOKEN`, or the cookie the
     /// printed URL sets); required to bind a non-loopback address. Also `S2A_TOKEN`.
     #[arg(long)]
@@ -299,6 +302,7 @@ pub fn serve(args: &ServeArgs) -> Result<()> {
     let limits = Limits {
         max_queued: args.max_queued as usize,
         keep_jobs: args.keep_jobs as usize,
+        workers: args.workers as usize,
     };
     let (align, control, embeddings) = (
         args.align.clone(),

@@ -10,6 +10,7 @@ use plotters::prelude::*;
 use rayon::prelude::*;
 
 use crate::filmstrip::colour;
+use crate::palette::Palette;
 
 /// What was sketched on one storyboard frame, in canvas pixels.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -33,13 +34,9 @@ pub struct GifFrame<'a> {
 
 const SKETCH: RGBColor = RGBColor(150, 200, 150);
 
-/// NeuQuant's sampling factor for each frame's palette (1 is the slowest and finest, 30 the
-/// fastest): a frame holds a few flat colours and their anti-aliased edges.
-const QUANTISE_SPEED: i32 = 30;
-
 /// Writes `frames` as an animated GIF of `size` pixels at `fps` to `path` (atomically:
-/// drawn into a temporary file beside it, then renamed), looping. The frames are drawn and
-/// quantised in parallel, then encoded in order. Fails on an empty animation.
+/// drawn into a temporary file beside it, then renamed), looping. The frames are drawn, mapped
+/// onto the one palette ([`crate::palette`]) and compressed in parallel, then written in order. Fails on an empty animation.
 pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path) -> Result<()> {
     anyhow::ensure!(
         !frames.is_empty(),
@@ -49,16 +46,18 @@ pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path
     crate::font::ensure_registered()?;
     let tmp = crate::png::temp_beside(path, "gif");
     let delay = (100.0 / fps).round() as u16;
+    let palette = Palette::fixed();
     let drawn = (|| -> Result<()> {
         let encoded: Vec<gif::Frame<'static>> = frames
             .par_iter()
-            .map(|f| gif_frame(f, size, delay))
+            .map(|f| gif_frame(f, size, delay, &palette))
             .collect::<Result<_>>()?;
         let file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
-        let mut encoder = gif::Encoder::new(file, size.0 as u16, size.1 as u16, &[])?;
+        let table = palette.table();
+        let mut encoder = gif::Encoder::new(file, size.0 as u16, size.1 as u16, &table)?;
         encoder.set_repeat(gif::Repeat::Infinite)?;
         for frame in &encoded {
-            encoder.write_frame(frame)?;
+            encoder.write_lzw_pre_encoded_frame(frame)?;
         }
         Ok(())
     })();
@@ -69,17 +68,24 @@ pub fn animated_gif(frames: &[GifFrame], size: (u32, u32), fps: f32, path: &Path
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
-/// One frame drawn into an RGB buffer of `size` and quantised, shown `delay` hundredths of a
-/// second.
-fn gif_frame(f: &GifFrame, size: (u32, u32), delay: u16) -> Result<gif::Frame<'static>> {
+/// One frame drawn into an RGB buffer of `size`, mapped onto `palette` and compressed, shown
+/// `delay` hundredths of a second.
+fn gif_frame(
+    f: &GifFrame,
+    size: (u32, u32),
+    delay: u16,
+    palette: &Palette,
+) -> Result<gif::Frame<'static>> {
     let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
         draw_frame(&root, f)?;
         root.present()?;
     }
-    let mut frame = gif::Frame::from_rgb_speed(size.0 as u16, size.1 as u16, &rgb, QUANTISE_SPEED);
+    let pixels = palette.indices(&rgb);
+    let mut frame = gif::Frame::from_indexed_pixels(size.0 as u16, size.1 as u16, &pixels, None);
     frame.delay = delay;
+    frame.make_lzw_pre_encoded();
     Ok(frame)
 }
 
@@ -126,6 +132,16 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_palette_holds_every_colour_drawn() {
+        let rgb = |c: RGBColor| [c.0, c.1, c.2];
+        let mut drawn = vec![rgb(SKETCH), [0, 0, 0], [255, 255, 255]];
+        drawn.extend((0..JOINTS).map(|j| rgb(colour(j))));
+        for c in drawn {
+            assert!(crate::palette::DRAWN.contains(&c), "{c:?}");
+        }
+    }
 
     #[test]
     fn every_frame_is_in_the_file_with_the_figure_and_the_sketch() {

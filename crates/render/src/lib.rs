@@ -12,6 +12,7 @@ pub mod filmstrip;
 mod fit;
 mod font;
 pub mod overlay;
+mod palette;
 mod png;
 pub mod sheet2d;
 

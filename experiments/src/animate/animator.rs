@@ -114,12 +114,11 @@ impl Animator {
                 "the control run's training split cannot be read: actions not checked".into(),
             ),
         }
-        let clips = args.clips(run, &board, watch)?;
+        let (clips, assembled) = args.generate(run, &board, &texts, watch)?;
         warnings.extend(clips.iter().flat_map(|c| c.conditions.warnings.clone()));
         for w in &warnings {
             eprintln!("warning: {w}");
         }
-        let assembled = args.assemble(run, &clips, &texts, watch)?;
         export::write(&export::Export {
             args,
             board: &board,

@@ -8,25 +8,21 @@
 pub mod animator;
 pub mod edit;
 pub mod export;
+pub mod pipeline;
 pub mod sketch;
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use burn::prelude::*;
-use data::ConditionBatcher;
 use data::storyboard::Storyboard;
 use indicatif::{ProgressBar, ProgressStyle};
-use model::{ConditionSource, GuidanceOrder, InferenceGuidanceConfig};
-use motion::OrthoCamera;
 use serde::Serialize;
 
 use crate::shared::artifacts::{AlignRun, CONTROL_LINK, linked_run};
-use crate::shared::blend::{Blended, Window, blend, junction_window, seam_corrected};
-use crate::shared::generation::{Row, conditioned_motion};
-use animator::{Animator, Partial, Watch};
-use sketch::{FrameConditions, frame_conditions};
+use crate::shared::blend::Blended;
+use animator::{Animator, Watch};
+use sketch::FrameConditions;
 
 /// `s2a animate` arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -76,6 +72,10 @@ pub struct AnimateArgs {
     /// prompt): read instead of running the run's text encoder.
     #[arg(long, value_name = "FILE.npy")]
     pub text_embeddings: Option<PathBuf>,
+    /// Clips and junctions generated at once (the result is the same for any number). On
+    /// small shapes one generation keeps about one core busy.
+    #[arg(long, default_value_t = 2, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub workers: usize,
 }
 
 /// The editing loop's clip and its joints before the edit, in its canonical frame.
@@ -193,7 +193,7 @@ fn check_control(align: &Path, control: Option<&Path>) -> Result<()> {
 
 impl AnimateArgs {
     /// The command's defaults with `transition` frames, reading and writing nothing
-    /// (benchmarks and tests call [`AnimateArgs::clips`] and [`AnimateArgs::assemble`]).
+    /// (benchmarks and tests call [`AnimateArgs::generate`]).
     pub fn defaults(transition: usize) -> Self {
         Self {
             storyboard: None,
@@ -209,6 +209,7 @@ impl AnimateArgs {
             clip: None,
             moves: Vec::new(),
             text_embeddings: None,
+            workers: 2,
         }
     }
 }
@@ -267,269 +268,17 @@ impl AnimateArgs {
         }
     }
 
-    /// Inference guidance of generation from the sketches.
-    fn inference(&self, run: &AlignRun) -> InferenceGuidanceConfig {
-        let mut g = run.config.guidance.clone();
-        if self.no_inference_guidance {
-            g.order = GuidanceOrder::None;
-        }
-        g
-    }
-
-    /// One clip per storyboard frame.
-    pub fn clips(
+    /// The clips of `board`'s frames and their junctions blended ([`pipeline`]), `watch`
+    /// told of each clip in storyboard order and of each junction.
+    pub fn generate(
         &self,
         run: &AlignRun,
         board: &Storyboard,
-        watch: &mut Watch<'_>,
-    ) -> Result<Vec<Clip>> {
-        let control = &run.control;
-        let device = &control.mld.device;
-        let batcher = ConditionBatcher::new(control.stats.clone());
-        let pelvis_height = control.stats.trajectory.mean[0][1];
-        let [pitch, yaw] = [
-            control.config.conditions.eval_pitch_deg,
-            control.config.conditions.eval_yaw_deg,
-        ]
-        .map(|r| 0.5 * (r[0] + r[1]));
-        let shapes = &control.config.control;
-        let max = [
-            shapes.trajectory_encoder.max_positions,
-            shapes.keypose_encoder.max_positions,
-        ]
-        .into_iter()
-        .map(|p| p.saturating_sub(1))
-        .fold(control.mld.vae.max_frames(), usize::min);
-        let w = control.mld.diffusion.guidance;
-        let wiring = model::ConditionGuidance::Separate {
-            conditions: control.config.control.condition_guidance.unwrap_or(w),
-        };
-        let progress = bar(board.frames.len(), "clips");
-        let mut clips = Vec::new();
-        for (i, frame) in board.frames.iter().enumerate() {
-            if frame.frames > max {
-                bail!(
-                    "{}: frame {i}: frames: {} is longer than the {max} frames the generator's encoders have positions for",
-                    self.source().display(),
-                    frame.frames
-                );
-            }
-            let camera = frame
-                .camera
-                .map(|c| OrthoCamera::from_degrees(c.pitch_deg, c.yaw_deg, c.scale))
-                .unwrap_or(OrthoCamera::from_degrees(pitch, yaw, 1.0));
-            crate::shared::faults::fault("animate-clip")?;
-            let conditions = frame_conditions(frame, i, camera, pelvis_height);
-            let seed = frame.seed.unwrap_or(self.seed.wrapping_add(i as u64));
-            let started = Instant::now();
-            let batch = batcher_batch(&batcher, &conditions, device);
-            let has_trajectory = batch.trajectory_mask.clone().sum().into_scalar::<f32>() > 0.0;
-            // inference guidance follows 2D strokes: none on the 3D path or without a stroke
-            let two_d = conditions.source == ConditionSource::TwoD;
-            let mapper = two_d.then_some(&run.mapper);
-            let mut inference = self.inference(run);
-            if !(two_d && has_trajectory) {
-                inference.order = GuidanceOrder::None;
-            }
-            let features = conditioned_motion(
-                control,
-                mapper,
-                Row::Controlled(wiring),
-                &batch,
-                seed,
-                &inference,
-            )
-            .with_context(|| {
-                format!(
-                    "{}: frame {i}: generating its clip",
-                    self.source().display()
-                )
-            })?;
-            let features = features.squeeze_dim::<2>(0);
-            clips.push(Clip {
-                conditions,
-                features,
-                seed,
-                seconds: started.elapsed().as_secs_f64(),
-            });
-            progress.inc(1);
-            let step = Step::Clip {
-                done: i + 1,
-                of: board.frames.len(),
-            };
-            watch(self.linear_partial(run, &clips, step)?)?;
-        }
-        progress.finish_and_clear();
-        Ok(clips)
-    }
-
-    /// The clips so far joined by linear transitions, after `step`.
-    fn linear_partial<'a>(
-        &self,
-        run: &'a AlignRun,
-        clips: &[Clip],
-        step: Step,
-    ) -> Result<Partial<'a>> {
-        let first = clips[0].features.clone();
-        let (half, l) = (self.half(run), self.transition);
-        let features = linear_join(first, &clips[1..], half, l)?;
-        Ok(Partial {
-            step,
-            features,
-            starts: starts_of(clips),
-            run,
-        })
-    }
-
-    /// The clips joined: cut, linearly blended, and blended by inversion at every junction;
-    /// `watch` sees each junction's blend with linear transitions after it.
-    pub fn assemble(
-        &self,
-        run: &AlignRun,
-        clips: &[Clip],
         texts: &[String],
         watch: &mut Watch<'_>,
-    ) -> Result<Assembled> {
-        let control = &run.control;
-        let device = &control.mld.device;
-        let (half, l) = (self.half(run), self.transition);
-        let mut guidance = run.config.guidance.clone();
-        guidance.order = GuidanceOrder::Second;
-        guidance.strength = self.blend_strength;
-        guidance.timesteps = None;
-        let first = clips
-            .first()
-            .context("a storyboard has at least one frame")?
-            .features
-            .clone();
-        let (mut cut, mut linear, mut blended) = (first.clone(), first.clone(), first);
-        let mut junctions = Vec::new();
-        let progress = bar(clips.len().saturating_sub(1), "junctions");
-        for (k, clip) in clips.iter().enumerate().skip(1) {
-            let started = Instant::now();
-            let j = Joint::of(&blended, &clip.features, half, l).with_context(|| {
-                format!(
-                    "junction {k} (frame {} of the animation)",
-                    blended.dims()[0]
-                )
-            })?;
-            let text = control.texts.batch(&texts[k - 1..k], &[false], device)?;
-            let result = blend(control, &j.window, text, &guidance)?;
-            let original = j.window.features.clone().squeeze_dim::<2>(0);
-            let ours = seam_corrected(
-                &result.features.clone().squeeze_dim::<2>(0),
-                &original,
-                j.window.transition.clone(),
-            );
-            blended = j.splice(&blended, ours, &clip.features);
-            linear = j.splice(&linear, j.line(), &clip.features);
-            cut = Tensor::cat(vec![cut, clip.features.clone()], 0);
-            junctions.push(Junction {
-                frames: j.before..j.start + j.into,
-                text: texts[k - 1].clone(),
-                blended: result,
-                seconds: started.elapsed().as_secs_f64(),
-            });
-            progress.inc(1);
-            watch(Partial {
-                step: Step::Junction {
-                    done: k,
-                    of: clips.len() - 1,
-                },
-                features: linear_join(blended.clone(), &clips[k + 1..], half, l)?,
-                starts: starts_of(clips),
-                run,
-            })?;
-        }
-        progress.finish_and_clear();
-        Ok(Assembled {
-            cut,
-            linear,
-            blended,
-            starts: starts_of(clips),
-            junctions,
-        })
+    ) -> Result<(Vec<Clip>, Assembled)> {
+        pipeline::generate(self, run, board, texts, self.workers, watch)
     }
-}
-
-/// First frame of each clip in the animation (transitions keep the length).
-fn starts_of(clips: &[Clip]) -> Vec<usize> {
-    let mut starts = vec![0];
-    for c in &clips[..clips.len().saturating_sub(1)] {
-        starts.push(starts.last().copied().unwrap_or(0) + c.features.dims()[0]);
-    }
-    starts
-}
-
-/// Where a clip joins the animation `whole` `[T, 263]`: the window around the junction
-/// (`half` frames a side at most) and the frames its transition takes.
-struct Joint {
-    /// The window, its transition linearly blended.
-    window: Window,
-    /// The animation's length before the clip.
-    start: usize,
-    /// The animation's frames kept before the transition.
-    before: usize,
-    /// The clip's first frame after the transition.
-    into: usize,
-}
-
-impl Joint {
-    fn of(whole: &Tensor<2>, clip: &Tensor<2>, half: usize, l: usize) -> Result<Self> {
-        let (start, n) = (whole.dims()[0], clip.dims()[0]);
-        let h = half.min(start).min(n);
-        let window = junction_window(whole, clip, h, l)?;
-        let t = window.transition.clone();
-        Ok(Self {
-            before: start - h + t.start,
-            into: t.end - h,
-            start,
-            window,
-        })
-    }
-
-    /// `whole` up to the transition, `middle` `[l, 263]` in it, `clip` after it.
-    fn splice(&self, whole: &Tensor<2>, middle: Tensor<2>, clip: &Tensor<2>) -> Tensor<2> {
-        let n = clip.dims()[0];
-        Tensor::cat(
-            vec![
-                whole.clone().slice(s![0..self.before, ..]),
-                middle,
-                clip.clone().slice(s![self.into..n, ..]),
-            ],
-            0,
-        )
-    }
-
-    /// The linear transition `[l, 263]`.
-    fn line(&self) -> Tensor<2> {
-        let t = self.window.transition.clone();
-        self.window
-            .features
-            .clone()
-            .squeeze_dim::<2>(0)
-            .slice(s![t, ..])
-    }
-}
-
-/// `whole` with the clips of `rest` appended through linear transitions: the stand-in for
-/// junctions not blended yet.
-fn linear_join(whole: Tensor<2>, rest: &[Clip], half: usize, l: usize) -> Result<Tensor<2>> {
-    rest.iter().try_fold(whole, |w, c| {
-        let j = Joint::of(&w, &c.features, half, l)
-            .with_context(|| format!("the linear stand-in at frame {}", w.dims()[0]))?;
-        Ok(j.splice(&w, j.line(), &c.features))
-    })
-}
-
-/// The one-item batch of a frame's conditions.
-fn batcher_batch(
-    batcher: &ConditionBatcher,
-    c: &FrameConditions,
-    device: &Device,
-) -> data::ConditionBatch {
-    use burn::data::dataloader::batcher::Batcher;
-    batcher.batch(vec![c.item.clone()], device)
 }
 
 /// Seconds as a record field: rounded to the millisecond.
@@ -557,6 +306,7 @@ impl Timing {
 
 #[cfg(test)]
 mod tests {
+    use super::animator::Partial;
     use super::*;
 
     #[test]
@@ -580,17 +330,34 @@ mod tests {
         let (actions, texts) = texts_of(&board);
         let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
         let run = crate::bench::animate::random_run(config, &words, &device);
-        let args = AnimateArgs::defaults(8);
-        let mut seen = Vec::new();
-        let mut watch = |p: Partial| -> Result<()> {
-            seen.push((p.step, p.features, p.starts));
-            Ok(())
+        let mut args = AnimateArgs::defaults(8);
+        let mut animate = |workers: usize| {
+            args.workers = workers;
+            let mut seen = Vec::new();
+            let mut watch = |p: Partial| -> Result<()> {
+                seen.push((p.step, p.features, p.starts));
+                Ok(())
+            };
+            let (_, a) = args.generate(&run, &board, &texts, &mut watch).unwrap();
+            (seen, a)
         };
-        let clips = args.clips(&run, &board, &mut watch).unwrap();
-        let a = args.assemble(&run, &clips, &texts, &mut watch).unwrap();
+        let (seen, a) = animate(1);
+        let all = |t: &Tensor<2>| t.clone().into_data().try_to_vec::<f32>().unwrap();
+        // two workers give the same animation, and show the clips in storyboard order
+        let (seen_2, a_2) = animate(2);
+        assert_eq!(all(&a_2.blended), all(&a.blended));
+        assert_eq!(all(&a_2.linear), all(&a.linear));
+        let clips_shown = |s: &[(Step, Tensor<2>, Vec<usize>)]| -> Vec<Step> {
+            s.iter()
+                .map(|p| p.0)
+                .filter(|s| matches!(s, Step::Clip { .. }))
+                .collect()
+        };
+        assert_eq!(clips_shown(&seen_2), clips_shown(&seen));
+        assert_eq!(seen_2.len(), 5);
         assert_eq!(a.starts, vec![0, 20, 40]);
-        // every clip and junction was shown as it was done: the clips so far with linear
-        // transitions, then each blend with the lines after it; the last of each is the whole
+        // every clip and junction was shown as it was done, with one worker in this order:
+        // the blends so far, then the clips after them through linear transitions
         let steps: Vec<_> = seen.iter().map(|(s, f, _)| (*s, f.dims()[0])).collect();
         let (clip, junction) = (
             |done| Step::Clip { done, of: 3 },
@@ -601,14 +368,12 @@ mod tests {
             vec![
                 (clip(1), 20),
                 (clip(2), 40),
+                (junction(1), 40),
                 (clip(3), 60),
-                (junction(1), 60),
                 (junction(2), 60)
             ]
         );
         assert_eq!(seen[1].2, vec![0, 20]);
-        let all = |t: &Tensor<2>| t.clone().into_data().try_to_vec::<f32>().unwrap();
-        assert_eq!(all(&seen[2].1), all(&a.linear));
         assert_eq!(all(&seen[4].1), all(&a.blended));
         let first = all(&seen[3].1);
         assert_eq!(

@@ -93,15 +93,16 @@ pub fn bench_animate() -> Result<Vec<Measurement>> {
     })?;
     let storyboard = PathBuf::from("examples/storyboards/walk_jump_sit.json");
     let board = Storyboard::read(&storyboard)?;
+    // one worker: each clip and junction timed alone
     let args = AnimateArgs {
         storyboard: Some(storyboard),
+        workers: 1,
         ..AnimateArgs::defaults(20)
     };
     let (actions, texts) = crate::animate::texts_of(&board);
     let words: Vec<String> = actions.iter().chain(&texts).cloned().collect();
     let run = random_run(config, &words, &device);
-    let clips = args.clips(&run, &board, &mut |_| Ok(()))?;
-    let assembled = args.assemble(&run, &clips, &texts, &mut |_| Ok(()))?;
+    let (clips, assembled) = args.generate(&run, &board, &texts, &mut |_| Ok(()))?;
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]

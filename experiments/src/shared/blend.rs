@@ -20,6 +20,7 @@ use model::sampling::{Direction, Guidance, GuidedEps, NoHook, Sampler, run as ru
 use model::{InferenceGuidance, InferenceGuidanceConfig, LatentDecoder, TrajectoryTarget};
 
 use crate::shared::artifacts::ControlRun;
+use crate::shared::noise::seeded_normal;
 
 /// A junction's window, `[W]` normalised feature rows, with its transition frames.
 #[derive(Debug, Clone)]
@@ -267,12 +268,7 @@ pub fn second_take(
     if from >= len {
         bail!("second take: step {from} of {len} DDIM steps");
     }
-    device.seed(seed);
-    let noise = Tensor::<3>::random(
-        z0.dims(),
-        burn::tensor::Distribution::Normal(0.0, 1.0),
-        device,
-    );
+    let noise = seeded_normal(z0.dims(), seed, device);
     let z_t = ddim
         .schedule()
         .add_noise(z0, noise, &[ddim.timesteps()[from]]);

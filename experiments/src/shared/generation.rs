@@ -4,7 +4,6 @@
 
 use anyhow::Result;
 use burn::prelude::*;
-use burn::tensor::Distribution;
 use data::ConditionBatch;
 use model::sampling::{ConditionGuidance, Guidance, NoHook, StepHook, denoise_with};
 use model::{
@@ -14,6 +13,7 @@ use model::{
 use motion::camera::OrthoCamera;
 
 use crate::shared::artifacts::{ControlRun, MldRun};
+use crate::shared::noise::seeded_normal;
 use crate::shared::poses::poses;
 use crate::shared::recognition::Labelled;
 
@@ -45,8 +45,7 @@ fn generate_with(
     let (vae, device) = (&mld.vae, frame_mask.device());
     let b = frame_mask.dims()[0];
     let shape = [b, vae.latent_tokens, vae.distribution_tokens.dims()[1]];
-    device.seed(seed);
-    let z = Tensor::<3>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+    let z = seeded_normal(shape, seed, &device);
     let z0 = denoise_with(&mld.sampler()?, guidance, z, text, empty, hook);
     Ok(vae.decode(mld.latents.to_vae(z0), frame_mask))
 }

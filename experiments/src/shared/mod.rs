@@ -12,6 +12,7 @@ pub(crate) mod faults;
 pub mod generation;
 pub mod lifting;
 pub mod motions;
+pub mod noise;
 pub mod poses;
 pub mod recognition;
 pub mod retrieval;
