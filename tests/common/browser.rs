@@ -245,6 +245,36 @@ impl Browser {
         self.cmd("POST", "/actions", body);
     }
 
+    /// Keys pressed and released in turn, each with `modifiers` held (WebDriver key values:
+    /// `"\u{E009}"` Control, `"\u{E008}"` Shift, `"\u{E014}"` →, `" "`).
+    pub fn keys(&self, modifiers: &[&str], keys: &[&str]) {
+        let mut actions = Vec::new();
+        for m in modifiers {
+            actions.push(json!({"type": "keyDown", "value": m}));
+        }
+        for k in keys {
+            actions.push(json!({"type": "keyDown", "value": k}));
+            actions.push(json!({"type": "keyUp", "value": k}));
+        }
+        for m in modifiers.iter().rev() {
+            actions.push(json!({"type": "keyUp", "value": m}));
+        }
+        let body = json!({"actions": [{"type": "key", "id": "keyboard", "actions": actions}]});
+        self.cmd("POST", "/actions", body);
+        self.cmd("DELETE", "/actions", json!({}));
+    }
+
+    /// Chooses the file `path` in the file input of `selector`.
+    pub fn upload(&self, selector: &str, path: &std::path::Path) {
+        let e = self.find(selector);
+        let id = e[ELEMENT].as_str().unwrap().to_string();
+        self.cmd(
+            "POST",
+            &format!("/element/{id}/value"),
+            json!({ "text": path.to_str().unwrap() }),
+        );
+    }
+
     /// The value of the script `body` (a function body; `return` its result).
     pub fn script(&self, body: &str) -> Value {
         self.cmd("POST", "/execute/sync", json!({"script": body, "args": []}))
@@ -271,6 +301,129 @@ impl Drop for Browser {
         let _ = self.driver.kill();
         let _ = self.driver.wait();
     }
+}
+
+/// WebDriver's Control and Shift keys, and the right arrow.
+const CONTROL: &str = "\u{E009}";
+const SHIFT: &str = "\u{E008}";
+const RIGHT: &str = "\u{E014}";
+
+/// The sketch canvas of the selected frame shows the previous frame's left forearm in the
+/// onion skin's grey (`#ccc`), which nothing else is drawn in; the first frame, with no
+/// previous one, shows its own arm in colour there.
+fn check_onion_skin(browser: &Browser) {
+    let pixel = || {
+        browser.script(
+            "const p = state.frames[0].pose, a = p[PARENTS[20]], b = p[20];
+             const x = Math.round(a[0] + 0.8 * (b[0] - a[0])), y = Math.round(a[1] + 0.8 * (b[1] - a[1]));
+             return Array.from(document.getElementById('sketch').getContext('2d').getImageData(x, y, 1, 1).data);",
+        )
+    };
+    let grey = |v: &Value| {
+        let c: Vec<u64> = v
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_u64().unwrap())
+            .collect();
+        c[..3].iter().all(|&x| x.abs_diff(204) <= 2) && c[3] > 100
+    };
+    let onion = pixel();
+    assert!(
+        grey(&onion),
+        "the previous keypose under the new frame: {onion}"
+    );
+    browser.click("#strip button:nth-child(1)");
+    let own = pixel();
+    assert!(!grey(&own), "the first frame has no onion skin: {own}");
+    browser.click("#strip button:nth-child(2)");
+}
+
+/// After an animation: every frame carries its camera into the storyboard and the record;
+/// → steps the player a frame and Space plays and pauses; a clip too short gets the API's
+/// 400 in words; a loaded storyboard file replaces the frames, cameras included.
+fn check_cameras_keys_and_refusals(browser: &Browser, scratch: &std::path::Path) {
+    let sent = browser.script("return storyboard().frames.map((f) => f.camera)");
+    let recorded = browser.script("return state.record.clips.map((c) => c.camera)");
+    for (k, (s, r)) in sent
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(recorded.as_array().unwrap())
+        .enumerate()
+    {
+        assert_eq!(
+            (s["pitch_deg"].as_f64(), s["yaw_deg"].as_f64()),
+            (Some(10.0), Some(0.0)),
+            "{sent}"
+        );
+        assert!(
+            (r[0].as_f64().unwrap() - 10.0).abs() < 1e-3 && r[1].as_f64().unwrap().abs() < 1e-3,
+            "clip {k}: {recorded}"
+        );
+    }
+    browser.script("document.activeElement.blur()");
+    let frame = || browser.script("return state.frame").as_u64().unwrap();
+    let before = frame();
+    browser.keys(&[], &[RIGHT]);
+    let length = browser
+        .script("return state.joints.length")
+        .as_u64()
+        .unwrap();
+    assert_eq!(frame(), (before + 1) % length, "→ steps a frame");
+    browser.keys(&[], &[" "]);
+    assert_eq!(browser.script("return state.playing"), true, "Space plays");
+    browser.keys(&[], &[" "]);
+    assert_eq!(
+        browser.script("return state.playing"),
+        false,
+        "Space pauses"
+    );
+    // a 5-frame clip: the server's 400, said in the page
+    browser.type_into("#frames", "5");
+    browser.click("#animate");
+    let status = (0..200)
+        .map(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            browser.script("return [document.getElementById('status').className, document.getElementById('status').textContent]")
+        })
+        .find(|s| s[0] == "error")
+        .expect("the refusal is shown");
+    let text = status[1].as_str().unwrap();
+    assert!(
+        text.starts_with("the server refused the storyboard") && text.contains("frames"),
+        "{text}"
+    );
+    // load a storyboard file
+    let file = scratch.with_extension("storyboard.json");
+    let board = json!({"frames": [
+        {"action": "jump", "canvas": {"width": 200, "height": 200}, "keypose": {"pelvis": [100, 110]}, "frames": 30},
+        {"action": "sit", "canvas": {"width": 200, "height": 200}, "keypose": {"head": [90, 40]}, "frames": 24,
+         "camera": {"pitch_deg": 25, "yaw_deg": -30}}
+    ]});
+    std::fs::write(&file, board.to_string()).unwrap();
+    browser.upload("#load", &file);
+    let loaded = (0..100)
+        .map(|_| {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            browser.script("return storyboard().frames")
+        })
+        .find(|f| f.as_array().is_some_and(|f| f.len() == 2))
+        .expect("the file is loaded");
+    assert_eq!(loaded[0]["action"], "jump");
+    assert_eq!(
+        loaded[0]["keypose"]["pelvis"],
+        json!([200, 220]),
+        "scaled to the 400-pixel canvas"
+    );
+    assert_eq!(
+        (
+            loaded[1]["frames"].as_u64(),
+            loaded[1]["camera"]["pitch_deg"].as_f64(),
+            loaded[1]["camera"]["yaw_deg"].as_f64()
+        ),
+        (Some(24), Some(25.0), Some(-30.0))
+    );
 }
 
 /// What the editor showed while it animated.
@@ -320,10 +473,16 @@ pub fn drive_editor(
         "#sketch",
         &[(-80, 10), (-40, 10), (0, 10), (40, 10), (80, 10)],
     );
-    let strokes = browser.script("return state.frames[0].strokes.length");
-    assert_eq!(strokes, 1, "one pen stroke");
-    // a third frame, after the first
+    let strokes = || browser.script("return state.frames[0].strokes.length");
+    assert_eq!(strokes(), 1, "one pen stroke");
+    // undo and redo from the keyboard
+    browser.keys(&[CONTROL], &["z"]);
+    assert_eq!(strokes(), 0, "Ctrl+Z took the stroke back");
+    browser.keys(&[CONTROL, SHIFT], &["z"]);
+    assert_eq!(strokes(), 1, "Ctrl+Shift+Z put it back");
+    // a third frame, after the first: the first's keypose shows under it (onion skin)
     browser.click("#add");
+    check_onion_skin(browser);
     if let Some(n) = frames {
         for k in 0..3 {
             browser.click(&format!("#strip button:nth-child({})", k + 1));
@@ -361,10 +520,12 @@ pub fn drive_editor(
             .unwrap_or_else(|| panic!("#{id}: {v}"))
     };
     std::fs::write(png, browser.screenshot()).unwrap();
-    Drive {
+    let drive = Drive {
         frames: number("frame-count"),
         counts,
         first_clip_ms: number("first-clip"),
         whole_ms: number("latency"),
-    }
+    };
+    check_cameras_keys_and_refusals(browser, png);
+    drive
 }
