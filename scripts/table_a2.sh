@@ -9,6 +9,11 @@
 #   scripts/table_a2.sh [DATA_DIR] [RUNS_DIR]
 # Environment:
 #   S2A=PATH   the binary (default: a release build of this tree)
+#   SEEDS=N    train each of the four mappers with N training seeds: the config's seed, then the
+#              next N − 1 (runs tiny-align-NAME, then tiny-align-NAME-seedK); the table then
+#              reports each row's mean over its seeds with a Student-t interval over them, the
+#              runs' own sampling intervals apart, and whether each ordering holds, ties or
+#              fails (default 1)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib.sh
@@ -21,15 +26,26 @@ evaluate() { # RUN PROTOCOL ARGS...
     $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" --inference-guidance none "$@"
   fi
 }
+SEEDS="${SEEDS:-1}"
+# the config's top-level seed (1 where it sets none)
+BASE_SEED=$(config_value "$CONFIG" "" seed 1)
+# the run of mapper NAME for seed number K (1: the config's seed)
+run_dir() { # NAME K
+  if (( $2 == 1 )); then echo "$RUNS/tiny-align$1"; else echo "$RUNS/tiny-align$1-seed$2"; fi
+}
 align() { # NAME [--without TERM | --picture-baseline RUN]
   local name="$1"; shift
-  local run="$RUNS/tiny-align$name" train=() eval=()
+  local train=() eval=() k run
   case "${1:-}" in
     --without) train=("$@") ;;
     --picture-baseline) eval=("$@") ;;
   esac
-  $S2A train-align --config "$CONFIG" --data "$DATA" --control "$CONTROL" --run "$run" --resume "${train[@]}"
-  for protocol in average cross; do evaluate "$run" $protocol "${eval[@]}"; done
+  for k in $(seq 1 "$SEEDS"); do
+    run="$(run_dir "$name" "$k")"
+    $S2A train-align --config "$CONFIG" --data "$DATA" --control "$CONTROL" --run "$run" \
+      --seed $((BASE_SEED + k - 1)) --resume "${train[@]}"
+    for protocol in average cross; do evaluate "$run" $protocol "${eval[@]}"; done
+  done
 }
 DIRECT="$RUNS/tiny-control-direct"
 $S2A train-control --config "$CONFIG" --data "$DATA" --mld "$RUNS/tiny-mld" --run "$DIRECT" --resume --conditions 2d
@@ -45,12 +61,16 @@ align -no-contrast --without contrast
 align -no-match --without match
 DOC="${DOC:-docs/results/table_a2_tiny.md}"
 {
-  provenance "$(invocation)" "$CONFIG" "$(config_value "$CONFIG" evaluation replications 20) replications"
+  provenance "$(invocation SEEDS)" "$CONFIG" "$(config_value "$CONFIG" evaluation replications 20) replications"
   echo
   echo "# Table A2 on the embedded data, every column"
   echo
   echo "Written by \`scripts/table_a2.sh\`: the mapper's 2D encoders trained on the frozen tiny control run of \`scripts/main.sh\` with the whole \`L_align\` and without each term, and the Direct 2D-to-Motion baseline, all generating from the 2D views of the test cases (each case's evaluation camera, pitch U(15°, 30°), yaw U(30°, 45°)), scored with \`$RUNS/tiny-evaluator\` (mean ± 95 % CI over the config's replications). The 3D-conditioned generator is the reference row; the MLD without control, real motion and the VAE floor come from the first 2D report. 2D errors are in picture-plane metres."
   echo
-  $S2A tables --table a2 --out "$RUNS/table_a2.md" "$RUNS"/tiny-align{,-no-recon,-no-contrast,-no-match} "$DIRECT" "$CONTROL" | sed 's/^### /## /'
+  MAPPERS=()
+  for k in $(seq 1 "$SEEDS"); do
+    for name in "" -no-recon -no-contrast -no-match; do MAPPERS+=("$(run_dir "$name" "$k")"); done
+  done
+  $S2A tables --table a2 --out "$RUNS/table_a2.md" "${MAPPERS[@]}" "$DIRECT" "$CONTROL" | sed 's/^### /## /'
 } > "$DOC"
 cat "$DOC"

@@ -15,8 +15,10 @@
 #   S2A=PATH        the binary (default: a release build of this tree)
 #   REPS=N          replications of the guided Table A3 evaluations (scripts/table_a3.sh)
 #   CONTROL_STEPS=N train Table 2's five generators for N steps (scripts/table2.sh)
-#   SEEDS=N         train Table 2's generators with N seeds each, the table then across the
-#                   seeds with Student-t intervals and verdicts (scripts/table2.sh; default 1)
+#   SEEDS=N         train Table 2's generators and Table A2's mappers with N seeds each, the
+#                   tables then across the seeds with Student-t intervals, the runs' own
+#                   sampling intervals apart, and verdicts (scripts/table2.sh,
+#                   scripts/table_a2.sh; default 1)
 #   MAX_CASES=N     Tables A3 and 1 on the first N cases of each protocol: they then evaluate
 #                   fresh copies of the mapper, retrieval, lift and Direct runs in RUNS/first-N/
 set -euo pipefail

@@ -801,7 +801,8 @@ fn synth_prepare_train_vae_train_mld_sample() {
             && md.contains("| Ours (mapper, full L_align) |")
             && md.contains("| Direct 2D-to-Motion |")
             && md.contains("| Generator on 3D conditions (reference) |")
-            && md.contains("| MPJPE-2D ↓ | MPJPE-3D ↓ | Avg.Err-2D ↓ | Avg.Err-3D ↓ |"),
+            && md.contains("| MPJPE-2D ↓ | MPJPE-3D ↓ | Avg.Err-2D ↓ | Avg.Err-3D ↓ |")
+            && md.contains("One training run per row"),
         "{md}"
     );
     let retrieval = motion_retrieval(dir.path(), &config, root_s, &align);

@@ -10,6 +10,7 @@ use crate::shared::artifacts::{
 };
 use crate::shared::columns::Stat;
 use crate::tables::paper::EIGHT_COLUMNS;
+use crate::tables::seeds::{self, Seeded};
 
 /// The Table A2 row of `run`: its loss ablation (a train-align run), or the reference a
 /// train-control run gives (3D conditions, or Direct 2D-to-Motion); rows sort in the paper's
@@ -28,7 +29,7 @@ fn a2_row(run: &std::path::Path) -> Result<(usize, String)> {
         .map(|(_, n)| n)
         .collect();
         return Ok(match dropped.as_slice() {
-            [] => (3, "Ours (mapper, full L_align)".to_string()),
+            [] => (3, FULL_ALIGN.to_string()),
             ["L_recon"] => (0, "w/o L_recon".to_string()),
             ["L_contrast"] => (1, "w/o L_contrast".to_string()),
             ["L_match"] => (2, "w/o L_match".to_string()),
@@ -42,28 +43,54 @@ fn a2_row(run: &std::path::Path) -> Result<(usize, String)> {
     })
 }
 
-/// Table A2 as Markdown: per protocol, the `rows` (name, columns per protocol) and then the
-/// references of the first report of each protocol (`references[p]`).
+/// The row name of the mapper with the whole `L_align`.
+const FULL_ALIGN: &str = "Ours (mapper, full L_align)";
+
+/// The control columns of Table A2's ordering.
+const CONTROL_COLUMNS: [(&str, &str); 4] = [
+    ("mpjpe_2d", "MPJPE-2D"),
+    ("mpjpe_3d", "MPJPE-3D"),
+    ("avg_err_2d", "Avg.Err-2D"),
+    ("avg_err_3d", "Avg.Err-3D"),
+];
+
+/// Table A2 as Markdown: per protocol, the `rows` over their seeds (`rows[p]`), the
+/// references of the first report of each protocol (`references[p]`), the runs' own sampling
+/// intervals where a row has several seeds, and the paper's ordering (the whole `L_align`
+/// lowest) with its verdicts.
 pub fn a2_markdown(
     protocols: &[&str],
-    rows: &[(String, Vec<BTreeMap<String, Stat>>)],
+    rows: &[Vec<Seeded>],
     references: &[Vec<(String, BTreeMap<String, Stat>)>],
 ) -> String {
     let mut out = String::from("### Table A2: the mapper's loss terms (from 2D input)\n");
     for (p, name) in protocols.iter().enumerate() {
-        let table = rows
+        let table = rows[p]
             .iter()
-            .map(|(n, cols)| (n.clone(), &cols[p]))
+            .map(|r| (r.name.clone(), &r.columns))
             .chain(references[p].iter().map(|(n, c)| (n.clone(), c)));
         out.push_str(&format!(
-            "\n{name}:\n\n{}",
+            "\n{name}:\n\n{}{}\n",
+            seeds::basis(&rows[p]),
             stat_table(table, &EIGHT_COLUMNS)
         ));
+        out.push_str(&seeds::sampling_table(name, &rows[p], &EIGHT_COLUMNS));
+        if let Some(full) = rows[p].iter().find(|r| r.name == FULL_ALIGN) {
+            let ablations: Vec<&Seeded> = rows[p]
+                .iter()
+                .filter(|r| r.name.starts_with("w/o"))
+                .collect();
+            out.push_str(&format!(
+                "Orderings of the paper ({name}; the whole L_align lowest):\n\n{}",
+                seeds::verdict_lines(full, &ablations, &CONTROL_COLUMNS)
+            ));
+        }
     }
     out
 }
 
-/// Table A2 from the runs' Average and Cross reports.
+/// Table A2 from the runs' Average and Cross reports; runs of the same row (training seeds)
+/// are one row over their seeds.
 pub fn table_a2(runs: &[PathBuf], split: &str) -> Result<String> {
     let protocols = ["Average", "Cross"];
     let mut rows = Vec::new();
@@ -82,15 +109,24 @@ pub fn table_a2(runs: &[PathBuf], split: &str) -> Result<String> {
                     .to_vec();
             }
             cols.push(row(&r.variant));
-            if let (0, Some(a)) = (p, &r.alignment) {
+            let seen = alignments.iter().any(|(o, _, _)| *o == order);
+            if let (0, Some(a), false) = (p, &r.alignment, seen) {
                 alignments.push((order, format!("{name}, {protocol} protocol"), *a));
             }
         }
         rows.push((order, name, cols));
     }
     rows.sort_by_key(|r| r.0);
-    let rows: Vec<_> = rows.into_iter().map(|(_, n, c)| (n, c)).collect();
-    let mut md = a2_markdown(&protocols, &rows, &references);
+    let per_protocol = (0..protocols.len())
+        .map(|p| {
+            seeds::across_seeds(
+                rows.iter()
+                    .map(|(_, n, c)| (n.clone(), c[p].clone()))
+                    .collect(),
+            )
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut md = a2_markdown(&protocols, &per_protocol, &references);
     alignments.sort_by_key(|a| a.0);
     for (_, name, a) in alignments {
         md.push_str(&format!(
@@ -99,4 +135,45 @@ pub fn table_a2(runs: &[PathBuf], split: &str) -> Result<String> {
         ));
     }
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_over_seeds_get_their_interval_their_sampling_table_and_verdicts() {
+        let cell = |mean: f64| {
+            let stat = Stat { mean, ci95: 0.001 };
+            [("avg_err_3d".to_string(), stat)]
+                .into_iter()
+                .collect::<BTreeMap<_, _>>()
+        };
+        let rows = seeds::across_seeds(vec![
+            (FULL_ALIGN.to_string(), cell(0.160)),
+            ("w/o L_match".to_string(), cell(0.190)),
+            ("w/o L_recon".to_string(), cell(0.161)),
+            (FULL_ALIGN.to_string(), cell(0.162)),
+            ("w/o L_match".to_string(), cell(0.192)),
+            ("w/o L_recon".to_string(), cell(0.163)),
+            (FULL_ALIGN.to_string(), cell(0.161)),
+            ("w/o L_match".to_string(), cell(0.191)),
+            ("w/o L_recon".to_string(), cell(0.159)),
+        ])
+        .unwrap();
+        let md = a2_markdown(&["Average"], &[rows], &[Vec::new()]);
+        assert!(md.contains("n = 3 training seeds per row"), "{md}");
+        assert!(
+            md.contains("Average: within-run sampling intervals"),
+            "{md}"
+        );
+        assert!(
+            md.contains("Avg.Err-3D: Ours (mapper, full L_align) < w/o L_match: **holds**"),
+            "{md}"
+        );
+        assert!(
+            md.contains("Avg.Err-3D: Ours (mapper, full L_align) < w/o L_recon: **tie**"),
+            "{md}"
+        );
+    }
 }

@@ -8,25 +8,20 @@ use anyhow::Result;
 use crate::shared::artifacts::{read_config, stat_table};
 use crate::shared::columns::Stat;
 use crate::tables::paper::SIX_COLUMNS;
+use crate::tables::seeds::{self, Seeded};
 
-/// One evaluated run: its row name, the tables it belongs to and its columns.
+/// One row of Tables 2 and A1: which tables it belongs to, and its columns over its seeds.
 pub struct RunRow {
-    /// Row name (the variant, with "w/o L_key & L_tr" when both weights are 0).
-    pub name: String,
     /// Trained without the condition losses (Table A1 only).
     pub without_losses: bool,
     /// The full method's variant (Table A1's rows).
     pub full: bool,
-    /// Its columns.
-    pub columns: BTreeMap<String, Stat>,
-    /// Training seeds behind it: 1 (its columns carry the sampling interval of one run), or
-    /// more ([`across_seeds`]: the mean of the seeds' means with a Student-t interval over
-    /// them).
-    pub seeds: usize,
+    /// Its name (the variant, with "w/o L_key & L_tr" when both weights are 0) and columns.
+    pub row: Seeded,
 }
 
 impl RunRow {
-    /// The row of `run`, whose report has `columns`.
+    /// The row of `run`, whose report has `columns` (one seed).
     pub fn of(run: &std::path::Path, columns: BTreeMap<String, Stat>) -> Result<Self> {
         let c = read_config(run, "train-control")?;
         let variant = c.control.variant;
@@ -37,60 +32,65 @@ impl RunRow {
             model::ControlVariant::GlobalKeypose => "Global keypose",
         };
         let without_losses = c.control_loss.trajectory == 0.0 && c.control_loss.keypose == 0.0;
-        Ok(Self {
-            name: match without_losses {
-                true => format!("{base}, w/o L_key & L_tr"),
-                false => base.to_string(),
-            },
+        let name = match without_losses {
+            true => format!("{base}, w/o L_key & L_tr"),
+            false => base.to_string(),
+        };
+        Ok(Self::one(
+            name,
             without_losses,
-            full: variant == model::ControlVariant::Full,
+            variant == model::ControlVariant::Full,
             columns,
-            seeds: 1,
-        })
+        ))
+    }
+
+    /// A row of one training run.
+    fn one(
+        name: String,
+        without_losses: bool,
+        full: bool,
+        columns: BTreeMap<String, Stat>,
+    ) -> Self {
+        Self {
+            without_losses,
+            full,
+            row: Seeded {
+                name,
+                seeds: 1,
+                sampling: columns.clone(),
+                columns,
+            },
+        }
     }
 }
 
-/// Runs of the same row (one training seed each) as one row, in first-appearance order: per
-/// column, the mean over the seeds of their means, with the 95 % Student-t interval over the
-/// seeds. A row trained once is kept as it is.
+/// Runs of the same row (one training seed each) as one row, in first-appearance order
+/// ([`seeds::across_seeds`]).
 pub fn across_seeds(runs: Vec<RunRow>) -> Result<Vec<RunRow>> {
-    let mut groups: Vec<Vec<RunRow>> = Vec::new();
-    for run in runs {
-        match groups.iter_mut().find(|g| g[0].name == run.name) {
-            Some(g) => g.push(run),
-            None => groups.push(vec![run]),
-        }
-    }
-    groups
+    let flags: Vec<(String, bool, bool)> = runs
+        .iter()
+        .map(|r| (r.row.name.clone(), r.without_losses, r.full))
+        .collect();
+    let rows = seeds::across_seeds(
+        runs.into_iter()
+            .map(|r| (r.row.name, r.row.columns))
+            .collect(),
+    )?;
+    Ok(rows
         .into_iter()
-        .map(|mut g| {
-            if g.len() == 1 {
-                return Ok(g.remove(0));
+        .map(|row| {
+            let (_, without_losses, full) = flags
+                .iter()
+                .find(|f| f.0 == row.name)
+                .cloned()
+                .unwrap_or_default();
+            RunRow {
+                without_losses,
+                full,
+                row,
             }
-            let mut columns = BTreeMap::new();
-            for name in g[0].columns.keys() {
-                let means: Vec<f64> = g
-                    .iter()
-                    .filter_map(|r| r.columns.get(name))
-                    .map(|s| s.mean)
-                    .collect();
-                if means.len() == g.len() {
-                    columns.insert(
-                        name.clone(),
-                        Stat::of_with(&means, eval::IntervalMethod::StudentT)?,
-                    );
-                }
-            }
-            let first = &g[0];
-            Ok(RunRow {
-                name: first.name.clone(),
-                without_losses: first.without_losses,
-                full: first.full,
-                columns,
-                seeds: g.len(),
-            })
         })
-        .collect()
+        .collect())
 }
 
 /// The paper's Table 2 ordering on the control columns, the full method against each other
@@ -99,39 +99,19 @@ pub fn verdicts(runs: &[RunRow]) -> String {
     let Some(full) = runs.iter().find(|r| r.full && !r.without_losses) else {
         return String::new();
     };
-    let mut out = String::from("Orderings of the paper (the full method lowest):\n\n");
-    for other in runs.iter().filter(|r| !r.full && !r.without_losses) {
-        for (column, label) in [("mpjpe_3d", "MPJPE-3D"), ("avg_err_3d", "Avg.Err-3D")] {
-            let (Some(a), Some(b)) = (full.columns.get(column), other.columns.get(column)) else {
-                continue;
-            };
-            let verdict = eval::Verdict::of((*a).into(), (*b).into());
-            out.push_str(&format!(
-                "- {label}: {} < {}: **{}** ({:.4} ± {:.4} against {:.4} ± {:.4})\n",
-                full.name,
-                other.name,
-                verdict.name(),
-                a.mean,
-                a.ci95,
-                b.mean,
-                b.ci95
-            ));
-        }
-    }
-    out
+    let others: Vec<&Seeded> = runs
+        .iter()
+        .filter(|r| !r.full && !r.without_losses)
+        .map(|r| &r.row)
+        .collect();
+    format!(
+        "Orderings of the paper (the full method lowest):\n\n{}",
+        seeds::verdict_lines(&full.row, &others, &CONTROL_COLUMNS)
+    )
 }
 
-/// What a table's rows rest on: training seeds with a Student-t interval over them, or one run
-/// each with its sampling interval.
-fn basis(runs: &[RunRow]) -> String {
-    match runs.iter().map(|r| r.seeds).max().unwrap_or(1) {
-        1 => "One training run per row: mean ± 95 % CI over its sampling replications.\n\n".into(),
-        n => format!(
-            "Mean over n = {n} training seeds per row (rows trained fewer times say so by their \
-             own interval) ± 95 % Student-t interval over the seeds.\n\n"
-        ),
-    }
-}
+/// The control columns of Table 2's ordering.
+const CONTROL_COLUMNS: [(&str, &str); 2] = [("mpjpe_3d", "MPJPE-3D"), ("avg_err_3d", "Avg.Err-3D")];
 
 /// Tables 2 and A1 as Markdown: Table 2 holds the runs trained with the condition losses and
 /// then the `references` (name, columns) of the first report; Table A1 the full method's runs.
@@ -140,21 +120,27 @@ pub fn markdown(
     references: &[(String, BTreeMap<String, Stat>)],
     report: &str,
 ) -> String {
-    let table2 = runs
+    let table2: Vec<&Seeded> = runs
         .iter()
         .filter(|r| !r.without_losses)
-        .map(|r| (r.name.clone(), &r.columns))
-        .chain(references.iter().map(|(n, c)| (n.clone(), c)));
-    let table_a1 = runs
-        .iter()
-        .filter(|r| r.full)
-        .map(|r| (r.name.clone(), &r.columns));
-    let basis = basis(runs);
+        .map(|r| &r.row)
+        .collect();
+    let table_a1: Vec<&Seeded> = runs.iter().filter(|r| r.full).map(|r| &r.row).collect();
+    let with_references = |rows: &[&Seeded]| {
+        let rows: Vec<(String, &BTreeMap<String, Stat>)> =
+            rows.iter().map(|r| (r.name.clone(), &r.columns)).collect();
+        let refs = references.iter().map(|(n, c)| (n.clone(), c));
+        stat_table(rows.into_iter().chain(refs), &SIX_COLUMNS)
+    };
+    let basis = seeds::basis(runs.iter().map(|r| &r.row));
+    let a1 = table_a1.iter().map(|r| (r.name.clone(), &r.columns));
     format!(
-        "### Table 2: generator variants ({report})\n\n{basis}{}\n{}\n### Table A1: the condition losses ({report})\n\n{basis}{}",
-        stat_table(table2, &SIX_COLUMNS),
+        "### Table 2: generator variants ({report})\n\n{basis}{}\n{}{}\n### Table A1: the condition losses ({report})\n\n{basis}{}{}",
+        with_references(&table2),
+        seeds::sampling_table("Table 2", table2.iter().copied(), &SIX_COLUMNS),
         verdicts(runs),
-        stat_table(table_a1, &SIX_COLUMNS)
+        stat_table(a1, &SIX_COLUMNS),
+        seeds::sampling_table("Table A1", table_a1.iter().copied(), &SIX_COLUMNS),
     )
 }
 
@@ -185,12 +171,8 @@ mod tests {
 
     #[test]
     fn variants_go_to_table_2_and_the_loss_ablation_to_table_a1() {
-        let row = |name: &str, without_losses, full, fid| RunRow {
-            name: name.to_string(),
-            without_losses,
-            full,
-            columns: columns(fid),
-            seeds: 1,
+        let row = |name: &str, without_losses, full, fid| {
+            RunRow::one(name.into(), without_losses, full, columns(fid))
         };
         let runs = vec![
             row("Ours (full)", false, true, 0.5),
@@ -222,17 +204,12 @@ mod tests {
     #[test]
     fn seeds_of_a_row_give_a_t_interval_and_the_orderings_their_verdicts() {
         let stat = |mean| Stat { mean, ci95: 0.001 };
-        let row = |name: &str, full, mpjpe: f64, avg: f64| RunRow {
-            name: name.to_string(),
-            without_losses: false,
-            full,
-            columns: [
+        let row = |name: &str, full, mpjpe: f64, avg: f64| {
+            let columns = [
                 ("mpjpe_3d".to_string(), stat(mpjpe)),
                 ("avg_err_3d".to_string(), stat(avg)),
-            ]
-            .into_iter()
-            .collect(),
-            seeds: 1,
+            ];
+            RunRow::one(name.into(), false, full, columns.into_iter().collect())
         };
         let runs = vec![
             row("Ours", true, 0.040, 0.200),
@@ -244,7 +221,7 @@ mod tests {
         ];
         let rows = across_seeds(runs).unwrap();
         assert_eq!(rows.len(), 2);
-        let ours = &rows[0];
+        let ours = &rows[0].row;
         assert_eq!((ours.name.as_str(), ours.seeds), ("Ours", 3));
         // the seeds' means 0.040, 0.0405, 0.041: mean 0.0405, s = 0.0005, t(0.975, 2) = 4.303
         let m = ours.columns["mpjpe_3d"];
@@ -266,6 +243,12 @@ mod tests {
         );
         let md = markdown(&rows, &[], "r.json");
         assert!(md.contains("n = 3 training seeds per row"), "{md}");
+        // the runs' own sampling intervals in a table of their own
+        assert!(
+            md.contains("Table 2: within-run sampling intervals")
+                && md.contains("| Ours | – | – | 0.0405 ± 0.0010 |"),
+            "{md}"
+        );
         // one run per row says so
         let single = markdown(&[row("Ours", true, 0.04, 0.19)], &[], "r.json");
         assert!(single.contains("One training run per row"), "{single}");
