@@ -15,10 +15,11 @@
 #   S2A=PATH        the binary (default: a release build of this tree)
 #   REPS=N          replications of the guided Table A3 evaluations (scripts/table_a3.sh)
 #   CONTROL_STEPS=N train Table 2's five generators for N steps (scripts/table2.sh)
-#   SEEDS=N         train Table 2's generators and Table A2's mappers with N seeds each, the
-#                   tables then across the seeds with Student-t intervals, the runs' own
-#                   sampling intervals apart, and verdicts (scripts/table2.sh,
-#                   scripts/table_a2.sh; default 1)
+#   SEEDS=N         train Table 2's generators and Table A2's mappers with N seeds each, and
+#                   evaluate Table A3 on the full mapper's seeds; the tables then across the
+#                   seeds with Student-t intervals, the runs' own sampling intervals apart, and
+#                   verdicts (scripts/table2.sh, scripts/table_a2.sh, scripts/table_a3.sh;
+#                   default 1; Table 1 and A4 still rest on one training run per row)
 #   MAX_CASES=N     Tables A3 and 1 on the first N cases of each protocol: they then evaluate
 #                   fresh copies of the mapper, retrieval, lift and Direct runs in RUNS/first-N/
 set -euo pipefail
@@ -70,7 +71,9 @@ copy() { # NAME: RUNS/NAME into FIRST without its reports and pictures, once
   mv "$FIRST/$1.partial" "$FIRST/$1"
 }
 a3() {
+  local k
   copy tiny-align
+  for k in $(seq 2 "${SEEDS:-1}"); do copy "tiny-align-seed$k"; done
   scripts/table_a3.sh "$FIRST"
 }
 lift() {

@@ -1189,6 +1189,8 @@ fn lift_and_control(
             "| paper: Motion Retrieval |",
             "Cross:",
             "MPJPE",
+            "Orderings of the paper (Cross; the full method lowest):",
+            "- Avg.Err-2D: Ours (mapper + 2nd-order inf. guidance) < Lift-and-Control: **",
         ],
     );
     // bad input: a lifter for the Direct run, Table 1 with a 3D run, guidance on lifted input
@@ -1262,6 +1264,9 @@ fn inference_guidance(dir: &std::path::Path, align: &std::path::Path, control: &
             "| w/ 2nd order grad. |",
             "| paper: w/ 1st order grad. |",
             "Cross:",
+            "One training run per row",
+            "Orderings of the paper (Average; more guidance lower):",
+            "- Avg.Err-2D: w/ 2nd order grad. < w/o inf. guidance: **",
         ],
     );
     assert_fails_with(

@@ -9,7 +9,7 @@ use crate::shared::artifacts::{
     AlignRun, DIRECT_ROW, EvaluationReport, MLD_ROW, REAL_ROW, VAE_ROW, read_config, stat_table,
 };
 use crate::shared::columns::Stat;
-use crate::tables::paper::EIGHT_COLUMNS;
+use crate::tables::paper::{CONTROL_COLUMNS, EIGHT_COLUMNS};
 use crate::tables::seeds::{self, Seeded};
 
 /// The Table A2 row of `run`: its loss ablation (a train-align run), or the reference a
@@ -45,14 +45,6 @@ fn a2_row(run: &std::path::Path) -> Result<(usize, String)> {
 
 /// The row name of the mapper with the whole `L_align`.
 const FULL_ALIGN: &str = "Ours (mapper, full L_align)";
-
-/// The control columns of Table A2's ordering.
-const CONTROL_COLUMNS: [(&str, &str); 4] = [
-    ("mpjpe_2d", "MPJPE-2D"),
-    ("mpjpe_3d", "MPJPE-3D"),
-    ("avg_err_2d", "Avg.Err-2D"),
-    ("avg_err_3d", "Avg.Err-3D"),
-];
 
 /// Table A2 as Markdown: per protocol, the `rows` over their seeds (`rows[p]`), the
 /// references of the first report of each protocol (`references[p]`), the runs' own sampling

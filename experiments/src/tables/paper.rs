@@ -65,6 +65,14 @@ pub const A3_ROWS: [(&str, &str, [[f64; 8]; 2]); 3] = [
     ),
 ];
 
+/// The control columns of the 2D tables' orderings (Tables 1, A2 and A3): key and label.
+pub const CONTROL_COLUMNS: [(&str, &str); 4] = [
+    ("mpjpe_2d", "MPJPE-2D"),
+    ("mpjpe_3d", "MPJPE-3D"),
+    ("avg_err_2d", "Avg.Err-2D"),
+    ("avg_err_3d", "Avg.Err-3D"),
+];
+
 /// The row of the full method: the mapper with second-order inference guidance.
 pub const OURS_ROW: &str = "Ours (mapper + 2nd-order inf. guidance)";
 

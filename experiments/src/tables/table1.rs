@@ -1,6 +1,7 @@
 //! Table 1 of the paper: generation from 2D input by the competitors and by the full method
 //! (the mapper with second-order inference guidance), Average and Cross protocols, in
-//! [`EIGHT_COLUMNS`], beside the paper's HumanML3D values.
+//! [`EIGHT_COLUMNS`], beside the paper's HumanML3D values. Runs of the same row are training
+//! seeds of it: the row is then its mean over them ([`crate::tables::seeds`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -12,7 +13,8 @@ use crate::shared::artifacts::{
     RetrievalRun, read_config, stat_table,
 };
 use crate::shared::columns::Stat;
-use crate::tables::paper::{EIGHT_COLUMNS, OURS_ROW, PAPER_TABLE_1, paper_row};
+use crate::tables::paper::{CONTROL_COLUMNS, EIGHT_COLUMNS, OURS_ROW, PAPER_TABLE_1, paper_row};
+use crate::tables::seeds::{self, Seeded};
 
 /// A Table 1 row a run gives: its place, its name, the report-name suffix it is read from, and
 /// whether the row is optional (left out when its report is missing).
@@ -56,6 +58,22 @@ fn row_sources(run: &Path) -> Result<Vec<RowSource>> {
     }
 }
 
+/// The paper's Table 1 ordering: the full method below each competitor on the control
+/// columns.
+fn orderings(title: &str, rows: &[Seeded]) -> String {
+    let Some(ours) = rows.iter().find(|r| r.name == OURS_ROW) else {
+        return String::new();
+    };
+    let competitors: Vec<&Seeded> = rows
+        .iter()
+        .filter(|r| [RETRIEVAL_ROW, LIFT_ROW, DIRECT_ROW].contains(&r.name.as_str()))
+        .collect();
+    format!(
+        "Orderings of the paper ({title}; the full method lowest):\n\n{}",
+        seeds::verdict_lines(ours, &competitors, &CONTROL_COLUMNS)
+    )
+}
+
 /// Table 1 as Markdown from the `runs`' reports of `split` in both protocols: our rows, the
 /// MLD without control and real motion of the first report, the paper's rows, and the
 /// lifting errors of Lift-and-Control.
@@ -87,14 +105,23 @@ pub fn table_1(runs: &[std::path::PathBuf], split: &str) -> Result<String> {
             }
         }
         rows.sort_by_key(|r| r.0);
-        rows.extend(references);
+        let ours = seeds::across_seeds(rows.into_iter().map(|(_, n, c)| (n, c)).collect())?;
+        let mut others: Vec<(String, BTreeMap<String, Stat>)> =
+            references.into_iter().map(|(_, n, c)| (n, c)).collect();
         for (name, paper) in PAPER_TABLE_1 {
-            rows.push((10, format!("paper: {name}"), paper_row(paper[p])));
+            others.push((format!("paper: {name}"), paper_row(paper[p])));
         }
+        let table = ours
+            .iter()
+            .map(|r| (r.name.clone(), &r.columns))
+            .chain(others.iter().map(|(n, c)| (n.clone(), c)));
+        let title = ["Average", "Cross"][p];
         out.push_str(&format!(
-            "\n{}:\n\n{}",
-            ["Average", "Cross"][p],
-            stat_table(rows.iter().map(|(_, n, c)| (n.clone(), c)), &EIGHT_COLUMNS)
+            "\n{title}:\n\n{}{}\n{}{}",
+            seeds::basis(&ours),
+            stat_table(table, &EIGHT_COLUMNS),
+            seeds::sampling_table(title, &ours, &EIGHT_COLUMNS),
+            orderings(title, &ours)
         ));
     }
     for l in lifting {
