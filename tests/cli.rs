@@ -1519,10 +1519,66 @@ fn select_keyposes(dir: &std::path::Path, root: &std::path::Path, tmr: &std::pat
     )
     .unwrap();
     assert_eq!(report["rows"].as_u64(), Some(pairs as u64));
-    for who in ["tmr", "random_window", "middle_frame"] {
-        let hit = report[who]["hit_rate"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&hit), "{who}: {report}");
+    let hit = |who: &str| report[who]["hit_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&hit("tmr")), "{report}");
+    // the baselines against what they must give on this truth: the middle frame's window
+    // (8 frames centred on the segment's middle) hits exactly where it holds the true frame;
+    // a random window holds it with probability (windows holding it) / (windows)
+    let truth_table = data::KeyposeTable::read(&truth).unwrap();
+    let lengths: std::collections::HashMap<(String, usize), usize> = test
+        .segments
+        .iter()
+        .flat_map(|s| {
+            let id = test.motions[s.motion].id.clone();
+            s.captions
+                .iter()
+                .map(move |c| ((id.clone(), c.index), s.frames()))
+        })
+        .collect();
+    let (mut middle, mut random, mut scored) = (0usize, 0.0f64, 0usize);
+    let mut middle_errors = Vec::new();
+    for r in &rows {
+        let Some(entry) = truth_table.get(&r.id, r.caption_index) else {
+            continue;
+        };
+        let (t, frames, w) = (
+            entry.frames[0],
+            lengths[&(r.id.clone(), r.caption_index)],
+            8,
+        );
+        let m = (frames / 2).saturating_sub(w / 2).min(frames - w);
+        middle += usize::from((m..m + w).contains(&t));
+        middle_errors.push((frames / 2).abs_diff(t));
+        let holding = (0..=frames - w)
+            .filter(|s| (*s..*s + w).contains(&t))
+            .count();
+        random += holding as f64 / (frames - w + 1) as f64;
+        scored += 1;
     }
+    assert_eq!(report["rows"].as_u64(), Some(scored as u64));
+    let n = scored as f64;
+    assert!(
+        (hit("middle_frame") - middle as f64 / n).abs() < 1e-12,
+        "middle frame: {report}"
+    );
+    // its candidate is the middle frame itself: the median distance to the true frame
+    middle_errors.sort_unstable();
+    let k = middle_errors.len() / 2;
+    let median = match middle_errors.len() % 2 {
+        1 => middle_errors[k] as f64,
+        _ => (middle_errors[k - 1] + middle_errors[k]) as f64 / 2.0,
+    };
+    assert_eq!(
+        report["middle_frame"]["median_frame_error"].as_f64(),
+        Some(median),
+        "{report}"
+    );
+    let p = random / n;
+    let sigma = (p * (1.0 - p) / n).sqrt();
+    assert!(
+        (hit("random_window") - p).abs() <= 4.0 * sigma + 1e-9,
+        "random window against its expectation {p} ± {sigma}: {report}"
+    );
     // resume: the first rows as the partial table of a killed run
     let whole = std::fs::read_to_string(&out).unwrap();
     let partial: String = whole.lines().take(4).map(|l| format!("{l}\n")).collect();
