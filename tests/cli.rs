@@ -1155,7 +1155,34 @@ fn lift_and_control(
     }
     let report = lift.join("eval_average_test.json");
     let mpjpe = json_number(&report, ".lifting.keypose_mpjpe_m.mean");
-    assert!(mpjpe > 0.0 && mpjpe < 1.0, "lifting MPJPE {mpjpe} m");
+    // the evaluated lifting error is the lifter's: the trained one lifts the test keyposes
+    // better than the same lifter stopped after its first step (0.139 against 0.177 m here)
+    let first = dir.join("runs/lift-first-step");
+    assert_ok(&s2a(&[
+        "train-lift",
+        "--config",
+        config.to_str().unwrap(),
+        "--data",
+        root,
+        "--run",
+        first.to_str().unwrap(),
+        "--control",
+        control.to_str().unwrap(),
+        "--stop-after",
+        "1",
+    ]));
+    assert_ok(&evaluate_eight(
+        first.to_str().unwrap(),
+        &["--protocol", "average"],
+    ));
+    let untrained = json_number(
+        &first.join("eval_average_test.json"),
+        ".lifting.keypose_mpjpe_m.mean",
+    );
+    assert!(
+        mpjpe > 0.0 && mpjpe < 0.9 * untrained,
+        "lifting MPJPE {mpjpe} m trained, {untrained} m after one step"
+    );
     assert!(json_number(&report, ".columns.Lift-and-Control.avg_err_2d.mean") >= 0.0);
     assert_eq!(
         std::fs::read_to_string(&report)
