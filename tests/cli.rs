@@ -1023,6 +1023,16 @@ fn mapper_from_2d(
 }
 
 /// The Motion Retrieval baseline on the micro dataset `root` and mapper `align`: a micro
+/// A 24-dim text-embedding table (`--text-embeddings`) of "a person kicks" and the empty
+/// prompt only, in `dir`.
+fn kick_texts(dir: &std::path::Path) -> std::path::PathBuf {
+    let table = dir.join("kick_texts.npy");
+    let rows: Vec<f32> = (0..2 * 24).map(|i| 0.2 * (0.37 * i as f32).sin()).collect();
+    motion::io::write_npy(&table, &[2, 24], &rows).unwrap();
+    std::fs::write(table.with_extension("txt"), "a person kicks\n\n").unwrap();
+    table
+}
+
 /// `train-tmr`, then `train-retrieval` from it and the mapper; `evaluate` scores the retrieved
 /// training windows in both protocols from 2D input; the bad inputs are named. Returns the run.
 fn motion_retrieval(
@@ -1067,6 +1077,21 @@ fn motion_retrieval(
         let text = std::fs::read_to_string(&report).unwrap();
         assert!(text.contains("\"conditions\": \"2d\""), "{text}");
     }
+    // --text-embeddings reaches the retrieval run's generator: a table of another width is
+    // refused, named
+    let kicks = kick_texts(dir);
+    assert_fails_with(
+        evaluate_eight(
+            run.to_str().unwrap(),
+            &[
+                "--protocol",
+                "average",
+                "--text-embeddings",
+                kicks.to_str().unwrap(),
+            ],
+        ),
+        &["kick_texts.npy", "24-dim text embeddings"],
+    );
     // bad input: guidance on retrieval, the runs swapped
     assert_fails_with(
         evaluate_eight(run.to_str().unwrap(), &["--inference-guidance", "second"]),
@@ -1153,6 +1178,13 @@ fn lift_and_control(
     for protocol in ["average", "cross"] {
         assert_ok(&evaluate(protocol, &[]));
     }
+    // --text-embeddings reaches the lift run's generator: a table of another width is refused,
+    // named
+    let kicks = kick_texts(dir);
+    assert_fails_with(
+        evaluate("average", &["--text-embeddings", kicks.to_str().unwrap()]),
+        &["kick_texts.npy", "24-dim text embeddings"],
+    );
     let report = lift.join("eval_average_test.json");
     let mpjpe = json_number(&report, ".lifting.keypose_mpjpe_m.mean");
     // the evaluated lifting error is the lifter's: the trained one lifts the test keyposes

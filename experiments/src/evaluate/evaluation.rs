@@ -618,7 +618,7 @@ impl EvaluateArgs {
                 (a.control, Some((a.mapper, a.config)), None, None)
             }
             (_, _, true) => {
-                let l = LiftRun::load(&self.run, &words)?;
+                let l = LiftRun::load_with(&self.run, &words, self.text_embeddings.as_deref())?;
                 (l.control, None, Some((l.lifter, l.norm)), None)
             }
             _ => {
@@ -701,7 +701,7 @@ impl EvaluateArgs {
         words: &[String],
         reader: &data::ReaderConfig,
     ) -> Result<(ControlRun, Retriever)> {
-        let r = RetrievalRun::load(&self.run, words)?;
+        let r = RetrievalRun::load_with(&self.run, words, self.text_embeddings.as_deref())?;
         let c = &r.config;
         let train = data::MotionDataset::load(&c.data.root, &c.data.train_split, reader)?;
         let device = r.align.control.mld.device.clone();

@@ -293,8 +293,19 @@ impl MldRun {
             vae,
         } = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?;
         let latents = mld_latents(run, &config.diffusion, vae_config.vae.latent_shape())?;
+        let source = texts;
         let texts = texts.table(run, words)?;
-        let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)?.valid();
+        let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)
+            .with_context(|| match source {
+                TextSource::File(f) => format!(
+                    "{}: {}-dim text embeddings: the run's denoiser reads the width of the \
+                     text encoder it was trained with",
+                    f.path.display(),
+                    f.dim
+                ),
+                TextSource::Encoder(_) => format!("{}: the denoiser", run.display()),
+            })?
+            .valid();
         let stats = read_stats(run)?;
         Ok(Self {
             denoiser,
@@ -452,10 +463,11 @@ impl LiftRun {
         run.join(LIFT_LINK).exists()
     }
 
-    /// Loads the `train-lift` run `run` and its control run; `words` are embedded.
-    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+    /// Loads the `train-lift` run `run` and its control run; `words` are embedded (read from
+    /// `embeddings` where given, as [`ControlRun::load_with`]).
+    pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
         let config = read_config(run, "train-lift")?;
-        let control = ControlRun::load(&linked_run(run, LIFT_LINK)?, words)?;
+        let control = ControlRun::load_with(&linked_run(run, LIFT_LINK)?, words, embeddings)?;
         let device = control.mld.device.clone();
         let lifter = load_weights(config.lifter.init(&device), &model_file(run), "lifter")?.valid();
         let norm = condition_norm(&read_condition_stats(run)?, &device);
@@ -807,11 +819,12 @@ impl RetrievalRun {
         run.join(ALIGN_LINK).exists() && run.join(TMR_LINK).exists()
     }
 
-    /// Loads the `train-retrieval` run `run` and the runs it links; `words` are embedded.
-    pub fn load(run: &Path, words: &[String]) -> Result<Self> {
+    /// Loads the `train-retrieval` run `run` and the runs it links; `words` are embedded by
+    /// the generator (read from `embeddings` where given, as [`AlignRun::load_with`]).
+    pub fn load_with(run: &Path, words: &[String], embeddings: Option<&Path>) -> Result<Self> {
         let config = read_config(run, "train-retrieval")?;
         let TmrRun { tmr, encoder, .. } = TmrRun::load(&linked_run(run, TMR_LINK)?)?;
-        let align = AlignRun::load(&linked_run(run, ALIGN_LINK)?, words)?;
+        let align = AlignRun::load_with(&linked_run(run, ALIGN_LINK)?, words, embeddings)?;
         let device = align.control.mld.device.clone();
         let fresh = model::SketchTmr::new(tmr.to_device(&device), align.mapper.clone(), &device);
         let model = load_weights(fresh, &model_file(run), "Motion Retrieval")?.valid();
