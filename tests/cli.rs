@@ -2001,6 +2001,8 @@ fn blending_table(dir: &std::path::Path, align: &std::path::Path, evaluator: &st
         "| Linear |",
         "| DoubleTake-style |",
         "| Ours |",
+        "Orderings of the paper (ours lowest):",
+        "- AUJ: Ours < DoubleTake-style: **",
     ] {
         assert!(md.contains(row), "{md}");
     }

@@ -386,6 +386,7 @@ impl BlendingArgs {
                 cell(&r.pj)
             ));
         }
+        md.push_str(&orderings(rows));
         motion::io::write_atomic(&self.out.join("table_a4.md"), md.as_bytes())?;
         let json = serde_json::to_string_pretty(&rows)?;
         motion::io::write_atomic(&self.out.join("table_a4.json"), json.as_bytes())?;
@@ -394,8 +395,82 @@ impl BlendingArgs {
     }
 }
 
+/// The paper's Table A4 ordering, ours lowest in FID and AUJ against each other blend: holds
+/// where the bootstrap intervals are apart, fails where apart the wrong way, else tie. The
+/// intervals come from the same cases, so apart is a conservative reading of a paired
+/// difference.
+fn orderings(rows: &[BlendingRow]) -> String {
+    let Some(ours) = rows.iter().find(|r| r.method == "Ours") else {
+        return String::new();
+    };
+    let mut out = String::from("\nOrderings of the paper (ours lowest):\n\n");
+    let others = rows
+        .iter()
+        .filter(|r| !["Ours", "Ground truth"].contains(&r.method.as_str()));
+    for other in others {
+        for (label, a, b) in [
+            ("FID", &ours.fid, &other.fid),
+            ("AUJ", &ours.auj, &other.auj),
+        ] {
+            let verdict = match (a.hi < b.lo, b.hi < a.lo) {
+                (true, _) => eval::Verdict::Holds,
+                (_, true) => eval::Verdict::Fails,
+                _ => eval::Verdict::Tie,
+            };
+            out.push_str(&format!(
+                "- {label}: Ours < {}: **{}** ({:.4} [{:.4}, {:.4}] against {:.4} [{:.4}, {:.4}])\n",
+                other.method,
+                verdict.name(),
+                a.value,
+                a.lo,
+                a.hi,
+                b.value,
+                b.lo,
+                b.hi
+            ));
+        }
+    }
+    out
+}
+
 /// Global joints of a window's normalised features.
 fn joints_of(window: &Window, norm: &model::FeatureNorm) -> Result<Vec<Pose>> {
     let raw = feature_rows(norm.denormalize(window.features.clone()))?;
     Ok(recover_from_ric(&raw))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_orderings_read_the_bootstrap_intervals() {
+        let at = |value: f64, half: f64| Interval {
+            value,
+            lo: value - half,
+            hi: value + half,
+        };
+        let row = |method: &str, fid: Interval, auj: Interval| BlendingRow {
+            method: method.into(),
+            fid,
+            auj,
+            pj: at(0.0, 0.0),
+            curve: Vec::new(),
+        };
+        let rows = [
+            row("Ground truth", at(0.0, 0.0), at(0.2, 0.01)),
+            row("SQUAD", at(10.0, 3.0), at(0.42, 0.001)),
+            row("Ours", at(2.0, 1.0), at(0.35, 0.01)),
+            row("DoubleTake-style", at(3.7, 1.5), at(0.20, 0.06)),
+        ];
+        let o = orderings(&rows);
+        assert!(o.contains("- FID: Ours < SQUAD: **holds**"), "{o}");
+        assert!(o.contains("- AUJ: Ours < SQUAD: **holds**"), "{o}");
+        assert!(o.contains("- FID: Ours < DoubleTake-style: **tie**"), "{o}");
+        assert!(
+            o.contains("- AUJ: Ours < DoubleTake-style: **fails**"),
+            "{o}"
+        );
+        assert!(!o.contains("Ground truth"), "{o}");
+    }
 }
