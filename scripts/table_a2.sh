@@ -9,8 +9,9 @@
 #   scripts/table_a2.sh [DATA_DIR] [RUNS_DIR]
 # Environment:
 #   S2A=PATH   the binary (default: a release build of this tree)
-#   SEEDS=N    train each of the four mappers with N training seeds: the config's seed, then the
-#              next N − 1 (runs tiny-align-NAME, then tiny-align-NAME-seedK); the table then
+#   SEEDS=N    train each of the four mappers and the Direct baseline with N training seeds:
+#              the config's seed, then the next N − 1 (runs tiny-align-NAME and
+#              tiny-control-direct, then NAME-seedK); the table then
 #              reports each row's mean over its seeds with a Student-t interval over them, the
 #              runs' own sampling intervals apart, and whether each ordering holds, ties or
 #              fails (default 1)
@@ -48,11 +49,15 @@ align() { # NAME [--without TERM | --picture-baseline RUN]
   done
 }
 DIRECT="$RUNS/tiny-control-direct"
-$S2A train-control --config "$CONFIG" --data "$DATA" --mld "$RUNS/tiny-mld" --run "$DIRECT" --resume --conditions 2d
-for protocol in average cross; do
-  evaluate "$DIRECT" $protocol
-  evaluate "$CONTROL" $protocol
+DIRECTS=()
+for k in $(seq 1 "$SEEDS"); do
+  if (( k == 1 )); then run="$DIRECT"; else run="$DIRECT-seed$k"; fi
+  DIRECTS+=("$run")
+  $S2A train-control --config "$CONFIG" --data "$DATA" --mld "$RUNS/tiny-mld" --run "$run" \
+    --seed $((BASE_SEED + k - 1)) --resume --conditions 2d
+  for protocol in average cross; do evaluate "$run" $protocol; done
 done
+for protocol in average cross; do evaluate "$CONTROL" $protocol; done
 # the full mapper's picture shows the Direct baseline's motions beside its own
 align "" --picture-baseline "$DIRECT"
 cp "$RUNS/tiny-align/overlay_average_test.png" docs/results/align_overlay.png
@@ -71,6 +76,6 @@ DOC="${DOC:-docs/results/table_a2_tiny.md}"
   for k in $(seq 1 "$SEEDS"); do
     for name in "" -no-recon -no-contrast -no-match; do MAPPERS+=("$(run_dir "$name" "$k")"); done
   done
-  $S2A tables --table a2 --out "$RUNS/table_a2.md" "${MAPPERS[@]}" "$DIRECT" "$CONTROL" | sed 's/^### /## /'
+  $S2A tables --table a2 --out "$RUNS/table_a2.md" "${MAPPERS[@]}" "${DIRECTS[@]}" "$CONTROL" | sed 's/^### /## /'
 } > "$DOC"
 cat "$DOC"

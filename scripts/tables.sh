@@ -19,7 +19,9 @@
 #                   evaluate Table A3 on the full mapper's seeds; the tables then across the
 #                   seeds with Student-t intervals, the runs' own sampling intervals apart, and
 #                   verdicts (scripts/table2.sh, scripts/table_a2.sh, scripts/table_a3.sh;
-#                   default 1; Table 1 and A4 still rest on one training run per row)
+#                   default 1); Table 1's competitors (train-lift, train-retrieval, the
+#                   Direct run of table_a2.sh) train with the N seeds too; Table A4 trains
+#                   nothing per row
 #   MAX_CASES=N     Tables A3 and 1 on the first N cases of each protocol: they then evaluate
 #                   fresh copies of the mapper, retrieval, lift and Direct runs in RUNS/first-N/
 set -euo pipefail
@@ -76,31 +78,44 @@ a3() {
   for k in $(seq 2 "${SEEDS:-1}"); do copy "tiny-align-seed$k"; done
   scripts/table_a3.sh "$FIRST"
 }
+# the run NAME of seed number K (1: the config's seed, NAME itself; then NAME-seedK)
+seeded() { # NAME K
+  if (( $2 == 1 )); then echo "$1"; else echo "$1-seed$2"; fi
+}
+BASE_SEED=$(config_value configs/tiny.toml "" seed 1)
 lift() {
-  $S2A train-lift --config configs/tiny.toml --data "$DATA" --control "$RUNS/tiny-control-full" --run "$RUNS/tiny-lift" --resume
-  copy tiny-lift
-  copy tiny-control-direct
-  # Table 1's baselines are unguided (the Direct run would otherwise take its [guidance])
-  for run in "$FIRST/tiny-lift" "$FIRST/tiny-control-direct"; do
-    for protocol in average cross; do
-      [[ -f "$run/eval_${protocol}_test.json" ]] ||
-        $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" \
-          --max-cases "$MAX_CASES" --inference-guidance none --pictures 0 > /dev/null
+  local k name
+  for k in $(seq 1 "${SEEDS:-1}"); do
+    name="$(seeded tiny-lift "$k")"
+    $S2A train-lift --config configs/tiny.toml --data "$DATA" --control "$RUNS/tiny-control-full" \
+      --run "$RUNS/$name" --seed $((BASE_SEED + k - 1)) --resume
+    copy "$name"
+    copy "$(seeded tiny-control-direct "$k")"
+    # Table 1's baselines are unguided (the Direct run would otherwise take its [guidance])
+    for run in "$FIRST/$name" "$FIRST/$(seeded tiny-control-direct "$k")"; do
+      for protocol in average cross; do
+        [[ -f "$run/eval_${protocol}_test.json" ]] ||
+          $S2A evaluate --run "$run" --protocol "$protocol" --evaluator "$RUNS/tiny-evaluator" \
+            --max-cases "$MAX_CASES" --inference-guidance none --pictures 0 > /dev/null
+      done
     done
   done
 }
 retrieval() {
+  local k name
   tiny_tmr "$DATA" "$RUNS"
-  $S2A train-retrieval --config configs/tiny.toml --data "$DATA" --tmr "$RUNS/tiny-tmr" \
-    --align "$RUNS/tiny-align" --run "$RUNS/tiny-retrieval" --resume
-  copy tiny-retrieval
-  for protocol in average cross; do
-    [[ -f "$FIRST/tiny-retrieval/eval_${protocol}_test.json" ]] ||
-      $S2A evaluate --run "$FIRST/tiny-retrieval" --protocol "$protocol" \
-        --evaluator "$RUNS/tiny-evaluator" --max-cases "$MAX_CASES" --pictures 0 > /dev/null
+  for k in $(seq 1 "${SEEDS:-1}"); do
+    name="$(seeded tiny-retrieval "$k")"
+    $S2A train-retrieval --config configs/tiny.toml --data "$DATA" --tmr "$RUNS/tiny-tmr" \
+      --align "$RUNS/tiny-align" --run "$RUNS/$name" --seed $((BASE_SEED + k - 1)) --resume
+    copy "$name"
+    for protocol in average cross; do
+      [[ -f "$FIRST/$name/eval_${protocol}_test.json" ]] ||
+        $S2A evaluate --run "$FIRST/$name" --protocol "$protocol" \
+          --evaluator "$RUNS/tiny-evaluator" --max-cases "$MAX_CASES" --pictures 0 > /dev/null
+    done
   done
 }
-stage "main job (scripts/main.sh)" main_job
 stage "Tables 2 and A1 (scripts/table2.sh)" env DOC=docs/results/table2_columns_tiny.md scripts/table2.sh "$DATA" "$RUNS"
 stage "Table A2 (scripts/table_a2.sh)" scripts/table_a2.sh "$DATA" "$RUNS"
 stage "Table A3 (scripts/table_a3.sh)" a3
@@ -139,7 +154,13 @@ DOC="${DOC:-docs/results/tables_tiny.md}"
   echo
   echo "Settings of this invocation: Table 2's generators trained for ${CONTROL_STEPS:-the tiny.toml number of} steps (CONTROL_STEPS), Tables A3 and 1 on $( (( MAX_CASES > 0 )) && echo "the first $MAX_CASES cases of each protocol (MAX_CASES, in $FIRST)" || echo "every test case"), guided evaluations replicated $REPS times (REPS)."
   echo
-  $S2A tables --table 1 --out "$FIRST/table_1.md" "$FIRST/tiny-retrieval" "$FIRST/tiny-lift" "$FIRST/tiny-control-direct" "$FIRST/tiny-align" | sed 's/^### /## /'
+  TABLE1_RUNS=()
+  for k in $(seq 1 "${SEEDS:-1}"); do
+    for name in tiny-retrieval tiny-lift tiny-control-direct tiny-align; do
+      TABLE1_RUNS+=("$FIRST/$(seeded "$name" "$k")")
+    done
+  done
+  $S2A tables --table 1 --out "$FIRST/table_1.md" "${TABLE1_RUNS[@]}" | sed 's/^### /## /'
   echo
   # each table's own page, its headings one level down
   for page in docs/results/table2_columns_tiny.md docs/results/table_a2_tiny.md docs/results/table_a3_tiny.md docs/results/table_a4_tiny.md; do
