@@ -116,6 +116,7 @@ retrieval() {
     done
   done
 }
+stage "main job (scripts/main.sh)" main_job
 stage "Tables 2 and A1 (scripts/table2.sh)" env DOC=docs/results/table2_columns_tiny.md scripts/table2.sh "$DATA" "$RUNS"
 stage "Table A2 (scripts/table_a2.sh)" scripts/table_a2.sh "$DATA" "$RUNS"
 stage "Table A3 (scripts/table_a3.sh)" a3
