@@ -73,7 +73,11 @@ fn killed_equals_uninterrupted(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut landed = 0;
     for k in 0..kills {
-        let at = whole.mul_f64(rng.random_range(0.05..1.0));
+        // the first kill in the first half of the uninterrupted time, so that it lands even
+        // where this machine runs the killed copy up to twice as fast (a later kill may come
+        // after the end: the run is then done)
+        let last = if k == 0 { 0.5 } else { 1.0 };
+        let at = whole.mul_f64(rng.random_range(0.05..last));
         let mut child = command(&on_run(stage, killed, k > 0))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
