@@ -1023,16 +1023,6 @@ fn mapper_from_2d(
 }
 
 /// The Motion Retrieval baseline on the micro dataset `root` and mapper `align`: a micro
-/// A 24-dim text-embedding table (`--text-embeddings`) of "a person kicks" and the empty
-/// prompt only, in `dir`.
-fn kick_texts(dir: &std::path::Path) -> std::path::PathBuf {
-    let table = dir.join("kick_texts.npy");
-    let rows: Vec<f32> = (0..2 * 24).map(|i| 0.2 * (0.37 * i as f32).sin()).collect();
-    motion::io::write_npy(&table, &[2, 24], &rows).unwrap();
-    std::fs::write(table.with_extension("txt"), "a person kicks\n\n").unwrap();
-    table
-}
-
 /// `train-tmr`, then `train-retrieval` from it and the mapper; `evaluate` scores the retrieved
 /// training windows in both protocols from 2D input; the bad inputs are named. Returns the run.
 fn motion_retrieval(
@@ -1079,7 +1069,7 @@ fn motion_retrieval(
     }
     // --text-embeddings reaches the retrieval run's generator: a table of another width is
     // refused, named
-    let kicks = kick_texts(dir);
+    let kicks = common::text_table(dir, "kick_texts", &["a person kicks", ""]);
     assert_fails_with(
         evaluate_eight(
             run.to_str().unwrap(),
@@ -1140,20 +1130,24 @@ fn lift_and_control(
         retrieval,
     } = runs;
     let lift = dir.join("runs/lift");
-    let train_lift = |run: &std::path::Path, control: &std::path::Path| {
-        s2a(&[
+    let train_lift = |run: &std::path::Path, control: &std::path::Path, extra: &[&str]| {
+        let mut a = vec![
             "train-lift",
             "--config",
             config.to_str().unwrap(),
             "--data",
             root,
+        ];
+        a.extend([
             "--run",
             run.to_str().unwrap(),
             "--control",
             control.to_str().unwrap(),
-        ])
+        ]);
+        a.extend_from_slice(extra);
+        s2a(&a)
     };
-    assert_ok(&train_lift(&lift, control));
+    assert_ok(&train_lift(&lift, control, &[]));
     let csv = std::fs::read_to_string(lift.join("metrics.csv")).unwrap();
     assert!(
         csv.starts_with("step,lr,loss,keypose_position,trajectory_position,trajectory_velocity"),
@@ -1180,7 +1174,7 @@ fn lift_and_control(
     }
     // --text-embeddings reaches the lift run's generator: a table of another width is refused,
     // named
-    let kicks = kick_texts(dir);
+    let kicks = common::text_table(dir, "kick_texts", &["a person kicks", ""]);
     assert_fails_with(
         evaluate("average", &["--text-embeddings", kicks.to_str().unwrap()]),
         &["kick_texts.npy", "24-dim text embeddings"],
@@ -1190,19 +1184,7 @@ fn lift_and_control(
     // the evaluated lifting error is the lifter's: the trained one lifts the test keyposes
     // better than the same lifter stopped after its first step (0.139 against 0.177 m here)
     let first = dir.join("runs/lift-first-step");
-    assert_ok(&s2a(&[
-        "train-lift",
-        "--config",
-        config.to_str().unwrap(),
-        "--data",
-        root,
-        "--run",
-        first.to_str().unwrap(),
-        "--control",
-        control.to_str().unwrap(),
-        "--stop-after",
-        "1",
-    ]));
+    assert_ok(&train_lift(&first, control, &["--stop-after", "1"]));
     assert_ok(&evaluate_eight(
         first.to_str().unwrap(),
         &["--protocol", "average"],
@@ -1254,7 +1236,7 @@ fn lift_and_control(
     );
     // bad input: a lifter for the Direct run, Table 1 with a 3D run, guidance on lifted input
     assert_fails_with(
-        train_lift(&dir.join("runs/bad_lift"), direct),
+        train_lift(&dir.join("runs/bad_lift"), direct, &[]),
         &["2D conditions"],
     );
     let out = s2a(&[

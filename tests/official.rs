@@ -547,12 +547,8 @@ fn forward_names_missing_and_misshapen_inputs() {
 /// the junction of two kicks at the fixture's text width 24: what `--text-embeddings` reads
 /// where sentence-T5 is absent.
 fn kick_embeddings(dir: &Path) -> PathBuf {
-    let table = dir.join("texts.npy");
-    let rows: Vec<f32> = (0..3 * 24).map(|i| 0.2 * (0.37 * i as f32).sin()).collect();
-    motion::io::write_npy(&table, &[3, 24], &rows).unwrap();
-    let texts = "a person kicks\n\na person kicks and then kicks\n";
-    std::fs::write(table.with_extension("txt"), texts).unwrap();
-    table
+    let texts = ["a person kicks", "", "a person kicks and then kicks"];
+    common::text_table(dir, "texts", &texts)
 }
 
 /// The demo's storyboard with its one frame three times over: three clips, two junctions.

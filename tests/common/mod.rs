@@ -66,3 +66,16 @@ pub fn mirrored_dataset(dir: &Path, clips: &str, seed: &str) -> PathBuf {
     assert_ok(&s2a(&["prepare", root_s, "--mirror"]));
     root
 }
+
+/// A 24-dim text-embedding table for `--text-embeddings` at `dir/NAME.npy`, with `NAME.txt`
+/// beside it naming its rows `texts` (one per line; "" is the empty prompt).
+#[allow(dead_code)] // the cli and official tests'; kill.rs shares the module
+pub fn text_table(dir: &Path, name: &str, texts: &[&str]) -> PathBuf {
+    let table = dir.join(format!("{name}.npy"));
+    let n = texts.len();
+    let rows: Vec<f32> = (0..n * 24).map(|i| 0.2 * (0.37 * i as f32).sin()).collect();
+    motion::io::write_npy(&table, &[n, 24], &rows).unwrap();
+    let list: String = texts.iter().map(|t| format!("{t}\n")).collect();
+    std::fs::write(table.with_extension("txt"), list).unwrap();
+    table
+}

@@ -113,12 +113,6 @@ enum Done {
     Panicked(Box<dyn std::any::Any + Send>),
 }
 
-/// A clip with its frame's index.
-struct Indexed {
-    index: usize,
-    clip: Clip,
-}
-
 /// What a worker needs to generate any frame's clip.
 struct ClipMaker<'a> {
     args: &'a AnimateArgs,
@@ -293,8 +287,8 @@ struct Assembly<'a> {
     half: usize,
     transition: usize,
     /// Clips in storyboard order so far, and those finished out of order.
-    clips: Vec<Indexed>,
-    early: Vec<Indexed>,
+    clips: Vec<Clip>,
+    early: Vec<(usize, Clip)>,
     frames: usize,
     next_clip: usize,
     in_flight: usize,
@@ -367,7 +361,7 @@ impl<'a> Assembly<'a> {
                     Task::Join(Box::new(Seam {
                         k: self.joined,
                         blended: blended.clone(),
-                        clip: clip.clip.features.clone(),
+                        clip: clip.features.clone(),
                     }))
                 }
                 _ if self.next_clip < self.frames => {
@@ -388,11 +382,11 @@ impl<'a> Assembly<'a> {
     /// Clip `i` in: each clip now in storyboard order is shown, with linear transitions.
     fn clip_done(&mut self, index: usize, clip: Clip, watch: &mut Watch<'_>) -> Result<()> {
         self.progress.inc(1);
-        self.early.push(Indexed { index, clip });
-        while let Some(at) = self.early.iter().position(|c| c.index == self.clips.len()) {
-            let next = self.early.swap_remove(at);
+        self.early.push((index, clip));
+        while let Some(at) = self.early.iter().position(|c| c.0 == self.clips.len()) {
+            let (_, next) = self.early.swap_remove(at);
             if self.clips.is_empty() {
-                let first = next.clip.features.clone();
+                let first = next.features.clone();
                 (self.cut, self.linear) = (Some(first.clone()), Some(first.clone()));
                 (self.blended, self.joined) = (Some(first), 1);
             }
@@ -414,7 +408,7 @@ impl<'a> Assembly<'a> {
             ours,
             junction,
         } = joined;
-        let clip = &self.clips[k].clip.features;
+        let clip = &self.clips[k].features;
         let splice = |whole: &Option<Tensor<2>>, middle: Tensor<2>| {
             whole.as_ref().map(|w| joint.splice(w, middle, clip))
         };
@@ -439,22 +433,22 @@ impl<'a> Assembly<'a> {
         let blended = self.blended.clone().context("no clip yet")?;
         let rest = &self.clips[self.joined..];
         let features = rest.iter().try_fold(blended, |w, c| {
-            let j = Joint::of(&w, &c.clip.features, self.half, self.transition)
+            let j = Joint::of(&w, &c.features, self.half, self.transition)
                 .with_context(|| format!("the linear stand-in at frame {}", w.dims()[0]))?;
-            Ok::<_, anyhow::Error>(j.splice(&w, j.line(), &c.clip.features))
+            Ok::<_, anyhow::Error>(j.splice(&w, j.line(), &c.features))
         })?;
         Ok(Partial {
             step,
             features,
-            starts: starts_of(self.clips.iter().map(|c| &c.clip)),
+            starts: starts_of(&self.clips),
             run: self.run,
         })
     }
 
     /// The clips and the three animations.
     fn finish(&mut self) -> Result<(Vec<Clip>, Assembled)> {
-        let clips: Vec<Clip> = self.clips.drain(..).map(|c| c.clip).collect();
-        let starts = starts_of(clips.iter());
+        let clips = std::mem::take(&mut self.clips);
+        let starts = starts_of(&clips);
         let assembled = Assembled {
             cut: self.cut.take().context("no clip")?,
             linear: self.linear.take().context("no clip")?,
@@ -467,15 +461,15 @@ impl<'a> Assembly<'a> {
 }
 
 /// First frame of each clip in the animation (transitions keep the length).
-fn starts_of<'c>(clips: impl Iterator<Item = &'c Clip>) -> Vec<usize> {
-    let mut starts = vec![0];
-    let mut end = 0;
-    for c in clips {
-        end += c.features.dims()[0];
-        starts.push(end);
-    }
-    starts.pop();
-    starts
+fn starts_of(clips: &[Clip]) -> Vec<usize> {
+    clips
+        .iter()
+        .scan(0, |end, c| {
+            let start = *end;
+            *end += c.features.dims()[0];
+            Some(start)
+        })
+        .collect()
 }
 
 /// Where a clip joins the animation `whole` `[T, 263]`: the window around the junction

@@ -284,8 +284,8 @@ impl MldRun {
         )
     }
 
-    /// [`Self::load`] with `words` embedded by `texts`.
-    pub fn load_from(run: &Path, words: &[String], texts: &TextSource) -> Result<Self> {
+    /// [`Self::load`] with `words` embedded by `source`.
+    pub fn load_from(run: &Path, words: &[String], source: &TextSource) -> Result<Self> {
         let config = read_config(run, "train-mld")?;
         let device = Backend::from_env()?.device();
         let VaeRun {
@@ -293,8 +293,7 @@ impl MldRun {
             vae,
         } = VaeRun::load(&linked_run(run, VAE_LINK)?, &device)?;
         let latents = mld_latents(run, &config.diffusion, vae_config.vae.latent_shape())?;
-        let source = texts;
-        let texts = texts.table(run, words)?;
+        let texts = source.table(run, words)?;
         let denoiser = load_denoiser(&config.denoiser, texts.dim, run, &device)
             .with_context(|| match source {
                 TextSource::File(f) => format!(
